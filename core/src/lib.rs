@@ -1,0 +1,20 @@
+//! impactobs-core: the mathematics of state estimation for mechanical
+//! systems with impacts, after the seed monograph (equation numbers are
+//! the seed's). Models, time-stepping, LCP, observers, gain design and
+//! performance measures; the CLI, FMU and LCM crates are adapters over it.
+
+pub mod model;
+pub mod lcs;
+pub mod lcp;
+pub mod paoli_schatzman;
+pub mod moreau;
+pub mod transforms;
+pub mod observer;
+pub mod analysis;
+#[cfg(feature = "design")]
+pub mod design;
+pub mod metrics;
+pub mod experiment;
+
+pub use model::{Constraint, FrictionContact, Model, ModelError};
+pub use lcs::DiscreteLcs;
