@@ -6,6 +6,12 @@
 //! force inputs f_k and contact flags χ ("contact occurred during this
 //! step"). Which of them an observer reads is given by [`ObserverKind::inputs`].
 
+pub mod simulation;
+pub mod baumann_leine;
+pub mod tanwani;
+pub mod passivity;
+pub mod deadbeat;
+
 use crate::model::Model;
 use nalgebra::DMatrix;
 use std::fmt;
@@ -166,6 +172,50 @@ pub trait Observer: Send {
 
 /// Build an observer for `model`.
 pub fn build(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Observer>, ObserverError> {
-    let _ = (model, cfg);
-    Err(ObserverError::Config("observers are not implemented yet".into()))
+    if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
+        return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));
+    }
+    let n = model.dof();
+    if cfg.q0_hat.len() != n || cfg.u0_hat.len() != n {
+        return Err(ObserverError::Config(format!(
+            "initial estimate needs {} positions and {} velocities, got {} and {}",
+            n,
+            n,
+            cfg.q0_hat.len(),
+            cfg.u0_hat.len()
+        )));
+    }
+    if cfg.q0_hat.iter().chain(&cfg.u0_hat).any(|x| !x.is_finite()) {
+        return Err(ObserverError::Config("initial estimate contains a non-finite number".into()));
+    }
+    Ok(match cfg.kind {
+        ObserverKind::Simulation => Box::new(simulation::SimulationObserver::new(model, cfg)?),
+        ObserverKind::BaumannLeine => Box::new(baumann_leine::BaumannLeineObserver::new(model, cfg)?),
+        ObserverKind::TanwaniReduced => Box::new(tanwani::TanwaniReducedObserver::new(model, cfg)?),
+        ObserverKind::TanwaniFull => Box::new(tanwani::TanwaniFullObserver::new(model, cfg)?),
+        ObserverKind::Passivity | ObserverKind::ExtendedPassivity => {
+            Box::new(passivity::PassivityObserver::new(model, cfg)?)
+        }
+        ObserverKind::Deadbeat => Box::new(deadbeat::DeadbeatObserver::new(model, cfg)?),
+    })
+}
+
+/// Checks a sample's sizes and finiteness against the model (shared by all observers).
+pub fn check_sample(model_dims: (usize, usize, usize), s: &Sample) -> Result<(), ObserverError> {
+    let (p, inputs, m) = model_dims;
+    if s.y.len() != p || s.f.len() != inputs || s.contact.len() != m {
+        return Err(ObserverError::BadSample(format!(
+            "expected {} outputs, {} inputs, {} contact flags; got {}, {}, {}",
+            p,
+            inputs,
+            m,
+            s.y.len(),
+            s.f.len(),
+            s.contact.len()
+        )));
+    }
+    if s.y.iter().chain(s.f).any(|x| !x.is_finite()) {
+        return Err(ObserverError::BadSample("non-finite number in y or f".into()));
+    }
+    Ok(())
 }
