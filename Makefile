@@ -1,0 +1,44 @@
+# impactobs: `make demo` runs the main job, `make test` runs every test.
+# Both do their own set-up (system packages when root, Python venv).
+
+CARGO ?= cargo
+PY := .venv/bin/python
+OUT := out
+
+.PHONY: all setup build demo test test-rust test-python bench clean
+
+all: build
+
+setup: .venv/.setup-done
+
+.venv/.setup-done: scripts/setup.sh scripts/requirements.txt
+	scripts/setup.sh
+	touch $@
+
+build: setup
+	$(CARGO) build --release --workspace --all-targets
+
+demo: build
+	mkdir -p $(OUT)/demo
+	./target/release/impactobs simulate --dt 5e-5 --steps 200000 --excitation chapter7 \
+		--out $(OUT)/demo/oscillator.csv --plot $(OUT)/demo/oscillator.png
+	@echo "demo: wrote $(OUT)/demo/oscillator.csv and $(OUT)/demo/oscillator.png"
+
+test: test-rust test-python
+
+test-rust: build
+	$(CARGO) test --release --workspace
+
+# pytest exits 5 when it collects nothing; that is not a failure here.
+test-python: build
+	@if ls tests/*/test_*.py tests/test_*.py >/dev/null 2>&1; then \
+		$(PY) -m pytest -q tests; rc=$$?; \
+		if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc; \
+	else echo "pytest: no Python tests yet"; fi
+
+bench: build
+	$(CARGO) bench --workspace
+
+clean:
+	$(CARGO) clean
+	rm -rf $(OUT)
