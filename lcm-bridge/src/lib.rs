@@ -1,1 +1,26 @@
+//! impactobs-lcm: the impactobs observers as an LCM node for C/C++ lab
+//! software. liblcm through bindgen ([`sys`]) and a small safe wrapper
+//! ([`lcm`], [`eventlog`]); the message types generated at build time from
+//! `lcmtypes/*.lcm` ([`types`], wire format in [`codec`]); the node logic
+//! ([`node`]) shared by the live node and the offline replay.
 
+#[allow(non_camel_case_types, non_upper_case_globals, non_snake_case, dead_code)]
+pub mod sys {
+    include!(concat!(env!("OUT_DIR"), "/lcm_sys.rs"));
+}
+
+pub mod codec;
+
+/// Message types generated from `lcmtypes/*.lcm` by build.rs.
+pub mod types {
+    #![allow(clippy::all)]
+    use crate::codec;
+    include!(concat!(env!("OUT_DIR"), "/lcmtypes.rs"));
+}
+
+pub mod eventlog;
+pub mod lcm;
+
+pub use types::{Measurement, StateEstimate};
+pub mod config;
+pub mod node;

@@ -1,0 +1,144 @@
+//! Observer settings from the command line: model file, kind, Δt, gains
+//! (a JSON written by `impactobs design --json`, or the scalar Tanwani
+//! gain), initial estimate and contact threshold.
+
+use impactobs_core::model::Model;
+use impactobs_core::observer::{ObserverConfig, ObserverKind};
+use nalgebra::DMatrix;
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args, Clone, Debug)]
+pub struct ObserverArgs {
+    /// Model file (TOML, see DESIGN.md).
+    #[arg(long, value_name = "FILE")]
+    pub model: PathBuf,
+    /// Observer kind: simulation, baumann-leine, tanwani-reduced,
+    /// tanwani-full, passivity, extended-passivity, deadbeat.
+    #[arg(long, value_name = "KIND")]
+    pub observer: String,
+    /// Observer step Δt (s): the measurement period.
+    #[arg(long, value_name = "H")]
+    pub dt: f64,
+    /// Gains from `impactobs design --json` (passivity-type observers).
+    #[arg(long, value_name = "FILE")]
+    pub gains: Option<PathBuf>,
+    /// Scalar Tanwani gain L (tanwani-full: also L1 = L2 = L·I).
+    #[arg(long, value_name = "L")]
+    pub gain: Option<f64>,
+    /// Initial position estimate q1,..,qn (default zero).
+    #[arg(long, value_name = "Q", value_delimiter = ',', allow_hyphen_values = true)]
+    pub q0: Option<Vec<f64>>,
+    /// Initial velocity estimate u1,..,un (default zero).
+    #[arg(long, value_name = "U", value_delimiter = ',', allow_hyphen_values = true)]
+    pub u0: Option<Vec<f64>>,
+    /// Tanwani observers: gap (m) below which contact is taken as closed.
+    #[arg(long, value_name = "M")]
+    pub contact_threshold: Option<f64>,
+}
+
+fn matrix(v: &serde_json::Value, key: &str) -> Result<DMatrix<f64>, String> {
+    let rows = v.as_array().ok_or_else(|| format!("gains `{}` is not a list of rows", key))?;
+    if rows.is_empty() {
+        return Ok(DMatrix::zeros(0, 0));
+    }
+    let mut data: Vec<Vec<f64>> = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        let r = r.as_array().ok_or_else(|| format!("gains `{}` row {} is not a list", key, i + 1))?;
+        let row: Option<Vec<f64>> = r.iter().map(|x| x.as_f64()).collect();
+        let row = row.ok_or_else(|| format!("gains `{}` row {} holds a non-number", key, i + 1))?;
+        if row.iter().any(|x| !x.is_finite()) {
+            return Err(format!("gains `{}` row {} holds a non-finite number", key, i + 1));
+        }
+        if i > 0 && row.len() != data[0].len() {
+            return Err(format!("gains `{}` row {} has {} entries, row 1 has {}", key, i + 1, row.len(), data[0].len()));
+        }
+        data.push(row);
+    }
+    Ok(DMatrix::from_fn(data.len(), data[0].len(), |i, j| data[i][j]))
+}
+
+/// Read the JSON of `impactobs design --json` into `cfg.gains`, checking
+/// that it is for this observer and Δt and that the LMI was feasible.
+pub fn load_gains(path: &Path, cfg: &mut ObserverConfig) -> Result<(), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read gains {}: {}", path.display(), e))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("gains {}: not valid JSON: {}", path.display(), e))?;
+    let ctx = |m: String| format!("gains {}: {}", path.display(), m);
+    if let Some(obs) = v.get("observer").and_then(|o| o.as_str()) {
+        if obs != cfg.kind.name() {
+            return Err(ctx(format!("designed for observer `{}`, not `{}`", obs, cfg.kind.name())));
+        }
+    }
+    if let Some(dt) = v.get("dt").and_then(|d| d.as_f64()) {
+        if (dt - cfg.dt).abs() > 1e-12 * cfg.dt.abs().max(dt.abs()) {
+            return Err(ctx(format!("designed for dt = {}, the node runs dt = {}", dt, cfg.dt)));
+        }
+    }
+    if v.get("feasible").and_then(|f| f.as_bool()) == Some(false) {
+        return Err(ctx("the design was infeasible: there are no certified gains in it".into()));
+    }
+    let g = v.get("gains").ok_or_else(|| ctx("no `gains` object".into()))?;
+    let g = g.as_object().ok_or_else(|| ctx("`gains` is not an object".into()))?;
+    let gains = &mut cfg.gains;
+    for (key, slot) in [
+        ("L1", &mut gains.l1),
+        ("L2", &mut gains.l2),
+        ("L3", &mut gains.l3),
+        ("L4", &mut gains.l4),
+        ("L5", &mut gains.l5),
+        ("L6", &mut gains.l6),
+        ("P", &mut gains.p),
+    ] {
+        if let Some(m) = g.get(key) {
+            *slot = matrix(m, key).map_err(ctx)?;
+        }
+    }
+    if let Some(l) = g.get("L").and_then(|x| x.as_f64()) {
+        gains.l = l;
+    }
+    if let Some(mu) = v.get("mu").or_else(|| g.get("mu")).and_then(|x| x.as_f64()) {
+        gains.mu = mu;
+    }
+    Ok(())
+}
+
+impl ObserverArgs {
+    /// The model and the observer configuration these flags describe.
+    pub fn build(&self) -> Result<(Model, ObserverConfig), String> {
+        let model = Model::from_file(&self.model).map_err(|e| format!("{}: {}", self.model.display(), e))?;
+        let kind = ObserverKind::from_name(&self.observer).ok_or_else(|| {
+            let names: Vec<&str> = ObserverKind::ALL.iter().map(|k| k.name()).collect();
+            format!("unknown observer `{}` (one of: {})", self.observer, names.join(", "))
+        })?;
+        if !(self.dt > 0.0 && self.dt.is_finite()) {
+            return Err(format!("--dt must be a positive number, got {}", self.dt));
+        }
+        let n = model.dof();
+        let mut cfg = ObserverConfig::new(&model, kind, self.dt);
+        if let Some(path) = &self.gains {
+            load_gains(path, &mut cfg)?;
+        }
+        if let Some(l) = self.gain {
+            if !l.is_finite() {
+                return Err(format!("--gain must be finite, got {}", l));
+            }
+            cfg.gains.l = l;
+            if kind == ObserverKind::TanwaniFull {
+                cfg.gains.l1 = DMatrix::identity(n, n) * l;
+                cfg.gains.l2 = DMatrix::identity(n, n) * l;
+            }
+        }
+        for (flag, given, slot) in [("--q0", &self.q0, &mut cfg.q0_hat), ("--u0", &self.u0, &mut cfg.u0_hat)] {
+            if let Some(v) = given {
+                if v.len() != n {
+                    return Err(format!("{} needs {} values (one per degree of freedom), got {}", flag, n, v.len()));
+                }
+                slot.clone_from(v);
+            }
+        }
+        if let Some(t) = self.contact_threshold {
+            cfg.contact_threshold = t;
+        }
+        Ok((model, cfg))
+    }
+}

@@ -1,0 +1,200 @@
+//! `impactobs-lcm`: the observer as an LCM node, and offline log replay.
+
+use clap::{Args, Parser, Subcommand};
+use impactobs_lcm::config::ObserverArgs;
+use impactobs_lcm::lcm::{self, Lcm, LcmError};
+use impactobs_lcm::node::{Node, Stats};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+#[derive(Parser)]
+#[command(
+    name = "impactobs-lcm",
+    version,
+    about = "Run an impactobs observer as an LCM node: one state_estimate_t per measurement_t",
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    live: LiveArgs,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the observer over a measurement log and write an estimate log.
+    Replay(ReplayArgs),
+}
+
+#[derive(Args, Clone)]
+struct Common {
+    #[command(flatten)]
+    obs: ObserverArgs,
+    /// Measurement channel.
+    #[arg(long = "in", value_name = "CHANNEL", default_value = "IMPACTOBS_MEASUREMENT")]
+    in_channel: String,
+    /// Estimate channel.
+    #[arg(long = "out", value_name = "CHANNEL", default_value = "IMPACTOBS_ESTIMATE")]
+    out_channel: String,
+    /// Write the end-of-run summary as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Do not log dropped messages and gaps (they are still counted).
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args, Clone)]
+struct LiveArgs {
+    #[command(flatten)]
+    common: Common,
+    /// LCM provider URL (default: liblcm's, i.e. $LCM_DEFAULT_URL or udpm).
+    #[arg(long, value_name = "URL", default_value = "")]
+    lcm_url: String,
+    /// Messages liblcm may queue for the node before it drops (at 20 kHz,
+    /// 20000 is one second of backlog).
+    #[arg(long, value_name = "N", default_value_t = 20000)]
+    queue_capacity: i32,
+}
+
+#[derive(Args, Clone)]
+struct ReplayArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Measurement log (lcm-logger format).
+    #[arg(long, value_name = "FILE")]
+    input: PathBuf,
+    /// Estimate log to write.
+    #[arg(long, value_name = "FILE")]
+    output: PathBuf,
+}
+
+/// liblcm subscribes with a regular expression; match this name only.
+fn exact_channel_regex(name: &str) -> String {
+    name.chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c.to_string() } else { format!("\\{}", c) })
+        .collect()
+}
+
+fn file_url(path: &Path, options: &str) -> Result<String, String> {
+    let abs = std::path::absolute(path).map_err(|e| format!("{}: {}", path.display(), e))?;
+    let s = abs.to_str().ok_or_else(|| format!("{}: path is not UTF-8", path.display()))?;
+    if s.contains(['?', '&', '=']) {
+        return Err(format!("{}: liblcm's file provider cannot take paths with `?`, `&` or `=`", s));
+    }
+    Ok(format!("file://{}?{}", s, options))
+}
+
+fn stop_flag() -> Result<Arc<AtomicBool>, String> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).map_err(|e| format!("cannot install signal handler: {}", e))?;
+    }
+    Ok(stop)
+}
+
+fn make_node(c: &Common) -> Result<(Arc<Mutex<Node>>, String), String> {
+    let (model, cfg) = c.obs.build()?;
+    let mut node = Node::new(&model, &cfg)?;
+    node.set_quiet(c.quiet);
+    let what = format!("{} observer, dt {} s, model `{}`", cfg.kind.name(), cfg.dt, model.name);
+    Ok((Arc::new(Mutex::new(node)), what))
+}
+
+fn subscribe_node(
+    lcm: &mut Lcm,
+    c: &Common,
+    node: &Arc<Mutex<Node>>,
+    output: Option<Lcm>,
+) -> Result<lcm::SubscriptionId, String> {
+    let out_ch = lcm::channel(&c.out_channel).map_err(|e| e.to_string())?;
+    let node = Arc::clone(node);
+    lcm.subscribe(&exact_channel_regex(&c.in_channel), move |msg, publisher| {
+        let mut n = node.lock().unwrap_or_else(|p| p.into_inner());
+        let ok = n.on_message(msg.data).map(|buf| match &output {
+            Some(out) => out.publish(&out_ch, buf).is_ok(),
+            None => publisher.publish(&out_ch, buf).is_ok(),
+        });
+        if let Some(ok) = ok {
+            n.published(ok);
+        }
+    })
+    .map_err(|e| e.to_string())
+}
+
+fn finish(c: &Common, node: &Arc<Mutex<Node>>) -> Result<(), String> {
+    let stats: Stats = node.lock().unwrap_or_else(|p| p.into_inner()).stats().clone();
+    eprint!("impactobs-lcm: summary: {}", stats.summary());
+    if let Some(path) = &c.summary {
+        let text = serde_json::to_string_pretty(&stats.to_json()).unwrap();
+        std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
+    }
+    Ok(())
+}
+
+fn run_live(a: LiveArgs) -> Result<(), String> {
+    let c = &a.common;
+    let (node, what) = make_node(c)?;
+    let stop = stop_flag()?;
+    let mut lcm = Lcm::new(&a.lcm_url).map_err(|e| e.to_string())?;
+    let sub = subscribe_node(&mut lcm, c, &node, None)?;
+    lcm.set_queue_capacity(sub, a.queue_capacity).map_err(|e| e.to_string())?;
+    let url = if a.lcm_url.is_empty() { "liblcm default URL" } else { a.lcm_url.as_str() };
+    eprintln!("impactobs-lcm: {}; listening on {} -> {} ({})", what, c.in_channel, c.out_channel, url);
+    while !stop.load(Ordering::Relaxed) {
+        match lcm.handle_timeout(100) {
+            Ok(_) => {}
+            Err(LcmError::CallbackPanicked(ch)) => return Err(format!("internal error while handling `{}`", ch)),
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+    eprintln!("impactobs-lcm: stopping on signal");
+    drop(lcm);
+    finish(c, &node)
+}
+
+fn run_replay(a: ReplayArgs) -> Result<(), String> {
+    let c = &a.common;
+    let (node, what) = make_node(c)?;
+    let stop = stop_flag()?;
+    if !a.input.is_file() {
+        return Err(format!("{}: no such log file", a.input.display()));
+    }
+    let output = Lcm::new(&file_url(&a.output, "mode=w")?)
+        .map_err(|e| format!("cannot write log {}: {}", a.output.display(), e))?;
+    let mut input = Lcm::new(&file_url(&a.input, "mode=r&speed=0")?)
+        .map_err(|_| format!("cannot read log {} (not an LCM log, or empty)", a.input.display()))?;
+    subscribe_node(&mut input, c, &node, Some(output))?;
+    eprintln!("impactobs-lcm: {}; replaying {} -> {}", what, a.input.display(), a.output.display());
+    // The file provider returns an error from lcm_handle at the end of the log.
+    while !stop.load(Ordering::Relaxed) {
+        match input.handle() {
+            Ok(()) => {}
+            Err(LcmError::Handle) => break,
+            Err(LcmError::CallbackPanicked(ch)) => return Err(format!("internal error while handling `{}`", ch)),
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+    // Closes the output log (the subscription owns it).
+    drop(input);
+    finish(c, &node)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let res = match cli.command {
+        Some(Command::Replay(a)) => run_replay(a),
+        None => run_live(cli.live),
+    };
+    match res {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("impactobs-lcm: error: {}", e);
+            ExitCode::from(2)
+        }
+    }
+}
