@@ -31,6 +31,9 @@ pub enum LcpMethod {
     Diagonal,
     /// Lemke's complementary pivoting.
     Lemke,
+    /// Lemke failed (ray, pivot limit or inaccuracy) and n is small:
+    /// a search over all 2^n complementary bases found the solution.
+    Enumeration,
 }
 
 impl fmt::Display for LcpMethod {
@@ -40,6 +43,7 @@ impl fmt::Display for LcpMethod {
             LcpMethod::Scalar => "scalar",
             LcpMethod::Diagonal => "diagonal",
             LcpMethod::Lemke => "lemke",
+            LcpMethod::Enumeration => "enumeration",
         })
     }
 }
@@ -89,6 +93,9 @@ const PIVOT_TOL: f64 = 1e-12;
 const TIE_TOL: f64 = 1e-11;
 /// Verification tolerance, relative to the problem scale.
 const VERIFY_TOL: f64 = 1e-9;
+/// Largest n for which a failed Lemke run falls back to enumerating
+/// the 2^n complementary bases (4096 small solves at most).
+pub const ENUMERATION_MAX_DIM: usize = 12;
 
 /// Reusable LCP solver for one dimension n.
 ///
@@ -106,7 +113,11 @@ pub struct LcpSolver {
     prow: Vec<f64>,
     xb: Vec<f64>,
     resid: Vec<f64>,
+    /// Enumeration fallback: principal submatrix (row-major) and rhs.
+    sub: Vec<f64>,
+    sub_rhs: Vec<f64>,
     max_pivots: usize,
+    last_pivots: usize,
 }
 
 impl LcpSolver {
@@ -122,7 +133,10 @@ impl LcpSolver {
             prow: vec![0.0; stride],
             xb: vec![0.0; n],
             resid: vec![0.0; n],
+            sub: vec![0.0; if n <= ENUMERATION_MAX_DIM { n * n } else { 0 }],
+            sub_rhs: vec![0.0; if n <= ENUMERATION_MAX_DIM { n } else { 0 }],
             max_pivots: 1000 + 100 * n,
+            last_pivots: 0,
         }
     }
 
@@ -214,9 +228,83 @@ impl LcpSolver {
             return Ok(LcpInfo { pivots: 0, method });
         }
 
-        let pivots = self.lemke(m, q)?;
-        self.extract_and_verify(m, q, z, w)?;
-        Ok(LcpInfo { pivots, method: LcpMethod::Lemke })
+        let (pivots, failure) = match self.lemke(m, q) {
+            Ok(p) => match self.extract_and_verify(m, q, z, w) {
+                Ok(()) => return Ok(LcpInfo { pivots: p, method: LcpMethod::Lemke }),
+                Err(e) => (p, e),
+            },
+            Err(e) => (self.last_pivots, e),
+        };
+        if n > ENUMERATION_MAX_DIM {
+            return Err(failure);
+        }
+        if self.enumerate(m, q, z, w) {
+            return Ok(LcpInfo { pivots, method: LcpMethod::Enumeration });
+        }
+        let LcpError::NoSolution { reason } = failure else { return Err(failure) };
+        Err(LcpError::NoSolution {
+            reason: format!("{}; none of the 2^{} complementary bases gives a solution either", reason, n),
+        })
+    }
+
+    /// Tries every complementary basis: z_α = −M_αα⁻¹ q_α for each
+    /// nonempty α with M_αα nonsingular, z = 0 elsewhere; returns true
+    /// (with z, w written) for the first one that passes verification.
+    fn enumerate<R, C, S, RQ, SQ, RZ, SZ, RW, SW>(
+        &mut self,
+        m: &Matrix<f64, R, C, S>,
+        q: &Matrix<f64, RQ, U1, SQ>,
+        z: &mut Matrix<f64, RZ, U1, SZ>,
+        w: &mut Matrix<f64, RW, U1, SW>,
+    ) -> bool
+    where
+        R: Dim,
+        C: Dim,
+        S: RawStorage<f64, R, C>,
+        RQ: Dim,
+        SQ: RawStorage<f64, RQ, U1>,
+        RZ: Dim,
+        SZ: RawStorageMut<f64, RZ, U1>,
+        RW: Dim,
+        SW: RawStorageMut<f64, RW, U1>,
+    {
+        let n = self.n;
+        let (alpha, _) = scales(m, q);
+        for mask in 1u32..(1u32 << n) {
+            // Gather M_αα (normalised by α) and −q_α, indices in `basis`.
+            let mut k = 0;
+            for i in 0..n {
+                if mask & (1 << i) != 0 {
+                    self.basis[k] = i;
+                    k += 1;
+                }
+            }
+            for a in 0..k {
+                let i = self.basis[a];
+                for b in 0..k {
+                    self.sub[a * k + b] = m[(i, self.basis[b])] / alpha;
+                }
+                self.sub_rhs[a] = -q[i] / alpha;
+            }
+            if !solve_dense_in_place(&mut self.sub[..k * k], &mut self.sub_rhs[..k], k) {
+                continue;
+            }
+            let x = &self.sub_rhs[..k];
+            let x_max = x.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+            if x.iter().any(|&v| !(v >= -VERIFY_TOL * x_max)) {
+                continue;
+            }
+            for i in 0..n {
+                z[i] = 0.0;
+            }
+            for a in 0..k {
+                z[self.basis[a]] = self.sub_rhs[a].max(0.0);
+            }
+            if verify(m, q, z, w).is_ok() {
+                return true;
+            }
+        }
+        false
     }
 
     /// Runs Lemke's method on the normalised problem (M/α, q/β); on
@@ -255,6 +343,7 @@ impl LcpSolver {
         let mut pivots = 1;
         loop {
             let entering = if leaving < n { leaving + n } else { leaving - n };
+            self.last_pivots = pivots;
             if pivots >= self.max_pivots {
                 return Err(LcpError::NoSolution {
                     reason: format!("Lemke's method reached its pivot limit ({})", self.max_pivots),
@@ -411,47 +500,123 @@ impl LcpSolver {
                 z[v - n] = self.xb[k].max(0.0);
             }
         }
-        // w = M z + q from the data; then verify.
-        let mut m_max = 0.0f64;
-        let mut z_max = 0.0f64;
-        let mut z_sum = 0.0f64;
-        let mut q_max = 0.0f64;
-        for i in 0..n {
-            let mut acc = q[i];
-            for j in 0..n {
-                acc += m[(i, j)] * z[j];
-                m_max = m_max.max(m[(i, j)].abs());
-            }
-            w[i] = acc;
-            z_max = z_max.max(z[i]);
-            z_sum += z[i];
-            q_max = q_max.max(q[i].abs());
-        }
-        let tol = VERIFY_TOL * (q_max + m_max * z_sum);
-        let mut worst_w = 0.0f64;
-        let mut worst_c = 0.0f64;
-        for i in 0..n {
-            worst_w = worst_w.max(-w[i]);
-            worst_c = worst_c.max((z[i] * w[i]).abs());
-        }
-        let finite = (0..n).all(|i| z[i].is_finite() && w[i].is_finite());
-        let ok_w = finite && worst_w <= tol;
-        let ok_c = worst_c <= tol * z_max.max(f64::MIN_POSITIVE);
-        if !(ok_w && ok_c) {
-            return Err(LcpError::NoSolution {
-                reason: format!(
-                    "Lemke's final basis fails verification (min w = {:e}, max |z_i w_i| = {:e}, tolerance {:e}); the problem is too ill-conditioned for this solver",
-                    -worst_w, worst_c, tol
-                ),
-            });
-        }
-        for i in 0..n {
-            if w[i] < 0.0 {
-                w[i] = 0.0;
-            }
-        }
-        Ok(())
+        verify(m, q, z, w).map_err(|r| LcpError::NoSolution {
+            reason: format!(
+                "Lemke's final basis fails verification (min w = {:e}, max |z_i w_i| = {:e}, tolerance {:e})",
+                r.min_w, r.max_zw, r.tol
+            ),
+        })
     }
+}
+
+/// Why a candidate failed verification.
+#[derive(Clone, Copy, Debug)]
+struct Residual {
+    min_w: f64,
+    max_zw: f64,
+    tol: f64,
+}
+
+/// Sets w = M z + q from the data and checks w >= −tol and
+/// |z_i w_i| <= tol·max z, tol = 1e-9·(max|q| + max|M|·Σz); on
+/// success clamps the tiny negative w_i to 0. Expects z >= 0.
+fn verify<R, C, S, RQ, SQ, RZ, SZ, RW, SW>(
+    m: &Matrix<f64, R, C, S>,
+    q: &Matrix<f64, RQ, U1, SQ>,
+    z: &Matrix<f64, RZ, U1, SZ>,
+    w: &mut Matrix<f64, RW, U1, SW>,
+) -> Result<(), Residual>
+where
+    R: Dim,
+    C: Dim,
+    S: RawStorage<f64, R, C>,
+    RQ: Dim,
+    SQ: RawStorage<f64, RQ, U1>,
+    RZ: Dim,
+    SZ: RawStorage<f64, RZ, U1>,
+    RW: Dim,
+    SW: RawStorageMut<f64, RW, U1>,
+{
+    let n = m.nrows();
+    let mut m_max = 0.0f64;
+    let mut z_max = 0.0f64;
+    let mut z_sum = 0.0f64;
+    let mut q_max = 0.0f64;
+    for i in 0..n {
+        let mut acc = q[i];
+        for j in 0..n {
+            acc += m[(i, j)] * z[j];
+            m_max = m_max.max(m[(i, j)].abs());
+        }
+        w[i] = acc;
+        z_max = z_max.max(z[i]);
+        z_sum += z[i];
+        q_max = q_max.max(q[i].abs());
+    }
+    let tol = VERIFY_TOL * (q_max + m_max * z_sum);
+    let mut min_w = f64::INFINITY;
+    let mut max_zw = 0.0f64;
+    let mut finite = true;
+    for i in 0..n {
+        finite &= z[i].is_finite() && w[i].is_finite() && z[i] >= 0.0;
+        min_w = min_w.min(w[i]);
+        max_zw = max_zw.max((z[i] * w[i]).abs());
+    }
+    if !(finite && min_w >= -tol && max_zw <= tol * z_max.max(f64::MIN_POSITIVE)) {
+        return Err(Residual { min_w, max_zw, tol });
+    }
+    for i in 0..n {
+        if w[i] < 0.0 {
+            w[i] = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// Solves the k×k system `a x = b` (a row-major) in place by Gaussian
+/// elimination with partial pivoting; x overwrites b. Returns false if a
+/// pivot is negligible (the normalised matrix is numerically singular).
+fn solve_dense_in_place(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
+    let scale = a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    if scale == 0.0 {
+        return false;
+    }
+    for c in 0..k {
+        let (mut p, mut best) = (c, a[c * k + c].abs());
+        for r in c + 1..k {
+            if a[r * k + c].abs() > best {
+                p = r;
+                best = a[r * k + c].abs();
+            }
+        }
+        if !(best > 1e-12 * scale) {
+            return false;
+        }
+        if p != c {
+            for j in 0..k {
+                a.swap(c * k + j, p * k + j);
+            }
+            b.swap(c, p);
+        }
+        let piv = a[c * k + c];
+        for r in c + 1..k {
+            let f = a[r * k + c] / piv;
+            if f != 0.0 {
+                for j in c..k {
+                    a[r * k + j] -= f * a[c * k + j];
+                }
+                b[r] -= f * b[c];
+            }
+        }
+    }
+    for c in (0..k).rev() {
+        let mut acc = b[c];
+        for j in c + 1..k {
+            acc -= a[c * k + j] * b[j];
+        }
+        b[c] = acc / a[c * k + c];
+    }
+    true
 }
 
 fn check_dim(what: &'static str, found: (usize, usize), expected: (usize, usize)) -> Result<(), LcpError> {
