@@ -59,4 +59,6 @@ fn main() {
         println!("cargo:rustc-link-search=native={}", dir);
     }
     println!("cargo:rustc-link-lib=lcm");
+    // The tests build their C/C++ peers with the cc crate for this target.
+    println!("cargo:rustc-env=IMPACTOBS_LCM_TARGET={}", env::var("TARGET").unwrap());
 }

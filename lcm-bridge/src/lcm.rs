@@ -73,6 +73,13 @@ pub fn channel(name: &str) -> Result<CString, LcmError> {
     CString::new(name).map_err(|_| LcmError::BadChannel(name.to_string()))
 }
 
+/// liblcm subscribes with a regular expression; this one matches `name` only.
+pub fn exact_channel_regex(name: &str) -> String {
+    name.chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c.to_string() } else { format!("\\{}", c) })
+        .collect()
+}
+
 fn publish_raw(raw: *mut sys::lcm_t, channel: &CStr, data: &[u8]) -> Result<(), LcmError> {
     let len = u32::try_from(data.len()).map_err(|_| LcmError::Publish(channel.to_string_lossy().into_owned()))?;
     // SAFETY: raw is a live lcm_t; channel and data outlive the call.

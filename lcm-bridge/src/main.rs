@@ -73,13 +73,6 @@ struct ReplayArgs {
     output: PathBuf,
 }
 
-/// liblcm subscribes with a regular expression; match this name only.
-fn exact_channel_regex(name: &str) -> String {
-    name.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c.to_string() } else { format!("\\{}", c) })
-        .collect()
-}
-
 fn file_url(path: &Path, options: &str) -> Result<String, String> {
     let abs = std::path::absolute(path).map_err(|e| format!("{}: {}", path.display(), e))?;
     let s = abs.to_str().ok_or_else(|| format!("{}: path is not UTF-8", path.display()))?;
@@ -113,7 +106,7 @@ fn subscribe_node(
 ) -> Result<lcm::SubscriptionId, String> {
     let out_ch = lcm::channel(&c.out_channel).map_err(|e| e.to_string())?;
     let node = Arc::clone(node);
-    lcm.subscribe(&exact_channel_regex(&c.in_channel), move |msg, publisher| {
+    lcm.subscribe(&lcm::exact_channel_regex(&c.in_channel), move |msg, publisher| {
         let mut n = node.lock().unwrap_or_else(|p| p.into_inner());
         let ok = n.on_message(msg.data).map(|buf| match &output {
             Some(out) => out.publish(&out_ch, buf).is_ok(),
