@@ -1,0 +1,191 @@
+//! What runs inside doStep: the core's Paoli–Schatzman stepper (plant FMU)
+//! or one observer of the core's observer API (observer FMU). Built at
+//! fmi2ExitInitializationMode (allocating), stepped without allocation.
+
+use crate::log::{Category, Logger};
+use impactobs_core::analysis;
+use impactobs_core::lcs::DiscreteLcs;
+use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError, ObserverKind, Sample};
+use impactobs_core::paoli_schatzman::{PaoliSchatzman, StepError};
+use impactobs_model_description::layout::{gain_prefix, gain_shape, GainField};
+use impactobs_model_description::{GainsFile, Parameters};
+
+/// Why a step did not complete.
+pub enum StepFail {
+    /// Nothing was computed (bad arguments); the instance is unchanged.
+    Refused(String),
+    /// The computation failed part-way; the instance is in error.
+    Failed(String),
+}
+
+pub struct PlantEngine {
+    ps: PaoliSchatzman,
+    state: Vec<f64>,
+}
+
+impl PlantEngine {
+    pub fn new(p: &Parameters) -> Result<PlantEngine, String> {
+        let mut ps = PaoliSchatzman::new(&p.model, p.h).map_err(|e| e.to_string())?;
+        ps.set_state(&p.q0, &p.u0).map_err(|e| format!("initial state: {}", e))?;
+        let state = vec![0.0; ps.state_len()];
+        Ok(PlantEngine { ps, state })
+    }
+
+    /// `substeps` Paoli–Schatzman steps with inputs `f` held; percussions
+    /// summed into `perc`, `contact[j]` set if constraint j had a positive
+    /// percussion in any of them. `t0` is the time at the start (for logs).
+    pub fn step(
+        &mut self,
+        f: &[f64],
+        substeps: u64,
+        perc: &mut [f64],
+        contact: &mut [bool],
+        log: &Logger,
+        t0: f64,
+    ) -> Result<u64, (u64, StepFail)> {
+        perc.fill(0.0);
+        contact.fill(false);
+        for k in 0..substeps {
+            if let Err(e) = self.ps.step(f) {
+                let fail = match e {
+                    StepError::BadInput(m) => StepFail::Refused(m),
+                    StepError::Contact(m) => StepFail::Failed(format!("Paoli-Schatzman step failed: {}", m)),
+                };
+                return Err((k, fail));
+            }
+            for (j, &p) in self.ps.percussion().iter().enumerate() {
+                perc[j] += p;
+                if p > 0.0 {
+                    if !contact[j] && log.enabled(Category::Events) {
+                        let t = t0 + (k + 1) as f64 * self.ps.dt();
+                        log.log(crate::ffi::fmi2OK, Category::Events, &format!("constraint {}: percussion {:e} N s in the step ending at t = {}", j + 1, p, t));
+                    }
+                    contact[j] = true;
+                }
+            }
+        }
+        Ok(substeps)
+    }
+
+    pub fn q(&self) -> &[f64] {
+        self.ps.q()
+    }
+    pub fn u(&self) -> &[f64] {
+        self.ps.u()
+    }
+    pub fn gaps(&self) -> &[f64] {
+        self.ps.gaps()
+    }
+
+    pub fn save(&mut self, out: &mut Vec<u8>) {
+        self.ps.save_state(&mut self.state).expect("state buffer has the stepper's length");
+        for x in &self.state {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+
+    pub fn load(&mut self, bytes: &[u8]) -> Result<(), String> {
+        if bytes.len() != 8 * self.state.len() {
+            return Err(format!("plant state has {} bytes, expected {}", bytes.len(), 8 * self.state.len()));
+        }
+        for (x, b) in self.state.iter_mut().zip(bytes.chunks_exact(8)) {
+            *x = f64::from_le_bytes(b.try_into().expect("8 bytes"));
+        }
+        self.ps.load_state(&self.state).map_err(|e| e.to_string())
+    }
+}
+
+pub struct ObserverEngine {
+    obs: Box<dyn Observer>,
+}
+
+/// Advice when passivity-type gains are not certified.
+fn certify_hint(kind: ObserverKind, p: &Parameters, gains_file: &GainsFile) -> String {
+    let prefix = gain_prefix(kind);
+    let names: Vec<String> = gain_shape(kind, &p.model)
+        .iter()
+        .map(|(f, _, _)| match f {
+            GainField::Mu => format!("{}.mu", prefix),
+            f => format!("{}.{}[..]", prefix, f.name()),
+        })
+        .collect();
+    let bundled = match gains_file.entry(kind) {
+        Some(e) if e.certified => format!("the gains embedded in this FMU were certified for dt = {} and the model in resources/model.toml; ", gains_file.dt),
+        Some(e) => format!(
+            "this FMU was built without {} gains ({}); ",
+            kind,
+            e.note.as_deref().unwrap_or("the LMI was not feasible")
+        ),
+        None => format!("this FMU was built without {} gains; ", kind),
+    };
+    format!(
+        "{}re-run `impactobs fmu --model FILE --dt {}` with the model and dt you simulate so it designs and embeds \
+         certified gains, or set the parameters {} to gains certified for the current parameters \
+         (e.g. from `impactobs design --model FILE --observer {} --dt {} --json`)",
+        bundled,
+        p.dt,
+        names.join(", "),
+        kind,
+        p.dt
+    )
+}
+
+impl ObserverEngine {
+    /// Builds the selected observer. Passivity-type observers only run with
+    /// gains that pass the eigenvalue certificate for the current parameters.
+    pub fn new(p: &Parameters, gains_file: &GainsFile) -> Result<ObserverEngine, String> {
+        let kind = p.observer_kind();
+        let gains = p.gains[kind as usize].clone();
+        if kind.is_passivity_type() {
+            let lcs = DiscreteLcs::new(&p.model, p.dt);
+            let cert = analysis::certify(&lcs, kind, &gains);
+            if !cert.holds {
+                return Err(format!(
+                    "the {} observer's gains are not certified for the current parameters (dt = {}): {}; {}",
+                    kind,
+                    p.dt,
+                    cert.reason.as_deref().unwrap_or("certificate check failed"),
+                    certify_hint(kind, p, gains_file)
+                ));
+            }
+        }
+        let cfg = ObserverConfig {
+            kind,
+            dt: p.dt,
+            gains,
+            q0_hat: p.q0_hat.clone(),
+            u0_hat: p.u0_hat.clone(),
+            contact_threshold: p.contact_threshold,
+        };
+        let obs = observer::build(&p.model, &cfg).map_err(|e| format!("{} observer: {}", kind, e))?;
+        Ok(ObserverEngine { obs })
+    }
+
+    pub fn step(&mut self, sample: &Sample) -> Result<(), StepFail> {
+        self.obs.step(sample).map_err(|e| match e {
+            ObserverError::BadSample(m) => StepFail::Refused(m),
+            e => StepFail::Failed(e.to_string()),
+        })
+    }
+
+    pub fn q_hat(&self) -> &[f64] {
+        self.obs.q_hat()
+    }
+    pub fn u_hat(&self) -> &[f64] {
+        self.obs.u_hat()
+    }
+    pub fn offset(&self) -> i32 {
+        self.obs.estimate_offset()
+    }
+    pub fn save(&self, out: &mut Vec<u8>) {
+        self.obs.save_state(out);
+    }
+    pub fn load(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.obs.load_state(bytes).map_err(|e| e.to_string())
+    }
+}
+
+pub enum Engine {
+    Plant(PlantEngine),
+    Observer(ObserverEngine),
+}

@@ -1,0 +1,690 @@
+//! One FMU instance: the FMI 2.0 Co-Simulation state machine, variable
+//! access by value reference, doStep with the internal step rules, reset
+//! and FMU state. Everything an instance needs lives in it (no globals).
+//!
+//! Internal step rules (documented in fmu/README.md):
+//! - plant: a doStep of size H runs N = H/h Paoli–Schatzman steps with the
+//!   inputs held; H must be a positive multiple of h (|H/h − N| ≤ 1e-6).
+//! - observer: every doStep must be exactly one observer step, H = dt
+//!   (relative tolerance 1e-6).
+//! Time is kept as a step count (t = t_start + k·h or k·dt), so it never
+//! drifts; currentCommunicationPoint must match it within 1e-3 of a step.
+
+use crate::engine::{Engine, ObserverEngine, PlantEngine, StepFail};
+use crate::ffi::*;
+use crate::log::{Category, Logger};
+use impactobs_core::observer::Sample;
+use impactobs_core::Model;
+use impactobs_model_description::layout::{Causality, FmuKind, Layout, Param, Parameters, Role, VarType};
+use impactobs_model_description::{guid, GainsFile, GAINS_RESOURCE, MODEL_RESOURCE};
+use std::ops::Range;
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Instantiated = 0,
+    InitializationMode = 1,
+    StepComplete = 2,
+    StepFailed = 3,
+    Terminated = 4,
+    Error = 5,
+    Fatal = 6,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Instantiated => "instantiated",
+            Mode::InitializationMode => "initialization mode",
+            Mode::StepComplete => "step complete",
+            Mode::StepFailed => "step failed",
+            Mode::Terminated => "terminated",
+            Mode::Error => "error",
+            Mode::Fatal => "fatal",
+        }
+    }
+    pub fn from_u8(b: u8) -> Option<Mode> {
+        Some(match b {
+            0 => Mode::Instantiated,
+            1 => Mode::InitializationMode,
+            2 => Mode::StepComplete,
+            3 => Mode::StepFailed,
+            4 => Mode::Terminated,
+            _ => return None,
+        })
+    }
+}
+
+/// A call that did not succeed.
+pub struct Fail {
+    pub status: fmi2Status,
+    pub msg: String,
+    /// Move the instance to [`Mode::Error`] (the computation failed);
+    /// otherwise the call was refused and nothing changed.
+    pub to_error: bool,
+}
+
+impl Fail {
+    /// Bad arguments or a call in the wrong state: refused, instance unchanged.
+    pub fn refuse(msg: impl Into<String>) -> Fail {
+        Fail { status: fmi2Error, msg: msg.into(), to_error: false }
+    }
+    /// The computation failed; the instance is in error.
+    pub fn error(msg: impl Into<String>) -> Fail {
+        Fail { status: fmi2Error, msg: msg.into(), to_error: true }
+    }
+}
+
+pub type R<T = ()> = Result<T, Fail>;
+
+/// Value-reference ranges of the input and output blocks.
+#[derive(Clone, Debug, Default)]
+struct Blocks {
+    f: Range<usize>,
+    y: Range<usize>,
+    contact: Range<usize>,
+    q: Range<usize>,
+    u: Range<usize>,
+    gap: Range<usize>,
+    perc: Range<usize>,
+    q_hat: Range<usize>,
+    u_hat: Range<usize>,
+    est_time: usize,
+}
+
+fn block(layout: &Layout, pred: impl Fn(&Role) -> bool) -> Range<usize> {
+    let idx: Vec<usize> = layout.variables.iter().enumerate().filter(|(_, v)| pred(&v.role)).map(|(i, _)| i).collect();
+    match (idx.first(), idx.last()) {
+        (Some(&a), Some(&b)) => {
+            debug_assert_eq!(b + 1 - a, idx.len(), "layout blocks are contiguous");
+            a..b + 1
+        }
+        _ => 0..0,
+    }
+}
+
+impl Blocks {
+    fn new(layout: &Layout) -> Blocks {
+        Blocks {
+            f: block(layout, |r| matches!(r, Role::Force(_))),
+            y: block(layout, |r| matches!(r, Role::Y(_))),
+            contact: block(layout, |r| matches!(r, Role::Contact(_))),
+            q: block(layout, |r| matches!(r, Role::Q(_))),
+            u: block(layout, |r| matches!(r, Role::U(_))),
+            gap: block(layout, |r| matches!(r, Role::Gap(_))),
+            perc: block(layout, |r| matches!(r, Role::Percussion(_))),
+            q_hat: block(layout, |r| matches!(r, Role::QHat(_))),
+            u_hat: block(layout, |r| matches!(r, Role::UHat(_))),
+            est_time: block(layout, |r| matches!(r, Role::EstimateTime)).start,
+        }
+    }
+}
+
+/// Relative tolerance of the step-size rules.
+const STEP_RTOL: f64 = 1e-6;
+/// Tolerance of currentCommunicationPoint, in steps.
+const TIME_TOL_STEPS: f64 = 1e-3;
+
+pub struct Instance {
+    pub log: Logger,
+    pub kind: FmuKind,
+    pub mode: Mode,
+    pub guid: String,
+    pub layout: Layout,
+    gains_file: GainsFile,
+    base: Parameters,
+    pub params: Parameters,
+    /// Inputs and outputs by value reference (parameters live in `params`).
+    io: Vec<f64>,
+    io_start: Vec<f64>,
+    blocks: Blocks,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    /// Internal steps (h or dt) since start_time.
+    pub steps: u64,
+    /// doStep calls completed (observer: samples processed).
+    pub samples: u64,
+    pub engine: Option<Engine>,
+    /// Parameter values (bit patterns) the engine was built from.
+    engine_params: Vec<u64>,
+    perc: Vec<f64>,
+    contact: Vec<bool>,
+}
+
+/// Path of a `file:` URI (fmi2Instantiate's fmuResourceLocation).
+pub fn uri_to_path(uri: &str) -> Result<PathBuf, String> {
+    let rest = uri
+        .strip_prefix("file://")
+        .map(|r| r.strip_prefix("localhost").unwrap_or(r))
+        .or_else(|| uri.strip_prefix("file:"))
+        .ok_or_else(|| format!("resource location `{}` is not a file: URI", uri))?;
+    if !rest.starts_with('/') {
+        return Err(format!("resource location `{}` is not an absolute file: URI", uri));
+    }
+    let decoded = percent_encoding::percent_decode_str(rest)
+        .decode_utf8()
+        .map_err(|_| format!("resource location `{}` is not valid UTF-8 after percent-decoding", uri))?;
+    Ok(PathBuf::from(decoded.as_ref()))
+}
+
+impl Instance {
+    /// fmi2Instantiate. Reads the resources, identifies the FMU by its GUID.
+    pub fn new(name: &str, fmu_type: fmi2Type, fmu_guid: &str, resource_uri: Option<&str>, log: Logger) -> Result<Instance, String> {
+        if name.is_empty() {
+            return Err("instanceName must not be empty".into());
+        }
+        if fmu_type != fmi2CoSimulation {
+            return Err(format!(
+                "this FMU supports Co-Simulation only (fmuType = fmi2CoSimulation), got fmuType = {}",
+                fmu_type
+            ));
+        }
+        let uri = resource_uri.ok_or("fmuResourceLocation is NULL; the FMU needs its resources (model.toml)")?;
+        let dir = uri_to_path(uri)?;
+        let model_path = dir.join(MODEL_RESOURCE);
+        let model_text = std::fs::read_to_string(&model_path)
+            .map_err(|e| format!("cannot read {}: {} (fmuResourceLocation = {})", model_path.display(), e, uri))?;
+        let gains_path = dir.join(GAINS_RESOURCE);
+        let gains_text = match std::fs::read_to_string(&gains_path) {
+            Ok(t) => Some(t),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => return Err(format!("cannot read {}: {}", gains_path.display(), e)),
+        };
+        let plant_guid = guid(FmuKind::Plant, &model_text, None);
+        let observer_guid = gains_text.as_deref().map(|g| guid(FmuKind::Observer, &model_text, Some(g)));
+        let kind = if fmu_guid == plant_guid && gains_text.is_none() {
+            FmuKind::Plant
+        } else if Some(fmu_guid) == observer_guid.as_deref() {
+            FmuKind::Observer
+        } else {
+            return Err(format!(
+                "GUID mismatch: the importer passed {} but this binary with the resources in {} is {}; \
+                 the modelDescription.xml, binary and resources come from different builds: re-run `impactobs fmu`",
+                fmu_guid,
+                dir.display(),
+                observer_guid.unwrap_or(plant_guid)
+            ));
+        };
+        let model = Model::from_toml_str(&model_text).map_err(|e| format!("resources/{}: {}", MODEL_RESOURCE, e))?;
+        let gains_file = match &gains_text {
+            Some(t) => GainsFile::from_json(t)?,
+            None => GainsFile::empty(impactobs_model_description::layout::DEFAULT_OBSERVER_DT, impactobs_core::observer::ObserverKind::Simulation, 0.0),
+        };
+        let base = Parameters::new(&model, &gains_file)?;
+        let layout = Layout::new(kind, &base);
+        let blocks = Blocks::new(&layout);
+        let io_start: Vec<f64> = layout.variables.iter().map(|v| v.start.unwrap_or(0.0)).collect();
+        let m = model.num_constraints();
+        let mut inst = Instance {
+            log,
+            kind,
+            mode: Mode::Instantiated,
+            guid: fmu_guid.to_string(),
+            layout,
+            gains_file,
+            params: base.clone(),
+            base,
+            io: io_start.clone(),
+            io_start,
+            blocks,
+            start_time: 0.0,
+            stop_time: None,
+            steps: 0,
+            samples: 0,
+            engine: None,
+            engine_params: Vec::new(),
+            perc: vec![0.0; m],
+            contact: vec![false; m],
+        };
+        inst.initial_outputs();
+        Ok(inst)
+    }
+
+    fn require(&self, fname: &str, allowed: &[Mode]) -> R {
+        if allowed.contains(&self.mode) {
+            Ok(())
+        } else {
+            let names: Vec<&str> = allowed.iter().map(|m| m.name()).collect();
+            Err(Fail::refuse(format!(
+                "{} is not allowed in state `{}` (allowed in: {})",
+                fname,
+                self.mode.name(),
+                names.join(", ")
+            )))
+        }
+    }
+
+    /// Length of one internal step: h (plant) or dt (observer).
+    fn unit(&self) -> f64 {
+        match self.kind {
+            FmuKind::Plant => self.params.h,
+            FmuKind::Observer => self.params.dt,
+        }
+    }
+
+    pub fn time(&self) -> f64 {
+        self.start_time + self.steps as f64 * self.unit()
+    }
+
+    /// Outputs before the first step: the initial state / initial estimate.
+    fn initial_outputs(&mut self) {
+        let p = &self.params;
+        let b = &self.blocks;
+        match self.kind {
+            FmuKind::Plant => {
+                self.io[b.q.clone()].copy_from_slice(&p.q0);
+                self.io[b.u.clone()].copy_from_slice(&p.u0);
+                let mut g = vec![0.0; b.gap.len()];
+                p.model.gaps_into(&p.q0, &mut g);
+                self.io[b.gap.clone()].copy_from_slice(&g);
+                self.io[b.perc.clone()].fill(0.0);
+                self.io[b.contact.clone()].fill(0.0);
+            }
+            FmuKind::Observer => {
+                self.io[b.q_hat.clone()].copy_from_slice(&p.q0_hat);
+                self.io[b.u_hat.clone()].copy_from_slice(&p.u0_hat);
+                self.io[b.est_time] = self.start_time;
+            }
+        }
+    }
+
+    /// Outputs from the engine after initialisation or a step.
+    fn engine_outputs(&mut self) {
+        let b = &self.blocks;
+        match &self.engine {
+            Some(Engine::Plant(e)) => {
+                self.io[b.q.clone()].copy_from_slice(e.q());
+                self.io[b.u.clone()].copy_from_slice(e.u());
+                self.io[b.gap.clone()].copy_from_slice(e.gaps());
+                self.io[b.perc.clone()].copy_from_slice(&self.perc);
+                for (x, &c) in self.io[b.contact.clone()].iter_mut().zip(&self.contact) {
+                    *x = c as u8 as f64;
+                }
+            }
+            Some(Engine::Observer(e)) => {
+                self.io[b.q_hat.clone()].copy_from_slice(e.q_hat());
+                self.io[b.u_hat.clone()].copy_from_slice(e.u_hat());
+                let index = if self.samples == 0 { 0 } else { (self.samples as i64 - 1 + e.offset() as i64).max(0) };
+                self.io[b.est_time] = self.start_time + index as f64 * self.params.dt;
+            }
+            None => {}
+        }
+    }
+
+    fn variable(&self, vr: fmi2ValueReference, ty: VarType) -> R<&impactobs_model_description::Variable> {
+        let v = self.layout.get(vr).ok_or_else(|| {
+            Fail::refuse(format!("unknown value reference {} ({} has value references 0..{})", vr, self.kind.model_identifier(), self.layout.variables.len()))
+        })?;
+        if v.ty != ty {
+            return Err(Fail::refuse(format!("value reference {} (`{}`) is of type {:?}, not {:?}", vr, v.name, v.ty, ty)));
+        }
+        Ok(v)
+    }
+
+    fn value(&self, vr: fmi2ValueReference, ty: VarType) -> R<f64> {
+        let v = self.variable(vr, ty)?;
+        Ok(match v.role {
+            Role::Param(p) => self.params.get(p),
+            _ => self.io[vr as usize],
+        })
+    }
+
+    const GET_MODES: [Mode; 5] = [Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated, Mode::Error];
+
+    pub fn get(&mut self, fname: &str, vrs: &[fmi2ValueReference], ty: VarType, out: &mut dyn FnMut(usize, f64)) -> R {
+        self.require(fname, &Self::GET_MODES)?;
+        if self.mode == Mode::InitializationMode {
+            self.initial_outputs();
+        }
+        // Check all first so a failing call writes nothing.
+        for &vr in vrs {
+            self.variable(vr, ty)?;
+        }
+        for (i, &vr) in vrs.iter().enumerate() {
+            out(i, self.value(vr, ty)?);
+        }
+        Ok(())
+    }
+
+    /// Set values of type `ty`; all are checked before any is applied.
+    pub fn set(&mut self, fname: &str, vrs: &[fmi2ValueReference], ty: VarType, vals: &dyn Fn(usize) -> f64) -> R {
+        self.require(fname, &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete])?;
+        let before_init = matches!(self.mode, Mode::Instantiated | Mode::InitializationMode);
+        for (i, &vr) in vrs.iter().enumerate() {
+            let v = self.variable(vr, ty)?;
+            let x = vals(i);
+            match (v.causality, v.role) {
+                (Causality::Output, _) => {
+                    return Err(Fail::refuse(format!("`{}` (value reference {}) is an output and cannot be set", v.name, vr)))
+                }
+                (Causality::Parameter, Role::Param(p)) => {
+                    if !before_init {
+                        return Err(Fail::refuse(format!(
+                            "`{}` is a fixed parameter: set it before fmi2ExitInitializationMode (or fmi2Reset first)",
+                            v.name
+                        )));
+                    }
+                    Parameters::check(p, x).map_err(|e| Fail::refuse(format!("`{}` = {} rejected: {}", v.name, x, e)))?;
+                }
+                _ => {
+                    if !x.is_finite() {
+                        return Err(Fail::refuse(format!("input `{}` = {} rejected: inputs must be finite numbers", v.name, x)));
+                    }
+                }
+            }
+        }
+        for (i, &vr) in vrs.iter().enumerate() {
+            let x = vals(i);
+            match self.layout.variables[vr as usize].role {
+                Role::Param(p) => self.params.set(p, x).map_err(Fail::refuse)?,
+                _ => self.io[vr as usize] = x,
+            }
+        }
+        Ok(())
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> R {
+        self.require("fmi2SetupExperiment", &[Mode::Instantiated])?;
+        if !start.is_finite() {
+            return Err(Fail::refuse(format!("startTime {} is not finite", start)));
+        }
+        if let Some(s) = stop {
+            if !(s.is_finite() && s >= start) {
+                return Err(Fail::refuse(format!("stopTime {} must be finite and >= startTime {}", s, start)));
+            }
+        }
+        self.start_time = start;
+        self.stop_time = stop;
+        Ok(())
+    }
+
+    pub fn enter_initialization_mode(&mut self) -> R {
+        self.require("fmi2EnterInitializationMode", &[Mode::Instantiated])?;
+        self.mode = Mode::InitializationMode;
+        self.initial_outputs();
+        Ok(())
+    }
+
+    fn param_bits(&self) -> Vec<u64> {
+        self.layout
+            .variables
+            .iter()
+            .filter_map(|v| match v.role {
+                Role::Param(p) => Some(self.params.get(p).to_bits()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Builds the engine for the current parameters.
+    fn build_engine(&self) -> Result<Engine, String> {
+        self.params.model.validate().map_err(|e| format!("invalid model parameters: {}", e))?;
+        Ok(match self.kind {
+            FmuKind::Plant => Engine::Plant(PlantEngine::new(&self.params)?),
+            FmuKind::Observer => Engine::Observer(ObserverEngine::new(&self.params, &self.gains_file)?),
+        })
+    }
+
+    /// Validates the parameters and builds the engine. On failure the
+    /// instance stays in initialization mode, so parameters can be fixed.
+    pub fn exit_initialization_mode(&mut self) -> R {
+        self.require("fmi2ExitInitializationMode", &[Mode::InitializationMode])?;
+        let engine = self.build_engine().map_err(|e| Fail::refuse(format!("initialisation failed: {}", e)))?;
+        self.engine = Some(engine);
+        self.engine_params = self.param_bits();
+        self.steps = 0;
+        self.samples = 0;
+        self.perc.fill(0.0);
+        self.contact.fill(false);
+        self.engine_outputs();
+        self.mode = Mode::StepComplete;
+        Ok(())
+    }
+
+    pub fn terminate(&mut self) -> R {
+        self.require("fmi2Terminate", &[Mode::StepComplete, Mode::StepFailed])?;
+        self.mode = Mode::Terminated;
+        Ok(())
+    }
+
+    /// fmi2Reset: back to the state right after fmi2Instantiate (default
+    /// parameters and inputs); debug-logging settings are kept.
+    pub fn reset(&mut self) -> R {
+        self.require(
+            "fmi2Reset",
+            &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated, Mode::Error],
+        )?;
+        self.params = self.base.clone();
+        self.io.copy_from_slice(&self.io_start);
+        self.engine = None;
+        self.engine_params.clear();
+        self.start_time = 0.0;
+        self.stop_time = None;
+        self.steps = 0;
+        self.samples = 0;
+        self.mode = Mode::Instantiated;
+        self.initial_outputs();
+        Ok(())
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> R {
+        self.require("fmi2DoStep", &[Mode::StepComplete])?;
+        let unit = self.unit();
+        let now = self.time();
+        if !(h > 0.0 && h.is_finite()) {
+            return Err(Fail::refuse(format!("communicationStepSize must be positive and finite, got {}", h)));
+        }
+        if !t.is_finite() || (t - now).abs() > TIME_TOL_STEPS * unit {
+            return Err(Fail::refuse(format!(
+                "currentCommunicationPoint {} does not match the FMU time {} (steps must follow each other without gaps)",
+                t, now
+            )));
+        }
+        let ratio = h / unit;
+        let n = ratio.round();
+        match self.kind {
+            FmuKind::Plant if !(n >= 1.0 && (ratio - n).abs() <= STEP_RTOL * n.max(1.0)) => {
+                return Err(Fail::refuse(format!(
+                    "communicationStepSize {} is not a positive multiple of the internal step h = {} \
+                     (ratio {}); use a multiple of h or set the parameter h before initialisation",
+                    h, unit, ratio
+                )))
+            }
+            FmuKind::Observer if (ratio - 1.0).abs() > STEP_RTOL => {
+                return Err(Fail::refuse(format!(
+                    "communicationStepSize {} differs from the observer step dt = {}: every doStep must be \
+                     exactly one observer step (set the parameter dt before initialisation)",
+                    h, unit
+                )))
+            }
+            _ => {}
+        }
+        if let Some(stop) = self.stop_time {
+            if now + h > stop + TIME_TOL_STEPS * unit {
+                return Err(Fail::refuse(format!("the step to t = {} would pass stopTime = {}", now + h, stop)));
+            }
+        }
+        let b = self.blocks.clone();
+        match self.engine.as_mut() {
+            Some(Engine::Plant(e)) => {
+                let sub = n as u64;
+                match e.step(&self.io[b.f.clone()], sub, &mut self.perc, &mut self.contact, &self.log, now) {
+                    Ok(_) => self.steps += sub,
+                    Err((done, fail)) => {
+                        self.steps += done;
+                        return Err(match fail {
+                            StepFail::Refused(m) if done == 0 => Fail::refuse(m),
+                            StepFail::Refused(m) | StepFail::Failed(m) => {
+                                Fail::error(format!("doStep at t = {} failed after {} of {} internal steps: {}", now, done, sub, m))
+                            }
+                        });
+                    }
+                }
+            }
+            Some(Engine::Observer(e)) => {
+                for (c, x) in self.contact.iter_mut().zip(&self.io[b.contact.clone()]) {
+                    *c = *x != 0.0;
+                }
+                let sample = Sample { y: &self.io[b.y.clone()], f: &self.io[b.f.clone()], contact: &self.contact };
+                e.step(&sample).map_err(|f| match f {
+                    StepFail::Refused(m) => Fail::refuse(m),
+                    StepFail::Failed(m) => Fail::error(format!("observer step at t = {} failed: {}", now, m)),
+                })?;
+                self.steps += 1;
+            }
+            None => return Err(Fail::error("internal: no engine in step-complete state")),
+        }
+        self.samples += 1;
+        self.engine_outputs();
+        Ok(())
+    }
+
+    // ------------------------------------------------------------ FMU state
+
+    pub fn snapshot(&mut self) -> R<Snapshot> {
+        self.require(
+            "fmi2GetFMUstate",
+            &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated],
+        )?;
+        let mut engine = None;
+        match self.engine.as_mut() {
+            Some(Engine::Plant(e)) => {
+                let mut v = Vec::new();
+                e.save(&mut v);
+                engine = Some(v);
+            }
+            Some(Engine::Observer(e)) => {
+                let mut v = Vec::new();
+                e.save(&mut v);
+                engine = Some(v);
+            }
+            None => {}
+        }
+        Ok(Snapshot {
+            guid: self.guid.clone(),
+            mode: self.mode,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            steps: self.steps,
+            samples: self.samples,
+            params: self.param_bits().into_iter().map(f64::from_bits).collect(),
+            io: self.io.clone(),
+            perc: self.perc.clone(),
+            contact: self.contact.clone(),
+            engine,
+        })
+    }
+
+    /// Restores a snapshot; all-or-nothing.
+    pub fn restore(&mut self, s: &Snapshot) -> R {
+        self.require(
+            "fmi2SetFMUstate",
+            &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated, Mode::Error],
+        )?;
+        s.check_fits(self).map_err(Fail::refuse)?;
+        let mut params = self.params.clone();
+        let mut pi = 0;
+        for v in &self.layout.variables {
+            if let Role::Param(p) = v.role {
+                params.set(p, s.params[pi]).map_err(|e| Fail::refuse(format!("FMU state: parameter `{}`: {}", v.name, e)))?;
+                pi += 1;
+            }
+        }
+        let bits: Vec<u64> = s.params.iter().map(|x| x.to_bits()).collect();
+        let old_params = std::mem::replace(&mut self.params, params);
+        let mut engine = None;
+        if let Some(bytes) = &s.engine {
+            let reuse = self.engine.is_some() && self.engine_params == bits;
+            let mut e = if reuse {
+                self.engine.take().expect("checked")
+            } else {
+                match self.build_engine() {
+                    Ok(e) => e,
+                    Err(m) => {
+                        self.params = old_params;
+                        return Err(Fail::refuse(format!("FMU state: cannot rebuild the engine: {}", m)));
+                    }
+                }
+            };
+            let loaded = match &mut e {
+                Engine::Plant(p) => p.load(bytes),
+                Engine::Observer(o) => o.load(bytes),
+            };
+            if let Err(m) = loaded {
+                if reuse {
+                    // A failed load leaves the engine as it was (core guarantee).
+                    self.engine = Some(e);
+                }
+                self.params = old_params;
+                return Err(Fail::refuse(format!("FMU state: {}", m)));
+            }
+            engine = Some(e);
+        }
+        self.engine = engine;
+        self.engine_params = if self.engine.is_some() { bits } else { Vec::new() };
+        self.mode = s.mode;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.steps = s.steps;
+        self.samples = s.samples;
+        self.io.copy_from_slice(&s.io);
+        self.perc.copy_from_slice(&s.perc);
+        self.contact.copy_from_slice(&s.contact);
+        Ok(())
+    }
+
+    pub fn last_successful_time(&self) -> f64 {
+        self.time()
+    }
+
+    pub fn io_len(&self) -> usize {
+        self.io.len()
+    }
+    pub fn constraints(&self) -> usize {
+        self.perc.len()
+    }
+    pub fn num_params(&self) -> usize {
+        self.layout.variables.iter().filter(|v| matches!(v.role, Role::Param(_))).count()
+    }
+    pub fn param_of(&self, vr: usize) -> Option<Param> {
+        match self.layout.variables.get(vr)?.role {
+            Role::Param(p) => Some(p),
+            _ => None,
+        }
+    }
+    pub fn debug_calls(&self) -> bool {
+        self.log.enabled(Category::Calls)
+    }
+}
+
+/// A complete, pointer-free copy of an instance's state (fmi2FMUstate).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    pub guid: String,
+    pub mode: Mode,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    pub steps: u64,
+    pub samples: u64,
+    /// Parameter values in layout order.
+    pub params: Vec<f64>,
+    pub io: Vec<f64>,
+    pub perc: Vec<f64>,
+    pub contact: Vec<bool>,
+    pub engine: Option<Vec<u8>>,
+}
+
+impl Snapshot {
+    fn check_fits(&self, inst: &Instance) -> Result<(), String> {
+        if self.guid != inst.guid {
+            return Err(format!("the FMU state belongs to an FMU with GUID {}, this one is {}", self.guid, inst.guid));
+        }
+        if self.params.len() != inst.num_params() || self.io.len() != inst.io_len() || self.perc.len() != inst.constraints() || self.contact.len() != inst.constraints() {
+            return Err("the FMU state does not fit this FMU's variables".into());
+        }
+        if self.engine.is_some() != matches!(self.mode, Mode::StepComplete | Mode::StepFailed | Mode::Terminated) {
+            return Err("the FMU state is inconsistent (engine data does not match its mode)".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,58 @@
+//! Writing the .fmu archives: modelDescription.xml, the shared library as
+//! binaries/linux64/<modelIdentifier>.so and the resources the binary reads
+//! at instantiation (model.toml, and gains.json for the observer).
+
+use crate::gains::GainsFile;
+use crate::layout::{FmuKind, Layout, Parameters};
+use crate::{guid, model_description_xml, GAINS_RESOURCE, MODEL_RESOURCE};
+use impactobs_core::Model;
+use std::io::Write;
+use std::path::Path;
+use zip::write::SimpleFileOptions;
+
+/// Platform directory of FMI 2.0 for this build.
+pub const PLATFORM: &str = "linux64";
+
+/// The texts an FMU is made of (the binary is added by [`write_fmu`]).
+pub struct FmuTexts {
+    pub model_toml: String,
+    pub gains_json: Option<String>,
+    pub guid: String,
+    pub model_description: String,
+}
+
+/// Builds the modelDescription for `kind`; `model_toml` must be the exact
+/// text stored in resources (the GUID covers it).
+pub fn fmu_texts(kind: FmuKind, model_toml: &str, gains: &GainsFile) -> Result<FmuTexts, String> {
+    let model = Model::from_toml_str(model_toml).map_err(|e| e.to_string())?;
+    let gains_json = match kind {
+        FmuKind::Plant => None,
+        FmuKind::Observer => Some(gains.to_json()),
+    };
+    let params = Parameters::new(&model, gains)?;
+    let layout = Layout::new(kind, &params);
+    let guid = guid(kind, model_toml, gains_json.as_deref());
+    let model_description = model_description_xml(&layout, &guid, &model.name);
+    Ok(FmuTexts { model_toml: model_toml.to_string(), gains_json, guid, model_description })
+}
+
+/// Writes `path` (.fmu) for `kind` with the shared library bytes `so`.
+pub fn write_fmu(path: &Path, kind: FmuKind, texts: &FmuTexts, so: &[u8]) -> Result<(), String> {
+    let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {}", path.display(), e))?;
+    let mut zip = zip::ZipWriter::new(file);
+    let text_opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let so_opts = text_opts.unix_permissions(0o755);
+    let err = |e: &dyn std::fmt::Display| format!("writing {}: {}", path.display(), e);
+    let mut add = |name: &str, bytes: &[u8], opts: SimpleFileOptions| -> Result<(), String> {
+        zip.start_file(name, opts).map_err(|e| err(&e))?;
+        zip.write_all(bytes).map_err(|e| err(&e))
+    };
+    add("modelDescription.xml", texts.model_description.as_bytes(), text_opts)?;
+    add(&format!("binaries/{}/{}.so", PLATFORM, kind.model_identifier()), so, so_opts)?;
+    add(&format!("resources/{}", MODEL_RESOURCE), texts.model_toml.as_bytes(), text_opts)?;
+    if let Some(g) = &texts.gains_json {
+        add(&format!("resources/{}", GAINS_RESOURCE), g.as_bytes(), text_opts)?;
+    }
+    zip.finish().map_err(|e| err(&e))?;
+    Ok(())
+}
