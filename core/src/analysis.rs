@@ -1,1 +1,547 @@
-//! (in progress)
+//! Observability analysis of the discrete LCS (6.15)–(6.28) and the
+//! solver-independent check of passivity certificates (6.40) / (6.44).
+//!
+//! Needs no BLAS/LAPACK (plain nalgebra), so the FMU can refuse gains that
+//! are not certified for its current parameters.
+//!
+//! Tolerances are relative throughout: the window matrices of the §6.5
+//! example are badly conditioned (cond O ≈ 1e10 at Δt = 1e-4) and their
+//! principal minors are tiny (~1e-19) yet clearly signed.
+
+use crate::lcs::DiscreteLcs;
+use crate::observer::{Gains, ObserverKind};
+use nalgebra::{DMatrix, DVector};
+
+/// Largest matrix order for which the P-matrix test enumerates all
+/// 2^k − 1 principal minors (4095 small LU factorisations).
+pub const P_MATRIX_EXACT_MAX: usize = 12;
+
+/// A principal minor counts as zero when |det| ≤ this times Hadamard's
+/// bound (product of the submatrix's row norms), which makes the sign
+/// decision invariant to row scaling; §6.5's minors are ≥ 1e-4 of it.
+pub const MINOR_RTOL: f64 = 1e-10;
+
+/// Rank/pseudo-inverse threshold: σ ≤ max(rows, cols)·ε·σ_max counts as 0.
+pub fn rank_tolerance(rows: usize, cols: usize, sigma_max: f64) -> f64 {
+    rows.max(cols) as f64 * f64::EPSILON * sigma_max
+}
+
+/// Singular values (descending) of `m`; empty for an empty matrix.
+pub fn singular_values(m: &DMatrix<f64>) -> Vec<f64> {
+    if m.is_empty() {
+        return Vec::new();
+    }
+    let mut s: Vec<f64> = m.clone().svd(false, false).singular_values.iter().copied().collect();
+    s.sort_by(|a, b| b.total_cmp(a));
+    s
+}
+
+/// Numerical rank with the relative tolerance of [`rank_tolerance`].
+pub fn numerical_rank(m: &DMatrix<f64>) -> usize {
+    let s = singular_values(m);
+    let Some(&smax) = s.first() else { return 0 };
+    let tol = rank_tolerance(m.nrows(), m.ncols(), smax);
+    s.iter().filter(|&&x| x > tol).count()
+}
+
+/// Moore–Penrose pseudo-inverse via SVD, singular values below
+/// [`rank_tolerance`] treated as zero (the left inverse O† of (6.23) when
+/// O has full column rank).
+pub fn pseudo_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
+    if m.is_empty() {
+        return DMatrix::zeros(m.ncols(), m.nrows());
+    }
+    let svd = m.clone().svd(true, true);
+    let smax = svd.singular_values.max();
+    let tol = rank_tolerance(m.nrows(), m.ncols(), smax).max(f64::MIN_POSITIVE);
+    svd.pseudo_inverse(tol).expect("U and V were computed")
+}
+
+/// Outcome of the P-matrix test (all principal minors strictly positive).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PMatrixTest {
+    /// Every principal minor is positive (exact test), or the symmetric
+    /// part is positive definite (sufficient test for large sizes).
+    Yes,
+    /// Some principal minor is negative (a non-positive diagonal entry
+    /// counts as one).
+    No,
+    /// Large matrix whose symmetric part is not positive definite, or a
+    /// minor that is zero to working precision: the sign cannot be decided.
+    Undetermined,
+}
+
+/// P-matrix test with the smallest relative principal minor seen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PMatrixReport {
+    pub result: PMatrixTest,
+    /// min over principal minors of det / Hadamard bound (in [−1, 1]);
+    /// NaN when the sufficient test was used.
+    pub min_relative_minor: f64,
+    /// True if all 2^k − 1 minors were examined.
+    pub exact: bool,
+}
+
+/// Is `m` a P-matrix? For k ≤ [`P_MATRIX_EXACT_MAX`] all principal minors
+/// are computed by LU with partial pivoting and compared with Hadamard's
+/// bound ([`MINOR_RTOL`]). Larger matrices get the necessary test
+/// (positive diagonal) and the sufficient one (symmetric part positive
+/// definite, checked relative to its norm); if neither decides, the answer
+/// is `Undetermined`.
+pub fn p_matrix_test(m: &DMatrix<f64>) -> PMatrixReport {
+    let k = m.nrows();
+    assert_eq!(k, m.ncols(), "P-matrix test needs a square matrix");
+    if k == 0 {
+        return PMatrixReport { result: PMatrixTest::Yes, min_relative_minor: 1.0, exact: true };
+    }
+    if m.iter().any(|x| !x.is_finite()) {
+        return PMatrixReport { result: PMatrixTest::Undetermined, min_relative_minor: f64::NAN, exact: false };
+    }
+    if k > P_MATRIX_EXACT_MAX {
+        if (0..k).any(|i| m[(i, i)] <= 0.0) {
+            return PMatrixReport { result: PMatrixTest::No, min_relative_minor: f64::NAN, exact: false };
+        }
+        let sym = (m + m.transpose()) * 0.5;
+        let eig = sym.clone().symmetric_eigenvalues();
+        let norm = eig.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let result = if eig.min() > MINOR_RTOL * norm { PMatrixTest::Yes } else { PMatrixTest::Undetermined };
+        return PMatrixReport { result, min_relative_minor: f64::NAN, exact: false };
+    }
+    let mut min_rel = f64::INFINITY;
+    let mut any_zero = false;
+    let mut idx = Vec::with_capacity(k);
+    for mask in 1u32..(1u32 << k) {
+        idx.clear();
+        idx.extend((0..k).filter(|i| mask & (1 << i) != 0));
+        let r = idx.len();
+        let sub = DMatrix::from_fn(r, r, |i, j| m[(idx[i], idx[j])]);
+        let hadamard: f64 = (0..r).map(|i| sub.row(i).norm()).product();
+        let rel = if hadamard > 0.0 { sub.determinant() / hadamard } else { 0.0 };
+        min_rel = min_rel.min(rel);
+        if rel < -MINOR_RTOL {
+            return PMatrixReport { result: PMatrixTest::No, min_relative_minor: min_rel, exact: true };
+        }
+        if rel <= MINOR_RTOL {
+            any_zero = true;
+        }
+    }
+    let result = if any_zero { PMatrixTest::Undetermined } else { PMatrixTest::Yes };
+    PMatrixReport { result, min_relative_minor: min_rel, exact: true }
+}
+
+/// Everything the moving-window deadbeat observer (6.26)–(6.27) needs, for
+/// a window of `len` = number of states samples y_{k−len+1..k}.
+///
+/// Stacked vectors are ordered oldest first: Y = (y_{k−len+1}, …, y_k),
+/// W = (w_{k−len+1}, …, w_k), V = (v_{k−len+1}, …, v_k). The window's LCP is
+/// `Z = lcp_matrix·W + lcp_y·Y + lcp_v·V + lcp_c`, 0 ≤ Z ⟂ W ≥ 0, and the
+/// state at the window's end is `x_k = x_y·Y + x_w·W + x_v·V`.
+#[derive(Clone, Debug)]
+pub struct DeadbeatWindow {
+    /// Window length n (= number of states).
+    pub len: usize,
+    /// O, (6.16)–(6.17): rows G A^i, i = 0..len−1.
+    pub o: DMatrix<f64>,
+    /// M, (6.16)–(6.17): block (i, j) = G A^{i−1−j} B for i > j.
+    pub m: DMatrix<f64>,
+    /// Ō, (6.18)–(6.19): rows C A^i.
+    pub o_bar: DMatrix<f64>,
+    /// M̄, (6.18)–(6.19): D on the diagonal, C A^{i−1−j} B below.
+    pub m_bar: DMatrix<f64>,
+    /// Q, (6.21): [A^{len−2} B … B 0].
+    pub q: DMatrix<f64>,
+    /// R of Remark 6.3: [A^{len−2} E … E 0].
+    pub r: DMatrix<f64>,
+    /// N, (6.28): block (i, j) = G A^{i−1−j} E for i > j.
+    pub n_in: DMatrix<f64>,
+    /// N̄, (6.28): F on the diagonal, C A^{i−1−j} E below.
+    pub n_bar_in: DMatrix<f64>,
+    /// O† (SVD, relative tolerance), (6.23).
+    pub o_pinv: DMatrix<f64>,
+    /// Numerical rank of O (observable without impacts iff = states).
+    pub rank: usize,
+    /// Singular values of O, descending.
+    pub o_singular_values: Vec<f64>,
+    /// LCP matrix M̄ − Ō O† M of (6.24).
+    pub lcp_matrix: DMatrix<f64>,
+    /// Ō O† of (6.24).
+    pub lcp_y: DMatrix<f64>,
+    /// N̄ − Ō O† N of (6.27).
+    pub lcp_v: DMatrix<f64>,
+    /// The offsets' constant c0 repeated len times (ζ = Cx + DP + Ff + c0).
+    pub lcp_c: DVector<f64>,
+    /// A^{len−1} O† of (6.26).
+    pub x_y: DMatrix<f64>,
+    /// Q − A^{len−1} O† M of (6.26).
+    pub x_w: DMatrix<f64>,
+    /// R − A^{len−1} O† N of (6.27) (the seed's A^k there means A^{len−1}).
+    pub x_v: DMatrix<f64>,
+    /// P-matrix test of `lcp_matrix`: unique window solution (§6.3).
+    pub p_matrix: PMatrixReport,
+}
+
+impl DeadbeatWindow {
+    /// Builds the window matrices for `lcs` with window length = states.
+    pub fn new(lcs: &DiscreteLcs) -> DeadbeatWindow {
+        let nx = lcs.states();
+        let len = nx;
+        let (p, m, s) = (lcs.g.nrows(), lcs.b.ncols(), lcs.e.ncols());
+        let mut powers = Vec::with_capacity(len);
+        powers.push(DMatrix::<f64>::identity(nx, nx));
+        for i in 1..len {
+            let next = &lcs.a * &powers[i - 1];
+            powers.push(next);
+        }
+        let mut o = DMatrix::zeros(p * len, nx);
+        let mut o_bar = DMatrix::zeros(m * len, nx);
+        let mut mm = DMatrix::zeros(p * len, m * len);
+        let mut m_bar = DMatrix::zeros(m * len, m * len);
+        let mut n_in = DMatrix::zeros(p * len, s * len);
+        let mut n_bar_in = DMatrix::zeros(m * len, s * len);
+        let mut q = DMatrix::zeros(nx, m * len);
+        let mut r = DMatrix::zeros(nx, s * len);
+        // A^j B and A^j E, j = 0..len−2
+        let ab: Vec<DMatrix<f64>> = powers.iter().map(|ap| ap * &lcs.b).collect();
+        let ae: Vec<DMatrix<f64>> = powers.iter().map(|ap| ap * &lcs.e).collect();
+        for i in 0..len {
+            o.view_mut((i * p, 0), (p, nx)).copy_from(&(&lcs.g * &powers[i]));
+            o_bar.view_mut((i * m, 0), (m, nx)).copy_from(&(&lcs.c * &powers[i]));
+            m_bar.view_mut((i * m, i * m), (m, m)).copy_from(&lcs.d);
+            n_bar_in.view_mut((i * m, i * s), (m, s)).copy_from(&lcs.f);
+            for j in 0..i {
+                let e = i - 1 - j;
+                mm.view_mut((i * p, j * m), (p, m)).copy_from(&(&lcs.g * &ab[e]));
+                m_bar.view_mut((i * m, j * m), (m, m)).copy_from(&(&lcs.c * &ab[e]));
+                n_in.view_mut((i * p, j * s), (p, s)).copy_from(&(&lcs.g * &ae[e]));
+                n_bar_in.view_mut((i * m, j * s), (m, s)).copy_from(&(&lcs.c * &ae[e]));
+            }
+        }
+        for j in 0..len.saturating_sub(1) {
+            let e = len - 2 - j;
+            q.view_mut((0, j * m), (nx, m)).copy_from(&ab[e]);
+            r.view_mut((0, j * s), (nx, s)).copy_from(&ae[e]);
+        }
+        let o_singular_values = singular_values(&o);
+        let rank = numerical_rank(&o);
+        let o_pinv = pseudo_inverse(&o);
+        let lcp_y = &o_bar * &o_pinv;
+        let lcp_matrix = &m_bar - &lcp_y * &mm;
+        let lcp_v = &n_bar_in - &lcp_y * &n_in;
+        let mut lcp_c = DVector::zeros(m * len);
+        for i in 0..len {
+            lcp_c.rows_mut(i * m, m).copy_from(&lcs.c0);
+        }
+        let a_last = &powers[len - 1];
+        let x_y = a_last * &o_pinv;
+        let x_w = &q - &x_y * &mm;
+        let x_v = &r - &x_y * &n_in;
+        let p_matrix = p_matrix_test(&lcp_matrix);
+        DeadbeatWindow {
+            len,
+            o,
+            m: mm,
+            o_bar,
+            m_bar,
+            q,
+            r,
+            n_in,
+            n_bar_in,
+            o_pinv,
+            rank,
+            o_singular_values,
+            lcp_matrix,
+            lcp_y,
+            lcp_v,
+            lcp_c,
+            x_y,
+            x_w,
+            x_v,
+            p_matrix,
+        }
+    }
+
+    /// Number of states (columns of O).
+    pub fn states(&self) -> usize {
+        self.o.ncols()
+    }
+
+    /// Sufficient observability condition of §6.3: rank O = states and
+    /// M̄ − Ō O† M a P-matrix.
+    pub fn is_observable(&self) -> bool {
+        self.rank == self.states() && self.p_matrix.result == PMatrixTest::Yes
+    }
+
+    /// σ_max/σ_min of O (∞ if rank deficient).
+    pub fn o_condition(&self) -> f64 {
+        match (self.o_singular_values.first(), self.o_singular_values.last()) {
+            (Some(&a), Some(&b)) if b > 0.0 && self.rank == self.states() => a / b,
+            _ => f64::INFINITY,
+        }
+    }
+}
+
+/// Back-propagation matrix Ã = [[I, −Δt I], [0, 0]] of the extended
+/// observer: q_{k−1} = q_k − Δt u_k (below (6.43)).
+pub fn back_propagation(n: usize, dt: f64) -> DMatrix<f64> {
+    let mut at = DMatrix::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        at[(i, i)] = 1.0;
+        at[(i, n + i)] = -dt;
+    }
+    at
+}
+
+/// Extended output matrix Ḡ = (G; G A; G Ã) of (6.43), with the third
+/// block row the back-propagation G Ã (the seed prints G A there).
+pub fn extended_output(lcs: &DiscreteLcs) -> DMatrix<f64> {
+    let n = lcs.states() / 2;
+    let p = lcs.g.nrows();
+    let mut gbar = DMatrix::zeros(3 * p, lcs.states());
+    gbar.rows_mut(0, p).copy_from(&lcs.g);
+    gbar.rows_mut(p, p).copy_from(&(&lcs.g * &lcs.a));
+    gbar.rows_mut(2 * p, p).copy_from(&(&lcs.g * back_propagation(n, lcs.dt)));
+    gbar
+}
+
+/// True if G reads positions only (velocity columns zero): the extended
+/// observer's back-propagation needs this (§6.4, "An extended version").
+pub fn output_is_position_only(g: &DMatrix<f64>) -> bool {
+    let n = g.ncols() / 2;
+    g.columns(n, g.ncols() - n).iter().all(|&x| x == 0.0)
+}
+
+/// Closed-loop matrices of the estimation error dynamics:
+/// x̃⁺ = a_cl x̃ + b_cl w̃, z̃ = c_cl x̃ + d_cl w̃ — (6.35) for the basic
+/// observer, (6.44) with B̄ = B − L3 G B, D̄ = D − L4 G B for the extended.
+#[derive(Clone, Debug)]
+pub struct ErrorDynamics {
+    pub a_cl: DMatrix<f64>,
+    pub b_cl: DMatrix<f64>,
+    pub c_cl: DMatrix<f64>,
+    pub d_cl: DMatrix<f64>,
+}
+
+fn check_dims(name: &str, m: &DMatrix<f64>, rows: usize, cols: usize) -> Result<(), String> {
+    if m.nrows() != rows || m.ncols() != cols {
+        return Err(format!("{} must be {}×{}, got {}×{}", name, rows, cols, m.nrows(), m.ncols()));
+    }
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(format!("{} contains a non-finite number", name));
+    }
+    Ok(())
+}
+
+/// Error dynamics (6.35) / (6.44) for `kind` (passivity or
+/// extended-passivity) with `gains`; checks the gain sizes.
+pub fn error_dynamics(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Result<ErrorDynamics, String> {
+    let nx = lcs.states();
+    let (p, m) = (lcs.g.nrows(), lcs.b.ncols());
+    check_dims("L1", &gains.l1, nx, p)?;
+    check_dims("L2", &gains.l2, m, p)?;
+    match kind {
+        ObserverKind::Passivity => Ok(ErrorDynamics {
+            a_cl: &lcs.a - &gains.l1 * &lcs.g,
+            b_cl: lcs.b.clone(),
+            c_cl: &lcs.c - &gains.l2 * &lcs.g,
+            d_cl: lcs.d.clone(),
+        }),
+        ObserverKind::ExtendedPassivity => {
+            if !output_is_position_only(&lcs.g) {
+                return Err("the extended observer needs a position-only output (velocity columns of G must be 0)".into());
+            }
+            check_dims("L3", &gains.l3, nx, p)?;
+            check_dims("L4", &gains.l4, m, p)?;
+            check_dims("L5", &gains.l5, nx, p)?;
+            check_dims("L6", &gains.l6, m, p)?;
+            let ga = &lcs.g * &lcs.a;
+            let gat = &lcs.g * back_propagation(nx / 2, lcs.dt);
+            let gb = &lcs.g * &lcs.b;
+            Ok(ErrorDynamics {
+                a_cl: &lcs.a - &gains.l1 * &lcs.g - &gains.l3 * &ga - &gains.l5 * &gat,
+                b_cl: &lcs.b - &gains.l3 * &gb,
+                c_cl: &lcs.c - &gains.l2 * &lcs.g - &gains.l4 * &ga - &gains.l6 * &gat,
+                d_cl: &lcs.d - &gains.l4 * &gb,
+            })
+        }
+        other => Err(format!("{} has no passivity certificate", other.name())),
+    }
+}
+
+/// The matrix of (6.40) (or its extended analogue from (6.44)):
+/// [[Aᶜᵀ P Aᶜ − P + μP, Aᶜᵀ P Bᶜ − Cᶜᵀ], [Bᶜᵀ P Aᶜ − Cᶜ, Bᶜᵀ P Bᶜ − (Dᶜ + Dᶜᵀ)]].
+pub fn passivity_matrix(err: &ErrorDynamics, p: &DMatrix<f64>, mu: f64) -> DMatrix<f64> {
+    let nx = err.a_cl.nrows();
+    let m = err.b_cl.ncols();
+    let pa = p * &err.a_cl;
+    let pb = p * &err.b_cl;
+    let mut h = DMatrix::zeros(nx + m, nx + m);
+    h.view_mut((0, 0), (nx, nx)).copy_from(&(err.a_cl.transpose() * &pa - p * (1.0 - mu)));
+    let h12 = err.a_cl.transpose() * &pb - err.c_cl.transpose();
+    h.view_mut((0, nx), (nx, m)).copy_from(&h12);
+    h.view_mut((nx, 0), (m, nx)).copy_from(&h12.transpose());
+    h.view_mut((nx, nx), (m, m)).copy_from(&(err.b_cl.transpose() * &pb - (&err.d_cl + err.d_cl.transpose())));
+    // symmetrise rounding
+    (&h + h.transpose()) * 0.5
+}
+
+/// Largest eigenvalue of the symmetric `h` after the diagonal congruence
+/// that gives it unit diagonal magnitude (a zero diagonal entry keeps
+/// scale 1). Congruence keeps the signs of eigenvalues, and this one is
+/// unaffected by the §6.5 coordinate scaling, which is itself diagonal.
+pub fn scaled_max_eigenvalue(h: &DMatrix<f64>) -> f64 {
+    let k = h.nrows();
+    if k == 0 {
+        return f64::NEG_INFINITY;
+    }
+    let d: Vec<f64> = (0..k).map(|i| {
+        let a = h[(i, i)].abs();
+        if a > 0.0 { 1.0 / a.sqrt() } else { 1.0 }
+    }).collect();
+    let hs = DMatrix::from_fn(k, k, |i, j| h[(i, j)] * d[i] * d[j]);
+    hs.symmetric_eigenvalues().max()
+}
+
+/// Rounding allowance of [`certify`]: (6.40) holds if the scaled largest
+/// eigenvalue is ≤ this (the design keeps a margin far above it).
+pub const CERT_TOL: f64 = 1e-12;
+
+/// Result of [`certify`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Certificate {
+    /// P ≻ 0, 0 < μ < 1, (6.40)/(6.44) matrix ⪯ 0 (scaled max eigenvalue ≤
+    /// [`CERT_TOL`]) and, for the extended observer, D̄ a P-matrix so the
+    /// observer's LCP (6.45) has a unique solution.
+    pub holds: bool,
+    /// Largest eigenvalue of the (6.40) matrix, scaled to unit diagonal.
+    pub max_eig: f64,
+    /// Largest eigenvalue of the (6.40) matrix, unscaled.
+    pub max_eig_abs: f64,
+    /// Smallest eigenvalue of P.
+    pub p_min_eig: f64,
+    /// Smallest over largest eigenvalue of P.
+    pub p_min_eig_rel: f64,
+    /// D (basic) or D̄ = D − L4 G B (extended) is a P-matrix.
+    pub lcp_p_matrix: bool,
+    /// Why it does not hold (None if it holds).
+    pub reason: Option<String>,
+}
+
+impl Certificate {
+    fn failed(reason: String) -> Certificate {
+        Certificate {
+            holds: false,
+            max_eig: f64::NAN,
+            max_eig_abs: f64::NAN,
+            p_min_eig: f64::NAN,
+            p_min_eig_rel: f64::NAN,
+            lcp_p_matrix: false,
+            reason: Some(reason),
+        }
+    }
+}
+
+/// Checks, independently of any solver, that `gains` (L1, L2 [, L3..L6],
+/// P = `gains.p`, μ = `gains.mu`) make the error dynamics strictly passive:
+/// (6.40) for `Passivity`, its analogue for (6.44) for `ExtendedPassivity`.
+/// Never panics; bad sizes or values give `holds = false` with a reason.
+pub fn certify(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Certificate {
+    let nx = lcs.states();
+    if let Err(e) = check_dims("P", &gains.p, nx, nx) {
+        return Certificate::failed(e);
+    }
+    if !(gains.mu.is_finite() && gains.mu > 0.0 && gains.mu < 1.0) {
+        return Certificate::failed(format!("mu = {} must lie in (0, 1)", gains.mu));
+    }
+    let p = &gains.p;
+    let pscale = p.amax();
+    if (p - p.transpose()).amax() > 1e-12 * pscale {
+        return Certificate::failed("P is not symmetric".into());
+    }
+    let p = (p + p.transpose()) * 0.5;
+    let err = match error_dynamics(lcs, kind, gains) {
+        Ok(e) => e,
+        Err(e) => return Certificate::failed(e),
+    };
+    let peig = p.clone().symmetric_eigenvalues();
+    let (pmin, pmax) = (peig.min(), peig.max());
+    let h = passivity_matrix(&err, &p, gains.mu);
+    let max_eig = scaled_max_eigenvalue(&h);
+    let max_eig_abs = h.clone().symmetric_eigenvalues().max();
+    let lcp_p_matrix = p_matrix_test(&err.d_cl).result == PMatrixTest::Yes;
+    let reason = if !(pmin > 0.0 && nalgebra::Cholesky::new(p.clone()).is_some()) {
+        Some(format!("P is not positive definite (smallest eigenvalue {:e})", pmin))
+    } else if !(max_eig <= CERT_TOL) {
+        Some(format!("the passivity matrix (6.40) is not negative semidefinite (scaled largest eigenvalue {:e})", max_eig))
+    } else if !lcp_p_matrix {
+        Some("the observer's LCP matrix (D, or D − L4 G B) is not a P-matrix".into())
+    } else {
+        None
+    };
+    Certificate {
+        holds: reason.is_none(),
+        max_eig,
+        max_eig_abs,
+        p_min_eig: pmin,
+        p_min_eig_rel: pmin / pmax,
+        lcp_p_matrix,
+        reason,
+    }
+}
+
+/// Observability summary for reports (the `observability` object of
+/// `impactobs design --json`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observability {
+    pub rank: usize,
+    pub states: usize,
+    pub p_matrix: PMatrixTest,
+    pub o_condition: f64,
+}
+
+/// Rank of O and P-matrix test of M̄ − Ō O† M, (6.24).
+pub fn observability(lcs: &DiscreteLcs) -> Observability {
+    let w = DeadbeatWindow::new(lcs);
+    Observability { rank: w.rank, states: w.states(), p_matrix: w.p_matrix.result, o_condition: w.o_condition() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn p_matrix_small_cases() {
+        // Non-symmetric P-matrix whose symmetric part is indefinite.
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, -3.0, 0.0, 1.0]);
+        assert_eq!(p_matrix_test(&a).result, PMatrixTest::Yes);
+        // Positive diagonal, negative 2×2 minor.
+        let b = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        assert_eq!(p_matrix_test(&b).result, PMatrixTest::No);
+        // Scale does not matter: 1e-30 times a P-matrix is one.
+        assert_eq!(p_matrix_test(&(a * 1e-30)).result, PMatrixTest::Yes);
+        let sing = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0]);
+        assert_eq!(p_matrix_test(&sing).result, PMatrixTest::Undetermined);
+    }
+
+    #[test]
+    fn large_p_matrix_uses_sufficient_test() {
+        let k = P_MATRIX_EXACT_MAX + 2;
+        let spd = DMatrix::from_fn(k, k, |i, j| if i == j { 2.0 } else if i.abs_diff(j) == 1 { -1.0 } else { 0.0 });
+        let r = p_matrix_test(&spd);
+        assert_eq!(r.result, PMatrixTest::Yes);
+        assert!(!r.exact);
+        let mut neg = spd.clone();
+        neg[(3, 3)] = -1.0;
+        assert_eq!(p_matrix_test(&neg).result, PMatrixTest::No);
+    }
+
+    #[test]
+    fn pseudo_inverse_is_left_inverse() {
+        let o = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1e-8, 1.0, 1.0]);
+        let pinv = pseudo_inverse(&o);
+        let id = &pinv * &o;
+        assert!((id - DMatrix::<f64>::identity(2, 2)).amax() < 1e-6);
+        assert_eq!(numerical_rank(&o), 2);
+        let rank1 = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 4.0]);
+        assert_eq!(numerical_rank(&rank1), 1);
+    }
+}
