@@ -6,6 +6,8 @@
 pub mod model;
 pub mod lcs;
 pub mod lcp;
+pub mod contact;
+pub mod excitation;
 pub mod paoli_schatzman;
 pub mod moreau;
 pub mod transforms;

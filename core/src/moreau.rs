@@ -1,1 +1,230 @@
-//! (in progress)
+//! Moreau's midpoint time-stepping (3.59)–(3.62) for the linear model:
+//!
+//! ```text
+//! q_M = q_k + Δt/2 u_k,  t_M = t_k + Δt/2
+//! M (u_{k+1} − u_k) = (B f(t_M) − K q_M − D u_k) Δt + W P_N + W_T P_T    (3.60)
+//! g_j(q_M) <= 0:  0 <= γ_j,k+1 + ε_j γ_j,k ⟂ P_N,j >= 0;  else P_N,j = 0  (3.61)
+//! q_{k+1} = q_k + Δt/2 (u_k + u_{k+1})                                   (3.59)
+//! ```
+//!
+//! Friction contacts are non-opening with known normal force (3.62 with
+//! ε_T = 0), implicit in u_{k+1} as in the Paoli–Schatzman stepper. The
+//! caller evaluates the inputs f at the midpoint t_M. Nothing allocates
+//! per step.
+
+use crate::contact::{check_slice, ContactSolver};
+pub use crate::contact::StepError;
+use crate::model::Model;
+use crate::paoli_schatzman::{free_velocity, gaps, step_matrices};
+
+/// Moreau midpoint stepper for one model and step Δt.
+#[derive(Clone, Debug)]
+pub struct Moreau {
+    dt: f64,
+    n: usize,
+    m: usize,
+    s: usize,
+    nf: usize,
+    a_q: Vec<f64>,
+    a_u: Vec<f64>,
+    b_f: Vec<f64>,
+    w: Vec<f64>,
+    offset: Vec<f64>,
+    eps: Vec<f64>,
+    fric_c: Vec<f64>,
+    solver: ContactSolver,
+    k: u64,
+    q: Vec<f64>,
+    u: Vec<f64>,
+    p: Vec<f64>,
+    pt: Vec<f64>,
+    gaps: Vec<f64>,
+    active: Vec<bool>,
+    q_mid: Vec<f64>,
+    g_mid: Vec<f64>,
+    u_new: Vec<f64>,
+    u_free: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Moreau {
+    /// Builds the stepper; the state starts at rest (q = u = 0).
+    pub fn new(model: &Model, dt: f64) -> Result<Moreau, StepError> {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(StepError::BadInput(format!("time step must be positive and finite, got {}", dt)));
+        }
+        model.validate().map_err(|e| StepError::BadInput(e.to_string()))?;
+        let (n, m, s, nf) = (model.dof(), model.num_constraints(), model.num_inputs(), model.num_friction());
+        let (a_q, a_u, b_f, minv) = step_matrices(model, dt);
+        let wm = model.w_matrix();
+        let mut mo = Moreau {
+            dt,
+            n,
+            m,
+            s,
+            nf,
+            a_q,
+            a_u,
+            b_f,
+            w: wm.as_slice().to_vec(),
+            offset: model.offsets().as_slice().to_vec(),
+            eps: model.restitutions().as_slice().to_vec(),
+            fric_c: model.friction.iter().map(|c| c.max_force() * dt).collect(),
+            solver: ContactSolver::new(&minv, &wm, &model.w_friction()),
+            k: 0,
+            q: vec![0.0; n],
+            u: vec![0.0; n],
+            p: vec![0.0; m],
+            pt: vec![0.0; nf],
+            gaps: vec![0.0; m],
+            active: vec![false; m],
+            q_mid: vec![0.0; n],
+            g_mid: vec![0.0; m],
+            u_new: vec![0.0; n],
+            u_free: vec![0.0; n],
+            b: vec![0.0; m],
+        };
+        gaps(n, &mo.w, &mo.offset, &mo.q, &mut mo.gaps);
+        Ok(mo)
+    }
+
+    /// Initial state (q_0, u_0) at k = 0; clears percussions.
+    pub fn set_state(&mut self, q0: &[f64], u0: &[f64]) -> Result<(), StepError> {
+        check_slice("q0", q0, self.n)?;
+        check_slice("u0", u0, self.n)?;
+        self.q.copy_from_slice(q0);
+        self.u.copy_from_slice(u0);
+        self.k = 0;
+        self.p.fill(0.0);
+        self.pt.fill(0.0);
+        self.solver.reset_guess();
+        gaps(self.n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        Ok(())
+    }
+
+    /// One step k → k+1 with inputs f = f(t_k + Δt/2) (length s). On error nothing changes.
+    pub fn step(&mut self, f: &[f64]) -> Result<(), StepError> {
+        check_slice("f", f, self.s)?;
+        let (n, h) = (self.n, self.dt);
+        for i in 0..n {
+            self.q_mid[i] = self.q[i] + 0.5 * h * self.u[i];
+        }
+        free_velocity(n, self.s, &self.a_u, &self.a_q, &self.b_f, &self.u, &self.q_mid, f, &mut self.u_free);
+        // Index set of (3.61): g(q_M) <= 0; ξ = γ_{k+1} + ε γ_k.
+        gaps(n, &self.w, &self.offset, &self.q_mid, &mut self.g_mid);
+        for j in 0..self.m {
+            self.active[j] = self.g_mid[j] <= 0.0;
+            let col = &self.w[j * n..(j + 1) * n];
+            let mut gamma = 0.0;
+            for i in 0..n {
+                gamma += col[i] * self.u[i];
+            }
+            self.b[j] = self.eps[j] * gamma;
+        }
+        self.solver.solve(&self.u_free, &self.b, &self.active, &self.fric_c, &mut self.u_new, &mut self.p, &mut self.pt)?;
+        for i in 0..n {
+            self.q[i] += 0.5 * h * (self.u[i] + self.u_new[i]);
+        }
+        std::mem::swap(&mut self.u, &mut self.u_new);
+        gaps(n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        self.k += 1;
+        Ok(())
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    pub fn dof(&self) -> usize {
+        self.n
+    }
+    /// q_k.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+    /// u_k.
+    pub fn u(&self) -> &[f64] {
+        &self.u
+    }
+    /// Normal percussions of the step that ended at t_k (m).
+    pub fn percussion(&self) -> &[f64] {
+        &self.p
+    }
+    /// Friction percussions of that step.
+    pub fn friction_percussion(&self) -> &[f64] {
+        &self.pt
+    }
+    /// Gaps g(q_k) (m).
+    pub fn gaps(&self) -> &[f64] {
+        &self.gaps
+    }
+    /// True if constraint j carried a percussion in the last step.
+    pub fn contact(&self, j: usize) -> bool {
+        self.p[j] > 0.0
+    }
+    pub fn step_index(&self) -> u64 {
+        self.k
+    }
+    pub fn set_step_index(&mut self, k: u64) {
+        self.k = k;
+    }
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.dt
+    }
+    pub fn lemke_calls(&self) -> u64 {
+        self.solver.lemke_calls
+    }
+
+    /// Length of the full internal state: k, q, u, P, P_T and the contact guess.
+    pub fn state_len(&self) -> usize {
+        1 + 2 * self.n + 2 * (self.m + self.nf)
+    }
+
+    pub fn save_state(&self, out: &mut [f64]) -> Result<(), StepError> {
+        if out.len() != self.state_len() {
+            return Err(StepError::BadInput(format!("state buffer has {} entries, expected {}", out.len(), self.state_len())));
+        }
+        let mut it = out.iter_mut();
+        *it.next().unwrap() = self.k as f64;
+        for x in self.q.iter().chain(&self.u).chain(&self.p).chain(&self.pt) {
+            *it.next().unwrap() = *x;
+        }
+        for &g in &self.solver.guess {
+            *it.next().unwrap() = g as f64;
+        }
+        Ok(())
+    }
+
+    pub fn load_state(&mut self, s: &[f64]) -> Result<(), StepError> {
+        if s.len() != self.state_len() {
+            return Err(StepError::BadInput(format!("state has {} entries, expected {}", s.len(), self.state_len())));
+        }
+        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+            return Err(StepError::BadInput(format!("state entry {} is not finite", i + 1)));
+        }
+        let k = s[0];
+        if k < 0.0 || k.fract() != 0.0 || k > 9.0e15 {
+            return Err(StepError::BadInput("state step index is not a non-negative integer".into()));
+        }
+        let (n, m, nf) = (self.n, self.m, self.nf);
+        let base = 1 + 2 * n;
+        let gs = &s[base + m + nf..];
+        for (c, &g) in gs.iter().enumerate() {
+            if g.fract() != 0.0 || !(0.0..=3.0).contains(&g) || !self.solver.valid_guess(c, g as u8) {
+                return Err(StepError::BadInput(format!("state entry {} is not a valid contact state", base + m + nf + c + 1)));
+            }
+        }
+        if s[base..base + m].iter().any(|&p| p < 0.0) {
+            return Err(StepError::BadInput("state holds a negative normal percussion".into()));
+        }
+        self.k = k as u64;
+        self.q.copy_from_slice(&s[1..1 + n]);
+        self.u.copy_from_slice(&s[1 + n..base]);
+        self.p.copy_from_slice(&s[base..base + m]);
+        self.pt.copy_from_slice(&s[base + m..base + m + nf]);
+        for (c, &g) in gs.iter().enumerate() {
+            self.solver.guess[c] = g as u8;
+        }
+        gaps(n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        Ok(())
+    }
+}

@@ -1,1 +1,299 @@
-//! (in progress)
+//! Paoli–Schatzman time-stepping (3.63)–(3.67), in the linear form
+//! (6.4)–(6.5) of chapter 6:
+//!
+//! ```text
+//! q_{k+1} = q_k + Δt u_{k+1}
+//! M (u_{k+1} − u_k) + (K q_k + D u_k − B f_k) Δt = W P_k + W_T P_T,k     (6.4)
+//! ζ_k = g(q_{k+1}) + ε g(q_{k−1}),   0 <= ζ_k ⟂ P_k >= 0                (6.5)
+//! ```
+//!
+//! with one restitution ε_j per constraint, affine gaps g = Wᵀq + offset
+//! (so ζ carries the constant (1 + ε)·offset of [`crate::lcs`]), several
+//! coupled constraints through the LCP (6.14b–c) with D = Δt WᵀM⁻¹W, and
+//! non-opening Coulomb friction with known normal force, implicit in
+//! u_{k+1}: P_T,i ∈ [−μN Δt, μN Δt], −P_T,i ∈ μNΔt Sign(w_T,iᵀu_{k+1}).
+//! Inputs f are evaluated at t_k by the caller. Nothing allocates per step.
+
+use crate::contact::{check_slice, ContactSolver};
+pub use crate::contact::StepError;
+use crate::model::Model;
+use nalgebra::DMatrix;
+
+/// Paoli–Schatzman stepper for one model and step Δt.
+#[derive(Clone, Debug)]
+pub struct PaoliSchatzman {
+    dt: f64,
+    n: usize,
+    m: usize,
+    s: usize,
+    nf: usize,
+    /// −Δt M⁻¹K (n×n, column-major).
+    a_q: Vec<f64>,
+    /// I − Δt M⁻¹D.
+    a_u: Vec<f64>,
+    /// Δt M⁻¹ force_input (n×s).
+    b_f: Vec<f64>,
+    /// W (n×m), offsets, ε.
+    w: Vec<f64>,
+    offset: Vec<f64>,
+    eps: Vec<f64>,
+    /// Friction bounds μN Δt.
+    fric_c: Vec<f64>,
+    all_active: Vec<bool>,
+    solver: ContactSolver,
+    k: u64,
+    q_prev: Vec<f64>,
+    q: Vec<f64>,
+    u: Vec<f64>,
+    p: Vec<f64>,
+    pt: Vec<f64>,
+    gaps: Vec<f64>,
+    u_free: Vec<f64>,
+    u_new: Vec<f64>,
+    b: Vec<f64>,
+    g_prev: Vec<f64>,
+}
+
+/// Constant matrices shared by both schemes: (−Δt M⁻¹K, I − Δt M⁻¹D, Δt M⁻¹B, M⁻¹).
+pub(crate) fn step_matrices(model: &Model, dt: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>, DMatrix<f64>) {
+    let n = model.dof();
+    let minv = model.mass.clone().cholesky().expect("validated model has SPD mass").inverse();
+    let minv = (&minv + minv.transpose()) * 0.5;
+    let a_q = &minv * &model.stiffness * (-dt);
+    let a_u = DMatrix::<f64>::identity(n, n) - &minv * &model.damping * dt;
+    let b_f = &minv * &model.force_input * dt;
+    (a_q.as_slice().to_vec(), a_u.as_slice().to_vec(), b_f.as_slice().to_vec(), minv)
+}
+
+/// out = a_u u + a_q q + b_f f: the free (contact-less) velocity update.
+#[inline]
+pub(crate) fn free_velocity(n: usize, s: usize, a_u: &[f64], a_q: &[f64], b_f: &[f64], u: &[f64], q: &[f64], f: &[f64], out: &mut [f64]) {
+    for i in 0..n {
+        out[i] = 0.0;
+    }
+    for j in 0..n {
+        let (uj, qj) = (u[j], q[j]);
+        let cu = &a_u[j * n..(j + 1) * n];
+        let cq = &a_q[j * n..(j + 1) * n];
+        for i in 0..n {
+            out[i] += cu[i] * uj + cq[i] * qj;
+        }
+    }
+    for j in 0..s {
+        let fj = f[j];
+        if fj != 0.0 {
+            let cb = &b_f[j * n..(j + 1) * n];
+            for i in 0..n {
+                out[i] += cb[i] * fj;
+            }
+        }
+    }
+}
+
+/// Gaps g = Wᵀq + offset.
+#[inline]
+pub(crate) fn gaps(n: usize, w: &[f64], offset: &[f64], q: &[f64], out: &mut [f64]) {
+    for (j, o) in out.iter_mut().enumerate() {
+        let col = &w[j * n..(j + 1) * n];
+        let mut s = offset[j];
+        for i in 0..n {
+            s += col[i] * q[i];
+        }
+        *o = s;
+    }
+}
+
+impl PaoliSchatzman {
+    /// Builds the stepper; the state starts at rest (q = u = 0).
+    pub fn new(model: &Model, dt: f64) -> Result<PaoliSchatzman, StepError> {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(StepError::BadInput(format!("time step must be positive and finite, got {}", dt)));
+        }
+        model.validate().map_err(|e| StepError::BadInput(e.to_string()))?;
+        let (n, m, s, nf) = (model.dof(), model.num_constraints(), model.num_inputs(), model.num_friction());
+        let (a_q, a_u, b_f, minv) = step_matrices(model, dt);
+        let wm = model.w_matrix();
+        let mut ps = PaoliSchatzman {
+            dt,
+            n,
+            m,
+            s,
+            nf,
+            a_q,
+            a_u,
+            b_f,
+            w: wm.as_slice().to_vec(),
+            offset: model.offsets().as_slice().to_vec(),
+            eps: model.restitutions().as_slice().to_vec(),
+            fric_c: model.friction.iter().map(|c| c.max_force() * dt).collect(),
+            all_active: vec![true; m],
+            solver: ContactSolver::new(&minv, &wm, &model.w_friction()),
+            k: 0,
+            q_prev: vec![0.0; n],
+            q: vec![0.0; n],
+            u: vec![0.0; n],
+            p: vec![0.0; m],
+            pt: vec![0.0; nf],
+            gaps: vec![0.0; m],
+            u_free: vec![0.0; n],
+            u_new: vec![0.0; n],
+            b: vec![0.0; m],
+            g_prev: vec![0.0; m],
+        };
+        ps.refresh_gaps();
+        Ok(ps)
+    }
+
+    /// Initial state (q_0, u_0) at k = 0, with q_{−1} = q_0 − Δt u_0; clears percussions.
+    pub fn set_state(&mut self, q0: &[f64], u0: &[f64]) -> Result<(), StepError> {
+        check_slice("q0", q0, self.n)?;
+        check_slice("u0", u0, self.n)?;
+        self.q.copy_from_slice(q0);
+        self.u.copy_from_slice(u0);
+        for i in 0..self.n {
+            self.q_prev[i] = q0[i] - self.dt * u0[i];
+        }
+        self.k = 0;
+        self.p.fill(0.0);
+        self.pt.fill(0.0);
+        self.solver.reset_guess();
+        self.refresh_gaps();
+        Ok(())
+    }
+
+    fn refresh_gaps(&mut self) {
+        gaps(self.n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        gaps(self.n, &self.w, &self.offset, &self.q_prev, &mut self.g_prev);
+    }
+
+    /// One step k → k+1 with inputs f = f_k (length s). On error nothing changes.
+    pub fn step(&mut self, f: &[f64]) -> Result<(), StepError> {
+        check_slice("f", f, self.s)?;
+        let n = self.n;
+        free_velocity(n, self.s, &self.a_u, &self.a_q, &self.b_f, &self.u, &self.q, f, &mut self.u_free);
+        // ζ/Δt = Wᵀu_{k+1} + (g(q_k) + ε g(q_{k−1}))/Δt   (6.5)
+        let inv_dt = 1.0 / self.dt;
+        for j in 0..self.m {
+            self.b[j] = (self.gaps[j] + self.eps[j] * self.g_prev[j]) * inv_dt;
+        }
+        self.solver.solve(&self.u_free, &self.b, &self.all_active, &self.fric_c, &mut self.u_new, &mut self.p, &mut self.pt)?;
+        std::mem::swap(&mut self.u, &mut self.u_new);
+        for i in 0..n {
+            self.q_prev[i] = self.q[i];
+            self.q[i] += self.dt * self.u[i];
+        }
+        std::mem::swap(&mut self.g_prev, &mut self.gaps);
+        gaps(n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        self.k += 1;
+        Ok(())
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// Degrees of freedom n.
+    pub fn dof(&self) -> usize {
+        self.n
+    }
+    /// q_k.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+    /// q_{k−1}.
+    pub fn q_prev(&self) -> &[f64] {
+        &self.q_prev
+    }
+    /// u_k.
+    pub fn u(&self) -> &[f64] {
+        &self.u
+    }
+    /// Normal percussions P_{k−1} of the step that ended at t_k (m).
+    pub fn percussion(&self) -> &[f64] {
+        &self.p
+    }
+    /// Friction percussions P_T of that step (one per friction contact).
+    pub fn friction_percussion(&self) -> &[f64] {
+        &self.pt
+    }
+    /// Gaps g(q_k) = Wᵀq_k + offset (m).
+    pub fn gaps(&self) -> &[f64] {
+        &self.gaps
+    }
+    /// True if constraint j carried a percussion in the last step.
+    pub fn contact(&self, j: usize) -> bool {
+        self.p[j] > 0.0
+    }
+    /// Time index k (the state is at t = k·Δt).
+    pub fn step_index(&self) -> u64 {
+        self.k
+    }
+    pub fn set_step_index(&mut self, k: u64) {
+        self.k = k;
+    }
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.dt
+    }
+    /// Steps so far that needed Lemke instead of the active-set path.
+    pub fn lemke_calls(&self) -> u64 {
+        self.solver.lemke_calls
+    }
+
+    /// Length of the full internal state: k, q_{k−1}, q_k, u_k, P, P_T and
+    /// the contact guess per constraint and friction contact (it picks the
+    /// solution path, hence the round-off).
+    pub fn state_len(&self) -> usize {
+        1 + 3 * self.n + 2 * (self.m + self.nf)
+    }
+
+    /// Writes the full internal state (for FMU get/set state).
+    pub fn save_state(&self, out: &mut [f64]) -> Result<(), StepError> {
+        if out.len() != self.state_len() {
+            return Err(StepError::BadInput(format!("state buffer has {} entries, expected {}", out.len(), self.state_len())));
+        }
+        let mut it = out.iter_mut();
+        *it.next().unwrap() = self.k as f64;
+        for x in self.q_prev.iter().chain(&self.q).chain(&self.u).chain(&self.p).chain(&self.pt) {
+            *it.next().unwrap() = *x;
+        }
+        for &g in &self.solver.guess {
+            *it.next().unwrap() = g as f64;
+        }
+        Ok(())
+    }
+
+    /// Restores a state written by [`save_state`](Self::save_state) of a
+    /// stepper with the same model and Δt. On error nothing changes.
+    pub fn load_state(&mut self, s: &[f64]) -> Result<(), StepError> {
+        if s.len() != self.state_len() {
+            return Err(StepError::BadInput(format!("state has {} entries, expected {}", s.len(), self.state_len())));
+        }
+        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+            return Err(StepError::BadInput(format!("state entry {} is not finite", i + 1)));
+        }
+        let k = s[0];
+        if k < 0.0 || k.fract() != 0.0 || k > 9.0e15 {
+            return Err(StepError::BadInput("state step index is not a non-negative integer".into()));
+        }
+        let (n, m, nf) = (self.n, self.m, self.nf);
+        let gs = &s[1 + 3 * n + m + nf..];
+        for (c, &g) in gs.iter().enumerate() {
+            if g.fract() != 0.0 || !(0.0..=3.0).contains(&g) || !self.solver.valid_guess(c, g as u8) {
+                return Err(StepError::BadInput(format!("state entry {} is not a valid contact state", 2 + 3 * n + m + nf + c)));
+            }
+        }
+        if s[1 + 3 * n..1 + 3 * n + m].iter().any(|&p| p < 0.0) {
+            return Err(StepError::BadInput("state holds a negative normal percussion".into()));
+        }
+        self.k = k as u64;
+        self.q_prev.copy_from_slice(&s[1..1 + n]);
+        self.q.copy_from_slice(&s[1 + n..1 + 2 * n]);
+        self.u.copy_from_slice(&s[1 + 2 * n..1 + 3 * n]);
+        self.p.copy_from_slice(&s[1 + 3 * n..1 + 3 * n + m]);
+        self.pt.copy_from_slice(&s[1 + 3 * n + m..1 + 3 * n + m + nf]);
+        for (c, &g) in gs.iter().enumerate() {
+            self.solver.guess[c] = g as u8;
+        }
+        self.refresh_gaps();
+        Ok(())
+    }
+}
