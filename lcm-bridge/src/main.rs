@@ -2,8 +2,8 @@
 
 use clap::{Args, Parser, Subcommand};
 use impactobs_lcm::config::ObserverArgs;
-use impactobs_lcm::lcm::{self, Lcm, LcmError};
-use impactobs_lcm::node::{Node, Stats};
+use impactobs_lcm::lcm::{Lcm, LcmError};
+use impactobs_lcm::node::{self, Node, Stats};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -98,27 +98,6 @@ fn make_node(c: &Common) -> Result<(Arc<Mutex<Node>>, String), String> {
     Ok((Arc::new(Mutex::new(node)), what))
 }
 
-fn subscribe_node(
-    lcm: &mut Lcm,
-    c: &Common,
-    node: &Arc<Mutex<Node>>,
-    output: Option<Lcm>,
-) -> Result<lcm::SubscriptionId, String> {
-    let out_ch = lcm::channel(&c.out_channel).map_err(|e| e.to_string())?;
-    let node = Arc::clone(node);
-    lcm.subscribe(&lcm::exact_channel_regex(&c.in_channel), move |msg, publisher| {
-        let mut n = node.lock().unwrap_or_else(|p| p.into_inner());
-        let ok = n.on_message(msg.data).map(|buf| match &output {
-            Some(out) => out.publish(&out_ch, buf).is_ok(),
-            None => publisher.publish(&out_ch, buf).is_ok(),
-        });
-        if let Some(ok) = ok {
-            n.published(ok);
-        }
-    })
-    .map_err(|e| e.to_string())
-}
-
 fn finish(c: &Common, node: &Arc<Mutex<Node>>) -> Result<(), String> {
     let stats: Stats = node.lock().unwrap_or_else(|p| p.into_inner()).stats().clone();
     eprint!("impactobs-lcm: summary: {}", stats.summary());
@@ -134,7 +113,7 @@ fn run_live(a: LiveArgs) -> Result<(), String> {
     let (node, what) = make_node(c)?;
     let stop = stop_flag()?;
     let mut lcm = Lcm::new(&a.lcm_url).map_err(|e| e.to_string())?;
-    let sub = subscribe_node(&mut lcm, c, &node, None)?;
+    let sub = node::attach(&mut lcm, &node, &c.in_channel, &c.out_channel, None).map_err(|e| e.to_string())?;
     lcm.set_queue_capacity(sub, a.queue_capacity).map_err(|e| e.to_string())?;
     let url = if a.lcm_url.is_empty() { "liblcm default URL" } else { a.lcm_url.as_str() };
     eprintln!("impactobs-lcm: {}; listening on {} -> {} ({})", what, c.in_channel, c.out_channel, url);
@@ -161,7 +140,7 @@ fn run_replay(a: ReplayArgs) -> Result<(), String> {
         .map_err(|e| format!("cannot write log {}: {}", a.output.display(), e))?;
     let mut input = Lcm::new(&file_url(&a.input, "mode=r&speed=0")?)
         .map_err(|_| format!("cannot read log {} (not an LCM log, or empty)", a.input.display()))?;
-    subscribe_node(&mut input, c, &node, Some(output))?;
+    node::attach(&mut input, &node, &c.in_channel, &c.out_channel, Some(output)).map_err(|e| e.to_string())?;
     eprintln!("impactobs-lcm: {}; replaying {} -> {}", what, a.input.display(), a.output.display());
     // The file provider returns an error from lcm_handle at the end of the log.
     while !stop.load(Ordering::Relaxed) {

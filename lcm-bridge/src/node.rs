@@ -16,11 +16,13 @@
 //! decoded into reused vectors and the estimate encoded into a reused buffer.
 
 use crate::codec::DecodeError;
+use crate::lcm::{self, Lcm, LcmError, SubscriptionId};
 use crate::types::{Measurement, StateEstimate};
 use hdrhistogram::Histogram;
 use impactobs_core::model::Model;
 use impactobs_core::observer::{self, Observer, ObserverConfig, Sample};
 use std::fmt::Write as _;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Why a message was dropped.
@@ -344,4 +346,29 @@ impl Node {
             self.stats.publish_errors += 1;
         }
     }
+}
+
+/// Subscribe `node` to `in_channel` on `lcm`: each measurement is stepped
+/// and its estimate published on `out_channel` — on `output` if given
+/// (replay into a log), else on the instance that received it.
+pub fn attach(
+    lcm: &mut Lcm,
+    node: &Arc<Mutex<Node>>,
+    in_channel: &str,
+    out_channel: &str,
+    output: Option<Lcm>,
+) -> Result<SubscriptionId, LcmError> {
+    let out_ch = lcm::channel(out_channel)?;
+    lcm::channel(in_channel)?;
+    let node = Arc::clone(node);
+    lcm.subscribe(&lcm::exact_channel_regex(in_channel), move |msg, publisher| {
+        let mut n = node.lock().unwrap_or_else(|p| p.into_inner());
+        let ok = n.on_message(msg.data).map(|buf| match &output {
+            Some(out) => out.publish(&out_ch, buf).is_ok(),
+            None => publisher.publish(&out_ch, buf).is_ok(),
+        });
+        if let Some(ok) = ok {
+            n.published(ok);
+        }
+    })
 }

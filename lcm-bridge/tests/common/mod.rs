@@ -302,7 +302,9 @@ pub fn oscillator_stream(model: &Model, dt: f64, n: usize) -> Vec<Measurement> {
         x.extend_from_slice(ps.u());
         let y: Vec<f64> = (0..p).map(|i| (0..2 * nd).map(|j| g[(i, j)] * x[j]).sum()).collect();
         let mut f = vec![0.0; s];
-        f[0] = exc.force(t);
+        if s > 0 {
+            f[0] = exc.force(t);
+        }
         let contact: Vec<bool> = (0..m).map(|j| k > 0 && ps.contact(j)).collect();
         out.push(Measurement {
             utime: (k as f64 * dt * 1e6).round() as i64,
