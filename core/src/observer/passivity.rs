@@ -1,15 +1,616 @@
-//! (in progress)
+//! Passivity-based observers for the discrete LCS (6.14), §6.4.
+//!
+//! * [`ObserverKind::Passivity`]: the Luenberger-type observer (6.34) with
+//!   gains L1, L2 certified by (6.40) / the LMI (6.41).
+//! * [`ObserverKind::ExtendedPassivity`]: the extended observer (6.42)–(6.45)
+//!   that also corrects with the next and the previous output.
+//!
+//! # Timing (what the estimate refers to)
+//!
+//! Sample k carries y_k = G x_k and f_k (= v_k), both taken at t_k.
+//!
+//! * Passivity (6.34): processing sample k yields x̂_{k+1}, a one-step
+//!   predictor: after `step(sample k)` the estimate refers to t_{k+1}
+//!   ([`Observer::estimate_offset`] = +1).
+//! * Extended (6.42): the update x̂_k -> x̂_{k+1} needs y_{k−1}, y_k and
+//!   y_{k+1} (the last through ŷ⁽⁻⁾_{k+1}), so x̂_{k+1} can only be formed
+//!   once sample k+1 has arrived. After `step(sample j)` the estimate is
+//!   x̂_j, the state at the time of the newest sample (`estimate_offset` =
+//!   0): a one-step latency compared with the predictor (6.34), whose
+//!   estimate after sample j is already x̂_{j+1}. Start-up: samples 0 and 1
+//!   only fill the buffer and the configured initial estimate is taken as
+//!   x̂_1; the first update (at sample 2) forms x̂_2. This way every update
+//!   has all three outputs and the error dynamics (6.44) hold from the
+//!   first step on (an update without y_{k−1} would not satisfy them).
+//!
+//! The constant c0 that affine constraint offsets add to ζ (see
+//! [`crate::lcs`]) enters ẑ like it enters ζ, so it cancels in the error
+//! dynamics (6.35)/(6.44).
+
 use super::*;
-pub struct PassivityObserver;
-impl PassivityObserver { pub fn new(_m: &Model, _c: &ObserverConfig) -> Result<Self, ObserverError> { Err(ObserverError::Config("not implemented yet".into())) } }
-impl Observer for PassivityObserver {
-    fn kind(&self) -> ObserverKind { unreachable!() }
-    fn dt(&self) -> f64 { unreachable!() }
-    fn reset(&mut self, _q: &[f64], _u: &[f64]) {}
-    fn step(&mut self, _s: &Sample) -> Result<(), ObserverError> { unreachable!() }
-    fn q_hat(&self) -> &[f64] { unreachable!() }
-    fn u_hat(&self) -> &[f64] { unreachable!() }
-    fn estimate_offset(&self) -> i32 { unreachable!() }
-    fn save_state(&self, _out: &mut Vec<u8>) {}
-    fn load_state(&mut self, _b: &[u8]) -> Result<(), ObserverError> { unreachable!() }
+use crate::analysis;
+use crate::lcp::LcpSolver;
+use crate::lcs::DiscreteLcs;
+use nalgebra::DVector;
+
+/// Observer (6.34) or (6.42)–(6.45) on the Paoli–Schatzman LCS (6.14).
+pub struct PassivityObserver {
+    kind: ObserverKind,
+    dt: f64,
+    dof: usize,
+    /// (p, s, m) for sample checks.
+    dims: (usize, usize, usize),
+    lcs: DiscreteLcs,
+    l1: DMatrix<f64>,
+    l2: DMatrix<f64>,
+    /// Extended only (0×0 otherwise).
+    l3: DMatrix<f64>,
+    l4: DMatrix<f64>,
+    l5: DMatrix<f64>,
+    l6: DMatrix<f64>,
+    /// GÃ (p×2n): past output by back-propagation q_{k−1} = q_k − Δt u_k (6.43).
+    g_back: DMatrix<f64>,
+    /// B̄ = B − L3 G B (6.44); B for the basic observer.
+    b_bar: DMatrix<f64>,
+    /// LCP matrix of ŵ: D̄ = D − L4 G B (6.44, Remark 6.7); D for the basic observer.
+    d_bar: DMatrix<f64>,
+    p_cert: DMatrix<f64>,
+    mu: f64,
+    lcp: LcpSolver,
+    fingerprint: u64,
+    // State.
+    x: DVector<f64>,
+    w_hat: DVector<f64>,
+    /// Extended: y_k, y_{k−1} (newest and previous sample) and f_k.
+    y_cur: DVector<f64>,
+    y_prev: DVector<f64>,
+    f_cur: DVector<f64>,
+    samples: u64,
+    // Scratch.
+    x_next: DVector<f64>,
+    x_pred: DVector<f64>,
+    e0: DVector<f64>,
+    e1: DVector<f64>,
+    e2: DVector<f64>,
+    qv: DVector<f64>,
+    z_lcp: DVector<f64>,
+    w_lcp: DVector<f64>,
 }
+
+fn shape(m: &DMatrix<f64>) -> (usize, usize) {
+    (m.nrows(), m.ncols())
+}
+
+fn check_gain(name: &str, m: &DMatrix<f64>, want: (usize, usize)) -> Result<(), ObserverError> {
+    if shape(m) != want {
+        return Err(ObserverError::Config(format!(
+            "gain {} must be {}×{}, is {}×{}",
+            name,
+            want.0,
+            want.1,
+            m.nrows(),
+            m.ncols()
+        )));
+    }
+    if m.iter().any(|x| !x.is_finite()) {
+        return Err(ObserverError::Config(format!("gain {} contains a non-finite number", name)));
+    }
+    Ok(())
+}
+
+/// True if no passivity gains were given (design them instead).
+fn gains_empty(g: &Gains, extended: bool) -> bool {
+    let mut all = vec![&g.l1, &g.l2, &g.p];
+    if extended {
+        all.extend([&g.l3, &g.l4, &g.l5, &g.l6]);
+    }
+    all.iter().all(|m| m.is_empty())
+}
+
+#[cfg(feature = "design")]
+fn design_gains(lcs: &DiscreteLcs, cfg: &ObserverConfig) -> Result<Gains, ObserverError> {
+    let d = crate::design::design(lcs, cfg.kind, &crate::design::DesignOptions::default())
+        .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;
+    match d.gains {
+        Some(g) if d.feasible() => Ok(g),
+        _ => Err(ObserverError::Config(format!(
+            "no certified {} gains for this model's output at dt = {} (LMI {:?}{}); \
+             the observer cannot run with this measurement",
+            cfg.kind,
+            cfg.dt,
+            d.outcome,
+            d.note.map(|n| format!(": {}", n)).unwrap_or_default()
+        ))),
+    }
+}
+
+#[cfg(not(feature = "design"))]
+fn design_gains(_lcs: &DiscreteLcs, cfg: &ObserverConfig) -> Result<Gains, ObserverError> {
+    Err(ObserverError::Config(format!(
+        "the {} observer needs gains with their certificate P and mu; this build has no LMI solver: \
+         run `impactobs design --model FILE --observer {} --dt {}` and pass the gains it returns",
+        cfg.kind, cfg.kind, cfg.dt
+    )))
+}
+
+impl PassivityObserver {
+    /// Builds the observer; refuses gains of the wrong size and gains whose
+    /// certificate (6.40) (or its extended analogue for (6.44)) does not hold.
+    /// Without gains it designs them (feature `design`).
+    pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
+        let extended = match cfg.kind {
+            ObserverKind::Passivity => false,
+            ObserverKind::ExtendedPassivity => true,
+            k => return Err(ObserverError::Config(format!("PassivityObserver cannot run kind {}", k))),
+        };
+        if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
+            return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));
+        }
+        let (n, m, p, s) = (model.dof(), model.num_constraints(), model.num_outputs(), model.num_inputs());
+        if extended && !model.output_is_position_only() {
+            return Err(ObserverError::Config(
+                "the extended passivity observer needs an output of positions only (G = [G_q 0]); \
+                 past outputs are back-propagated with q_{k-1} = q_k - dt u_k (§6.4)"
+                    .into(),
+            ));
+        }
+        let lcs = DiscreteLcs::new(model, cfg.dt);
+        let designed;
+        let gains = if gains_empty(&cfg.gains, extended) {
+            designed = design_gains(&lcs, cfg)?;
+            &designed
+        } else {
+            &cfg.gains
+        };
+        let ns = 2 * n;
+        check_gain("L1", &gains.l1, (ns, p))?;
+        check_gain("L2", &gains.l2, (m, p))?;
+        check_gain("P", &gains.p, (ns, ns))?;
+        if extended {
+            check_gain("L3", &gains.l3, (ns, p))?;
+            check_gain("L4", &gains.l4, (m, p))?;
+            check_gain("L5", &gains.l5, (ns, p))?;
+            check_gain("L6", &gains.l6, (m, p))?;
+        }
+        // (6.40) / its analogue for (6.44), checked by eigenvalues, and
+        // D (or D̄ = D − L4 G B) a P-matrix (Remark 6.7).
+        let cert = analysis::certify(&lcs, cfg.kind, gains);
+        if !cert.holds {
+            return Err(ObserverError::Config(format!(
+                "the {} gains are not certified for this model at dt = {}: {}; \
+                 run `impactobs design --model FILE --observer {} --dt {}` and use the gains, P and mu it returns",
+                cfg.kind,
+                cfg.dt,
+                cert.reason.unwrap_or_default(),
+                cfg.kind,
+                cfg.dt
+            )));
+        }
+        let err = analysis::error_dynamics(&lcs, cfg.kind, gains).map_err(ObserverError::Config)?;
+        // GÃ: past output by back-propagation (below (6.43)).
+        let g_back = &lcs.g * analysis::back_propagation(n, cfg.dt);
+        let (l3, l4, l5, l6) = if extended {
+            (gains.l3.clone(), gains.l4.clone(), gains.l5.clone(), gains.l6.clone())
+        } else {
+            let e = DMatrix::zeros(0, 0);
+            (e.clone(), e.clone(), e.clone(), e)
+        };
+        // B̄ = B − L3 G B and D̄ = D − L4 G B of (6.44) (B and D for (6.35)).
+        let (b_bar, d_bar) = (err.b_cl, err.d_cl);
+
+        let mut fp = Fingerprint::new();
+        fp.add_u64(cfg.kind as u64);
+        fp.add_f64(cfg.dt);
+        for mat in [&lcs.a, &lcs.b, &lcs.c, &lcs.d, &lcs.e, &lcs.f, &lcs.g, &gains.l1, &gains.l2, &l3, &l4, &l5, &l6] {
+            fp.add_matrix(mat);
+        }
+        fp.add_slice(lcs.c0.as_slice());
+
+        let mut obs = PassivityObserver {
+            kind: cfg.kind,
+            dt: cfg.dt,
+            dof: n,
+            dims: (p, s, m),
+            l1: gains.l1.clone(),
+            l2: gains.l2.clone(),
+            l3,
+            l4,
+            l5,
+            l6,
+            g_back,
+            b_bar,
+            d_bar,
+            p_cert: gains.p.clone(),
+            mu: gains.mu,
+            lcp: LcpSolver::new(m),
+            fingerprint: fp.finish(),
+            x: DVector::zeros(ns),
+            w_hat: DVector::zeros(m),
+            y_cur: DVector::zeros(p),
+            y_prev: DVector::zeros(p),
+            f_cur: DVector::zeros(s),
+            samples: 0,
+            x_next: DVector::zeros(ns),
+            x_pred: DVector::zeros(ns),
+            e0: DVector::zeros(p),
+            e1: DVector::zeros(p),
+            e2: DVector::zeros(p),
+            qv: DVector::zeros(m),
+            z_lcp: DVector::zeros(m),
+            w_lcp: DVector::zeros(m),
+            lcs,
+        };
+        obs.reset(&cfg.q0_hat, &cfg.u0_hat);
+        Ok(obs)
+    }
+
+    fn extended(&self) -> bool {
+        self.kind == ObserverKind::ExtendedPassivity
+    }
+
+    /// Full estimate x̂ = (q̂, û) (2n).
+    pub fn x_hat(&self) -> &[f64] {
+        self.x.as_slice()
+    }
+
+    /// Percussion estimate ŵ of the last update (m).
+    pub fn w_hat(&self) -> &[f64] {
+        self.w_hat.as_slice()
+    }
+
+    /// Certificate P of (6.40) the gains were checked with.
+    pub fn certificate(&self) -> (&DMatrix<f64>, f64) {
+        (&self.p_cert, self.mu)
+    }
+
+    /// Lyapunov function V(x̃) = x̃ᵀ P x̃ of §6.4 for the error x − x̂, with
+    /// `x_true` the state at the time the estimate refers to.
+    pub fn lyapunov(&self, x_true: &[f64]) -> f64 {
+        let ns = self.x.len();
+        if x_true.len() != ns {
+            return f64::NAN;
+        }
+        let mut v = 0.0;
+        for i in 0..ns {
+            let ei = x_true[i] - self.x[i];
+            for j in 0..ns {
+                v += ei * self.p_cert[(i, j)] * (x_true[j] - self.x[j]);
+            }
+        }
+        v
+    }
+
+    /// Solves 0 <= ẑ = d_bar ŵ + qv ⟂ ŵ >= 0 into `w_lcp` (ŵ) and `z_lcp` (ẑ).
+    fn solve_lcp(&mut self) -> Result<(), ObserverError> {
+        // LcpSolver's unknown is our ŵ, its slack our ẑ.
+        self.lcp
+            .solve(&self.d_bar, &self.qv, &mut self.w_lcp, &mut self.z_lcp)
+            .map(|_| ())
+            .map_err(|e| ObserverError::Numerics(format!("{} observer LCP: {}", self.kind, e)))
+    }
+
+    /// One update of (6.34) from sample k: x̂_k -> x̂_{k+1}.
+    fn step_basic(&mut self, y: &[f64], f: &[f64]) -> Result<(), ObserverError> {
+        let lcs = &self.lcs;
+        let yv = nalgebra::DVectorView::from_slice(y, y.len());
+        let fv = nalgebra::DVectorView::from_slice(f, f.len());
+        // e0 = y_k − G x̂_k
+        self.e0.copy_from(&yv);
+        self.e0.gemv(-1.0, &lcs.g, &self.x, 1.0);
+        // ẑ = C x̂ + D ŵ + F v + c0 + L2 e0
+        self.qv.copy_from(&lcs.c0);
+        self.qv.gemv(1.0, &lcs.c, &self.x, 1.0);
+        self.qv.gemv(1.0, &lcs.f, &fv, 1.0);
+        self.qv.gemv(1.0, &self.l2, &self.e0, 1.0);
+        self.solve_lcp()?;
+        let lcs = &self.lcs;
+        // x̂_{k+1} = A x̂ + B ŵ + E v + L1 e0
+        self.x_next.gemv(1.0, &lcs.a, &self.x, 0.0);
+        self.x_next.gemv(1.0, &lcs.b, &self.w_lcp, 1.0);
+        self.x_next.gemv(1.0, &lcs.e, &fv, 1.0);
+        self.x_next.gemv(1.0, &self.l1, &self.e0, 1.0);
+        Ok(())
+    }
+
+    /// One update of (6.42) once y_{k+1} (`y_next`) has arrived: x̂_k -> x̂_{k+1},
+    /// with y_k, y_{k−1}, v_k from the buffer (filled: samples >= 2).
+    fn step_extended(&mut self, y_next: &[f64]) -> Result<(), ObserverError> {
+        let lcs = &self.lcs;
+        let yv = nalgebra::DVectorView::from_slice(y_next, y_next.len());
+        // e0 = y_k − G x̂_k
+        self.e0.copy_from(&self.y_cur);
+        self.e0.gemv(-1.0, &lcs.g, &self.x, 1.0);
+        // x_pred = A x̂_k + E v_k; ŷ⁽⁻⁾_{k+1} = G (x_pred + B ŵ_k), so
+        // e1 = y_{k+1} − G x_pred − G B ŵ_k; the ŵ part is in D̄ and B̄.
+        self.x_pred.gemv(1.0, &lcs.a, &self.x, 0.0);
+        self.x_pred.gemv(1.0, &lcs.e, &self.f_cur, 1.0);
+        self.e1.copy_from(&yv);
+        self.e1.gemv(-1.0, &lcs.g, &self.x_pred, 1.0);
+        // e2 = y_{k−1} − G Ã x̂_k
+        self.e2.copy_from(&self.y_prev);
+        self.e2.gemv(-1.0, &self.g_back, &self.x, 1.0);
+        // ẑ = C x̂ + F v + c0 + L2 e0 + L4 e1 + L6 e2 + (D − L4 G B) ŵ
+        self.qv.copy_from(&lcs.c0);
+        self.qv.gemv(1.0, &lcs.c, &self.x, 1.0);
+        self.qv.gemv(1.0, &lcs.f, &self.f_cur, 1.0);
+        self.qv.gemv(1.0, &self.l2, &self.e0, 1.0);
+        self.qv.gemv(1.0, &self.l4, &self.e1, 1.0);
+        self.qv.gemv(1.0, &self.l6, &self.e2, 1.0);
+        self.solve_lcp()?;
+        // x̂_{k+1} = x_pred + (B − L3 G B) ŵ + L1 e0 + L3 e1 + L5 e2
+        self.x_next.copy_from(&self.x_pred);
+        self.x_next.gemv(1.0, &self.b_bar, &self.w_lcp, 1.0);
+        self.x_next.gemv(1.0, &self.l1, &self.e0, 1.0);
+        self.x_next.gemv(1.0, &self.l3, &self.e1, 1.0);
+        self.x_next.gemv(1.0, &self.l5, &self.e2, 1.0);
+        Ok(())
+    }
+
+    fn header(&self) -> StateHeader {
+        let (p, s, m) = self.dims;
+        StateHeader {
+            kind: self.kind,
+            dims: [self.dof as u32, m as u32, p as u32, s as u32, 0],
+            dt: self.dt,
+            fingerprint: self.fingerprint,
+        }
+    }
+}
+
+impl Observer for PassivityObserver {
+    fn kind(&self) -> ObserverKind {
+        self.kind
+    }
+
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Restarts from (q̂0, û0); lengths other than n leave the estimate
+    /// unchanged (build() has validated the configured one).
+    fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
+        let n = self.dof;
+        if q0_hat.len() == n && u0_hat.len() == n {
+            self.x.rows_mut(0, n).copy_from_slice(q0_hat);
+            self.x.rows_mut(n, n).copy_from_slice(u0_hat);
+        }
+        self.w_hat.fill(0.0);
+        self.y_cur.fill(0.0);
+        self.y_prev.fill(0.0);
+        self.f_cur.fill(0.0);
+        self.samples = 0;
+    }
+
+    fn step(&mut self, sample: &Sample) -> Result<(), ObserverError> {
+        check_sample(self.dims, sample)?;
+        if self.extended() {
+            if self.samples < 2 {
+                std::mem::swap(&mut self.y_prev, &mut self.y_cur);
+                self.y_cur.copy_from_slice(sample.y);
+                self.f_cur.copy_from_slice(sample.f);
+                self.samples += 1;
+                return Ok(());
+            }
+            self.step_extended(sample.y)?;
+        } else {
+            self.step_basic(sample.y, sample.f)?;
+        }
+        if self.x_next.iter().any(|v| !v.is_finite()) {
+            return Err(ObserverError::Numerics(format!("{} observer estimate became non-finite", self.kind)));
+        }
+        std::mem::swap(&mut self.x, &mut self.x_next);
+        self.w_hat.copy_from(&self.w_lcp);
+        if self.extended() {
+            std::mem::swap(&mut self.y_prev, &mut self.y_cur);
+            self.y_cur.copy_from_slice(sample.y);
+            self.f_cur.copy_from_slice(sample.f);
+        }
+        self.samples += 1;
+        Ok(())
+    }
+
+    fn q_hat(&self) -> &[f64] {
+        &self.x.as_slice()[..self.dof]
+    }
+
+    fn u_hat(&self) -> &[f64] {
+        &self.x.as_slice()[self.dof..]
+    }
+
+    /// +1 for (6.34) (one-step predictor), 0 for (6.42) (estimate at the
+    /// newest sample, available one step later than the predictor).
+    fn estimate_offset(&self) -> i32 {
+        if self.extended() {
+            0
+        } else {
+            1
+        }
+    }
+
+    fn save_state(&self, out: &mut Vec<u8>) {
+        let mut w = StateWriter::begin(out, &self.header(), self.samples);
+        w.f64s(self.x.as_slice());
+        w.f64s(self.w_hat.as_slice());
+        w.f64s(self.y_cur.as_slice());
+        w.f64s(self.y_prev.as_slice());
+        w.f64s(self.f_cur.as_slice());
+        w.finish();
+    }
+
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
+        let (p, s, m) = self.dims;
+        let ns = 2 * self.dof;
+        let mut r = StateReader::open(bytes, &self.header(), ns + m + 2 * p + s)?;
+        let samples = r.samples();
+        // Everything validated: now copy.
+        r.f64s_into(self.x.as_mut_slice());
+        r.f64s_into(self.w_hat.as_mut_slice());
+        r.f64s_into(self.y_cur.as_mut_slice());
+        r.f64s_into(self.y_prev.as_mut_slice());
+        r.f64s_into(self.f_cur.as_mut_slice());
+        self.samples = samples;
+        Ok(())
+    }
+}
+
+// ------------------------------------------------------------ state bytes
+//
+// Layout (little endian): magic "IMPOBSST", u32 format version, u32 kind,
+// 5 × u32 dimensions (n, m, p, s, window), f64 dt, u64 configuration
+// fingerprint, u64 samples processed, u32 number of f64 payload values,
+// the payload, u64 FNV-1a checksum of everything before it.
+
+const STATE_MAGIC: &[u8; 8] = b"IMPOBSST";
+const STATE_VERSION: u32 = 1;
+const STATE_HEADER_LEN: usize = 8 + 4 + 4 + 5 * 4 + 8 + 8 + 8 + 4;
+
+pub(super) struct StateHeader {
+    pub kind: ObserverKind,
+    pub dims: [u32; 5],
+    pub dt: f64,
+    pub fingerprint: u64,
+}
+
+/// FNV-1a, 64 bit: a fingerprint of the configuration and the checksum of
+/// saved states (corruption detection, not security).
+pub(super) struct Fingerprint(u64);
+
+impl Fingerprint {
+    pub fn new() -> Self {
+        Fingerprint(0xcbf2_9ce4_8422_2325)
+    }
+    pub fn add_bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    pub fn add_u64(&mut self, v: u64) {
+        self.add_bytes(&v.to_le_bytes());
+    }
+    pub fn add_f64(&mut self, v: f64) {
+        self.add_u64(v.to_bits());
+    }
+    pub fn add_slice(&mut self, v: &[f64]) {
+        self.add_u64(v.len() as u64);
+        for &x in v {
+            self.add_f64(x);
+        }
+    }
+    pub fn add_matrix(&mut self, m: &DMatrix<f64>) {
+        self.add_u64(m.nrows() as u64);
+        self.add_slice(m.as_slice());
+    }
+    pub fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+pub(super) struct StateWriter<'a> {
+    out: &'a mut Vec<u8>,
+    start: usize,
+    count_at: usize,
+    count: u32,
+}
+
+impl<'a> StateWriter<'a> {
+    pub fn begin(out: &'a mut Vec<u8>, h: &StateHeader, samples: u64) -> Self {
+        let start = out.len();
+        out.extend_from_slice(STATE_MAGIC);
+        out.extend_from_slice(&STATE_VERSION.to_le_bytes());
+        out.extend_from_slice(&(h.kind as u32).to_le_bytes());
+        for d in h.dims {
+            out.extend_from_slice(&d.to_le_bytes());
+        }
+        out.extend_from_slice(&h.dt.to_bits().to_le_bytes());
+        out.extend_from_slice(&h.fingerprint.to_le_bytes());
+        out.extend_from_slice(&samples.to_le_bytes());
+        let count_at = out.len();
+        out.extend_from_slice(&0u32.to_le_bytes());
+        StateWriter { out, start, count_at, count: 0 }
+    }
+    pub fn f64s(&mut self, v: &[f64]) {
+        for &x in v {
+            self.out.extend_from_slice(&x.to_le_bytes());
+        }
+        self.count += v.len() as u32;
+    }
+    pub fn finish(self) {
+        self.out[self.count_at..self.count_at + 4].copy_from_slice(&self.count.to_le_bytes());
+        let mut h = Fingerprint::new();
+        h.add_bytes(&self.out[self.start..]);
+        let sum = h.finish();
+        self.out.extend_from_slice(&sum.to_le_bytes());
+    }
+}
+
+pub(super) struct StateReader<'a> {
+    payload: &'a [u8],
+    samples: u64,
+}
+
+fn rd_u32(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().unwrap_or([0; 4]))
+}
+fn rd_u64(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().unwrap_or([0; 8]))
+}
+
+impl<'a> StateReader<'a> {
+    /// Validates everything (header, sizes, checksum, finite payload)
+    /// before anything is copied, so a failed load changes nothing.
+    pub fn open(bytes: &'a [u8], want: &StateHeader, values: usize) -> Result<Self, ObserverError> {
+        let bad = |s: String| Err(ObserverError::Config(format!("cannot load observer state: {}", s)));
+        let total = STATE_HEADER_LEN + 8 * values + 8;
+        if bytes.len() < STATE_HEADER_LEN || &bytes[..8] != STATE_MAGIC {
+            return bad("not an impactobs observer state".into());
+        }
+        if bytes.len() != total {
+            return bad(format!("expected {} bytes for this observer, got {}", total, bytes.len()));
+        }
+        let mut h = Fingerprint::new();
+        h.add_bytes(&bytes[..total - 8]);
+        if h.finish() != rd_u64(bytes, total - 8) {
+            return bad("checksum mismatch (corrupted bytes)".into());
+        }
+        let version = rd_u32(bytes, 8);
+        if version != STATE_VERSION {
+            return bad(format!("format version {} is not supported (expected {})", version, STATE_VERSION));
+        }
+        let kind = rd_u32(bytes, 12);
+        if kind != want.kind as u32 {
+            let name = ObserverKind::from_index(kind as i64).map(|k| k.name()).unwrap_or("unknown");
+            return bad(format!("state is from a {} observer, this is a {} observer", name, want.kind));
+        }
+        for (i, &d) in want.dims.iter().enumerate() {
+            if rd_u32(bytes, 16 + 4 * i) != d {
+                return bad("state is from a model with other dimensions".into());
+            }
+        }
+        if rd_u64(bytes, 36) != want.dt.to_bits() {
+            return bad(format!("state is for dt = {}, this observer has dt = {}", f64::from_bits(rd_u64(bytes, 36)), want.dt));
+        }
+        if rd_u64(bytes, 44) != want.fingerprint {
+            return bad("state is from an observer with another model or other gains".into());
+        }
+        if rd_u32(bytes, 60) as usize != values {
+            return bad("wrong number of values".into());
+        }
+        let payload = &bytes[STATE_HEADER_LEN..total - 8];
+        if payload.chunks_exact(8).any(|c| !f64::from_le_bytes(c.try_into().unwrap_or([0; 8])).is_finite()) {
+            return bad("non-finite number in the state".into());
+        }
+        Ok(StateReader { payload, samples: rd_u64(bytes, 52) })
+    }
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+    pub fn f64s_into(&mut self, dst: &mut [f64]) {
+        let (head, rest) = self.payload.split_at(8 * dst.len());
+        for (d, c) in dst.iter_mut().zip(head.chunks_exact(8)) {
+            *d = f64::from_le_bytes(c.try_into().unwrap_or([0; 8]));
+        }
+        self.payload = rest;
+    }
+}
+
