@@ -118,6 +118,7 @@ pub struct LcpSolver {
     sub_rhs: Vec<f64>,
     max_pivots: usize,
     last_pivots: usize,
+    fast_paths: bool,
 }
 
 impl LcpSolver {
@@ -135,8 +136,9 @@ impl LcpSolver {
             resid: vec![0.0; n],
             sub: vec![0.0; if n <= ENUMERATION_MAX_DIM { n * n } else { 0 }],
             sub_rhs: vec![0.0; if n <= ENUMERATION_MAX_DIM { n } else { 0 }],
-            max_pivots: 1000 + 100 * n,
+            max_pivots: 10_000 + 100 * n,
             last_pivots: 0,
+            fast_paths: true,
         }
     }
 
@@ -144,13 +146,21 @@ impl LcpSolver {
         self.n
     }
 
-    /// Maximum number of Lemke pivots before giving up (default 1000 + 100 n).
+    /// Maximum number of Lemke pivots before giving up (default
+    /// 10 000 + 100 n; lexicographic Lemke cannot cycle, so this only
+    /// bounds the work on hard problems such as Murty's 2^n examples).
     pub fn pivot_limit(&self) -> usize {
         self.max_pivots
     }
 
     pub fn set_pivot_limit(&mut self, limit: usize) {
         self.max_pivots = limit.max(1);
+    }
+
+    /// Enables (default) or disables the scalar and diagonal fast paths,
+    /// e.g. to cross-check them against Lemke. The q >= 0 exit stays.
+    pub fn set_fast_paths(&mut self, on: bool) {
+        self.fast_paths = on;
     }
 
     /// Solves w = M z + q, 0 <= z ⟂ w >= 0, writing z and w (length n).
@@ -206,7 +216,7 @@ impl LcpSolver {
             }
             return Ok(LcpInfo { pivots: 0, method: LcpMethod::Trivial });
         }
-        if n == 1 || is_diagonal(m) {
+        if self.fast_paths && (n == 1 || is_diagonal(m)) {
             for i in 0..n {
                 let (qi, mii) = (q[i], m[(i, i)]);
                 if qi >= 0.0 {
@@ -228,23 +238,34 @@ impl LcpSolver {
             return Ok(LcpInfo { pivots: 0, method });
         }
 
-        let (pivots, failure) = match self.lemke(m, q) {
+        let failure = match self.lemke(m, q) {
             Ok(p) => match self.extract_and_verify(m, q, z, w) {
                 Ok(()) => return Ok(LcpInfo { pivots: p, method: LcpMethod::Lemke }),
-                Err(e) => (p, e),
+                Err(r) => LemkeFailure::Inaccurate(r),
             },
-            Err(e) => (self.last_pivots, e),
+            Err(f) => f,
         };
-        if n > ENUMERATION_MAX_DIM {
-            return Err(failure);
-        }
-        if self.enumerate(m, q, z, w) {
+        let pivots = self.last_pivots;
+        let enumerated = n <= ENUMERATION_MAX_DIM;
+        if enumerated && self.enumerate(m, q, z, w) {
             return Ok(LcpInfo { pivots, method: LcpMethod::Enumeration });
         }
-        let LcpError::NoSolution { reason } = failure else { return Err(failure) };
-        Err(LcpError::NoSolution {
-            reason: format!("{}; none of the 2^{} complementary bases gives a solution either", reason, n),
-        })
+        // Only now, on the way out with no solution, build the message.
+        let mut reason = match failure {
+            LemkeFailure::Ray => format!(
+                "Lemke's method ended on a secondary ray after {} pivots (for copositive-plus M this proves there is no solution)",
+                pivots
+            ),
+            LemkeFailure::PivotLimit => format!("Lemke's method reached its pivot limit ({})", self.max_pivots),
+            LemkeFailure::Inaccurate(r) => format!(
+                "Lemke's final basis fails verification (min w = {:e}, max |z_i w_i| = {:e}, tolerance {:e})",
+                r.min_w, r.max_zw, r.tol
+            ),
+        };
+        if enumerated {
+            reason.push_str(&format!("; none of the 2^{} complementary bases gives a solution either", n));
+        }
+        Err(LcpError::NoSolution { reason })
     }
 
     /// Tries every complementary basis: z_α = −M_αα⁻¹ q_α for each
@@ -309,7 +330,7 @@ impl LcpSolver {
 
     /// Runs Lemke's method on the normalised problem (M/α, q/β); on
     /// success the tableau holds a complementary basis (z0 nonbasic).
-    fn lemke<R, C, S, RQ, SQ>(&mut self, m: &Matrix<f64, R, C, S>, q: &Matrix<f64, RQ, U1, SQ>) -> Result<usize, LcpError>
+    fn lemke<R, C, S, RQ, SQ>(&mut self, m: &Matrix<f64, R, C, S>, q: &Matrix<f64, RQ, U1, SQ>) -> Result<usize, LemkeFailure>
     where
         R: Dim,
         C: Dim,
@@ -335,8 +356,9 @@ impl LcpSolver {
         }
 
         // z0 enters; the lexicographically smallest (q_i, e_iᵀ) leaves.
+        self.last_pivots = 0;
         let Some(r) = self.ratio_test(z0, -1.0) else {
-            return Err(LcpError::NoSolution { reason: "no pivot row for the artificial variable (non-finite data?)".into() });
+            return Err(LemkeFailure::Ray);
         };
         let mut leaving = self.basis[r];
         self.pivot(r, z0);
@@ -345,21 +367,15 @@ impl LcpSolver {
             let entering = if leaving < n { leaving + n } else { leaving - n };
             self.last_pivots = pivots;
             if pivots >= self.max_pivots {
-                return Err(LcpError::NoSolution {
-                    reason: format!("Lemke's method reached its pivot limit ({})", self.max_pivots),
-                });
+                return Err(LemkeFailure::PivotLimit);
             }
             let Some(r) = self.ratio_test(entering, 1.0) else {
-                return Err(LcpError::NoSolution {
-                    reason: format!(
-                        "Lemke's method ended on a secondary ray after {} pivots (no solution exists if M is copositive-plus)",
-                        pivots
-                    ),
-                });
+                return Err(LemkeFailure::Ray);
             };
             leaving = self.basis[r];
             self.pivot(r, entering);
             pivots += 1;
+            self.last_pivots = pivots;
             if leaving == z0 {
                 return Ok(pivots);
             }
@@ -449,7 +465,7 @@ impl LcpSolver {
         q: &Matrix<f64, RQ, U1, SQ>,
         z: &mut Matrix<f64, RZ, U1, SZ>,
         w: &mut Matrix<f64, RW, U1, SW>,
-    ) -> Result<(), LcpError>
+    ) -> Result<(), Residual>
     where
         R: Dim,
         C: Dim,
@@ -500,13 +516,16 @@ impl LcpSolver {
                 z[v - n] = self.xb[k].max(0.0);
             }
         }
-        verify(m, q, z, w).map_err(|r| LcpError::NoSolution {
-            reason: format!(
-                "Lemke's final basis fails verification (min w = {:e}, max |z_i w_i| = {:e}, tolerance {:e})",
-                r.min_w, r.max_zw, r.tol
-            ),
-        })
+        verify(m, q, z, w)
     }
+}
+
+/// How a Lemke run failed (no allocation until it is reported).
+#[derive(Clone, Copy, Debug)]
+enum LemkeFailure {
+    Ray,
+    PivotLimit,
+    Inaccurate(Residual),
 }
 
 /// Why a candidate failed verification.
