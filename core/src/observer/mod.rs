@@ -5,12 +5,38 @@
 //! driven by the same measurement stream: outputs y_k = G x_k (+ noise),
 //! force inputs f_k and contact flags χ ("contact occurred during this
 //! step"). Which of them an observer reads is given by [`ObserverKind::inputs`].
+//!
+//! # Timing
+//!
+//! Sample k is taken at t_k = t_0 + kΔt. Its contact flags cover the
+//! interval (t_{k−1}, t_k] that the sample closes. What the estimate after
+//! `step(sample k)` refers to is [`Observer::estimate_offset`]:
+//!
+//! - simulation, baumann-leine, tanwani-reduced, tanwani-full: **0**, the
+//!   estimate is x̂(t_k). Sample k advances the observer over
+//!   (t_{k−1}, t_k] with the force at the midpoint taken as ½(f_{k−1} + f_k),
+//!   the measured positions at both ends (Tanwani) and the contact flags
+//!   of that interval (Baumann & Leine). The first sample after
+//!   construction or `reset` only anchors the initial estimate at t_0: it
+//!   is stored, the estimate stays the initial one (Tanwani reduced takes
+//!   its positions from the sample, as always).
+//! - the discrete observers of chapter 6 state their own offset in their
+//!   module (+1: predictor x̂_{k+1}; −1: one step latency).
+//!
+//! # Saved state
+//!
+//! `save_state` writes little-endian bytes: the header of [`StateWriter`]
+//! (magic, format version, kind, model dimensions) followed by the
+//! observer's variables. `load_state` checks header and length and
+//! rejects non-finite numbers, so a state can only be restored into an
+//! observer of the same kind and dimensions.
 
 pub mod simulation;
 pub mod baumann_leine;
 pub mod tanwani;
 pub mod passivity;
 pub mod deadbeat;
+pub mod midpoint;
 
 use crate::model::Model;
 use nalgebra::DMatrix;
@@ -125,6 +151,45 @@ pub struct ObserverConfig {
     pub contact_threshold: f64,
 }
 
+/// Default [`ObserverConfig::contact_threshold`] (m): 30 µm. Above the
+/// distance a mass rebounds within one 1 ms step at the seed's impact
+/// velocities (ε|γ⁻|Δt ≈ 0.056 · 0.5 m/s · 1 ms = 28 µm), so the step that
+/// contains an impact is seen as closed, and far above the position noise
+/// of the virtual experiment (σ = 1 µm).
+pub const DEFAULT_CONTACT_THRESHOLD: f64 = 3e-5;
+
+/// The Tanwani gains of the seed's experiment (§7.3): L = 150 and
+/// L1 = L2 = 150 I.
+pub const SEED_TANWANI_GAIN: f64 = 150.0;
+
+impl ObserverConfig {
+    /// A configuration with zero initial estimate (as in §7.5), the default
+    /// contact threshold and default gains where the seed gives them:
+    /// Tanwani L = 150, L1 = L2 = 150 I (§7.3). Passivity-type observers
+    /// get empty gains (design them with `impactobs_core::design`).
+    pub fn new(model: &Model, kind: ObserverKind, dt: f64) -> ObserverConfig {
+        let n = model.dof();
+        let mut gains = Gains::default();
+        match kind {
+            ObserverKind::TanwaniReduced => gains.l = SEED_TANWANI_GAIN,
+            ObserverKind::TanwaniFull => {
+                gains.l = SEED_TANWANI_GAIN;
+                gains.l1 = DMatrix::identity(n, n) * SEED_TANWANI_GAIN;
+                gains.l2 = DMatrix::identity(n, n) * SEED_TANWANI_GAIN;
+            }
+            _ => {}
+        }
+        ObserverConfig {
+            kind,
+            dt,
+            gains,
+            q0_hat: vec![0.0; n],
+            u0_hat: vec![0.0; n],
+            contact_threshold: DEFAULT_CONTACT_THRESHOLD,
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub enum ObserverError {
     /// Configuration that cannot work (wrong gain sizes, uncertified gains, ...).
@@ -218,4 +283,131 @@ pub fn check_sample(model_dims: (usize, usize, usize), s: &Sample) -> Result<(),
         return Err(ObserverError::BadSample("non-finite number in y or f".into()));
     }
     Ok(())
+}
+
+/// Model dimensions an observer state is tied to: (n, m, s, p).
+pub fn model_dims(model: &Model) -> [u32; 4] {
+    [model.dof() as u32, model.num_constraints() as u32, model.num_inputs() as u32, model.num_outputs() as u32]
+}
+
+const STATE_MAGIC: &[u8; 4] = b"IOBS";
+const STATE_VERSION: u8 = 1;
+const STATE_HEADER_LEN: usize = 4 + 1 + 1 + 2 + 16;
+
+/// Writes an observer state: header `IOBS`, format version (u8), kind
+/// (u8), two reserved zero bytes, n, m, s, p (u32 each), then the values
+/// appended with [`StateWriter::f64s`] / [`StateWriter::flag`], all
+/// little-endian.
+pub struct StateWriter<'a> {
+    out: &'a mut Vec<u8>,
+}
+
+impl<'a> StateWriter<'a> {
+    pub fn new(out: &'a mut Vec<u8>, kind: ObserverKind, dims: [u32; 4]) -> StateWriter<'a> {
+        out.extend_from_slice(STATE_MAGIC);
+        out.push(STATE_VERSION);
+        out.push(kind as u8);
+        out.extend_from_slice(&[0, 0]);
+        for d in dims {
+            out.extend_from_slice(&d.to_le_bytes());
+        }
+        StateWriter { out }
+    }
+    pub fn f64s(&mut self, xs: &[f64]) -> &mut Self {
+        for x in xs {
+            self.out.extend_from_slice(&x.to_le_bytes());
+        }
+        self
+    }
+    pub fn flag(&mut self, b: bool) -> &mut Self {
+        self.out.push(b as u8);
+        self
+    }
+    /// Small codes (e.g. a contact solver's warm start), one byte each.
+    pub fn codes(&mut self, c: &[u8]) -> &mut Self {
+        self.out.extend_from_slice(c);
+        self
+    }
+}
+
+/// Reads what [`StateWriter`] wrote, checking every field.
+pub struct StateReader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> StateReader<'a> {
+    /// Checks the header against the expected kind and dimensions.
+    pub fn new(bytes: &'a [u8], kind: ObserverKind, dims: [u32; 4]) -> Result<StateReader<'a>, ObserverError> {
+        let bad = |m: String| ObserverError::Config(format!("cannot load observer state: {}", m));
+        if bytes.len() < STATE_HEADER_LEN || &bytes[..4] != STATE_MAGIC {
+            return Err(bad("not an impactobs observer state (bad header)".into()));
+        }
+        if bytes[4] != STATE_VERSION {
+            return Err(bad(format!("format version {} is not supported (expected {})", bytes[4], STATE_VERSION)));
+        }
+        if bytes[5] != kind as u8 {
+            let saved = ObserverKind::from_index(bytes[5] as i64).map(|k| k.name()).unwrap_or("unknown");
+            return Err(bad(format!("it was saved by a {} observer, this is {}", saved, kind.name())));
+        }
+        let mut saved = [0u32; 4];
+        for (i, d) in saved.iter_mut().enumerate() {
+            let o = 8 + 4 * i;
+            *d = u32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]]);
+        }
+        if saved != dims {
+            return Err(bad(format!(
+                "model dimensions (n, m, s, p) = {:?} differ from this observer's {:?}",
+                saved, dims
+            )));
+        }
+        Ok(StateReader { bytes, pos: STATE_HEADER_LEN })
+    }
+    pub fn f64s(&mut self, xs: &mut [f64]) -> Result<&mut Self, ObserverError> {
+        let need = 8 * xs.len();
+        if self.bytes.len() < self.pos + need {
+            return Err(ObserverError::Config("cannot load observer state: it is truncated".into()));
+        }
+        for x in xs.iter_mut() {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&self.bytes[self.pos..self.pos + 8]);
+            *x = f64::from_le_bytes(b);
+            self.pos += 8;
+            if !x.is_finite() {
+                return Err(ObserverError::Config("cannot load observer state: it contains a non-finite number".into()));
+            }
+        }
+        Ok(self)
+    }
+    pub fn flag(&mut self) -> Result<bool, ObserverError> {
+        if self.bytes.len() <= self.pos {
+            return Err(ObserverError::Config("cannot load observer state: it is truncated".into()));
+        }
+        let b = self.bytes[self.pos];
+        self.pos += 1;
+        match b {
+            0 => Ok(false),
+            1 => Ok(true),
+            _ => Err(ObserverError::Config("cannot load observer state: a flag byte is neither 0 nor 1".into())),
+        }
+    }
+    /// Reads `c.len()` code bytes (validated by the caller).
+    pub fn codes(&mut self, c: &mut [u8]) -> Result<&mut Self, ObserverError> {
+        if self.bytes.len() < self.pos + c.len() {
+            return Err(ObserverError::Config("cannot load observer state: it is truncated".into()));
+        }
+        c.copy_from_slice(&self.bytes[self.pos..self.pos + c.len()]);
+        self.pos += c.len();
+        Ok(self)
+    }
+    /// Fails if bytes are left over.
+    pub fn finish(&self) -> Result<(), ObserverError> {
+        if self.pos != self.bytes.len() {
+            return Err(ObserverError::Config(format!(
+                "cannot load observer state: {} unexpected trailing bytes",
+                self.bytes.len() - self.pos
+            )));
+        }
+        Ok(())
+    }
 }

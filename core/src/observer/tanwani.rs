@@ -1,28 +1,497 @@
-//! (in progress)
+//! Tanwani et al.: observers with all positions measured (§5.2), with the
+//! non-opening Coulomb friction of known normal force (Remark 5.4).
+//!
+//! - reduced (velocity) observer (5.22) with the contact laws (5.23),
+//!   scalar gain L = L·I, condition (7.4);
+//! - full-state observer (5.26)–(5.27), gains L, L1, L2, condition (7.5).
+//!
+//! Both are time-stepped as measure differential inclusions in the manner
+//! of Moreau (3.59)–(3.62). The contact law of constraint i is active in
+//! the step (t_{k−1}, t_k] when the gap computed from the measured
+//! positions is at most `ObserverConfig::contact_threshold` at either end
+//! of the step, min(g_i(q_{k−1}), g_i(q_k)) <= threshold — the threshold
+//! detection of §7.5.
+//!
+//! The correction term M L (u − û) dt of (5.24) = M L (dq − û dt) is
+//! integrated with the measured increment q_k − q_{k−1} and the trapezoidal
+//! rule for û, which is exactly the z-form (5.22) / (5.26) over the step
+//! (z = û − L q changes by Δû − L Δq). The effective mass of the step is
+//! therefore A = M (1 + ½ Δt L), and
+//!
+//! ```text
+//! û_k = û_{k−1} + A⁻¹ Δt (B f_M − D û_{k−1} − K q_M + c_full)
+//!       + L/(1 + ½ΔtL) (q_k − q_{k−1} − Δt û_{k−1}) + A⁻¹ W P
+//! ```
+//!
+//! with q_M = ½(q_{k−1} + q_k) the measured midpoint (ĥ(t, q, û) of (5.22)
+//! evaluated at measured positions) and c_full = L2 (q − q̂)_M for the full
+//! observer (zero for the reduced one).
+
+use super::midpoint::ContactImpulses;
 use super::*;
-pub struct TanwaniReducedObserver;
-impl TanwaniReducedObserver { pub fn new(_m: &Model, _c: &ObserverConfig) -> Result<Self, ObserverError> { Err(ObserverError::Config("not implemented yet".into())) } }
-pub struct TanwaniFullObserver;
-impl TanwaniFullObserver { pub fn new(_m: &Model, _c: &ObserverConfig) -> Result<Self, ObserverError> { Err(ObserverError::Config("not implemented yet".into())) } }
-impl Observer for TanwaniReducedObserver {
-    fn kind(&self) -> ObserverKind { unreachable!() }
-    fn dt(&self) -> f64 { unreachable!() }
-    fn reset(&mut self, _q: &[f64], _u: &[f64]) {}
-    fn step(&mut self, _s: &Sample) -> Result<(), ObserverError> { unreachable!() }
-    fn q_hat(&self) -> &[f64] { unreachable!() }
-    fn u_hat(&self) -> &[f64] { unreachable!() }
-    fn estimate_offset(&self) -> i32 { unreachable!() }
-    fn save_state(&self, _out: &mut Vec<u8>) {}
-    fn load_state(&mut self, _b: &[u8]) -> Result<(), ObserverError> { unreachable!() }
+use nalgebra::{DMatrix, DVector};
+
+/// Checks that `m` is symmetric positive definite (relative tolerance).
+fn is_spd(m: &DMatrix<f64>) -> bool {
+    if m.nrows() != m.ncols() || m.nrows() == 0 {
+        return false;
+    }
+    let scale = m.amax().max(f64::MIN_POSITIVE);
+    if (m - m.transpose()).amax() > 1e-12 * scale {
+        return false;
+    }
+    m.clone().cholesky().is_some() && m.symmetric_eigenvalues().min() > 1e-14 * scale
 }
+
+/// Symmetric part is positive definite (xᵀ m x > 0 for all x ≠ 0).
+fn is_positive_definite(m: &DMatrix<f64>) -> bool {
+    is_spd(&((m + m.transpose()) * 0.5))
+}
+
+fn is_diagonal(m: &DMatrix<f64>) -> bool {
+    (0..m.nrows()).all(|i| (0..m.ncols()).all(|j| i == j || m[(i, j)] == 0.0))
+}
+
+/// Gain condition (7.4): D + M L ≻ 0.
+pub fn check_velocity_gain(model: &Model, l: f64) -> Result<(), String> {
+    if !l.is_finite() {
+        return Err(format!("gain L = {} is not finite", l));
+    }
+    if !is_positive_definite(&(&model.damping + &model.mass * l)) {
+        let bound = (0..model.dof())
+            .map(|i| -model.damping[(i, i)] / model.mass[(i, i)])
+            .fold(f64::NEG_INFINITY, f64::max);
+        return Err(format!(
+            "gain L = {} violates condition (7.4): D + M L must be positive definite{}",
+            l,
+            if is_diagonal(&model.mass) && is_diagonal(&model.damping) {
+                format!(" (here: L > {:.6})", bound)
+            } else {
+                String::new()
+            }
+        ));
+    }
+    Ok(())
+}
+
+/// Gain condition (7.5) with the structural requirements of (5.26):
+/// L > 0, L1 = L1ᵀ ≻ 0, L2 = L2ᵀ ≻ 0, L1 L2 ≻ 0 and D + M L ≻ 0.
+pub fn check_full_gains(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMatrix<f64>) -> Result<(), String> {
+    let n = model.dof();
+    if !(l > 0.0 && l.is_finite()) {
+        return Err(format!("the full Tanwani observer needs a gain L > 0 (5.26), got {}", l));
+    }
+    for (name, g) in [("L1", l1), ("L2", l2)] {
+        if g.shape() != (n, n) {
+            return Err(format!("gain {} must be {}×{}, is {}×{}", name, n, n, g.nrows(), g.ncols()));
+        }
+        if g.iter().any(|x| !x.is_finite()) || !is_spd(g) {
+            return Err(format!("gain {} must be symmetric positive definite (5.26)", name));
+        }
+    }
+    if !is_positive_definite(&(l1 * l2)) {
+        return Err("gains violate condition (7.5): L1 L2 must be positive definite".into());
+    }
+    check_velocity_gain(model, l).map_err(|e| e.replace("(7.4)", "(7.5)"))
+}
+
+/// What both Tanwani observers share: measured positions, the threshold
+/// contact detection (5.23) and the velocity step.
+struct TanwaniCore {
+    dt: f64,
+    dims: [u32; 4],
+    threshold: f64,
+    /// L/(1 + ½ΔtL).
+    c: f64,
+    /// A⁻¹ = M⁻¹/(1 + ½ΔtL).
+    ainv: DMatrix<f64>,
+    damping: DMatrix<f64>,
+    stiffness: DMatrix<f64>,
+    force_input: DMatrix<f64>,
+    /// q = S⁺ y with S the position block of G.
+    s_pinv: DMatrix<f64>,
+    contact: ContactImpulses,
+    eps: Vec<f64>,
+    f_prev: Vec<f64>,
+    q_prev: DVector<f64>,
+    started: bool,
+    // work space
+    q_meas: DVector<f64>,
+    q_mid: DVector<f64>,
+    y: DVector<f64>,
+    fgen: DVector<f64>,
+    u_free: DVector<f64>,
+    u_next: DVector<f64>,
+    gaps: Vec<f64>,
+    gaps_prev: Vec<f64>,
+    gamma: Vec<f64>,
+    active: Vec<bool>,
+    restitution_term: Vec<f64>,
+    p_n: Vec<f64>,
+    p_t: Vec<f64>,
+}
+
+impl TanwaniCore {
+    fn new(model: &Model, cfg: &ObserverConfig, l: f64) -> Result<TanwaniCore, ObserverError> {
+        let n = model.dof();
+        let m = model.num_constraints();
+        let p = model.num_outputs();
+        if !model.output_is_position_only() {
+            return Err(ObserverError::Config(
+                "the Tanwani observers need measured positions: the output matrix G must read positions only".into(),
+            ));
+        }
+        let s = model.output.columns(0, n).into_owned();
+        let sv = s.singular_values();
+        if sv.len() < n || sv.min() <= 1e-10 * sv.max() {
+            return Err(ObserverError::Config(format!(
+                "the Tanwani observers need all {} positions measured: the position block of G has rank below {}",
+                n, n
+            )));
+        }
+        let s_pinv = s.clone().pseudo_inverse(0.0).map_err(|e| ObserverError::Config(e.to_string()))?;
+        if !(cfg.contact_threshold.is_finite()) {
+            return Err(ObserverError::Config("contact_threshold must be a finite number".into()));
+        }
+        let factor = 1.0 + 0.5 * cfg.dt * l;
+        if !(factor > 0.0) {
+            return Err(ObserverError::Config(format!(
+                "gain L = {} is too negative for the step Δt = {} (needs 1 + ΔtL/2 > 0)",
+                l, cfg.dt
+            )));
+        }
+        let a = &model.mass * factor;
+        let ainv = model.mass.clone().cholesky().ok_or_else(|| ObserverError::Config("mass matrix is not SPD".into()))?.inverse()
+            / factor;
+        Ok(TanwaniCore {
+            dt: cfg.dt,
+            dims: model_dims(model),
+            threshold: cfg.contact_threshold,
+            c: l / factor,
+            ainv,
+            damping: model.damping.clone(),
+            stiffness: model.stiffness.clone(),
+            force_input: model.force_input.clone(),
+            s_pinv,
+            contact: ContactImpulses::new(model, &a, cfg.dt).map_err(ObserverError::Config)?,
+            eps: model.constraints.iter().map(|c| c.restitution).collect(),
+            f_prev: vec![0.0; model.num_inputs()],
+            q_prev: DVector::zeros(n),
+            started: false,
+            q_meas: DVector::zeros(n),
+            q_mid: DVector::zeros(n),
+            y: DVector::zeros(p),
+            fgen: DVector::zeros(n),
+            u_free: DVector::zeros(n),
+            u_next: DVector::zeros(n),
+            gaps: vec![0.0; m],
+            gaps_prev: vec![0.0; m],
+            gamma: vec![0.0; m],
+            active: vec![false; m],
+            restitution_term: vec![0.0; m],
+            p_n: vec![0.0; m],
+            p_t: vec![0.0; model.num_friction()],
+        })
+    }
+
+    /// Validates the sample and sets q_meas = S⁺ y, q_mid = ½(q_{k−1} + q_k).
+    fn read(&mut self, s: &Sample) -> Result<(), ObserverError> {
+        let d = self.dims;
+        check_sample((d[3] as usize, d[2] as usize, d[1] as usize), s)?;
+        self.y.copy_from_slice(s.y);
+        self.q_meas.gemv(1.0, &self.s_pinv, &self.y, 0.0);
+        self.q_mid.copy_from(&self.q_prev);
+        self.q_mid += &self.q_meas;
+        self.q_mid *= 0.5;
+        Ok(())
+    }
+
+    /// Contact switching of (5.23) from measured positions, with threshold.
+    fn contact_from_positions(&mut self) {
+        self.contact.gaps(&self.q_prev, &mut self.gaps_prev);
+        self.contact.gaps(&self.q_meas, &mut self.gaps);
+        for i in 0..self.gaps.len() {
+            self.active[i] = self.gaps_prev[i].min(self.gaps[i]) <= self.threshold;
+        }
+    }
+
+    /// Velocity step of (5.22)/(5.26b) in the form (5.24)/(5.28b), module
+    /// docs; `extra` is an additional generalized force (L2 (q − q̂)_M).
+    /// Writes û_k into `u_next`.
+    fn velocity_step(&mut self, u: &DVector<f64>, f: &[f64], extra: Option<&DVector<f64>>) -> Result<(), ObserverError> {
+        self.contact_from_positions();
+        self.contact.normal_velocities(u, &mut self.gamma);
+        for i in 0..self.gamma.len() {
+            self.restitution_term[i] = self.eps[i] * self.gamma[i];
+        }
+        for i in 0..self.fgen.len() {
+            let mut v = 0.0;
+            for (j, fj) in f.iter().enumerate() {
+                v += self.force_input[(i, j)] * fj;
+            }
+            self.fgen[i] = v;
+        }
+        self.fgen.gemv(-1.0, &self.damping, u, 1.0);
+        self.fgen.gemv(-1.0, &self.stiffness, &self.q_mid, 1.0);
+        if let Some(e) = extra {
+            self.fgen += e;
+        }
+        self.u_free.copy_from(u);
+        self.u_free.gemv(self.dt, &self.ainv, &self.fgen, 1.0);
+        // c (Δq − Δt û): the measured-increment correction.
+        self.u_free.axpy(self.c, &self.q_meas, 1.0);
+        self.u_free.axpy(-self.c, &self.q_prev, 1.0);
+        self.u_free.axpy(-self.c * self.dt, u, 1.0);
+        self.contact
+            .solve(&self.u_free, &self.active, &self.restitution_term, &mut self.u_next, &mut self.p_n, &mut self.p_t)
+            .map_err(ObserverError::Numerics)
+    }
+
+    fn finish(&mut self, f: &[f64]) {
+        self.q_prev.copy_from(&self.q_meas);
+        self.f_prev.copy_from_slice(f);
+        self.started = true;
+    }
+
+    fn f_mid(&self, f: &[f64], out: &mut [f64]) {
+        for j in 0..out.len() {
+            out[j] = 0.5 * (self.f_prev[j] + f[j]);
+        }
+    }
+}
+
+/// Reduced-order velocity observer (5.22)–(5.23). Its position estimate
+/// is the measured position.
+pub struct TanwaniReducedObserver {
+    core: TanwaniCore,
+    l: f64,
+    q: DVector<f64>,
+    u: DVector<f64>,
+    /// Observer state z = û − L q of (5.22).
+    z: DVector<f64>,
+    f_mid: Vec<f64>,
+}
+
+impl TanwaniReducedObserver {
+    pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
+        let l = cfg.gains.l;
+        check_velocity_gain(model, l).map_err(ObserverError::Config)?;
+        let n = model.dof();
+        Ok(TanwaniReducedObserver {
+            core: TanwaniCore::new(model, cfg, l)?,
+            l,
+            q: DVector::from_column_slice(&cfg.q0_hat),
+            u: DVector::from_column_slice(&cfg.u0_hat),
+            z: DVector::zeros(n),
+            f_mid: vec![0.0; model.num_inputs()],
+        })
+    }
+
+    /// The observer state z of (5.22) (after the first sample).
+    pub fn z(&self) -> &[f64] {
+        self.z.as_slice()
+    }
+
+    /// One step of (5.22)–(5.23): û_k from the velocity step, z_k = û_k − L q_k.
+    fn velocity_observer_step(&mut self, s: &Sample) -> Result<(), ObserverError> {
+        self.core.f_mid(s.f, &mut self.f_mid);
+        self.core.velocity_step(&self.u, &self.f_mid, None)?;
+        self.u.copy_from(&self.core.u_next);
+        Ok(())
+    }
+}
+
+impl Observer for TanwaniReducedObserver {
+    fn kind(&self) -> ObserverKind {
+        ObserverKind::TanwaniReduced
+    }
+    fn dt(&self) -> f64 {
+        self.core.dt
+    }
+    fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
+        self.q.copy_from_slice(q0_hat);
+        self.u.copy_from_slice(u0_hat);
+        self.core.started = false;
+        self.core.contact.reset_warm_start();
+    }
+    fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
+        self.core.read(s)?;
+        if self.core.started {
+            self.velocity_observer_step(s)?;
+        }
+        self.q.copy_from(&self.core.q_meas);
+        self.z.copy_from(&self.u);
+        self.z.axpy(-self.l, &self.q, 1.0);
+        self.core.finish(s.f);
+        Ok(())
+    }
+    fn q_hat(&self) -> &[f64] {
+        self.q.as_slice()
+    }
+    fn u_hat(&self) -> &[f64] {
+        self.u.as_slice()
+    }
+    fn estimate_offset(&self) -> i32 {
+        0
+    }
+    fn save_state(&self, out: &mut Vec<u8>) {
+        StateWriter::new(out, self.kind(), self.core.dims)
+            .f64s(self.q.as_slice())
+            .f64s(self.u.as_slice())
+            .f64s(self.z.as_slice())
+            .f64s(self.core.q_prev.as_slice())
+            .f64s(&self.core.f_prev)
+            .flag(self.core.started)
+            .codes(self.core.contact.warm_start());
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
+        let (mut q, mut u, mut z, mut qp, mut f) =
+            (self.q.clone(), self.u.clone(), self.z.clone(), self.core.q_prev.clone(), self.core.f_prev.clone());
+        let mut r = StateReader::new(bytes, self.kind(), self.core.dims)?;
+        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(&mut f)?;
+        let started = r.flag()?;
+        let mut ws = self.core.contact.warm_start().to_vec();
+        r.codes(&mut ws)?;
+        r.finish()?;
+        self.core.contact.set_warm_start(&ws).map_err(|e| ObserverError::Config(format!("cannot load observer state: {}", e)))?;
+        self.q = q;
+        self.u = u;
+        self.z = z;
+        self.core.q_prev = qp;
+        self.core.f_prev = f;
+        self.core.started = started;
+        Ok(())
+    }
+}
+
+/// Full-state observer (5.26)–(5.27) with the contact laws (5.23).
+pub struct TanwaniFullObserver {
+    core: TanwaniCore,
+    l: f64,
+    l1: DMatrix<f64>,
+    l2: DMatrix<f64>,
+    /// z1 = q̂ of (5.27).
+    q: DVector<f64>,
+    u: DVector<f64>,
+    /// z2 = û − L (q − q̂) of (5.27).
+    z2: DVector<f64>,
+    q_hat_mid: DVector<f64>,
+    corr: DVector<f64>,
+    err_mid: DVector<f64>,
+    f_mid: Vec<f64>,
+}
+
+impl TanwaniFullObserver {
+    pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
+        let g = &cfg.gains;
+        check_full_gains(model, g.l, &g.l1, &g.l2).map_err(ObserverError::Config)?;
+        let n = model.dof();
+        Ok(TanwaniFullObserver {
+            core: TanwaniCore::new(model, cfg, g.l)?,
+            l: g.l,
+            l1: g.l1.clone(),
+            l2: g.l2.clone(),
+            q: DVector::from_column_slice(&cfg.q0_hat),
+            u: DVector::from_column_slice(&cfg.u0_hat),
+            z2: DVector::zeros(n),
+            q_hat_mid: DVector::zeros(n),
+            corr: DVector::zeros(n),
+            err_mid: DVector::zeros(n),
+            f_mid: vec![0.0; model.num_inputs()],
+        })
+    }
+
+    /// The observer state z = (z1, z2) of (5.26): z1 = q̂, z2 = û − L(q − q̂).
+    pub fn z2(&self) -> &[f64] {
+        self.z2.as_slice()
+    }
+
+    /// One step of (5.26)–(5.27) in the form (5.28): the position estimate
+    /// predicted to the midpoint, q̂_M = q̂ + ½Δt (û + L1 (q − q̂)), the
+    /// velocity step with the correction L2 (q_M − q̂_M), then
+    /// q̂_k = q̂_{k−1} + ½Δt (û_{k−1} + û_k) + Δt L1 (q_M − q̂_M).
+    fn full_observer_step(&mut self, s: &Sample) -> Result<(), ObserverError> {
+        let dt = self.core.dt;
+        self.core.f_mid(s.f, &mut self.f_mid);
+        // q̂_M
+        self.err_mid.copy_from(&self.core.q_prev);
+        self.err_mid -= &self.q;
+        self.q_hat_mid.copy_from(&self.q);
+        self.q_hat_mid.axpy(0.5 * dt, &self.u, 1.0);
+        self.q_hat_mid.gemv(0.5 * dt, &self.l1, &self.err_mid, 1.0);
+        // (q − q̂)_M and L2 (q − q̂)_M
+        self.err_mid.copy_from(&self.core.q_mid);
+        self.err_mid -= &self.q_hat_mid;
+        self.corr.gemv(1.0, &self.l2, &self.err_mid, 0.0);
+        self.core.velocity_step(&self.u, &self.f_mid, Some(&self.corr))?;
+        self.q.axpy(0.5 * dt, &self.u, 1.0);
+        self.q.axpy(0.5 * dt, &self.core.u_next, 1.0);
+        self.q.gemv(dt, &self.l1, &self.err_mid, 1.0);
+        self.u.copy_from(&self.core.u_next);
+        Ok(())
+    }
+}
+
 impl Observer for TanwaniFullObserver {
-    fn kind(&self) -> ObserverKind { unreachable!() }
-    fn dt(&self) -> f64 { unreachable!() }
-    fn reset(&mut self, _q: &[f64], _u: &[f64]) {}
-    fn step(&mut self, _s: &Sample) -> Result<(), ObserverError> { unreachable!() }
-    fn q_hat(&self) -> &[f64] { unreachable!() }
-    fn u_hat(&self) -> &[f64] { unreachable!() }
-    fn estimate_offset(&self) -> i32 { unreachable!() }
-    fn save_state(&self, _out: &mut Vec<u8>) {}
-    fn load_state(&mut self, _b: &[u8]) -> Result<(), ObserverError> { unreachable!() }
+    fn kind(&self) -> ObserverKind {
+        ObserverKind::TanwaniFull
+    }
+    fn dt(&self) -> f64 {
+        self.core.dt
+    }
+    fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
+        self.q.copy_from_slice(q0_hat);
+        self.u.copy_from_slice(u0_hat);
+        self.core.started = false;
+        self.core.contact.reset_warm_start();
+    }
+    fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
+        self.core.read(s)?;
+        if self.core.started {
+            self.full_observer_step(s)?;
+        }
+        // z2 = û − L (q − q̂)
+        self.z2.copy_from(&self.u);
+        self.z2.axpy(-self.l, &self.core.q_meas, 1.0);
+        self.z2.axpy(self.l, &self.q, 1.0);
+        self.core.finish(s.f);
+        Ok(())
+    }
+    fn q_hat(&self) -> &[f64] {
+        self.q.as_slice()
+    }
+    fn u_hat(&self) -> &[f64] {
+        self.u.as_slice()
+    }
+    fn estimate_offset(&self) -> i32 {
+        0
+    }
+    fn save_state(&self, out: &mut Vec<u8>) {
+        StateWriter::new(out, self.kind(), self.core.dims)
+            .f64s(self.q.as_slice())
+            .f64s(self.u.as_slice())
+            .f64s(self.z2.as_slice())
+            .f64s(self.core.q_prev.as_slice())
+            .f64s(&self.core.f_prev)
+            .flag(self.core.started)
+            .codes(self.core.contact.warm_start());
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
+        let (mut q, mut u, mut z2, mut qp, mut f) =
+            (self.q.clone(), self.u.clone(), self.z2.clone(), self.core.q_prev.clone(), self.core.f_prev.clone());
+        let mut r = StateReader::new(bytes, self.kind(), self.core.dims)?;
+        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z2.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(&mut f)?;
+        let started = r.flag()?;
+        let mut ws = self.core.contact.warm_start().to_vec();
+        r.codes(&mut ws)?;
+        r.finish()?;
+        self.core.contact.set_warm_start(&ws).map_err(|e| ObserverError::Config(format!("cannot load observer state: {}", e)))?;
+        self.q = q;
+        self.u = u;
+        self.z2 = z2;
+        self.core.q_prev = qp;
+        self.core.f_prev = f;
+        self.core.started = started;
+        Ok(())
+    }
 }
