@@ -1,6 +1,6 @@
 //! `impactobs-lcm`: the observer as an LCM node, and offline log replay.
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser};
 use impactobs_lcm::config::ObserverArgs;
 use impactobs_lcm::lcm::{Lcm, LcmError};
 use impactobs_lcm::node::{self, Node, Stats};
@@ -9,25 +9,29 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
+/// The live node. `impactobs-lcm replay ...` is parsed by [`ReplayCli`].
 #[derive(Parser)]
 #[command(
     name = "impactobs-lcm",
     version,
     about = "Run an impactobs observer as an LCM node: one state_estimate_t per measurement_t",
-    args_conflicts_with_subcommands = true,
-    subcommand_negates_reqs = true
+    after_help = "Offline: impactobs-lcm replay --input LOG --output LOG [observer flags] (see `impactobs-lcm replay --help`)"
 )]
-struct Cli {
-    #[command(subcommand)]
-    command: Option<Command>,
+struct LiveCli {
     #[command(flatten)]
     live: LiveArgs,
 }
 
-#[derive(Subcommand)]
-enum Command {
-    /// Run the observer over a measurement log and write an estimate log.
-    Replay(ReplayArgs),
+#[derive(Parser)]
+#[command(
+    name = "impactobs-lcm replay",
+    bin_name = "impactobs-lcm replay",
+    version,
+    about = "Run the observer over a measurement log (lcm-logger format) and write an estimate log"
+)]
+struct ReplayCli {
+    #[command(flatten)]
+    replay: ReplayArgs,
 }
 
 #[derive(Args, Clone)]
@@ -157,10 +161,12 @@ fn run_replay(a: ReplayArgs) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let res = match cli.command {
-        Some(Command::Replay(a)) => run_replay(a),
-        None => run_live(cli.live),
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let res = if args.get(1).is_some_and(|a| a == "replay") {
+        let rest = std::iter::once(args[0].clone()).chain(args[2..].iter().cloned());
+        run_replay(ReplayCli::parse_from(rest).replay)
+    } else {
+        run_live(LiveCli::parse_from(args).live)
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,

@@ -271,6 +271,22 @@ impl Netns {
     }
 }
 
+impl Netns {
+    /// Like [`Netns::run`], on a detached thread (join it before dropping self).
+    pub fn spawn<R: Send + 'static, F: FnOnce() -> R + Send + 'static>(&self, f: F) -> std::thread::JoinHandle<R> {
+        // SAFETY: dup of an fd we own; the thread closes its copy.
+        let fd = unsafe { libc::dup(self.ns.as_raw_fd()) };
+        assert!(fd >= 0);
+        std::thread::spawn(move || {
+            // SAFETY: changes this thread's network namespace only.
+            let rc = unsafe { libc::setns(fd, libc::CLONE_NEWNET) };
+            unsafe { libc::close(fd) };
+            assert_eq!(rc, 0, "setns: {}", std::io::Error::last_os_error());
+            f()
+        })
+    }
+}
+
 impl Drop for Netns {
     fn drop(&mut self) {
         let _ = self.holder.child.kill();

@@ -20,7 +20,10 @@ int main(int argc, char **argv)
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     int64_t start = (int64_t) t.tv_sec * 1000000000 + t.tv_nsec + 1000000;
-    int64_t max_late = 0, failed = 0;
+    /* A stall longer than SLIP_NS (a loaded machine) moves the schedule
+     * instead of being caught up in a burst: the rate never exceeds RATE_HZ. */
+    const int64_t SLIP_NS = 2000000;
+    int64_t max_late = 0, failed = 0, slips = 0;
     for (int64_t k = 0; k < mf.count; k++) {
         int64_t due = start + k * period_ns;
         struct timespec d = { due / 1000000000, due % 1000000000 };
@@ -28,10 +31,11 @@ int main(int argc, char **argv)
         clock_gettime(CLOCK_MONOTONIC, &t);
         int64_t late = (int64_t) t.tv_sec * 1000000000 + t.tv_nsec - due;
         if (late > max_late) max_late = late;
+        if (late > SLIP_NS) { start += late; slips++; }
         if (impactobs_measurement_t_publish(lcm, argv[2], &mf.msgs[k]) != 0) failed++;
     }
-    printf("published %lld failed %lld max_late_us %.1f\n", (long long) mf.count, (long long) failed,
-           max_late / 1e3);
+    printf("published %lld failed %lld max_late_us %.1f schedule_slips %lld\n", (long long) mf.count,
+           (long long) failed, max_late / 1e3, (long long) slips);
     lcm_destroy(lcm);
     return failed ? 1 : 0;
 }
