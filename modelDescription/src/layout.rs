@@ -514,7 +514,7 @@ impl Layout {
                         Input,
                         Discrete,
                         Role::Contact(j),
-                        format!("contact at constraint {} occurred during the step starting now", j + 1),
+                        format!("constraint {} was in contact during the interval that ends at this communication point (the plant's contact output)", j + 1),
                     );
                 }
                 for i in 0..n {
