@@ -5,7 +5,7 @@
  * CLOCK_MONOTONIC in this process.
  * usage: latency URL MEAS_CH EST_CH FILE RATE_HZ DURATION_S
  * prints: sent N received R lost L duplicates D p50_us .. p90_us .. p99_us ..
- *         p999_us .. max_us .. mean_us .. max_late_us .. */
+ *         p999_us .. max_us .. mean_us .. max_late_us .. slips .. */
 #include <lcm/lcm.h>
 #include <pthread.h>
 #include <time.h>
@@ -74,7 +74,9 @@ int main(int argc, char **argv)
     impactobs_state_estimate_t_subscription_set_queue_capacity(s, 1000000);
     pthread_t th;
     pthread_create(&th, NULL, rx_thread, &rx);
-    int64_t start = now_ns() + 20000000, max_late = 0;
+    /* As in publisher.c, a stall over 2 ms moves the schedule (counted as a
+     * slip) rather than being caught up in a burst. */
+    int64_t start = now_ns() + 20000000, max_late = 0, slips = 0;
     for (int64_t k = 0; k < n; k++) {
         int64_t due = start + k * period_ns;
         struct timespec d = { due / 1000000000, due % 1000000000 };
@@ -82,7 +84,9 @@ int main(int argc, char **argv)
         impactobs_measurement_t *m = &mf.msgs[k % mf.count];
         m->utime = k * rx.period_us;
         send_ns[k] = now_ns();
-        if (send_ns[k] - due > max_late) max_late = send_ns[k] - due;
+        int64_t late = send_ns[k] - due;
+        if (late > max_late) max_late = late;
+        if (late > 2000000) { start += late; slips++; }
         impactobs_measurement_t_publish(tx, argv[2], m);
     }
     struct timespec pause = { 1, 0 };
@@ -96,9 +100,9 @@ int main(int argc, char **argv)
     qsort(lat, r, sizeof(int64_t), cmp64);
 #define PCT(q) (r ? lat[(int64_t) ((q) * (r - 1) + 0.5)] / 1e3 : 0.0)
     printf("sent %lld received %lld lost %lld duplicates %lld p50_us %.2f p90_us %.2f p99_us %.2f "
-           "p999_us %.2f max_us %.2f mean_us %.2f max_late_us %.2f\n",
+           "p999_us %.2f max_us %.2f mean_us %.2f max_late_us %.2f slips %lld\n",
            (long long) n, (long long) r, (long long) (n - r), (long long) rx.duplicates, PCT(0.5), PCT(0.9),
-           PCT(0.99), PCT(0.999), r ? lat[r - 1] / 1e3 : 0.0, r ? sum / r / 1e3 : 0.0, max_late / 1e3);
+           PCT(0.99), PCT(0.999), r ? lat[r - 1] / 1e3 : 0.0, r ? sum / r / 1e3 : 0.0, max_late / 1e3, (long long) slips);
     lcm_destroy(tx);
     lcm_destroy(rx.lcm);
     return 0;
