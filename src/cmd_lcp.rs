@@ -1,8 +1,70 @@
-//! (in progress)
+//! `impactobs lcp FILE [--json]`: solve one LCP in the Siconos test-set
+//! format. Not finding a solution is a result (exit 0, `"solved": false`,
+//! `z` and `w` null, `reason` says why); unreadable or malformed files
+//! and non-finite data are errors (non-zero exit).
+
+use impactobs_core::lcp::{parse_siconos_lcp, LcpError, LcpMethod, LcpSolver};
+use nalgebra::DVector;
+use std::path::PathBuf;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// LCP file in the Siconos test-set format (dense or sparse-block storage).
+    pub file: PathBuf,
+    /// Print JSON: {"solved", "z", "w", "n", "method", "pivots" | "reason"}.
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: Args) -> Result<(), String> {
-    Err("this command is not implemented yet".into())
+pub fn run(args: Args) -> Result<(), String> {
+    let shown = args.file.display();
+    let text = std::fs::read_to_string(&args.file).map_err(|e| format!("cannot read {}: {}", shown, e))?;
+    let (m, q) = parse_siconos_lcp(&text).map_err(|e| format!("{}: {}", shown, e))?;
+    let n = q.len();
+    let mut solver = LcpSolver::new(n);
+    let (mut z, mut w) = (DVector::zeros(n), DVector::zeros(n));
+    let outcome = match solver.solve(&m, &q, &mut z, &mut w) {
+        Ok(info) => Ok(info),
+        Err(LcpError::NoSolution { reason }) => Err(reason),
+        Err(e) => return Err(format!("{}: {}", shown, e)),
+    };
+    if args.json {
+        let doc = match &outcome {
+            Ok(info) => serde_json::json!({
+                "solved": true,
+                "n": n,
+                "method": info.method.to_string(),
+                "pivots": info.pivots,
+                "z": z.as_slice(),
+                "w": w.as_slice(),
+            }),
+            Err(reason) => serde_json::json!({
+                "solved": false,
+                "n": n,
+                "reason": reason,
+                "z": null,
+                "w": null,
+            }),
+        };
+        println!("{}", doc);
+        return Ok(());
+    }
+    match &outcome {
+        Ok(info) => {
+            let how = match info.method {
+                LcpMethod::Lemke => format!("by Lemke's method in {} pivots", info.pivots),
+                LcpMethod::Enumeration => {
+                    format!("by complementary-basis enumeration (Lemke's method stopped after {} pivots)", info.pivots)
+                }
+                fast => format!("exactly ({} fast path)", fast),
+            };
+            println!("{}: n = {}, solved {}", shown, n, how);
+            println!("{:>5} {:>25} {:>25}", "i", "z", "w");
+            for i in 0..n {
+                println!("{:>5} {:>25.17e} {:>25.17e}", i + 1, z[i], w[i]);
+            }
+        }
+        Err(reason) => println!("{}: n = {}, no solution found: {}", shown, n, reason),
+    }
+    Ok(())
 }
