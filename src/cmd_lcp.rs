@@ -46,9 +46,9 @@ pub fn run(args: Args) -> Result<(), String> {
                 "w": null,
             }),
         };
-        println!("{}", doc);
-        return Ok(());
+        return emit(&format!("{}\n", doc));
     }
+    let mut out = String::new();
     match &outcome {
         Ok(info) => {
             let how = match info.method {
@@ -58,13 +58,23 @@ pub fn run(args: Args) -> Result<(), String> {
                 }
                 fast => format!("exactly ({} fast path)", fast),
             };
-            println!("{}: n = {}, solved {}", shown, n, how);
-            println!("{:>5} {:>25} {:>25}", "i", "z", "w");
+            out += &format!("{}: n = {}, solved {}\n", shown, n, how);
+            out += &format!("{:>5} {:>25} {:>25}\n", "i", "z", "w");
             for i in 0..n {
-                println!("{:>5} {:>25.17e} {:>25.17e}", i + 1, z[i], w[i]);
+                out += &format!("{:>5} {:>25.17e} {:>25.17e}\n", i + 1, z[i], w[i]);
             }
         }
-        Err(reason) => println!("{}: n = {}, no solution found: {}", shown, n, reason),
+        Err(reason) => out += &format!("{}: n = {}, no solution found: {}\n", shown, n, reason),
     }
-    Ok(())
+    emit(&out)
+}
+
+/// Writes to stdout; a closed pipe (e.g. `| head`) is not an error.
+fn emit(text: &str) -> Result<(), String> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(text.as_bytes()).and_then(|_| stdout.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(format!("cannot write output: {}", e)),
+        _ => Ok(()),
+    }
 }
