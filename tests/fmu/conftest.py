@@ -1,0 +1,108 @@
+"""Shared fixtures for the fmpy-driven FMU tests.
+
+The FMUs are bundled once per session by the `impactobs fmu` CLI, which
+must already be built together with the FMU library:
+
+    cargo build --release -p impactobs -p impactobs-fmu
+
+The CLI is found at $IMPACTOBS_BIN, else $CARGO_TARGET_DIR/release/impactobs,
+else <repo>/target/release/impactobs; it bundles the libimpactobs_fmu.so
+that sits next to it.
+"""
+
+import ctypes
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+
+from fmuharness import REPO, Fmu, impactobs_bin  # noqa: E402
+
+THREE_DOF_MODEL = """\
+# Generated for the FMU tests: 3 DOF chain, 2 stops, 2 inputs, one friction contact.
+name = "three-dof-two-stops"
+
+[system]
+mass        = [[1.2, 0.1, 0.0], [0.1, 0.8, 0.0], [0.0, 0.0, 0.5]]
+damping     = [[0.8, -0.2, 0.0], [-0.2, 0.6, -0.1], [0.0, -0.1, 0.3]]
+stiffness   = [[2000.0, -800.0, 0.0], [-800.0, 1600.0, -500.0], [0.0, -500.0, 900.0]]
+force_input = [[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]
+
+[[constraint]]
+w = [0.0, -1.0, 0.0]
+offset = 0.002
+restitution = 0.5
+
+[[constraint]]
+w = [0.0, 0.0, 1.0]
+offset = 0.003
+restitution = 0.3
+
+[[friction]]
+w = [1.0, 0.0, 0.0]
+mu = 0.05
+normal_force = 5.0
+
+[measurement]
+output = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
+"""
+
+
+def bundle(out_dir, model_file=None, extra=()):
+    out_dir = pathlib.Path(out_dir)
+    cmd = [str(impactobs_bin()), "fmu", "--out", str(out_dir)]
+    if model_file is not None:
+        cmd += ["--model", str(model_file)]
+    cmd += list(extra)
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, f"{' '.join(cmd)} failed:\n{r.stdout}\n{r.stderr}"
+    return {
+        "observer": out_dir / "impactobs_observer.fmu",
+        "plant": out_dir / "impactobs_plant.fmu",
+        "log": r.stdout,
+    }
+
+
+@pytest.fixture(scope="session")
+def default_fmus(tmp_path_factory):
+    """Both FMUs for the embedded chapter-7 oscillator."""
+    return bundle(tmp_path_factory.mktemp("fmu_default"))
+
+
+@pytest.fixture(scope="session")
+def three_dof_fmus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fmu_3dof")
+    model = d / "three-dof.toml"
+    model.write_text(THREE_DOF_MODEL)
+    return bundle(d, model)
+
+
+@pytest.fixture(scope="session")
+def two_mass_fmus(tmp_path_factory):
+    """§6.5 two-mass example, case I (y = q)."""
+    return bundle(tmp_path_factory.mktemp("fmu_two_mass"), REPO / "core/models/two-mass.toml")
+
+
+@pytest.fixture(scope="session")
+def case2_fmus(tmp_path_factory):
+    """§6.5 two-mass example, case II (y = q1 only)."""
+    return bundle(tmp_path_factory.mktemp("fmu_case2"), REPO / "core/models/two-mass-case2.toml")
+
+
+@pytest.fixture
+def make_fmu():
+    """Factory for instances; frees whatever a test leaves behind."""
+    made = []
+
+    def make(path, **kw):
+        f = Fmu(path, **kw)
+        made.append(f)
+        return f
+
+    yield make
+    for f in made:
+        f.free()

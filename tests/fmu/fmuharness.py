@@ -1,0 +1,258 @@
+"""A thin layer over fmpy's FMU2Slave for the impactobs FMUs: variables by
+name, log messages recorded per instance, FMI errors as return values when
+asked for. Used by the pytest suite and by scripts/demo_fmpy.py."""
+
+import ctypes
+import os
+import pathlib
+import shutil
+import tempfile
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy import calloc, free
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+
+STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+
+OBSERVERS = {
+    "simulation": 0,
+    "baumann-leine": 1,
+    "tanwani-reduced": 2,
+    "tanwani-full": 3,
+    "passivity": 4,
+    "extended-passivity": 5,
+    "deadbeat": 6,
+}
+
+
+def impactobs_bin():
+    """The impactobs CLI (see conftest.py for the search order)."""
+    env = os.environ.get("IMPACTOBS_BIN")
+    if env:
+        p = pathlib.Path(env)
+    elif os.environ.get("CARGO_TARGET_DIR"):
+        p = pathlib.Path(os.environ["CARGO_TARGET_DIR"]) / "release" / "impactobs"
+    else:
+        p = REPO / "target" / "release" / "impactobs"
+    if not p.is_file():
+        raise RuntimeError(
+            f"impactobs CLI not found at {p}: run `cargo build --release -p impactobs -p impactobs-fmu` "
+            "or set IMPACTOBS_BIN"
+        )
+    return p
+
+
+class LogRecorder:
+    """fmi2CallbackFunctions whose logger records (status, category, message)."""
+
+    def __init__(self, echo=False):
+        self.messages = []
+        self.echo = echo
+
+        def log(env, instance, status, category, message):
+            rec = (status, category.decode("utf-8"), message.decode("utf-8"))
+            self.messages.append(rec)
+            if self.echo:
+                print(f"[{STATUS[status]}] {rec[1]}: {rec[2]}")
+
+        self._log = fmi2CallbackLoggerTYPE(log)
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._log
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        from fmpy.logging import addLoggerProxy
+
+        # Formats the variadic message in C (our FMUs always pass "%s").
+        addLoggerProxy(ctypes.byref(self.callbacks))
+
+    def errors(self):
+        return [m for m in self.messages if m[0] >= 3]
+
+    def clear(self):
+        self.messages.clear()
+
+
+_extracted = {}
+
+
+def extracted(path):
+    """Extract each FMU once per process."""
+    path = str(path)
+    if path not in _extracted:
+        _extracted[path] = extract(path, unzipdir=tempfile.mkdtemp(prefix="impactobs_fmu_"))
+    return _extracted[path]
+
+
+class Fmu:
+    """One instance of an impactobs FMU, driven through fmpy."""
+
+    def __init__(self, path, name="instance", logging_on=False, echo=False, instantiate=True):
+        self.path = str(path)
+        self.md = read_model_description(self.path)
+        self.unzip = extracted(self.path)
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.log = LogRecorder(echo=echo)
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self.alive = False
+        if instantiate:
+            self.slave.instantiate(callbacks=self.log.callbacks, loggingOn=logging_on)
+            self.alive = True
+
+    # -------------------------------------------------------------- names
+    def vr(self, name):
+        return self.vars[name].valueReference
+
+    def names(self, prefix, count):
+        return [f"{prefix}[{i}]" for i in range(1, count + 1)]
+
+    def count(self, prefix):
+        n = 0
+        while f"{prefix}[{n + 1}]" in self.vars:
+            n += 1
+        return n
+
+    # ---------------------------------------------------------- get / set
+    def set(self, values):
+        """Set a dict name -> value (types from the modelDescription)."""
+        by_type = {}
+        for name, value in values.items():
+            v = self.vars[name]
+            by_type.setdefault(v.type, ([], []))
+            by_type[v.type][0].append(v.valueReference)
+            by_type[v.type][1].append(value)
+        for t, (vrs, vals) in by_type.items():
+            if t == "Real":
+                self.slave.setReal(vrs, [float(x) for x in vals])
+            elif t == "Integer":
+                self.slave.setInteger(vrs, [int(x) for x in vals])
+            elif t == "Boolean":
+                self.slave.setBoolean(vrs, [bool(x) for x in vals])
+            else:
+                raise ValueError(t)
+
+    def get(self, names):
+        if isinstance(names, str):
+            return self.get([names])[0]
+        out = []
+        for name in names:
+            v = self.vars[name]
+            if v.type == "Real":
+                out.append(self.slave.getReal([v.valueReference])[0])
+            elif v.type == "Integer":
+                out.append(self.slave.getInteger([v.valueReference])[0])
+            else:
+                out.append(self.slave.getBoolean([v.valueReference])[0])
+        return out
+
+    def get_reals(self, vrs):
+        return self.slave.getReal(vrs)
+
+    def status(self, fn, *args):
+        """Call fn(*args); return the FMI status (0 on success) instead of raising."""
+        try:
+            fn(*args)
+            return 0
+        except FMICallException as e:
+            return e.status
+
+    # ---------------------------------------------------------- lifecycle
+    def init(self, params=None, start=0.0, stop=None):
+        self.slave.setupExperiment(startTime=start, stopTime=stop)
+        if params:
+            self.set(params)
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+
+    def free(self):
+        if self.alive:
+            self.slave.fmi2FreeInstance(self.slave.component)
+            self.alive = False
+
+
+def measurement_matrix(obs):
+    """G (p×2n) from the observer FMU's `measurement.output` parameters."""
+    p, n = obs.count("y"), obs.count("q_hat")
+    return [[float(obs.vars[f"measurement.output[{k + 1},{c + 1}]"].start) for c in range(2 * n)] for k in range(p)]
+
+
+def closed_loop(plant, observers, duration, dt, substeps, force, noise=None, on_step=None):
+    """Plant FMU -> (noise) -> observer FMUs, all initialised by the caller.
+
+    Per observer step k (t_k = k dt): read the plant state x_k and its
+    contact flags (which cover (t_{k-1}, t_k]), form y_k = G x_k (+ noise),
+    set y_k, f_k = force(t_k) and the flags on every observer and step it
+    over [t_k, t_k + dt]; then step the plant over the same interval in
+    `substeps` communication steps, each with the force at its start.
+    `noise(y, f)` may return noisy copies. Returns the true states on the
+    observer grid and, per observer, (estimate_time, estimate) rows.
+    """
+    n = plant.count("q")
+    m = plant.count("contact")
+    s = plant.count("f")
+    x_vr = [plant.vr(v) for v in plant.names("q", n) + plant.names("u", n)]
+    pc_vr = [plant.vr(v) for v in plant.names("contact", m)]
+    pf_vr = [plant.vr(v) for v in plant.names("f", s)]
+    G = measurement_matrix(observers[0])
+    o_in = [[o.vr(v) for v in o.names("y", len(G)) + o.names("f", s)] for o in observers]
+    o_c = [[o.vr(v) for v in o.names("contact", m)] for o in observers]
+    o_out = [[o.vr(v) for v in o.names("q_hat", n) + o.names("u_hat", n) + ["estimate_time"]] for o in observers]
+    h = dt / substeps
+    steps = int(round(duration / dt))
+    truth, ests = [], [[] for _ in observers]
+    contact = [False] * m
+    for k in range(steps + 1):
+        t = k * dt
+        x = plant.slave.getReal(x_vr)
+        truth.append(x)
+        y = [sum(g * xi for g, xi in zip(row, x)) for row in G]
+        f = force(t)
+        if noise is not None:
+            y, f = noise(y, f)
+        for o, vin, vc, vout, est in zip(observers, o_in, o_c, o_out, ests):
+            o.slave.setReal(vin, list(y) + list(f))
+            if m:
+                o.slave.setBoolean(vc, contact)
+            o.slave.doStep(t, dt)
+            est.append(o.slave.getReal(vout))
+        if on_step is not None:
+            on_step(k, x, y, f, contact)
+        if k == steps:
+            break
+        contact = [False] * m
+        for j in range(substeps):
+            ts = t + j * h
+            plant.slave.setReal(pf_vr, list(force(ts)))
+            plant.slave.doStep(ts, h)
+            if m:
+                contact = [a or b for a, b in zip(contact, plant.slave.getBoolean(pc_vr))]
+    return truth, ests
+
+
+def estimate_errors(truth, est, dt, n):
+    """(time, |q_hat - q|, |u_hat - u|) for each estimate whose time has a
+    true state (the estimate's own time, from `estimate_time`)."""
+    import math
+
+    rows = []
+    for e in est:
+        j = int(round(e[-1] / dt))
+        if 0 <= j < len(truth):
+            x = truth[j]
+            eq = math.sqrt(sum((e[i] - x[i]) ** 2 for i in range(n)))
+            eu = math.sqrt(sum((e[n + i] - x[n + i]) ** 2 for i in range(n)))
+            rows.append((e[-1], eq, eu))
+    return rows
