@@ -16,7 +16,7 @@ setup: .venv/.setup-done
 	touch $@
 
 build: setup
-	$(CARGO) build --release --workspace --all-targets
+	$(CARGO) build --release --workspace
 
 demo: build
 	mkdir -p $(OUT)/demo
