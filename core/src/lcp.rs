@@ -111,6 +111,8 @@ pub struct LcpSolver {
     basis: Vec<usize>,
     cand: Vec<usize>,
     prow: Vec<f64>,
+    /// Nonzero positions of the pivot row (other than the pivot column).
+    nz: Vec<(usize, f64)>,
     xb: Vec<f64>,
     resid: Vec<f64>,
     /// Enumeration fallback: principal submatrix (row-major) and rhs.
@@ -132,6 +134,7 @@ impl LcpSolver {
             basis: vec![0; n],
             cand: Vec::with_capacity(n),
             prow: vec![0.0; stride],
+            nz: Vec::with_capacity(stride),
             xb: vec![0.0; n],
             resid: vec![0.0; n],
             sub: vec![0.0; if n <= ENUMERATION_MAX_DIM { n * n } else { 0 }],
@@ -192,6 +195,9 @@ impl LcpSolver {
         check_dim("q", q.shape(), (n, 1))?;
         check_dim("z", z.shape(), (n, 1))?;
         check_dim("w", w.shape(), (n, 1))?;
+        if n == 1 && self.fast_paths {
+            return scalar(m[(0, 0)], q[0], &mut z[0], &mut w[0]);
+        }
         for j in 0..n {
             for i in 0..n {
                 if !m[(i, j)].is_finite() {
@@ -436,10 +442,17 @@ impl LcpSolver {
     fn pivot(&mut self, r: usize, col: usize) {
         let st = self.stride;
         let p = self.tab[r * st + col];
-        for (dst, &src) in self.prow.iter_mut().zip(&self.tab[r * st..(r + 1) * st]) {
+        self.nz.clear();
+        for (k, (dst, &src)) in self.prow.iter_mut().zip(&self.tab[r * st..(r + 1) * st]).enumerate() {
             *dst = src / p;
+            if src != 0.0 && k != col {
+                self.nz.push((k, *dst));
+            }
         }
         self.prow[col] = 1.0;
+        // Basic columns are unit vectors, so the pivot row has at most
+        // n + 2 nonzeros of 2n + 2, and often far fewer.
+        let sparse = 3 * self.nz.len() < st;
         for i in 0..self.n {
             let row = &mut self.tab[i * st..(i + 1) * st];
             if i == r {
@@ -448,8 +461,14 @@ impl LcpSolver {
             }
             let f = row[col];
             if f != 0.0 {
-                for (x, &pr) in row.iter_mut().zip(&self.prow) {
-                    *x -= f * pr;
+                if sparse {
+                    for &(k, v) in &self.nz {
+                        row[k] -= f * v;
+                    }
+                } else {
+                    for (x, &pr) in row.iter_mut().zip(&self.prow) {
+                        *x -= f * pr;
+                    }
                 }
                 row[col] = 0.0;
             }
@@ -636,6 +655,29 @@ fn solve_dense_in_place(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
         b[c] = acc / a[c * k + c];
     }
     true
+}
+
+/// The one-constraint LCP in closed form (the common case of the
+/// time-stepping schemes, so it does no more than it must).
+#[inline]
+fn scalar(m: f64, q: f64, z: &mut f64, w: &mut f64) -> Result<LcpInfo, LcpError> {
+    if !m.is_finite() {
+        return Err(LcpError::NonFinite { what: "M", index: (0, 0) });
+    }
+    if !q.is_finite() {
+        return Err(LcpError::NonFinite { what: "q", index: (0, 0) });
+    }
+    if q >= 0.0 {
+        (*z, *w) = (0.0, q);
+        Ok(LcpInfo { pivots: 0, method: LcpMethod::Trivial })
+    } else if m > 0.0 {
+        (*z, *w) = (-q / m, 0.0);
+        Ok(LcpInfo { pivots: 0, method: LcpMethod::Scalar })
+    } else {
+        Err(LcpError::NoSolution {
+            reason: format!("q = {:e} < 0 and M = {:e} <= 0, so w = M z + q < 0 for every z >= 0", q, m),
+        })
+    }
 }
 
 fn check_dim(what: &'static str, found: (usize, usize), expected: (usize, usize)) -> Result<(), LcpError> {
