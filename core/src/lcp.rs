@@ -222,7 +222,7 @@ impl LcpSolver {
             }
             return Ok(LcpInfo { pivots: 0, method: LcpMethod::Trivial });
         }
-        if self.fast_paths && (n == 1 || is_diagonal(m)) {
+        if self.fast_paths && is_diagonal(m) {
             for i in 0..n {
                 let (qi, mii) = (q[i], m[(i, i)]);
                 if qi >= 0.0 {
@@ -240,8 +240,7 @@ impl LcpSolver {
                     });
                 }
             }
-            let method = if n == 1 { LcpMethod::Scalar } else { LcpMethod::Diagonal };
-            return Ok(LcpInfo { pivots: 0, method });
+            return Ok(LcpInfo { pivots: 0, method: LcpMethod::Diagonal });
         }
 
         let failure = match self.lemke(m, q) {
@@ -557,7 +556,8 @@ struct Residual {
 
 /// Sets w = M z + q from the data and checks w >= −tol and
 /// |z_i w_i| <= tol·max z, tol = 1e-9·(max|q| + max|M|·Σz); on
-/// success clamps the tiny negative w_i to 0. Expects z >= 0.
+/// success clamps the tiny negative w_i to 0. Data so large that the
+/// scale overflows cannot be verified and fail.
 fn verify<R, C, S, RQ, SQ, RZ, SZ, RW, SW>(
     m: &Matrix<f64, R, C, S>,
     q: &Matrix<f64, RQ, U1, SQ>,
@@ -600,7 +600,7 @@ where
         min_w = min_w.min(w[i]);
         max_zw = max_zw.max((z[i] * w[i]).abs());
     }
-    if !(finite && min_w >= -tol && max_zw <= tol * z_max.max(f64::MIN_POSITIVE)) {
+    if !(finite && tol.is_finite() && min_w >= -tol && max_zw <= tol * z_max.max(f64::MIN_POSITIVE)) {
         return Err(Residual { min_w, max_zw, tol });
     }
     for i in 0..n {
