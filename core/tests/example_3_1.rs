@@ -1,0 +1,135 @@
+//! Example 3.1 of the seed (Fig. 3.2): a bouncing ball, m = 1, g = 9.81,
+//! q(0) = 0.75, u(0) = 0, stepped by Paoli–Schatzman with restitution 0.5
+//! and 0. The seed: for 0.5 the discrete solution penetrates the
+//! constraint at impacts, for 0 it does not; velocity reversals take two
+//! steps, obeying γ_{k+1} + ε γ_{k−1} = 0 (3.67).
+
+use impactobs_core::paoli_schatzman::PaoliSchatzman;
+use impactobs_core::Model;
+use impactobs_plot::{save_png, Panel, Series, Style};
+use std::path::PathBuf;
+
+const DT: f64 = 0.01;
+const STEPS: usize = 200;
+const G: f64 = 9.81;
+
+struct Run {
+    t: Vec<f64>,
+    q: Vec<f64>,
+    u: Vec<f64>,
+    p: Vec<f64>,
+}
+
+fn run(eps: f64) -> Run {
+    let model = Model::from_toml_str(&format!(
+        "[system]\nmass = [[1.0]]\ndamping = [[0.0]]\nstiffness = [[0.0]]\n\n[[constraint]]\nw = [1.0]\nrestitution = {eps:?}\n"
+    ))
+    .unwrap();
+    let mut ps = PaoliSchatzman::new(&model, DT).unwrap();
+    ps.set_state(&[0.75], &[0.0]).unwrap();
+    let mut r = Run { t: vec![0.0], q: vec![0.75], u: vec![0.0], p: vec![0.0] };
+    for _ in 0..STEPS {
+        ps.step(&[-G]).unwrap();
+        r.t.push(ps.time());
+        r.q.push(ps.q()[0]);
+        r.u.push(ps.u()[0]);
+        r.p.push(ps.percussion()[0]);
+    }
+    r
+}
+
+/// Impacts of the flight phase: runs of consecutive steps with P > 0 that
+/// start from a clearly negative velocity (the resting phase excluded).
+fn impacts(r: &Run) -> Vec<(usize, usize)> {
+    let mut out = vec![];
+    let mut k = 1;
+    while k < r.p.len() {
+        if r.p[k] > 0.0 {
+            let start = k;
+            while k < r.p.len() && r.p[k] > 0.0 {
+                k += 1;
+            }
+            if r.u[start - 1] < -3.0 * G * DT {
+                out.push((start, k - start));
+            }
+        } else {
+            k += 1;
+        }
+    }
+    out
+}
+
+#[test]
+fn restitution_half_penetrates_and_reverses_over_two_steps() {
+    let r = run(0.5);
+    let imp = impacts(&r);
+    assert!(imp.len() >= 3, "expected several bounces, found {:?}", imp);
+    for &(k, len) in &imp {
+        // Velocity reversal over two consecutive steps (fast impacts; slow
+        // ones, where gravity acts over the impact, may take a third).
+        if r.u[k - 1] < -1.0 {
+            assert_eq!(len, 2, "impact at step {} lasts {} steps", k, len);
+        }
+        assert!(len == 2 || len == 3, "impact at step {} lasts {} steps", k, len);
+        assert!(r.u[k - 1] < 0.0 && r.u[k + len - 1] > 0.0);
+        assert!(r.u[k] > r.u[k - 1] && r.u[k] < r.u[k + len - 1], "intermediate velocity {} not between {} and {}", r.u[k], r.u[k - 1], r.u[k + 1]);
+        // (3.67): γ_{j+1} + ε γ_{j−1} = 0 across two consecutive steps with ζ = 0.
+        for j in k..k + len - 1 {
+            assert!((r.u[j + 1] + 0.5 * r.u[j - 1]).abs() <= 1e-12 * r.u[j - 1].abs(), "u {} vs −ε u {}", r.u[j + 1], -0.5 * r.u[j - 1]);
+        }
+        // Penetration: the gap is negative at the impact.
+        let depth = r.q[k - 1..=k + len - 1].iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(depth < -1e-4, "impact at step {}: no penetration (min q = {:e})", k, depth);
+    }
+    assert!(imp.iter().filter(|i| i.1 == 2).count() >= 3);
+}
+
+#[test]
+fn restitution_zero_does_not_penetrate() {
+    let r = run(0.0);
+    let min_q = r.q.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(min_q >= -1e-15, "penetration {:e} with restitution 0", min_q);
+    let imp = impacts(&r);
+    assert_eq!(imp.len(), 1, "a plastic impact happens once: {:?}", imp);
+    let k = imp[0].0;
+    // ζ_k = g_{k+1} = 0: the ball lands exactly on the constraint and stays.
+    assert!(r.q[k].abs() <= 1e-15);
+    for j in k + 1..r.q.len() {
+        assert!(r.q[j].abs() <= 1e-15 && r.u[j].abs() <= 1e-12, "step {}: q {:e} u {:e}", j, r.q[j], r.u[j]);
+    }
+}
+
+#[test]
+fn figure_3_2() {
+    let (a, b) = (run(0.5), run(0.0));
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = root.join("out/figures/example_3_1.png");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let panels = vec![
+        Panel {
+            y_label: "q (m)".into(),
+            series: vec![
+                Series { label: "ε = 0.5".into(), x: a.t.clone(), y: a.q.clone(), style: Style::Line },
+                Series { label: "ε = 0".into(), x: b.t.clone(), y: b.q.clone(), style: Style::Dashed },
+            ],
+            log_x: false,
+            log_y: false,
+        },
+        Panel {
+            y_label: "u (m/s)".into(),
+            series: vec![
+                Series { label: "ε = 0.5".into(), x: a.t.clone(), y: a.u.clone(), style: Style::Line },
+                Series { label: "ε = 0".into(), x: b.t.clone(), y: b.u.clone(), style: Style::Dashed },
+                Series { label: "ε = 0.5 steps".into(), x: a.t.clone(), y: a.u.clone(), style: Style::Points },
+            ],
+            log_x: false,
+            log_y: false,
+        },
+    ];
+    save_png(&out, "Example 3.1: Paoli–Schatzman bouncing ball (Δt = 0.01 s)", "t (s)", &panels, 900, 600).unwrap();
+    let size = std::fs::metadata(&out).unwrap().len();
+    assert!(size > 10_000, "figure suspiciously small ({} bytes)", size);
+    let docs = root.join("docs/figures");
+    std::fs::create_dir_all(&docs).unwrap();
+    std::fs::copy(&out, docs.join("example_3_1.png")).unwrap();
+}
