@@ -323,6 +323,54 @@ fn degenerate_problems_terminate_and_are_verified() {
 }
 
 #[test]
+fn lemke_alone_handles_degenerate_copositive_plus_problems() {
+    // PSD (copositive-plus) and diagonally dominant P-matrices with small
+    // integer data: ties in the ratio test are the rule. Lemke's method is
+    // guaranteed to solve these (or prove infeasibility, for PSD) if it
+    // does not cycle, so the enumeration fallback must never be needed.
+    let mut rng = StdRng::seed_from_u64(11);
+    let mut lemke = 0;
+    for trial in 0..600 {
+        let n = 2 + trial % 9;
+        let m = if trial % 2 == 0 {
+            let k = DMatrix::from_fn(n, 1 + trial % n, |_, _| rng.gen_range(-1..=1) as f64);
+            let mut m = &k * k.transpose();
+            if trial % 4 == 0 {
+                // Skew part keeps it copositive-plus: z'Mz = z'(KKᵀ)z.
+                let s = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1..=1) as f64);
+                m += &s - s.transpose();
+            }
+            m
+        } else {
+            let mut m = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1..=1) as f64);
+            for i in 0..n {
+                m[(i, i)] = n as f64;
+            }
+            m
+        };
+        let q = DVector::from_fn(n, |_, _| rng.gen_range(-2..=1) as f64);
+        let mut solver = LcpSolver::new(n);
+        let (mut z, mut w) = (DVector::zeros(n), DVector::zeros(n));
+        match solver.solve(&m, &q, &mut z, &mut w) {
+            Ok(info) => {
+                assert_ne!(info.method, LcpMethod::Enumeration, "trial {}: Lemke failed\nM = {}q = {}", trial, m, q);
+                check_solution(&m, &q, &z).unwrap_or_else(|e| panic!("trial {}: {}", trial, e));
+                lemke += (info.method == LcpMethod::Lemke) as usize;
+            }
+            Err(LcpError::NoSolution { reason }) => {
+                assert!(trial % 2 == 0, "trial {}: P-matrix LCP reported unsolvable: {}", trial, reason);
+                assert!(reason.contains("secondary ray") || reason.contains("decouples"), "trial {}: {}", trial, reason);
+                if n <= 8 {
+                    assert!(brute_force(&m, &q).is_none(), "trial {}: solvable but reported unsolvable", trial);
+                }
+            }
+            Err(e) => panic!("trial {}: {}", trial, e),
+        }
+    }
+    assert!(lemke > 300, "Lemke ran on only {} problems", lemke);
+}
+
+#[test]
 fn fast_paths_agree_with_lemke() {
     let mut rng = StdRng::seed_from_u64(99);
     for trial in 0..300 {
