@@ -1,8 +1,139 @@
-//! (in progress)
+//! `impactobs design --model FILE --observer passivity|extended-passivity
+//! --dt H [--json]`: observability of the discrete LCS (rank of O, the
+//! P-matrix test of (6.24)) and LMI gain design, (6.41) or its extended
+//! counterpart. An infeasible (or undecided) LMI is a result: exit 0 with
+//! `"feasible": false` and `"gains": null`. Errors (unreadable model,
+//! dt <= 0, a velocity output for the extended observer, ...) exit non-zero.
+//!
+//! JSON: `{"observer", "dt", "feasible", "observability": {"rank",
+//! "states", "p_matrix"}, "gains": {"L1", "L2", ("L3".."L6"), "P"} | null,
+//! "mu"}`; gains and P in the physical coordinates of (6.34)/(6.45)
+//! (x = (q, u), w = P_k), row-major nested arrays, so (6.40) or its
+//! extended analogue can be checked with them directly. `mu` is the decay
+//! rate used in the LMI (also when infeasible). The reason for an
+//! undecided answer goes to stderr.
+
+use impactobs_core::analysis::{self, PMatrixTest};
+use impactobs_core::design::{self, DesignOptions, Outcome};
+use impactobs_core::observer::ObserverKind;
+use impactobs_core::{DiscreteLcs, Model};
+use nalgebra::DMatrix;
+use serde_json::{json, Value};
+use std::path::PathBuf;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Model file (TOML, see DESIGN.md).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// passivity (6.34) or extended-passivity (6.42).
+    #[arg(long)]
+    pub observer: String,
+    /// Observer time step Δt (s), > 0.
+    #[arg(long)]
+    pub dt: f64,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: Args) -> Result<(), String> {
-    Err("this command is not implemented yet".into())
+fn rows(m: &DMatrix<f64>) -> Value {
+    Value::Array((0..m.nrows()).map(|i| json!(m.row(i).iter().copied().collect::<Vec<f64>>())).collect())
+}
+
+pub fn run(args: Args) -> Result<(), String> {
+    let kind = ObserverKind::from_name(&args.observer)
+        .filter(|k| k.is_passivity_type())
+        .ok_or_else(|| format!("--observer must be passivity or extended-passivity, not {:?}", args.observer))?;
+    if !(args.dt.is_finite() && args.dt > 0.0) {
+        return Err(format!("--dt must be a positive number, not {}", args.dt));
+    }
+    let model = Model::from_file(&args.model).map_err(|e| format!("{}: {}", args.model.display(), e))?;
+    if kind == ObserverKind::ExtendedPassivity && !analysis::output_is_position_only(&model.output) {
+        return Err("the extended observer needs a position-only output: measurement.output must have zero velocity columns".into());
+    }
+    let lcs = DiscreteLcs::new(&model, args.dt);
+    let obs = analysis::observability(&lcs);
+    let opts = DesignOptions::default();
+    let d = design::design(&lcs, kind, &opts).map_err(|e| e.to_string())?;
+    if let Some(note) = &d.note {
+        eprintln!("impactobs design: {}", note);
+    }
+    let feasible = d.outcome == Outcome::Feasible;
+    if args.json {
+        let gains = match (&d.gains, feasible) {
+            (Some(g), true) => {
+                let mut m = serde_json::Map::new();
+                m.insert("L1".into(), rows(&g.l1));
+                m.insert("L2".into(), rows(&g.l2));
+                if kind == ObserverKind::ExtendedPassivity {
+                    m.insert("L3".into(), rows(&g.l3));
+                    m.insert("L4".into(), rows(&g.l4));
+                    m.insert("L5".into(), rows(&g.l5));
+                    m.insert("L6".into(), rows(&g.l6));
+                }
+                m.insert("P".into(), rows(&g.p));
+                Value::Object(m)
+            }
+            _ => Value::Null,
+        };
+        let doc = json!({
+            "observer": kind.name(),
+            "dt": args.dt,
+            "feasible": feasible,
+            "observability": {
+                "rank": obs.rank,
+                "states": obs.states,
+                "p_matrix": obs.p_matrix == PMatrixTest::Yes,
+            },
+            "gains": gains,
+            "mu": d.gains.as_ref().map(|g| g.mu).unwrap_or(opts.mu),
+        });
+        return emit(&format!("{}\n", doc));
+    }
+    let mut out = String::new();
+    out += &format!("model {} ({} states, {} outputs, {} constraints), dt = {} s\n", model.name, obs.states, lcs.g.nrows(), lcs.b.ncols(), args.dt);
+    out += &format!(
+        "observability: rank O = {} of {} (cond {:.2e}); M̄ − Ō O† M P-matrix: {}\n",
+        obs.rank,
+        obs.states,
+        obs.o_condition,
+        match obs.p_matrix {
+            PMatrixTest::Yes => "yes",
+            PMatrixTest::No => "no",
+            PMatrixTest::Undetermined => "undetermined",
+        }
+    );
+    let verdict = match d.outcome {
+        Outcome::Feasible => "feasible (gains certified independently of the solver)",
+        Outcome::Infeasible => "infeasible",
+        Outcome::Undetermined => "undetermined (treated as not feasible)",
+    };
+    out += &format!("{} LMI: {} (phase-1 margin t* = {:.3e})\n", kind.name(), verdict, d.margin_t);
+    if let (Some(g), true) = (&d.gains, feasible) {
+        out += &format!("mu = {:e}, largest gain entry {:.4e} (scaled system of §6.5: {:.4e})\n", g.mu, design::max_gain_entry(g), d.scaled_gains.as_ref().map(design::max_gain_entry).unwrap_or(f64::NAN));
+        let mut named = vec![("L1", &g.l1), ("L2", &g.l2)];
+        if kind == ObserverKind::ExtendedPassivity {
+            named.extend([("L3", &g.l3), ("L4", &g.l4), ("L5", &g.l5), ("L6", &g.l6)]);
+        }
+        named.push(("P", &g.p));
+        for (name, m) in named {
+            out += &format!("{} =\n", name);
+            for i in 0..m.nrows() {
+                out += "  ";
+                out += &m.row(i).iter().map(|x| format!("{:>14.6e}", x)).collect::<Vec<_>>().join(" ");
+                out += "\n";
+            }
+        }
+    }
+    emit(&out)
+}
+
+fn emit(text: &str) -> Result<(), String> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(text.as_bytes()).and_then(|_| stdout.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(format!("cannot write output: {}", e)),
+        _ => Ok(()),
+    }
 }

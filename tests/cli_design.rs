@@ -1,0 +1,157 @@
+//! `impactobs design`: the JSON contract, every returned gain set re-checked
+//! here against (6.40) / its extended analogue (matrix built in this file
+//! from the model's discrete LCS, eigenvalues by nalgebra), and errors.
+
+use impactobs_core::{DiscreteLcs, Model};
+use nalgebra::DMatrix;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn model_path(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("core/models").join(name)
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_impactobs")).arg("design").args(args).output().expect("run impactobs")
+}
+
+fn matrix(v: &serde_json::Value) -> DMatrix<f64> {
+    let rows = v.as_array().expect("array of rows");
+    let r = rows.len();
+    let c = rows[0].as_array().expect("row").len();
+    DMatrix::from_fn(r, c, |i, j| rows[i][j].as_f64().expect("number"))
+}
+
+/// Largest eigenvalue of (6.40) (or the extended analogue) after scaling
+/// to unit diagonal; smallest eigenvalue of P.
+fn check_certificate(lcs: &DiscreteLcs, extended: bool, gains: &serde_json::Value, mu: f64) -> (f64, f64) {
+    let get = |k: &str| matrix(&gains[k]);
+    let (a, b, c, d, g) = (&lcs.a, &lcs.b, &lcs.c, &lcs.d, &lcs.g);
+    let p = get("P");
+    let nx = a.nrows();
+    let (ac, bc, cc, dc) = if extended {
+        let n = nx / 2;
+        let mut at = DMatrix::<f64>::zeros(nx, nx);
+        for i in 0..n {
+            at[(i, i)] = 1.0;
+            at[(i, n + i)] = -lcs.dt;
+        }
+        let (l1, l2, l3, l4, l5, l6) = (get("L1"), get("L2"), get("L3"), get("L4"), get("L5"), get("L6"));
+        (
+            a - &l1 * g - &l3 * g * a - &l5 * g * &at,
+            b - &l3 * g * b,
+            c - &l2 * g - &l4 * g * a - &l6 * g * &at,
+            d - &l4 * g * b,
+        )
+    } else {
+        (a - get("L1") * g, b.clone(), c - get("L2") * g, d.clone())
+    };
+    let m = b.ncols();
+    let mut h = DMatrix::zeros(nx + m, nx + m);
+    h.view_mut((0, 0), (nx, nx)).copy_from(&(ac.transpose() * &p * &ac - &p * (1.0 - mu)));
+    let off = ac.transpose() * &p * &bc - cc.transpose();
+    h.view_mut((0, nx), (nx, m)).copy_from(&off);
+    h.view_mut((nx, 0), (m, nx)).copy_from(&off.transpose());
+    h.view_mut((nx, nx), (m, m)).copy_from(&(bc.transpose() * &p * &bc - (&dc + dc.transpose())));
+    let h = (&h + h.transpose()) * 0.5;
+    let k = h.nrows();
+    let s: Vec<f64> = (0..k).map(|i| 1.0 / h[(i, i)].abs().sqrt()).collect();
+    let hs = DMatrix::from_fn(k, k, |i, j| h[(i, j)] * s[i] * s[j]);
+    (hs.symmetric_eigenvalues().max(), p.symmetric_eigenvalues().min())
+}
+
+#[test]
+fn json_answers_for_section_6_5_are_certified() {
+    // (file, observer, feasible as the seed reports; case III: see below)
+    let cases = [
+        ("two-mass.toml", "passivity", Some(true), 2, true),
+        ("two-mass.toml", "extended-passivity", Some(true), 2, true),
+        ("two-mass-case2.toml", "passivity", Some(false), 1, true),
+        ("two-mass-case2.toml", "extended-passivity", Some(true), 1, true),
+        // The seed reports case III infeasible; at this Δt both LMIs have
+        // certified solutions (core/tests/section_6_5.rs).
+        ("two-mass-case3.toml", "passivity", None, 1, false),
+        ("two-mass-case3.toml", "extended-passivity", None, 1, false),
+    ];
+    let dt = 1e-3;
+    for (file, observer, expect, p, p_matrix) in cases {
+        let path = model_path(file);
+        let out = run(&["--model", path.to_str().unwrap(), "--observer", observer, "--dt", "1e-3", "--json"]);
+        assert!(out.status.success(), "{file} {observer}: {}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+        let keys: Vec<&str> = v.as_object().unwrap().keys().map(|s| s.as_str()).collect();
+        let mut sorted = keys.clone();
+        sorted.sort();
+        assert_eq!(sorted, ["dt", "feasible", "gains", "mu", "observability", "observer"]);
+        assert_eq!(v["observer"], observer);
+        assert_eq!(v["dt"].as_f64(), Some(dt));
+        assert_eq!(v["observability"]["rank"], 4);
+        assert_eq!(v["observability"]["states"], 4);
+        assert_eq!(v["observability"]["p_matrix"], p_matrix, "{file}");
+        let feasible = v["feasible"].as_bool().unwrap();
+        if let Some(e) = expect {
+            assert_eq!(feasible, e, "{file} {observer}");
+        }
+        if !feasible {
+            assert!(v["gains"].is_null());
+            continue;
+        }
+        let extended = observer == "extended-passivity";
+        let gains = &v["gains"];
+        let mut names: Vec<&str> = gains.as_object().unwrap().keys().map(|s| s.as_str()).collect();
+        names.sort();
+        let want: &[&str] = if extended { &["L1", "L2", "L3", "L4", "L5", "L6", "P"] } else { &["L1", "L2", "P"] };
+        assert_eq!(names, want);
+        assert_eq!(matrix(&gains["L1"]).shape(), (4, p));
+        assert_eq!(matrix(&gains["L2"]).shape(), (1, p));
+        let mu = v["mu"].as_f64().unwrap();
+        assert!(mu > 0.0 && mu <= 1e-4);
+        let model = Model::from_file(&path).unwrap();
+        let lcs = DiscreteLcs::new(&model, dt);
+        let (max_eig, p_min) = check_certificate(&lcs, extended, gains, mu);
+        assert!(max_eig <= 1e-12, "{file} {observer}: largest scaled eigenvalue {max_eig:e}");
+        assert!(p_min > 0.0, "{file} {observer}: P not positive definite");
+    }
+}
+
+#[test]
+fn text_output_and_errors() {
+    let case2 = model_path("two-mass-case2.toml");
+    let m = case2.to_str().unwrap();
+    let out = run(&["--model", m, "--observer", "extended-passivity", "--dt", "1e-3"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("feasible") && text.contains("L6 =") && text.contains("rank O = 4"), "{text}");
+    let out = run(&["--model", m, "--observer", "passivity", "--dt", "1e-3"]);
+    assert!(out.status.success(), "infeasible is not an error");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("infeasible"));
+
+    let dir = std::env::temp_dir().join(format!("impactobs-cli-design-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let vel = dir.join("velocity-output.toml");
+    let text = std::fs::read_to_string(&case2).unwrap().replace("output = [[1.0, 0.0, 0.0, 0.0]]", "output = [[1.0, 0.0, 0.5, 0.0]]");
+    std::fs::write(&vel, text).unwrap();
+    let bad_model = dir.join("bad.toml");
+    std::fs::write(&bad_model, "name = \"x\"\n[system]\nmass = [[-1.0]]\n").unwrap();
+    let bad: Vec<Vec<&str>> = vec![
+        vec!["--model", m, "--observer", "passivity", "--dt", "0"],
+        vec!["--model", m, "--observer", "passivity", "--dt", "-1e-3"],
+        vec!["--model", m, "--observer", "passivity", "--dt", "nan"],
+        vec!["--model", m, "--observer", "deadbeat", "--dt", "1e-3"],
+        vec!["--model", "/nonexistent/model.toml", "--observer", "passivity", "--dt", "1e-3"],
+        vec!["--model", bad_model.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3"],
+        vec!["--model", vel.to_str().unwrap(), "--observer", "extended-passivity", "--dt", "1e-3", "--json"],
+        vec!["--observer", "passivity", "--dt", "1e-3"],
+    ];
+    for args in bad {
+        let out = run(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} must fail");
+        assert!(!err.is_empty() && !err.contains("panicked"), "{args:?}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?}: no JSON on error");
+    }
+    // The velocity output is fine for the basic observer.
+    let out = run(&["--model", vel.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
+    assert!(out.status.success());
+    std::fs::remove_dir_all(&dir).ok();
+}
