@@ -17,6 +17,9 @@
 //! is returned; a basis whose solution fails the check is reported as an
 //! error, never returned as a solution.
 
+// `!(x >= t)` on purpose: NaN must fail these checks.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use nalgebra::{DMatrix, DVector, Dim, Matrix, RawStorage, RawStorageMut, U1};
 use std::fmt;
 
@@ -818,8 +821,7 @@ fn parse_sparse_block(tok: &mut Tokens<'_>, m: &mut DMatrix<f64>) -> Result<(), 
     }
     for ib in 0..br {
         let r0 = if ib == 0 { 0 } else { row_end[ib - 1] };
-        for k in row_ptr[ib]..row_ptr[ib + 1] {
-            let jb = col_idx[k];
+        for (k, &jb) in col_idx.iter().enumerate().take(row_ptr[ib + 1]).skip(row_ptr[ib]) {
             let c0 = if jb == 0 { 0 } else { col_end[jb - 1] };
             let id = tok.usize("block number")?;
             if id != k {

@@ -4,6 +4,9 @@
 //! data (w recomputed, signs, complementarity), not taken from the solver;
 //! every "no solution" is confirmed by an enumeration that is complete.
 
+// `!(x >= t)` on purpose: NaN must fail these checks.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use impactobs_core::lcp::{parse_siconos_lcp, solve_lcp, LcpError, LcpMethod, LcpSolver};
 use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
