@@ -53,6 +53,9 @@ impl PlantEngine {
                 };
                 return Err((k, fail));
             }
+            if self.ps.u().iter().chain(self.ps.q()).any(|x| !x.is_finite()) {
+                return Err((k + 1, StepFail::Failed("the plant state became non-finite (inputs far too large?)".into())));
+            }
             for (j, &p) in self.ps.percussion().iter().enumerate() {
                 perc[j] += p;
                 if p > 0.0 {

@@ -3,6 +3,8 @@ name, log messages recorded per instance, FMI errors as return values when
 asked for. Used by the pytest suite and by scripts/demo_fmpy.py."""
 
 import ctypes
+import itertools
+import weakref
 import os
 import pathlib
 import shutil
@@ -51,28 +53,46 @@ def impactobs_bin():
     return p
 
 
+_recorders = weakref.WeakValueDictionary()
+_next_key = itertools.count(1)
+
+
+def _dispatch(env, instance, status, category, message):
+    rec = _recorders.get(env or 0)
+    text = (STATUS[status] if 0 <= status < len(STATUS) else str(status), category, message)
+    if rec is None:
+        print("[%s] %s: %s" % (text[0], category.decode("utf-8"), message.decode("utf-8")))
+    else:
+        rec.record(status, category.decode("utf-8"), message.decode("utf-8"))
+
+
+# fmpy's logger proxy (which formats the variadic message in C) keeps ONE
+# Python logger for the whole process, so every recorder registers this same
+# function and is told apart by componentEnvironment.
+_DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
+
+
 class LogRecorder:
     """fmi2CallbackFunctions whose logger records (status, category, message)."""
 
     def __init__(self, echo=False):
-        self.messages = []
-        self.echo = echo
-
-        def log(env, instance, status, category, message):
-            rec = (status, category.decode("utf-8"), message.decode("utf-8"))
-            self.messages.append(rec)
-            if self.echo:
-                print(f"[{STATUS[status]}] {rec[1]}: {rec[2]}")
-
-        self._log = fmi2CallbackLoggerTYPE(log)
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._log
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         from fmpy.logging import addLoggerProxy
 
-        # Formats the variadic message in C (our FMUs always pass "%s").
+        self.messages = []
+        self.echo = echo
+        self.key = next(_next_key)
+        _recorders[self.key] = self
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = _DISPATCH
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.callbacks.componentEnvironment = self.key
         addLoggerProxy(ctypes.byref(self.callbacks))
+
+    def record(self, status, category, message):
+        self.messages.append((status, category, message))
+        if self.echo:
+            print(f"[{STATUS[status]}] {category}: {message}")
 
     def errors(self):
         return [m for m in self.messages if m[0] >= 3]

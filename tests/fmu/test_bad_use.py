@@ -1,0 +1,251 @@
+"""Bad use of the FMUs, each case asserted: an error status and a log
+message saying what is wrong, never a crash; the instance stays usable
+where FMI allows it (refused calls change nothing; after a failed step,
+fmi2Reset and fmi2SetFMUstate recover)."""
+
+import ctypes
+import math
+
+import pytest
+
+from fmuharness import OBSERVERS
+
+ERROR = 3
+
+
+def last_error(f):
+    errs = f.log.errors()
+    assert errs, "no error message was logged"
+    return errs[-1][2]
+
+
+def refused(f, fn, *args, says):
+    f.log.clear()
+    assert f.status(fn, *args) == ERROR
+    msg = last_error(f)
+    assert says in msg, msg
+    return msg
+
+
+@pytest.fixture
+def observer(make_fmu, default_fmus):
+    o = make_fmu(default_fmus["observer"])
+    o.init({"observer": OBSERVERS["tanwani-reduced"], "dt": 1e-3})
+    return o
+
+
+@pytest.fixture
+def plant(make_fmu, default_fmus):
+    p = make_fmu(default_fmus["plant"])
+    p.init({"h": 5e-5, "u0[1]": 0.2})
+    return p
+
+
+def test_non_finite_inputs_are_refused(observer, plant):
+    o = observer
+    o.set({"y[1]": 0.001})
+    for bad in [math.nan, math.inf, -math.inf]:
+        refused(o, o.slave.setReal, [o.vr("y[1]")], [bad], says="must be finite")
+        refused(plant, plant.slave.setReal, [plant.vr("f[1]")], [bad], says="must be finite")
+    # A refused multi-value call sets none of its values.
+    refused(o, o.slave.setReal, [o.vr("y[2]"), o.vr("y[1]")], [0.5, math.nan], says="y[1]")
+    assert o.get(["y[1]", "y[2]"]) == [0.001, 0.0]
+    o.slave.doStep(0.0, 1e-3)
+    plant.slave.doStep(0.0, 5e-5)
+
+
+def test_unknown_and_mistyped_value_references(observer):
+    o = observer
+    n = len(o.md.modelVariables)
+    refused(o, o.slave.getReal, [n + 7], says="unknown value reference")
+    refused(o, o.slave.setReal, [n], [1.0], says="unknown value reference")
+    refused(o, o.slave.getBoolean, [10**9], says="unknown value reference")
+    refused(o, o.slave.getReal, [o.vr("contact[1]")], says="not Real")
+    refused(o, o.slave.setInteger, [o.vr("dt")], [1], says="not Integer")
+    refused(o, o.slave.getString, [0], says="not a String")
+    refused(o, o.slave.setReal, [o.vr("q_hat[1]")], [1.0], says="is an output")
+    refused(o, o.slave.fmi2GetReal, o.slave.component, None, 1, None, says="NULL")
+    o.slave.doStep(0.0, 1e-3)
+
+
+def test_calls_in_the_wrong_state(make_fmu, default_fmus):
+    p = make_fmu(default_fmus["plant"])
+    refused(p, p.slave.doStep, 0.0, 5e-5, says="not allowed in state `instantiated`")
+    refused(p, p.slave.getReal, [p.vr("q[1]")], says="not allowed in state `instantiated`")
+    refused(p, p.slave.exitInitializationMode, says="not allowed")
+    refused(p, p.slave.terminate, says="not allowed")
+    p.slave.setupExperiment(startTime=0.0)
+    p.slave.enterInitializationMode()
+    refused(p, p.slave.setupExperiment, None, 0.0, None, says="not allowed in state `initialization mode`")
+    refused(p, p.slave.enterInitializationMode, says="not allowed")
+    refused(p, p.slave.doStep, 0.0, 5e-5, says="not allowed")
+    p.slave.exitInitializationMode()
+    refused(p, p.slave.exitInitializationMode, says="not allowed in state `step complete`")
+    refused(p, p.slave.setReal, [p.vr("system.mass[1,1]")], [2.0], says="fixed parameter")
+    refused(p, p.slave.getRealStatus, 0, says="not a Real status")
+    # Still fine: the refused calls changed nothing.
+    p.slave.doStep(0.0, 5e-5)
+    p.slave.terminate()
+    refused(p, p.slave.doStep, 5e-5, 5e-5, says="not allowed in state `terminated`")
+    p.get("q[1]")  # allowed after terminate
+
+
+def test_step_sizes_must_follow_the_internal_step_rules(plant, observer):
+    p = plant
+    refused(p, p.slave.doStep, 0.0, 7.5e-5, says="not a positive multiple of the internal step h")
+    refused(p, p.slave.doStep, 0.0, 2e-5, says="not a positive multiple")
+    refused(p, p.slave.doStep, 0.0, -5e-5, says="must be positive")
+    refused(p, p.slave.doStep, 0.0, 0.0, says="must be positive")
+    refused(p, p.slave.doStep, 1e-3, 5e-5, says="does not match the FMU time")
+    # Multiples are fine: 1 ms is 20 internal steps.
+    p.slave.doStep(0.0, 1e-3)
+    assert p.slave.getRealStatus(2) == pytest.approx(1e-3, abs=1e-15)
+    refused(observer, observer.slave.doStep, 0.0, 2e-3, says="differs from the observer step dt")
+    refused(observer, observer.slave.doStep, 0.0, 5e-4, says="differs from the observer step dt")
+    observer.slave.doStep(0.0, 1e-3)
+    # A stop time is enforced.
+    q = p.get("q[1]")
+    assert math.isfinite(q)
+
+
+def test_stop_time_is_enforced(make_fmu, default_fmus):
+    p = make_fmu(default_fmus["plant"])
+    p.init({"h": 1e-4}, stop=2e-4)
+    p.slave.doStep(0.0, 2e-4)
+    refused(p, p.slave.doStep, 2e-4, 1e-4, says="stopTime")
+
+
+def test_invalid_parameters(make_fmu, default_fmus):
+    p = make_fmu(default_fmus["plant"])
+    p.slave.setupExperiment(startTime=0.0)
+    refused(p, p.slave.setReal, [p.vr("constraint[1].restitution")], [1.5], says="outside [0, 1]")
+    refused(p, p.slave.setReal, [p.vr("h")], [-1e-4], says="must be positive")
+    refused(p, p.slave.setReal, [p.vr("friction[1].mu")], [-0.1], says=">= 0")
+    p.slave.enterInitializationMode()
+    # Not positive definite (and then not symmetric): found at exit, the
+    # instance stays in initialization mode so the parameter can be fixed.
+    p.set({"system.mass[1,1]": -0.5})
+    refused(p, p.slave.exitInitializationMode, says="positive definite")
+    p.set({"system.mass[1,1]": 0.76, "system.mass[1,2]": 0.3})
+    refused(p, p.slave.exitInitializationMode, says="symmetric")
+    p.set({"system.mass[2,1]": 0.3})
+    p.set({"constraint[1].w[1]": 0.0, "constraint[1].w[2]": 0.0})
+    refused(p, p.slave.exitInitializationMode, says="zero")
+    p.set({"constraint[1].w[2]": -1.0})
+    p.slave.exitInitializationMode()
+    assert p.get("system.mass[1,2]") == 0.3
+    p.slave.doStep(0.0, 5e-5)
+
+    o = make_fmu(default_fmus["observer"])
+    o.slave.setupExperiment(startTime=0.0)
+    refused(o, o.slave.setReal, [o.vr("dt")], [-1e-3], says="must be positive")
+    refused(o, o.slave.setInteger, [o.vr("observer")], [9], says="observer must be one of")
+    refused(o, o.slave.setReal, [o.vr("passivity.mu")], [1.5], says="mu")
+    o.slave.enterInitializationMode()
+    # Certified gains do not survive a parameter change: refused, with advice.
+    o.set({"observer": OBSERVERS["passivity"], "system.stiffness[1,1]": 9000.0})
+    msg = refused(o, o.slave.exitInitializationMode, says="not certified")
+    assert "impactobs fmu --model" in msg
+    o.set({"system.stiffness[1,1]": 6148.0})
+    o.slave.exitInitializationMode()
+    o.slave.doStep(0.0, 1e-3)
+
+
+def test_failed_step_leaves_an_error_state_that_reset_and_set_state_recover(make_fmu, default_fmus):
+    o = make_fmu(default_fmus["observer"])
+    o.init({"observer": OBSERVERS["passivity"], "dt": 1e-3})
+    o.slave.doStep(0.0, 1e-3)
+    good = o.slave.getFMUstate()
+    est = o.get(["q_hat[1]", "u_hat[2]"])
+    # Finite but absurd measurements overflow the estimate: the step fails.
+    o.set({"y[1]": 1e308, "y[2]": -1e308})
+    refused(o, o.slave.doStep, 1e-3, 1e-3, says="non-finite")
+    refused(o, o.slave.doStep, 1e-3, 1e-3, says="not allowed in state `error`")
+    o.slave.setFMUstate(good)
+    assert o.get(["q_hat[1]", "u_hat[2]"]) == est
+    o.set({"y[1]": 0.0, "y[2]": 0.0})
+    o.slave.doStep(1e-3, 1e-3)
+    o.set({"y[1]": 1e308, "y[2]": -1e308})
+    assert o.status(o.slave.doStep, 2e-3, 1e-3) == ERROR
+    o.slave.reset()
+    o.init({"observer": OBSERVERS["passivity"], "dt": 1e-3})
+    o.slave.doStep(0.0, 1e-3)
+    o.slave.freeFMUstate(good)
+
+    p = make_fmu(default_fmus["plant"])
+    # h = 0.1 s is far beyond the stability limit 2/ω ≈ 0.02 s of the
+    # semi-implicit scheme: the state grows until it overflows.
+    p.init({"h": 1e-1, "u0[1]": 1.0})
+    for k in range(2000):
+        if p.status(p.slave.doStep, k * 1e-1, 1e-1) == ERROR:
+            break
+    assert "non-finite" in last_error(p)
+    t_fail = p.slave.getRealStatus(2)
+    refused(p, p.slave.doStep, t_fail, 1e-1, says="not allowed in state `error`")
+    p.slave.reset()
+    p.init({"h": 5e-5})
+    p.slave.doStep(0.0, 1e-3)
+
+
+def test_unsupported_functions_say_why(observer):
+    o = observer
+    c = o.slave.component
+    d = ctypes.c_double()
+    refused(o, o.slave.fmi2GetDirectionalDerivative, c, None, 0, None, 0, None, None, says="providesDirectionalDerivative")
+    refused(o, o.slave.fmi2SetRealInputDerivatives, c, None, 0, None, None, says="canInterpolateInputs")
+    refused(o, o.slave.fmi2GetRealOutputDerivatives, c, None, 0, None, None, says="maxOutputDerivativeOrder")
+    refused(o, o.slave.fmi2CancelStep, c, says="synchronously")
+    refused(o, o.slave.getStatus, 0, says="never returns fmi2Pending")
+    refused(o, o.slave.getIntegerStatus, 0, says="no Integer status")
+    refused(o, o.slave.getStringStatus, 1, says="fmi2PendingStatus")
+    # The ones that exist answer.
+    o.slave.doStep(0.0, 1e-3)
+    assert o.slave.getRealStatus(2) == pytest.approx(1e-3, abs=1e-15)
+    assert o.slave.getBooleanStatus(3) == 0
+    assert o.slave.getTypesPlatform() == "default" and o.slave.getVersion() == "2.0"
+    o.slave.doStep(1e-3, 1e-3)
+
+
+def test_debug_logging_categories(make_fmu, default_fmus):
+    p = make_fmu(default_fmus["plant"])
+    refused(p, p.slave.setDebugLogging, True, ["logNoSuchThing"], says="unknown log category")
+    p.slave.setDebugLogging(True, ["logCalls"])
+    p.log.clear()
+    p.init({"h": 5e-5, "u0[2]": 0.5})
+    calls = [m for s, c, m in p.log.messages if c == "logCalls"]
+    assert calls[:3] == ["fmi2SetupExperiment", "fmi2SetReal", "fmi2EnterInitializationMode"]
+    p.slave.setDebugLogging(True, ["logEvents"])
+    p.log.clear()
+    for k in range(200):  # mass 2 moves towards its stop at q2 = 0
+        p.slave.doStep(k * 1e-3, 1e-3)
+    events = [m for s, c, m in p.log.messages if c == "logEvents"]
+    assert events and "percussion" in events[0]
+    assert all(c == "logEvents" for s, c, m in p.log.messages)
+    p.slave.setDebugLogging(False, [])
+    p.log.clear()
+    p.slave.doStep(0.2, 1e-3)
+    # Errors still reach the importer with debug logging off.
+    refused(p, p.slave.doStep, 0.0, 1e-3, says="does not match")
+    assert [c for s, c, m in p.log.messages] == ["logStatusError"]
+    # ... unless an explicit category list leaves them out.
+    p.slave.setDebugLogging(True, ["logEvents"])
+    p.log.clear()
+    assert p.status(p.slave.doStep, 0.0, 1e-3) == ERROR
+    assert p.log.messages == []
+
+
+def test_null_component_and_pointers_do_not_crash(observer):
+    dll = observer.slave.dll
+    dll.fmi2DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+    assert dll.fmi2DoStep(None, 0.0, 1e-3, 1) == ERROR
+    dll.fmi2GetReal.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p]
+    assert dll.fmi2GetReal(None, None, 1, None) == ERROR
+    dll.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
+    dll.fmi2FreeInstance(None)
+    dll.fmi2Instantiate.restype = ctypes.c_void_p
+    assert dll.fmi2Instantiate(None, 1, None, None, None, 0, 0) is None
+    o = observer
+    refused(o, o.slave.fmi2GetFMUstate, o.slave.component, None, says="NULL")
+    refused(o, o.slave.fmi2SetFMUstate, o.slave.component, None, says="NULL")
+    refused(o, o.slave.fmi2SerializedFMUstateSize, o.slave.component, None, None, says="NULL")
+    o.slave.doStep(0.0, 1e-3)
