@@ -98,7 +98,13 @@ pub struct ErrorSummary {
 
 impl ErrorSummary {
     /// (7.6) and (7.7) for positions and velocities.
-    pub fn new<T: AsRef<[f64]>, E: AsRef<[f64]>>(q: &[T], q_hat: &[E], u: &[T], u_hat: &[E]) -> ErrorSummary {
+    pub fn new<T, E, V, F>(q: &[T], q_hat: &[E], u: &[V], u_hat: &[F]) -> ErrorSummary
+    where
+        T: AsRef<[f64]>,
+        E: AsRef<[f64]>,
+        V: AsRef<[f64]>,
+        F: AsRef<[f64]>,
+    {
         ErrorSummary {
             e_q: mean_error_norm(q, q_hat),
             e_u: mean_error_norm(u, u_hat),

@@ -151,12 +151,12 @@ pub struct ObserverConfig {
     pub contact_threshold: f64,
 }
 
-/// Default [`ObserverConfig::contact_threshold`] (m): 30 µm. Above the
-/// distance a mass rebounds within one 1 ms step at the seed's impact
-/// velocities (ε|γ⁻|Δt ≈ 0.056 · 0.5 m/s · 1 ms = 28 µm), so the step that
-/// contains an impact is seen as closed, and far above the position noise
-/// of the virtual experiment (σ = 1 µm).
-pub const DEFAULT_CONTACT_THRESHOLD: f64 = 3e-5;
+/// Default [`ObserverConfig::contact_threshold`] (m): 5 µm, 2.5 σ of the
+/// position noise of the virtual chapter-7 experiment (σ = 2 µm). The
+/// Tanwani observers also test the gap extrapolated over the step (see
+/// `tanwani`), so the threshold only has to absorb noise; scale it with
+/// the noise of other sensors.
+pub const DEFAULT_CONTACT_THRESHOLD: f64 = 5e-6;
 
 /// The Tanwani gains of the seed's experiment (§7.3): L = 150 and
 /// L1 = L2 = 150 I.

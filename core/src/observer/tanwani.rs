@@ -6,11 +6,22 @@
 //! - full-state observer (5.26)–(5.27), gains L, L1, L2, condition (7.5).
 //!
 //! Both are time-stepped as measure differential inclusions in the manner
-//! of Moreau (3.59)–(3.62). The contact law of constraint i is active in
-//! the step (t_{k−1}, t_k] when the gap computed from the measured
-//! positions is at most `ObserverConfig::contact_threshold` at either end
-//! of the step, min(g_i(q_{k−1}), g_i(q_k)) <= threshold — the threshold
-//! detection of §7.5.
+//! of Moreau (3.59)–(3.62). Contact is decided from the measured positions
+//! with a threshold, as in §7.5: the contact law of constraint i is active
+//! in the step (t_{k−1}, t_k] when
+//!
+//! ```text
+//! min( g_i(q_{k−1}), g_i(q_k), 2 g_i(q_{k−1}) − g_i(q_{k−2}) ) <= contact_threshold
+//! ```
+//!
+//! The first two terms see a closed contact at either end of the step.
+//! The third is the gap at t_k extrapolated from the previous step's
+//! measured motion: it goes below zero when the mass reached the stop
+//! inside the step and rebounded before t_k, which sampled positions
+//! alone would miss (the problem §5.2 points out). So the threshold only
+//! has to absorb sensor noise (a few σ of the gap), not the rebound
+//! distance ε|γ⁻|Δt, and it stays small enough that an approaching mass is
+//! rarely taken as in contact one step early.
 //!
 //! The correction term M L (u − û) dt of (5.24) = M L (dq − û dt) is
 //! integrated with the measured increment q_k − q_{k−1} and the trapezoidal
@@ -114,6 +125,9 @@ struct TanwaniCore {
     eps: Vec<f64>,
     f_prev: Vec<f64>,
     q_prev: DVector<f64>,
+    /// q_{k−2} for the extrapolated gap (valid once `have_prev2`).
+    q_prev2: DVector<f64>,
+    have_prev2: bool,
     started: bool,
     // work space
     q_meas: DVector<f64>,
@@ -124,6 +138,7 @@ struct TanwaniCore {
     u_next: DVector<f64>,
     gaps: Vec<f64>,
     gaps_prev: Vec<f64>,
+    gaps_prev2: Vec<f64>,
     gamma: Vec<f64>,
     active: Vec<bool>,
     restitution_term: Vec<f64>,
@@ -177,6 +192,8 @@ impl TanwaniCore {
             eps: model.constraints.iter().map(|c| c.restitution).collect(),
             f_prev: vec![0.0; model.num_inputs()],
             q_prev: DVector::zeros(n),
+            q_prev2: DVector::zeros(n),
+            have_prev2: false,
             started: false,
             q_meas: DVector::zeros(n),
             q_mid: DVector::zeros(n),
@@ -186,6 +203,7 @@ impl TanwaniCore {
             u_next: DVector::zeros(n),
             gaps: vec![0.0; m],
             gaps_prev: vec![0.0; m],
+            gaps_prev2: vec![0.0; m],
             gamma: vec![0.0; m],
             active: vec![false; m],
             restitution_term: vec![0.0; m],
@@ -210,8 +228,15 @@ impl TanwaniCore {
     fn contact_from_positions(&mut self) {
         self.contact.gaps(&self.q_prev, &mut self.gaps_prev);
         self.contact.gaps(&self.q_meas, &mut self.gaps);
+        if self.have_prev2 {
+            self.contact.gaps(&self.q_prev2, &mut self.gaps_prev2);
+        }
         for i in 0..self.gaps.len() {
-            self.active[i] = self.gaps_prev[i].min(self.gaps[i]) <= self.threshold;
+            let mut g = self.gaps_prev[i].min(self.gaps[i]);
+            if self.have_prev2 {
+                g = g.min(2.0 * self.gaps_prev[i] - self.gaps_prev2[i]);
+            }
+            self.active[i] = g <= self.threshold;
         }
     }
 
@@ -248,6 +273,8 @@ impl TanwaniCore {
     }
 
     fn finish(&mut self, f: &[f64]) {
+        self.have_prev2 = self.started;
+        self.q_prev2.copy_from(&self.q_prev);
         self.q_prev.copy_from(&self.q_meas);
         self.f_prev.copy_from_slice(f);
         self.started = true;
@@ -312,6 +339,7 @@ impl Observer for TanwaniReducedObserver {
         self.q.copy_from_slice(q0_hat);
         self.u.copy_from_slice(u0_hat);
         self.core.started = false;
+        self.core.have_prev2 = false;
         self.core.contact.reset_warm_start();
     }
     fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
@@ -340,16 +368,20 @@ impl Observer for TanwaniReducedObserver {
             .f64s(self.u.as_slice())
             .f64s(self.z.as_slice())
             .f64s(self.core.q_prev.as_slice())
+            .f64s(self.core.q_prev2.as_slice())
             .f64s(&self.core.f_prev)
             .flag(self.core.started)
+            .flag(self.core.have_prev2)
             .codes(self.core.contact.warm_start());
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
         let (mut q, mut u, mut z, mut qp, mut f) =
             (self.q.clone(), self.u.clone(), self.z.clone(), self.core.q_prev.clone(), self.core.f_prev.clone());
+        let mut qp2 = self.core.q_prev2.clone();
         let mut r = StateReader::new(bytes, self.kind(), self.core.dims)?;
-        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(&mut f)?;
+        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(qp2.as_mut_slice())?.f64s(&mut f)?;
         let started = r.flag()?;
+        let have_prev2 = r.flag()?;
         let mut ws = self.core.contact.warm_start().to_vec();
         r.codes(&mut ws)?;
         r.finish()?;
@@ -358,6 +390,8 @@ impl Observer for TanwaniReducedObserver {
         self.u = u;
         self.z = z;
         self.core.q_prev = qp;
+        self.core.q_prev2 = qp2;
+        self.core.have_prev2 = have_prev2;
         self.core.f_prev = f;
         self.core.started = started;
         Ok(())
@@ -443,6 +477,7 @@ impl Observer for TanwaniFullObserver {
         self.q.copy_from_slice(q0_hat);
         self.u.copy_from_slice(u0_hat);
         self.core.started = false;
+        self.core.have_prev2 = false;
         self.core.contact.reset_warm_start();
     }
     fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
@@ -472,16 +507,20 @@ impl Observer for TanwaniFullObserver {
             .f64s(self.u.as_slice())
             .f64s(self.z2.as_slice())
             .f64s(self.core.q_prev.as_slice())
+            .f64s(self.core.q_prev2.as_slice())
             .f64s(&self.core.f_prev)
             .flag(self.core.started)
+            .flag(self.core.have_prev2)
             .codes(self.core.contact.warm_start());
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
         let (mut q, mut u, mut z2, mut qp, mut f) =
             (self.q.clone(), self.u.clone(), self.z2.clone(), self.core.q_prev.clone(), self.core.f_prev.clone());
+        let mut qp2 = self.core.q_prev2.clone();
         let mut r = StateReader::new(bytes, self.kind(), self.core.dims)?;
-        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z2.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(&mut f)?;
+        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z2.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(qp2.as_mut_slice())?.f64s(&mut f)?;
         let started = r.flag()?;
+        let have_prev2 = r.flag()?;
         let mut ws = self.core.contact.warm_start().to_vec();
         r.codes(&mut ws)?;
         r.finish()?;
@@ -490,6 +529,8 @@ impl Observer for TanwaniFullObserver {
         self.u = u;
         self.z2 = z2;
         self.core.q_prev = qp;
+        self.core.q_prev2 = qp2;
+        self.core.have_prev2 = have_prev2;
         self.core.f_prev = f;
         self.core.started = started;
         Ok(())
