@@ -9,8 +9,8 @@
 //! * the passivity observer (case I) and the extended observer (cases I
 //!   and II) drive x̃ to 0 with V(x̃_k) = x̃_kᵀ P x̃_k non-increasing
 //!   (Fig. 6.2), the certificate P coming from `impactobs_core::design`;
-//! * the extended observer equals an independent implementation of its
-//!   alternative form (6.45) (Remark 6.7).
+//! * the extended observer (evaluated in the form (6.45) of Remark 6.7)
+//!   equals an independent implementation of its defining form (6.42).
 //! Also: bad samples, save/load of the state, refusal of unobservable or
 //! uncertified set-ups, and the Fig. 6.2 / 6.4 figures.
 
@@ -171,7 +171,13 @@ fn deadbeat_is_exact_after_its_window_in_cases_i_and_ii() {
                     eu = eu.max(b);
                 }
             }
-            println!("deadbeat case {} dt {:e}: cond O {:.2e}, max error q {:.2e} (of {:.2e}), u {:.2e} (of {:.2e})", case, dt, cond, eq, sq, eu, su);
+            let (warm, lemke) = obs.lcp_counts();
+            println!(
+                "deadbeat case {} dt {:e}: cond O {:.2e}, max error q {:.2e} (of {:.2e}), u {:.2e} (of {:.2e}); window LCPs: {} warm, {} Lemke",
+                case, dt, cond, eq, sq, eu, su, warm, lemke
+            );
+            // Both LCP paths were exercised.
+            assert!(warm > 0 && lemke > 0);
             assert!(eq <= tol * sq && eu <= tol * su, "case {} dt {}: relative errors {:e}, {:e} > {:e}", case, dt, eq / sq, eu / su, tol);
             // Well below any physical scale as well.
             assert!(eq / sq < 1e-6 && eu / su < 1e-6);
@@ -406,22 +412,19 @@ fn extended_observer_converges_in_case_ii_with_figures() {
     assert!(std::fs::metadata(&fig62).unwrap().len() > 1000 && std::fs::metadata(&fig64).unwrap().len() > 1000);
 }
 
-/// Remark 6.7's form (6.45) of the extended observer, written out here with
-/// the LCP solved by the general solver: must give the same trajectory.
+/// The extended observer (which evaluates Remark 6.7's form (6.45)) against
+/// an independent implementation of its defining form (6.42)–(6.43) with
+/// innovations, the ŵ inside ŷ⁽⁻⁾_{k+1} resolved through D̄ = D − L4 G B
+/// and the LCP solved by the general solver: same trajectory.
 #[test]
-fn extended_observer_equals_its_alternative_form_6_45() {
+fn extended_observer_equals_its_innovation_form_6_42() {
     let dt = 1e-3;
     let (model, run) = two_mass_run(2, dt, 0.5);
     let g = designed_gains(&model, ObserverKind::ExtendedPassivity, dt);
     let lcs = DiscreteLcs::new(&model, dt);
-    let gt = &lcs.g * analysis::back_propagation(2, dt);
-    let (ga, gb, ge) = (&lcs.g * &lcs.a, &lcs.g * &lcs.b, &lcs.g * &lcs.e);
-    let a_bar = &lcs.a - &g.l1 * &lcs.g - &g.l3 * &ga - &g.l5 * &gt;
-    let b_bar = &lcs.b - &g.l3 * &gb;
-    let e_bar = &lcs.e - &g.l3 * &ge;
-    let c_bar = &lcs.c - &g.l2 * &lcs.g - &g.l4 * &ga - &g.l6 * &gt;
+    let g_back = &lcs.g * analysis::back_propagation(2, dt);
+    let gb = &lcs.g * &lcs.b;
     let d_bar = &lcs.d - &g.l4 * &gb;
-    let f_bar = &lcs.f - &g.l4 * &ge;
     let mut cfg = config(&model, ObserverKind::ExtendedPassivity, dt, &X0_HAT);
     cfg.gains = g.clone();
     let mut obs = PassivityObserver::new(&model, &cfg).unwrap();
@@ -432,10 +435,15 @@ fn extended_observer_equals_its_alternative_form_6_45() {
     let mut worst = 0.0f64;
     for k in 1..run.len() - 1 {
         let (ykm1, yk, ykp1, vk) = (col(&run.y[k - 1]), col(&run.y[k]), col(&run.y[k + 1]), col(&run.f[k]));
-        let q = &c_bar * &x + &f_bar * &vk + &lcs.c0 + &g.l2 * &yk + &g.l4 * &ykp1 + &g.l6 * &ykm1;
+        let e0 = &yk - &lcs.g * &x;
+        let pred = &lcs.a * &x + &lcs.e * &vk; // A x̂ + E v, ŷ⁽⁻⁾_{k+1} = G (pred + B ŵ)
+        let e1 = &ykp1 - &lcs.g * &pred;
+        let e2 = &ykm1 - &g_back * &x;
+        let q = &lcs.c * &x + &lcs.f * &vk + &lcs.c0 + &g.l2 * &e0 + &g.l4 * &e1 + &g.l6 * &e2;
         let (w, z) = solve_lcp(&d_bar, &q).unwrap();
         assert!(w.iter().all(|&v| v >= 0.0) && z.iter().all(|&v| v >= -1e-12) && w.dot(&z).abs() < 1e-12);
-        x = &a_bar * &x + &b_bar * &w + &e_bar * &vk + &g.l1 * &yk + &g.l3 * &ykp1 + &g.l5 * &ykm1;
+        let e1_full = &e1 - &gb * &w;
+        x = &pred + &lcs.b * &w + &g.l1 * &e0 + &g.l3 * &e1_full + &g.l5 * &e2;
         obs.step(&run.sample(k + 1)).unwrap();
         let xs = x.as_slice();
         let scale = xs.iter().fold(1e-3f64, |a, v| a.max(v.abs()));
@@ -444,6 +452,7 @@ fn extended_observer_equals_its_alternative_form_6_45() {
     }
     // The two forms differ only in rounding, which the large gains amplify.
     let gmax = design::max_gain_entry(&g);
+    println!("forms differ by {:e} relative (max gain {:e})", worst, gmax);
     assert!(worst < 1e3 * f64::EPSILON * (1.0 + gmax), "forms differ by {:e} (max gain {:e})", worst, gmax);
 }
 

@@ -37,39 +37,30 @@ pub struct DeadbeatObserver {
     dims: (usize, usize, usize),
     window: usize,
     lcs: DiscreteLcs,
-    // Precomputed (6.27), with the LCP equilibrated by S = diag(s):
-    // Z' = S Z, W = S W', so M' = S M_lcp S stays a P-matrix.
-    /// S (M̄ − Ō O† M) S.
+    // Precomputed (6.27) on the stacked window u = (Y, V, W'), with the LCP
+    // equilibrated by S = diag(s): W = S W', Z' = S Z, so that
+    // M' = S (M̄ − Ō O† M) S stays a P-matrix with unit diagonal.
+    /// M' (Nm×Nm).
     lcp_m: DMatrix<f64>,
-    /// S Ō O†.
-    k_y: DMatrix<f64>,
-    /// S (N̄ − Ō O† N).
-    k_v: DMatrix<f64>,
-    /// S (1⊗c0).
+    /// q' = k_yv·(Y, V) + k_c: k_yv = S [Ō O†, N̄ − Ō O† N], k_c = S (1⊗c0).
+    k_yv: DMatrix<f64>,
     k_c: DVector<f64>,
-    /// A^{N−1} O†.
-    x_y: DMatrix<f64>,
-    /// (Q − A^{N−1} O† M) S.
-    x_w: DMatrix<f64>,
-    /// R − A^{N−1} O† N.
-    x_v: DMatrix<f64>,
+    /// x_k = x_mat·(Y, V, W'): [A^{N−1} O†, R − A^{N−1} O† N, (Q − A^{N−1} O† M) S].
+    x_mat: DMatrix<f64>,
     /// Equilibration S (diagonal).
     lcp_scale: DVector<f64>,
-    lcp_window: LcpSolver,
+    lcp_window: WarmLcp,
     lcp_step: LcpSolver,
     fingerprint: u64,
-    // State: estimate and the window (oldest first).
+    // State: estimate and the window (Y, V oldest first; W' of the last solve).
     x: DVector<f64>,
-    y_win: DVector<f64>,
-    v_win: DVector<f64>,
+    win: DVector<f64>,
     samples: u64,
     // Scratch.
     x_next: DVector<f64>,
-    y_new: DVector<f64>,
-    v_new: DVector<f64>,
+    win_new: DVector<f64>,
     q_win: DVector<f64>,
     z_win: DVector<f64>,
-    w_win: DVector<f64>,
     q_step: DVector<f64>,
     z_step: DVector<f64>,
     w_step: DVector<f64>,
@@ -100,19 +91,21 @@ impl DeadbeatObserver {
                 if win.p_matrix.result == analysis::PMatrixTest::No { "not" } else { "not provably" }
             )));
         }
-        let nm = big_n * m;
-        // Equilibrate to unit diagonal (a P-matrix has a positive one):
-        // W = S W', Z' = S Z keeps the solution and the P property and gives
-        // Lemke entries of order one (the raw ones are ~Δt^k).
+        let (ny, nv, nm) = (big_n * p, big_n * s, big_n * m);
+        // Equilibrate to unit diagonal (a P-matrix has a positive one): keeps
+        // the solution and the P property, and gives entries of order one
+        // (the raw ones scale with powers of Δt).
         let sc = DVector::from_fn(nm, |i, _| 1.0 / win.lcp_matrix[(i, i)].sqrt());
         let sd = DMatrix::from_diagonal(&sc);
         let lcp_m = &sd * &win.lcp_matrix * &sd;
-        let k_y = &sd * &win.lcp_y;
-        let k_v = &sd * &win.lcp_v;
+        let mut k_yv = DMatrix::zeros(nm, ny + nv);
+        k_yv.columns_mut(0, ny).copy_from(&(&sd * &win.lcp_y));
+        k_yv.columns_mut(ny, nv).copy_from(&(&sd * &win.lcp_v));
         let k_c = &sd * &win.lcp_c;
-        let x_y = win.x_y.clone();
-        let x_w = &win.x_w * &sd;
-        let x_v = win.x_v.clone();
+        let mut x_mat = DMatrix::zeros(ns, ny + nv + nm);
+        x_mat.columns_mut(0, ny).copy_from(&win.x_y);
+        x_mat.columns_mut(ny, nv).copy_from(&win.x_v);
+        x_mat.columns_mut(ny + nv, nm).copy_from(&(&win.x_w * &sd));
 
         let mut fp = Fingerprint::new();
         fp.add_u64(ObserverKind::Deadbeat as u64);
@@ -127,27 +120,21 @@ impl DeadbeatObserver {
             dof: n,
             dims: (p, s, m),
             window: big_n,
+            lcp_window: WarmLcp::new(nm),
             lcp_m,
-            k_y,
-            k_v,
+            k_yv,
             k_c,
-            x_y,
-            x_w,
-            x_v,
+            x_mat,
             lcp_scale: sc,
-            lcp_window: LcpSolver::new(nm),
             lcp_step: LcpSolver::new(m),
             fingerprint: fp.finish(),
             x: DVector::zeros(ns),
-            y_win: DVector::zeros(big_n * p),
-            v_win: DVector::zeros(big_n * s),
+            win: DVector::zeros(ny + nv + nm),
             samples: 0,
             x_next: DVector::zeros(ns),
-            y_new: DVector::zeros(big_n * p),
-            v_new: DVector::zeros(big_n * s),
+            win_new: DVector::zeros(ny + nv + nm),
             q_win: DVector::zeros(nm),
             z_win: DVector::zeros(nm),
-            w_win: DVector::zeros(nm),
             q_step: DVector::zeros(m),
             z_step: DVector::zeros(m),
             w_step: DVector::zeros(m),
@@ -175,14 +162,20 @@ impl DeadbeatObserver {
 
     /// Percussions W = (w_{k−N+1} … w_k) of the last window solution.
     pub fn window_percussions(&self) -> Vec<f64> {
-        self.w_win.iter().zip(self.lcp_scale.iter()).map(|(w, s)| w * s).collect()
+        let off = self.win.len() - self.lcp_scale.len();
+        self.win.rows(off, self.lcp_scale.len()).iter().zip(self.lcp_scale.iter()).map(|(w, s)| w * s).collect()
+    }
+
+    /// Window LCP solves: (taken from the previous active set, by Lemke).
+    pub fn lcp_counts(&self) -> (u64, u64) {
+        (self.lcp_window.warm_hits, self.lcp_window.full_solves)
     }
 
     /// Open-loop LCS step (6.14) x̂_{k−1} -> x̂_k with v_{k−1}, the newest
     /// input of the (not yet shifted) window.
     fn open_loop(&mut self) -> Result<(), ObserverError> {
-        let s = self.dims.1;
-        let v_prev = self.v_win.rows((self.window - 1) * s, s);
+        let (p, s, _) = self.dims;
+        let v_prev = self.win.rows(self.window * p + (self.window - 1) * s, s);
         let lcs = &self.lcs;
         self.q_step.copy_from(&lcs.c0);
         self.q_step.gemv(1.0, &lcs.c, &self.x, 1.0);
@@ -196,17 +189,16 @@ impl DeadbeatObserver {
         Ok(())
     }
 
-    /// Window reconstruction (6.27) from y_new / v_new.
+    /// Window reconstruction (6.27) from the shifted window in `win_new`.
     fn reconstruct(&mut self) -> Result<(), ObserverError> {
+        let nyv = self.k_yv.ncols();
+        let nm = self.k_c.len();
         self.q_win.copy_from(&self.k_c);
-        self.q_win.gemv(1.0, &self.k_y, &self.y_new, 1.0);
-        self.q_win.gemv(1.0, &self.k_v, &self.v_new, 1.0);
+        self.q_win.gemv(1.0, &self.k_yv, &self.win_new.rows(0, nyv), 1.0);
         self.lcp_window
-            .solve(&self.lcp_m, &self.q_win, &mut self.w_win, &mut self.z_win)
+            .solve(&self.lcp_m, &self.q_win, &mut self.win_new.rows_mut(nyv, nm), &mut self.z_win)
             .map_err(|e| ObserverError::Numerics(format!("deadbeat window LCP (6.24): {}", e)))?;
-        self.x_next.gemv(1.0, &self.x_y, &self.y_new, 0.0);
-        self.x_next.gemv(1.0, &self.x_w, &self.w_win, 1.0);
-        self.x_next.gemv(1.0, &self.x_v, &self.v_new, 1.0);
+        self.x_next.gemv(1.0, &self.x_mat, &self.win_new, 0.0);
         Ok(())
     }
 
@@ -218,6 +210,157 @@ impl DeadbeatObserver {
             dt: self.dt,
             fingerprint: self.fingerprint,
         }
+    }
+}
+
+/// LCP solver for a P-matrix (unique solution) that first tries the
+/// previous solution's active set J: solve M_JJ z_J = −q_J, and accept if
+/// z_J >= 0 and w = M z + q >= 0 off J (to the LCP solver's relative
+/// tolerance); by uniqueness that is the solution. Otherwise Lemke.
+/// Windows without impacts, or in sustained contact, keep their active
+/// set, so most steps need one small elimination instead of pivoting.
+struct WarmLcp {
+    lemke: LcpSolver,
+    active: Vec<bool>,
+    idx: Vec<usize>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    warm_hits: u64,
+    full_solves: u64,
+}
+
+/// Relative acceptance tolerance of a warm-started solution.
+const WARM_TOL: f64 = 1e-9;
+
+impl WarmLcp {
+    fn new(n: usize) -> Self {
+        WarmLcp {
+            lemke: LcpSolver::new(n),
+            active: vec![false; n],
+            idx: Vec::with_capacity(n),
+            a: vec![0.0; n * n],
+            b: vec![0.0; n],
+            warm_hits: 0,
+            full_solves: 0,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.active.fill(false);
+    }
+
+    fn solve<SZ>(
+        &mut self,
+        m: &DMatrix<f64>,
+        q: &DVector<f64>,
+        z: &mut nalgebra::Matrix<f64, nalgebra::Dyn, nalgebra::U1, SZ>,
+        w: &mut DVector<f64>,
+    ) -> Result<(), crate::lcp::LcpError>
+    where
+        SZ: nalgebra::RawStorageMut<f64, nalgebra::Dyn, nalgebra::U1>,
+    {
+        if self.try_active_set(m, q, z, w) {
+            self.warm_hits += 1;
+            return Ok(());
+        }
+        self.lemke.solve(m, q, z, w)?;
+        self.full_solves += 1;
+        for i in 0..q.len() {
+            self.active[i] = z[i] > 0.0;
+        }
+        Ok(())
+    }
+
+    fn try_active_set<SZ>(
+        &mut self,
+        m: &DMatrix<f64>,
+        q: &DVector<f64>,
+        z: &mut nalgebra::Matrix<f64, nalgebra::Dyn, nalgebra::U1, SZ>,
+        w: &mut DVector<f64>,
+    ) -> bool
+    where
+        SZ: nalgebra::RawStorageMut<f64, nalgebra::Dyn, nalgebra::U1>,
+    {
+        let n = q.len();
+        if q.iter().any(|x| !x.is_finite()) {
+            return false;
+        }
+        self.idx.clear();
+        self.idx.extend((0..n).filter(|&i| self.active[i]));
+        let k = self.idx.len();
+        // Gaussian elimination with partial pivoting on M_JJ z_J = −q_J.
+        for (r, &i) in self.idx.iter().enumerate() {
+            for (c, &j) in self.idx.iter().enumerate() {
+                self.a[r * k + c] = m[(i, j)];
+            }
+            self.b[r] = -q[i];
+        }
+        for c in 0..k {
+            let mut piv = c;
+            for r in c + 1..k {
+                if self.a[r * k + c].abs() > self.a[piv * k + c].abs() {
+                    piv = r;
+                }
+            }
+            if !(self.a[piv * k + c].abs() > 1e-14) {
+                return false;
+            }
+            if piv != c {
+                for j in 0..k {
+                    self.a.swap(c * k + j, piv * k + j);
+                }
+                self.b.swap(c, piv);
+            }
+            let d = self.a[c * k + c];
+            for r in c + 1..k {
+                let f = self.a[r * k + c] / d;
+                if f != 0.0 {
+                    for j in c..k {
+                        self.a[r * k + j] -= f * self.a[c * k + j];
+                    }
+                    self.b[r] -= f * self.b[c];
+                }
+            }
+        }
+        for c in (0..k).rev() {
+            let mut v = self.b[c];
+            for j in c + 1..k {
+                v -= self.a[c * k + j] * self.b[j];
+            }
+            self.b[c] = v / self.a[c * k + c];
+            if !(self.b[c] >= 0.0) {
+                return false;
+            }
+        }
+        z.fill(0.0);
+        for (r, &i) in self.idx.iter().enumerate() {
+            z[i] = self.b[r];
+        }
+        let mut scale = f64::MIN_POSITIVE;
+        for i in 0..n {
+            let mut v = q[i];
+            let mut mag = q[i].abs();
+            for &j in &self.idx {
+                v += m[(i, j)] * z[j];
+                mag = mag.max((m[(i, j)] * z[j]).abs());
+            }
+            w[i] = v;
+            scale = scale.max(mag);
+        }
+        let tol = WARM_TOL * scale;
+        for i in 0..n {
+            if self.active[i] {
+                if w[i].abs() > tol {
+                    return false;
+                }
+                w[i] = 0.0;
+            } else if w[i] < -tol {
+                return false;
+            } else if w[i] < 0.0 {
+                w[i] = 0.0;
+            }
+        }
+        true
     }
 }
 
@@ -238,9 +381,8 @@ impl Observer for DeadbeatObserver {
             self.x.rows_mut(0, n).copy_from_slice(q0_hat);
             self.x.rows_mut(n, n).copy_from_slice(u0_hat);
         }
-        self.y_win.fill(0.0);
-        self.v_win.fill(0.0);
-        self.w_win.fill(0.0);
+        self.win.fill(0.0);
+        self.lcp_window.reset();
         self.samples = 0;
     }
 
@@ -248,11 +390,12 @@ impl Observer for DeadbeatObserver {
         check_sample(self.dims, sample)?;
         let (p, s, _) = self.dims;
         let big_n = self.window;
+        let (ny, nv) = (big_n * p, big_n * s);
         // Shifted window into scratch (committed only on success).
-        self.y_new.rows_mut(0, (big_n - 1) * p).copy_from(&self.y_win.rows(p, (big_n - 1) * p));
-        self.y_new.rows_mut((big_n - 1) * p, p).copy_from_slice(sample.y);
-        self.v_new.rows_mut(0, (big_n - 1) * s).copy_from(&self.v_win.rows(s, (big_n - 1) * s));
-        self.v_new.rows_mut((big_n - 1) * s, s).copy_from_slice(sample.f);
+        self.win_new.rows_mut(0, ny - p).copy_from(&self.win.rows(p, ny - p));
+        self.win_new.rows_mut(ny - p, p).copy_from_slice(sample.y);
+        self.win_new.rows_mut(ny, nv - s).copy_from(&self.win.rows(ny + s, nv - s));
+        self.win_new.rows_mut(ny + nv - s, s).copy_from_slice(sample.f);
         if self.samples + 1 >= big_n as u64 {
             self.reconstruct()?;
         } else if self.samples == 0 {
@@ -264,8 +407,7 @@ impl Observer for DeadbeatObserver {
             return Err(ObserverError::Numerics("deadbeat estimate became non-finite".into()));
         }
         std::mem::swap(&mut self.x, &mut self.x_next);
-        std::mem::swap(&mut self.y_win, &mut self.y_new);
-        std::mem::swap(&mut self.v_win, &mut self.v_new);
+        std::mem::swap(&mut self.win, &mut self.win_new);
         self.samples += 1;
         Ok(())
     }
@@ -285,18 +427,30 @@ impl Observer for DeadbeatObserver {
     fn save_state(&self, out: &mut Vec<u8>) {
         let mut w = StateWriter::begin(out, &self.header(), self.samples);
         w.f64s(self.x.as_slice());
-        w.f64s(self.y_win.as_slice());
-        w.f64s(self.v_win.as_slice());
+        w.f64s(self.win.as_slice());
+        for &a in &self.lcp_window.active {
+            w.f64s(&[if a { 1.0 } else { 0.0 }]);
+        }
         w.finish();
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
-        let values = self.x.len() + self.y_win.len() + self.v_win.len();
-        let mut r = StateReader::open(bytes, &self.header(), values)?;
+        let (nx, nw, nm) = (self.x.len(), self.win.len(), self.lcp_scale.len());
+        let mut r = StateReader::open(bytes, &self.header(), nx + nw + nm)?;
         let samples = r.samples();
-        r.f64s_into(self.x.as_mut_slice());
-        r.f64s_into(self.y_win.as_mut_slice());
-        r.f64s_into(self.v_win.as_mut_slice());
+        let mut all = vec![0.0; nx + nw + nm];
+        r.f64s_into(&mut all);
+        let flags = &all[nx + nw..];
+        if flags.iter().any(|&f| f != 0.0 && f != 1.0) {
+            return Err(ObserverError::Config("cannot load observer state: bad active-set flags".into()));
+        }
+        self.x.copy_from_slice(&all[..nx]);
+        self.win.copy_from_slice(&all[nx..nx + nw]);
+        // Active set of the warm-started window LCP: restored too, so a
+        // restored run repeats the original bit for bit.
+        for (a, &f) in self.lcp_window.active.iter_mut().zip(flags) {
+            *a = f == 1.0;
+        }
         self.samples = samples;
         Ok(())
     }

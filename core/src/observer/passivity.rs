@@ -23,6 +23,11 @@
 //!   has all three outputs and the error dynamics (6.44) hold from the
 //!   first step on (an update without y_{k−1} would not satisfy them).
 //!
+//! Both are evaluated in the rearranged form (6.45) of Remark 6.7 (for
+//! (6.34) its analogue with L3..L6 = 0): one product for ẑ, the m×m LCP
+//! with matrix D̄ = D − L4 G B (the ŵ inside ŷ⁽⁻⁾_{k+1} moves −L4 G B into
+//! the LCP matrix, as in (6.44)), one product for x̂_{k+1}.
+//!
 //! The constant c0 that affine constraint offsets add to ζ (see
 //! [`crate::lcs`]) enters ẑ like it enters ζ, so it cancels in the error
 //! dynamics (6.35)/(6.44).
@@ -40,18 +45,14 @@ pub struct PassivityObserver {
     dof: usize,
     /// (p, s, m) for sample checks.
     dims: (usize, usize, usize),
-    lcs: DiscreteLcs,
-    l1: DMatrix<f64>,
-    l2: DMatrix<f64>,
-    /// Extended only (0×0 otherwise).
-    l3: DMatrix<f64>,
-    l4: DMatrix<f64>,
-    l5: DMatrix<f64>,
-    l6: DMatrix<f64>,
-    /// GÃ (p×2n): past output by back-propagation q_{k−1} = q_k − Δt u_k (6.43).
-    g_back: DMatrix<f64>,
-    /// B̄ = B − L3 G B (6.44); B for the basic observer.
-    b_bar: DMatrix<f64>,
+    c0: DVector<f64>,
+    /// Rows of ẑ in the form (6.45): ẑ = z_mat·u + c0 + D̄ ŵ with the stacked
+    /// u = (x̂_k, v_k, y_k[, y_{k+1}, y_{k−1}]); z_mat = [C̄ F̄ L2 (L4 L6)],
+    /// C̄ = C − L̄2 Ḡ, F̄ = F − L4 G E (basic: C − L2 G, F, L2).
+    z_mat: DMatrix<f64>,
+    /// x̂_{k+1} = x_mat·(u, ŵ_k) with x_mat = [Ā Ē L1 (L3 L5) B̄],
+    /// Ā = A − L̄1 Ḡ, Ē = E − L3 G E, B̄ = B − L3 G B (basic: A − L1 G, E, L1, B).
+    x_mat: DMatrix<f64>,
     /// LCP matrix of ŵ: D̄ = D − L4 G B (6.44, Remark 6.7); D for the basic observer.
     d_bar: DMatrix<f64>,
     p_cert: DMatrix<f64>,
@@ -66,12 +67,9 @@ pub struct PassivityObserver {
     y_prev: DVector<f64>,
     f_cur: DVector<f64>,
     samples: u64,
-    // Scratch.
+    // Scratch: u = (x̂_k, v_k, y_k[, y_{k+1}, y_{k−1}], ŵ_k).
+    u: DVector<f64>,
     x_next: DVector<f64>,
-    x_pred: DVector<f64>,
-    e0: DVector<f64>,
-    e1: DVector<f64>,
-    e2: DVector<f64>,
     qv: DVector<f64>,
     z_lcp: DVector<f64>,
     w_lcp: DVector<f64>,
@@ -186,22 +184,36 @@ impl PassivityObserver {
                 cfg.dt
             )));
         }
+        // Closed-loop matrices Ā, B̄, C̄, D̄ of (6.35)/(6.44), which are also
+        // the coefficients of x̂ and ŵ in (6.45).
         let err = analysis::error_dynamics(&lcs, cfg.kind, gains).map_err(ObserverError::Config)?;
-        // GÃ: past output by back-propagation (below (6.43)).
-        let g_back = &lcs.g * analysis::back_propagation(n, cfg.dt);
-        let (l3, l4, l5, l6) = if extended {
-            (gains.l3.clone(), gains.l4.clone(), gains.l5.clone(), gains.l6.clone())
+        let ny = if extended { 3 * p } else { p };
+        let nu = ns + s + ny;
+        let mut z_mat = DMatrix::zeros(m, nu);
+        let mut x_mat = DMatrix::zeros(ns, nu + m);
+        z_mat.columns_mut(0, ns).copy_from(&err.c_cl);
+        x_mat.columns_mut(0, ns).copy_from(&err.a_cl);
+        if extended {
+            let ge = &lcs.g * &lcs.e;
+            z_mat.columns_mut(ns, s).copy_from(&(&lcs.f - &gains.l4 * &ge));
+            x_mat.columns_mut(ns, s).copy_from(&(&lcs.e - &gains.l3 * &ge));
+            for (j, (lz, lx)) in [(&gains.l2, &gains.l1), (&gains.l4, &gains.l3), (&gains.l6, &gains.l5)].into_iter().enumerate() {
+                z_mat.columns_mut(ns + s + j * p, p).copy_from(lz);
+                x_mat.columns_mut(ns + s + j * p, p).copy_from(lx);
+            }
         } else {
-            let e = DMatrix::zeros(0, 0);
-            (e.clone(), e.clone(), e.clone(), e)
-        };
-        // B̄ = B − L3 G B and D̄ = D − L4 G B of (6.44) (B and D for (6.35)).
-        let (b_bar, d_bar) = (err.b_cl, err.d_cl);
+            z_mat.columns_mut(ns, s).copy_from(&lcs.f);
+            x_mat.columns_mut(ns, s).copy_from(&lcs.e);
+            z_mat.columns_mut(ns + s, p).copy_from(&gains.l2);
+            x_mat.columns_mut(ns + s, p).copy_from(&gains.l1);
+        }
+        x_mat.columns_mut(nu, m).copy_from(&err.b_cl);
+        let d_bar = err.d_cl;
 
         let mut fp = Fingerprint::new();
         fp.add_u64(cfg.kind as u64);
         fp.add_f64(cfg.dt);
-        for mat in [&lcs.a, &lcs.b, &lcs.c, &lcs.d, &lcs.e, &lcs.f, &lcs.g, &gains.l1, &gains.l2, &l3, &l4, &l5, &l6] {
+        for mat in [&lcs.a, &lcs.b, &lcs.c, &lcs.d, &lcs.e, &lcs.f, &lcs.g, &z_mat, &x_mat, &d_bar] {
             fp.add_matrix(mat);
         }
         fp.add_slice(lcs.c0.as_slice());
@@ -211,14 +223,9 @@ impl PassivityObserver {
             dt: cfg.dt,
             dof: n,
             dims: (p, s, m),
-            l1: gains.l1.clone(),
-            l2: gains.l2.clone(),
-            l3,
-            l4,
-            l5,
-            l6,
-            g_back,
-            b_bar,
+            c0: lcs.c0.clone(),
+            z_mat,
+            x_mat,
             d_bar,
             p_cert: gains.p.clone(),
             mu: gains.mu,
@@ -230,15 +237,11 @@ impl PassivityObserver {
             y_prev: DVector::zeros(p),
             f_cur: DVector::zeros(s),
             samples: 0,
+            u: DVector::zeros(nu + m),
             x_next: DVector::zeros(ns),
-            x_pred: DVector::zeros(ns),
-            e0: DVector::zeros(p),
-            e1: DVector::zeros(p),
-            e2: DVector::zeros(p),
             qv: DVector::zeros(m),
             z_lcp: DVector::zeros(m),
             w_lcp: DVector::zeros(m),
-            lcs,
         };
         obs.reset(&cfg.q0_hat, &cfg.u0_hat);
         Ok(obs)
@@ -280,69 +283,19 @@ impl PassivityObserver {
         v
     }
 
-    /// Solves 0 <= ẑ = d_bar ŵ + qv ⟂ ŵ >= 0 into `w_lcp` (ŵ) and `z_lcp` (ẑ).
-    fn solve_lcp(&mut self) -> Result<(), ObserverError> {
-        // LcpSolver's unknown is our ŵ, its slack our ẑ.
+    /// One update x̂_k -> x̂_{k+1} from the stacked u (see `z_mat`):
+    /// (6.34) or (6.42), both evaluated in the rearranged form (6.45).
+    fn update(&mut self) -> Result<(), ObserverError> {
+        let nu = self.z_mat.ncols();
+        self.qv.copy_from(&self.c0);
+        self.qv.gemv(1.0, &self.z_mat, &self.u.rows(0, nu), 1.0);
+        // 0 <= ẑ = D̄ ŵ + qv ⟂ ŵ >= 0; LcpSolver's unknown is our ŵ, its slack our ẑ.
         self.lcp
             .solve(&self.d_bar, &self.qv, &mut self.w_lcp, &mut self.z_lcp)
-            .map(|_| ())
-            .map_err(|e| ObserverError::Numerics(format!("{} observer LCP: {}", self.kind, e)))
-    }
-
-    /// One update of (6.34) from sample k: x̂_k -> x̂_{k+1}.
-    fn step_basic(&mut self, y: &[f64], f: &[f64]) -> Result<(), ObserverError> {
-        let lcs = &self.lcs;
-        let yv = nalgebra::DVectorView::from_slice(y, y.len());
-        let fv = nalgebra::DVectorView::from_slice(f, f.len());
-        // e0 = y_k − G x̂_k
-        self.e0.copy_from(&yv);
-        self.e0.gemv(-1.0, &lcs.g, &self.x, 1.0);
-        // ẑ = C x̂ + D ŵ + F v + c0 + L2 e0
-        self.qv.copy_from(&lcs.c0);
-        self.qv.gemv(1.0, &lcs.c, &self.x, 1.0);
-        self.qv.gemv(1.0, &lcs.f, &fv, 1.0);
-        self.qv.gemv(1.0, &self.l2, &self.e0, 1.0);
-        self.solve_lcp()?;
-        let lcs = &self.lcs;
-        // x̂_{k+1} = A x̂ + B ŵ + E v + L1 e0
-        self.x_next.gemv(1.0, &lcs.a, &self.x, 0.0);
-        self.x_next.gemv(1.0, &lcs.b, &self.w_lcp, 1.0);
-        self.x_next.gemv(1.0, &lcs.e, &fv, 1.0);
-        self.x_next.gemv(1.0, &self.l1, &self.e0, 1.0);
-        Ok(())
-    }
-
-    /// One update of (6.42) once y_{k+1} (`y_next`) has arrived: x̂_k -> x̂_{k+1},
-    /// with y_k, y_{k−1}, v_k from the buffer (filled: samples >= 2).
-    fn step_extended(&mut self, y_next: &[f64]) -> Result<(), ObserverError> {
-        let lcs = &self.lcs;
-        let yv = nalgebra::DVectorView::from_slice(y_next, y_next.len());
-        // e0 = y_k − G x̂_k
-        self.e0.copy_from(&self.y_cur);
-        self.e0.gemv(-1.0, &lcs.g, &self.x, 1.0);
-        // x_pred = A x̂_k + E v_k; ŷ⁽⁻⁾_{k+1} = G (x_pred + B ŵ_k), so
-        // e1 = y_{k+1} − G x_pred − G B ŵ_k; the ŵ part is in D̄ and B̄.
-        self.x_pred.gemv(1.0, &lcs.a, &self.x, 0.0);
-        self.x_pred.gemv(1.0, &lcs.e, &self.f_cur, 1.0);
-        self.e1.copy_from(&yv);
-        self.e1.gemv(-1.0, &lcs.g, &self.x_pred, 1.0);
-        // e2 = y_{k−1} − G Ã x̂_k
-        self.e2.copy_from(&self.y_prev);
-        self.e2.gemv(-1.0, &self.g_back, &self.x, 1.0);
-        // ẑ = C x̂ + F v + c0 + L2 e0 + L4 e1 + L6 e2 + (D − L4 G B) ŵ
-        self.qv.copy_from(&lcs.c0);
-        self.qv.gemv(1.0, &lcs.c, &self.x, 1.0);
-        self.qv.gemv(1.0, &lcs.f, &self.f_cur, 1.0);
-        self.qv.gemv(1.0, &self.l2, &self.e0, 1.0);
-        self.qv.gemv(1.0, &self.l4, &self.e1, 1.0);
-        self.qv.gemv(1.0, &self.l6, &self.e2, 1.0);
-        self.solve_lcp()?;
-        // x̂_{k+1} = x_pred + (B − L3 G B) ŵ + L1 e0 + L3 e1 + L5 e2
-        self.x_next.copy_from(&self.x_pred);
-        self.x_next.gemv(1.0, &self.b_bar, &self.w_lcp, 1.0);
-        self.x_next.gemv(1.0, &self.l1, &self.e0, 1.0);
-        self.x_next.gemv(1.0, &self.l3, &self.e1, 1.0);
-        self.x_next.gemv(1.0, &self.l5, &self.e2, 1.0);
+            .map_err(|e| ObserverError::Numerics(format!("{} observer LCP: {}", self.kind, e)))?;
+        let m = self.w_lcp.len();
+        self.u.rows_mut(nu, m).copy_from(&self.w_lcp);
+        self.x_next.gemv(1.0, &self.x_mat, &self.u, 0.0);
         Ok(())
     }
 
@@ -383,6 +336,7 @@ impl Observer for PassivityObserver {
 
     fn step(&mut self, sample: &Sample) -> Result<(), ObserverError> {
         check_sample(self.dims, sample)?;
+        let (ns, s, p) = (self.x.len(), self.dims.1, self.dims.0);
         if self.extended() {
             if self.samples < 2 {
                 std::mem::swap(&mut self.y_prev, &mut self.y_cur);
@@ -391,10 +345,19 @@ impl Observer for PassivityObserver {
                 self.samples += 1;
                 return Ok(());
             }
-            self.step_extended(sample.y)?;
+            // u = (x̂_k, v_k, y_k, y_{k+1}, y_{k−1}) with k = newest − 1.
+            self.u.rows_mut(0, ns).copy_from(&self.x);
+            self.u.rows_mut(ns, s).copy_from(&self.f_cur);
+            self.u.rows_mut(ns + s, p).copy_from(&self.y_cur);
+            self.u.rows_mut(ns + s + p, p).copy_from_slice(sample.y);
+            self.u.rows_mut(ns + s + 2 * p, p).copy_from(&self.y_prev);
         } else {
-            self.step_basic(sample.y, sample.f)?;
+            // u = (x̂_k, v_k, y_k) with k = newest.
+            self.u.rows_mut(0, ns).copy_from(&self.x);
+            self.u.rows_mut(ns, s).copy_from_slice(sample.f);
+            self.u.rows_mut(ns + s, p).copy_from_slice(sample.y);
         }
+        self.update()?;
         if self.x_next.iter().any(|v| !v.is_finite()) {
             return Err(ObserverError::Numerics(format!("{} observer estimate became non-finite", self.kind)));
         }
