@@ -36,12 +36,15 @@
 //! feasible, so the answer does not hinge on the solver's infeasibility
 //! detection (which the badly scaled problem can fool; with the literal
 //! reading σ = Δt clarabel returned infeasibility certificates for §6.5
-//! case III where certified gains exist): t* < 0 means strictly
-//! feasible, t* > 0 (primal and dual objective) infeasible *for this
-//! normalisation of P*. Phase 2 (small gains) then
-//! minimises the largest gain entry subject to Φ ⪯ t₂ Λ with the margin
-//! t₂ = max(t*/2, −η). Every gain set returned as feasible has passed
-//! [`analysis::certify`].
+//! case III where certified gains exist): t* < −[`FEASIBLE_TOL`] means
+//! strictly feasible, t* > [`INFEASIBLE_TOL`] (primal and dual objective)
+//! infeasible *for this normalisation of P*, anything between is
+//! `Undetermined`. Phase 2 (small gains) then minimises the largest gain
+//! entry subject to Φ ⪯ t₂ Λ with the margin t₂ = max(t*/2, −η), so the
+//! returned point is strictly inside the LMI rather than on the boundary
+//! where the solver's residuals decide the sign. Every gain set returned
+//! as feasible has passed [`analysis::certify`]; if phase 2's does not,
+//! phase 1's is tried, and otherwise the answer is `Undetermined`.
 
 use crate::analysis::{self, Certificate};
 use crate::lcs::DiscreteLcs;
