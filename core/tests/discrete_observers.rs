@@ -314,11 +314,13 @@ fn assert_converges(label: &str, model: &Model, run: &Run, kind: ObserverKind, d
     let (v, obs) = lyapunov_run(model, run, kind, dt, &gains, x0_hat);
     let v0 = v[0].1;
     assert!(v0 > 0.0);
-    // Rounding floor of V: x̂ is computed to about ε·(1 + max gain)·|x|.
+    // V is checked until it has dropped ~18 decades: below that, double
+    // rounding of x̃ (relative ε, amplified by up to 1e7 through gains and
+    // the conditioning of P) decides its last digits.
     let (sq, su) = run.scales();
-    let pnorm = gains.p.clone().symmetric_eigenvalues().amax();
     let gmax = design::max_gain_entry(&gains);
-    let floor = pnorm * (1e3 * f64::EPSILON * (1.0 + gmax) * sq.max(su)).powi(2);
+    let floor = v0 * (1e7 * f64::EPSILON).powi(2);
+    let worst = v.windows(2).map(|w| (w[1].1 - w[0].1) / v0).fold(f64::NEG_INFINITY, f64::max);
     for w in v.windows(2) {
         let ((_, a), (t, b)) = (w[0], w[1]);
         assert!(b <= a * (1.0 + 1e-9) + floor, "{}: V increased at step {}: {:e} -> {:e}", label, t, a, b);
@@ -326,12 +328,13 @@ fn assert_converges(label: &str, model: &Model, run: &Run, kind: ObserverKind, d
     let vend = v.last().unwrap().1;
     let kt = v.iter().position(|&(_, x)| x <= 1e-20 * v0).map(|i| v[i].0);
     println!(
-        "{}: max gain {:.3e}, V0 {:.3e}, V_end {:.3e}, V <= 1e-20 V0 from step {:?}, impacts {}",
+        "{}: max gain {:.3e}, V0 {:.3e}, V_end {:.3e}, V <= 1e-20 V0 from step {:?}, largest step increase {:.1e} V0, impacts {}",
         label,
         gmax,
         v0,
         vend,
         kt,
+        worst,
         run.impacts_in(0..run.len())
     );
     assert!(vend <= 1e-20 * v0, "{}: V did not converge ({:e} -> {:e})", label, v0, vend);
@@ -360,12 +363,11 @@ fn extended_observer_converges_in_case_i() {
 
 #[test]
 fn extended_observer_converges_in_case_ii_with_figures() {
-    // The seed's Fig. 6.4 uses dt = 1e-4; 1e-3 is where the design is
-    // reliably feasible here (see the report of the design module).
-    let dt = 1e-3;
+    // As in the seed's Figs. 6.2 and 6.4: dt = 1e-4, 10 periods.
+    let dt = 1e-4;
     let periods = 10.0 / 5.25;
     let (model, run) = two_mass_run(2, dt, periods);
-    let v = assert_converges("extended, case II, dt 1e-3", &model, &run, ObserverKind::ExtendedPassivity, dt, &X0_HAT);
+    let v = assert_converges("extended, case II, dt 1e-4", &model, &run, ObserverKind::ExtendedPassivity, dt, &X0_HAT);
 
     // Figures like 6.2 (V over time) and 6.4 (impacting mass, truth vs estimate).
     let gains = designed_gains(&model, ObserverKind::ExtendedPassivity, dt);
@@ -383,32 +385,36 @@ fn extended_observer_converges_in_case_ii_with_figures() {
             u2h.push(obs.u_hat()[1]);
         }
     }
-    let tv: Vec<f64> = v.iter().map(|&(k, _)| k as f64 * dt).collect();
-    let vv: Vec<f64> = v.iter().map(|&(_, x)| x.max(1e-40)).collect();
+    // The transient is over in a few ms at this dt (the gains are large):
+    // V over its first 30 ms; the trajectories over all 10 periods and, as
+    // the seed's zoom, over the first 20 ms.
+    let t_v = 0.03;
+    let (tv, vv): (Vec<f64>, Vec<f64>) = v.iter().map(|&(k, x)| (k as f64 * dt, x.max(1e-40))).filter(|&(t, _)| t <= t_v).unzip();
+    let title = "Extended observer, case II (y = q1), dt = 0.1 ms";
     let dir = out_dir();
     let fig62 = dir.join("fig6_2_lyapunov_extended_case2.png");
     save_png(
         &fig62,
-        "Extended observer, case II (y = q1), dt = 1 ms: V(x~_k) = x~_k' P x~_k",
+        &format!("{}: V(x~_k) = x~_k' P x~_k", title),
         "t (s)",
         &[Panel { y_label: "V".into(), series: vec![Series::line("V(x~)", tv, vv)], log_x: false, log_y: true }],
         900,
         400,
     )
     .unwrap();
+    let mass2 = |tmax: f64| {
+        let keep = |v: &Vec<f64>| -> Vec<f64> { v.iter().zip(&t).filter(|(_, &tt)| tt <= tmax).map(|(x, _)| *x).collect() };
+        let tt = keep(&t);
+        vec![
+            Panel::new("q2 (m)").with(Series::line("plant (discretized)", tt.clone(), keep(&q2))).with(Series::dashed("extended observer", tt.clone(), keep(&q2h))),
+            Panel::new("u2 (m/s)").with(Series::line("plant (discretized)", tt.clone(), keep(&u2))).with(Series::dashed("extended observer", tt, keep(&u2h))),
+        ]
+    };
     let fig64 = dir.join("fig6_4_extended_case2.png");
-    save_png(
-        &fig64,
-        "Extended observer, case II (y = q1), dt = 1 ms: impacting mass",
-        "t (s)",
-        &[
-            Panel::new("q2 (m)").with(Series::line("plant (discretized)", t.clone(), q2)).with(Series::dashed("extended observer", t.clone(), q2h)),
-            Panel::new("u2 (m/s)").with(Series::line("plant (discretized)", t.clone(), u2)).with(Series::dashed("extended observer", t, u2h)),
-        ],
-        900,
-        600,
-    )
-    .unwrap();
+    save_png(&fig64, &format!("{}: impacting mass, 10 periods", title), "t (s)", &mass2(f64::INFINITY), 900, 600).unwrap();
+    let fig64z = dir.join("fig6_4_extended_case2_transient.png");
+    save_png(&fig64z, &format!("{}: transient (peaking)", title), "t (s)", &mass2(0.02), 900, 600).unwrap();
+    assert!(std::fs::metadata(&fig64z).unwrap().len() > 1000);
     assert!(std::fs::metadata(&fig62).unwrap().len() > 1000 && std::fs::metadata(&fig64).unwrap().len() > 1000);
 }
 
