@@ -1,0 +1,145 @@
+//! `impactobs compare` on the default virtual chapter-7 experiment, read
+//! back from table.json: the ordering of the seed's Table 7.2, the
+//! contract of table.json, the figures, and bad arguments.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_impactobs")).arg("compare").args(args).output().expect("run impactobs")
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn table(dir: &Path) -> Value {
+    let text = std::fs::read_to_string(dir.join("table.json")).expect("table.json written");
+    serde_json::from_str(&text).expect("table.json is JSON")
+}
+
+fn row<'a>(t: &'a Value, name: &str) -> &'a Value {
+    t["rows"].as_array().unwrap().iter().find(|r| r["observer"] == name).unwrap_or_else(|| panic!("no row {}", name))
+}
+
+fn num(r: &Value, key: &str) -> f64 {
+    r[key].as_f64().unwrap_or_else(|| panic!("{} of {} is not a number", key, r["observer"]))
+}
+
+#[test]
+fn default_experiment_reproduces_the_ordering_of_table_7_2() {
+    let dir = out_dir("compare-default");
+    let out = run(&["--out", dir.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "compare failed: {}\n{}", stdout, String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("e_u^rel [%]") && stdout.contains("Baumann & Leine"), "{}", stdout);
+    let t = table(&dir);
+
+    // Contract: one row per run observer with the DESIGN.md keys.
+    for r in t["rows"].as_array().unwrap() {
+        for key in ["e_q", "e_u", "e_q_rel", "e_u_rel"] {
+            assert!(num(r, key).is_finite() && num(r, key) >= 0.0, "{} {}", r["observer"], key);
+        }
+        assert!(r["inputs"].as_array().unwrap().iter().all(|x| x.is_string()));
+    }
+    let (bl, tr, tf, sim) = (row(&t, "baumann-leine"), row(&t, "tanwani-reduced"), row(&t, "tanwani-full"), row(&t, "simulation"));
+    assert_eq!(bl["inputs"], serde_json::json!(["f", "chi"]));
+    assert_eq!(tr["inputs"], serde_json::json!(["f", "q"]));
+    assert_eq!(sim["inputs"], serde_json::json!(["f"]));
+
+    // The experiment is the one §7.5 describes: primary impacts at |γ⁻| in [0.2, 0.5] m/s.
+    let e = &t["experiment"];
+    let (primary, in_range) = (num(e, "primary_impacts"), num(e, "primary_impacts_in_0.2_0.5"));
+    assert!(primary > 500.0 && in_range >= 0.9 * primary, "impacts: {} primary, {} in range", primary, in_range);
+
+    // Ordering of Table 7.2 among its four columns.
+    for key in ["e_q", "e_u"] {
+        // Simulation far worst.
+        for r in [bl, tr, tf] {
+            assert!(num(sim, key) > 2.0 * num(r, key), "{}: simulation {} vs {} {}", key, num(sim, key), r["observer"], num(r, key));
+        }
+        // Baumann & Leine worse than both Tanwani observers.
+        for r in [tr, tf] {
+            assert!(num(bl, key) > 2.0 * num(r, key), "{}: baumann-leine {} vs {} {}", key, num(bl, key), r["observer"], num(r, key));
+        }
+    }
+    // The Tanwani observers give the smallest velocity errors of all runs.
+    // (The seed's 1.8 % vs 2.0 % split between them is not reproduced:
+    // both use the measured increments, so they differ only by the small
+    // L2 (q − q̂) feedback and agree to well within 1 %.)
+    for r in t["rows"].as_array().unwrap() {
+        if r["observer"] != "tanwani-reduced" && r["observer"] != "tanwani-full" {
+            assert!(num(r, "e_u") > num(tr, "e_u") && num(r, "e_u") > num(tf, "e_u"), "{} has a smaller e_u", r["observer"]);
+        }
+    }
+    let split = (num(tr, "e_u") - num(tf, "e_u")).abs() / num(tr, "e_u");
+    assert!(split < 0.01, "Tanwani reduced and full differ by {:.2} % in e_u", 100.0 * split);
+    // Tanwani reduced outputs measured positions: its e_q is the noise,
+    // E‖n‖ = σ √(π/2) for two components with σ = 2 µm.
+    let sigma = num(e, "sigma_y");
+    let expect = sigma * (std::f64::consts::PI / 2.0).sqrt();
+    assert!((num(tr, "e_q") - expect).abs() < 0.05 * expect, "e_q of tanwani-reduced {} vs noise {}", num(tr, "e_q"), expect);
+
+    // Discrete observers: run where certified, otherwise listed with a reason.
+    for kind in ["passivity", "extended-passivity", "deadbeat"] {
+        let ran = t["rows"].as_array().unwrap().iter().any(|r| r["observer"] == kind);
+        let skipped = t["skipped"].as_array().unwrap().iter().find(|r| r["observer"] == kind);
+        assert!(ran ^ skipped.is_some(), "{} must be run or skipped", kind);
+        if let Some(s) = skipped {
+            assert!(!s["reason"].as_str().unwrap().is_empty());
+        }
+    }
+    // §7.2's restitution estimate lands near the truth's law in [0.2, 0.5] m/s.
+    let r = &t["restitution"];
+    let (est, law) = (num(r, "mean_estimate_0.2_0.5"), num(r, "mean_true_law_0.2_0.5"));
+    assert!((law - 0.056).abs() < 0.005, "truth law mean {}", law);
+    assert!(est > 0.5 * law && est < 1.2 * law, "estimated {} vs law {}", est, law);
+
+    for f in ["fig_7_5_restitution.png", "fig_7_6_transient.png", "fig_7_6_converged.png", "fig_7_8_moving_window.png"] {
+        let meta = std::fs::metadata(dir.join(f)).unwrap_or_else(|_| panic!("{} missing", f));
+        assert!(meta.len() > 10_000, "{} is too small", f);
+    }
+}
+
+#[test]
+fn same_seed_same_table_other_seed_other_noise() {
+    let (a, b, c) = (out_dir("compare-a"), out_dir("compare-b"), out_dir("compare-c"));
+    for (d, seed) in [(&a, "5"), (&b, "5"), (&c, "6")] {
+        let out = run(&["--duration", "3", "--seed", seed, "--out", d.to_str().unwrap()]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let (ta, tb, tc) = (table(&a), table(&b), table(&c));
+    assert_eq!(ta["rows"], tb["rows"]);
+    assert_ne!(ta["rows"], tc["rows"]);
+}
+
+#[test]
+fn bad_arguments_give_a_message_not_a_panic() {
+    let dir = out_dir("compare-bad");
+    for args in [
+        vec!["--duration", "-1"],
+        vec!["--duration", "nan"],
+        vec!["--model", "/nonexistent/model.toml"],
+        vec!["--seed", "x"],
+    ] {
+        let mut all = args.clone();
+        all.extend(["--out", dir.to_str().unwrap()]);
+        let out = run(&all);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{:?} should fail", args);
+        assert!(!err.contains("panicked") && !err.is_empty(), "{:?}: {}", args, err);
+    }
+}
+
+#[test]
+fn other_models_run_too() {
+    let dir = out_dir("compare-two-mass");
+    let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("core/models/two-mass.toml");
+    let out = run(&["--model", model.to_str().unwrap(), "--duration", "2", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = table(&dir);
+    assert!(t["rows"].as_array().unwrap().len() >= 4);
+}
