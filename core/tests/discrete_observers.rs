@@ -595,7 +595,7 @@ fn save_and_load_state_round_trip_and_validation() {
         let mut flipped = bytes.clone();
         let mid = flipped.len() / 2;
         flipped[mid] ^= 0x40;
-        for bad in [&bytes[..bytes.len() - 1], &flipped[..], &[][..], &b"IMPOBSST"[..]] {
+        for bad in [&bytes[..bytes.len() - 1], &flipped[..], &[][..], &b"IOBS"[..]] {
             assert!(matches!(obs.load_state(bad), Err(ObserverError::Config(_))), "{}", obs.kind());
             assert_eq!(saved(obs.as_ref()), now);
         }

@@ -22,9 +22,18 @@
 //! by the measured inputs. O† is the pseudo-inverse with singular values
 //! below a tolerance relative to the largest one treated as zero; the
 //! observer refuses models whose O is rank deficient or whose window LCP
-//! matrix is not a P-matrix (the sufficient observability condition of §6.3).
+//! matrix is not a P-matrix (the sufficient observability condition of §6.3,
+//! decided by `analysis::DeadbeatWindow`). Note that with more outputs than
+//! needed (pN > 2n) x0 = O†(…) is a least-squares elimination, so (6.24)
+//! is a relaxation of the MLCP (6.22); it is exact whenever its solution is
+//! unique, which the P-matrix condition guarantees.
+//!
+//! Each step solves the window LCP; with a P-matrix its solution is unique,
+//! so the previous step's active set is tried first (one small elimination,
+//! accepted only if it satisfies the complementarity conditions) and
+//! Lemke's method runs when the contact pattern in the window changes.
 
-use super::passivity::{Fingerprint, StateHeader, StateReader, StateWriter};
+use super::passivity::{load_discrete_state, save_discrete_state, Fingerprint, StateId};
 use super::*;
 use crate::analysis;
 use crate::lcp::LcpSolver;
@@ -202,11 +211,11 @@ impl DeadbeatObserver {
         Ok(())
     }
 
-    fn header(&self) -> StateHeader {
+    fn state_id(&self) -> StateId {
         let (p, s, m) = self.dims;
-        StateHeader {
+        StateId {
             kind: ObserverKind::Deadbeat,
-            dims: [self.dof as u32, m as u32, p as u32, s as u32, self.window as u32],
+            dims: [self.dof as u32, m as u32, s as u32, p as u32],
             dt: self.dt,
             fingerprint: self.fingerprint,
         }
@@ -425,33 +434,27 @@ impl Observer for DeadbeatObserver {
     }
 
     fn save_state(&self, out: &mut Vec<u8>) {
-        let mut w = StateWriter::begin(out, &self.header(), self.samples);
-        w.f64s(self.x.as_slice());
-        w.f64s(self.win.as_slice());
-        for &a in &self.lcp_window.active {
-            w.f64s(&[if a { 1.0 } else { 0.0 }]);
-        }
-        w.finish();
+        // Active set of the warm-started window LCP: saved too, so a
+        // restored run repeats the original bit for bit.
+        let flags: Vec<f64> = self.lcp_window.active.iter().map(|&a| if a { 1.0 } else { 0.0 }).collect();
+        save_discrete_state(out, &self.state_id(), self.samples, &[self.x.as_slice(), self.win.as_slice(), &flags]);
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
-        let (nx, nw, nm) = (self.x.len(), self.win.len(), self.lcp_scale.len());
-        let mut r = StateReader::open(bytes, &self.header(), nx + nw + nm)?;
-        let samples = r.samples();
-        let mut all = vec![0.0; nx + nw + nm];
-        r.f64s_into(&mut all);
-        let flags = &all[nx + nw..];
-        if flags.iter().any(|&f| f != 0.0 && f != 1.0) {
-            return Err(ObserverError::Config("cannot load observer state: bad active-set flags".into()));
-        }
-        self.x.copy_from_slice(&all[..nx]);
-        self.win.copy_from_slice(&all[nx..nx + nw]);
-        // Active set of the warm-started window LCP: restored too, so a
-        // restored run repeats the original bit for bit.
-        for (a, &f) in self.lcp_window.active.iter_mut().zip(flags) {
+        let id = self.state_id();
+        let mut flags = vec![0.0; self.lcp_window.active.len()];
+        let nxw = self.x.len() + self.win.len();
+        let mut dst = [self.x.as_mut_slice(), self.win.as_mut_slice(), flags.as_mut_slice()];
+        self.samples = load_discrete_state(bytes, &id, &mut dst, |v| {
+            if v[nxw..].iter().all(|&f| f == 0.0 || f == 1.0) {
+                Ok(())
+            } else {
+                Err("bad active-set flags".into())
+            }
+        })?;
+        for (a, &f) in self.lcp_window.active.iter_mut().zip(&flags) {
             *a = f == 1.0;
         }
-        self.samples = samples;
         Ok(())
     }
 }

@@ -299,14 +299,9 @@ impl PassivityObserver {
         Ok(())
     }
 
-    fn header(&self) -> StateHeader {
+    fn state_id(&self) -> StateId {
         let (p, s, m) = self.dims;
-        StateHeader {
-            kind: self.kind,
-            dims: [self.dof as u32, m as u32, p as u32, s as u32, 0],
-            dt: self.dt,
-            fingerprint: self.fingerprint,
-        }
+        StateId { kind: self.kind, dims: [self.dof as u32, m as u32, s as u32, p as u32], dt: self.dt, fingerprint: self.fingerprint }
     }
 }
 
@@ -391,51 +386,108 @@ impl Observer for PassivityObserver {
     }
 
     fn save_state(&self, out: &mut Vec<u8>) {
-        let mut w = StateWriter::begin(out, &self.header(), self.samples);
-        w.f64s(self.x.as_slice());
-        w.f64s(self.w_hat.as_slice());
-        w.f64s(self.y_cur.as_slice());
-        w.f64s(self.y_prev.as_slice());
-        w.f64s(self.f_cur.as_slice());
-        w.finish();
+        let parts = [self.x.as_slice(), self.w_hat.as_slice(), self.y_cur.as_slice(), self.y_prev.as_slice(), self.f_cur.as_slice()];
+        save_discrete_state(out, &self.state_id(), self.samples, &parts);
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
-        let (p, s, m) = self.dims;
-        let ns = 2 * self.dof;
-        let mut r = StateReader::open(bytes, &self.header(), ns + m + 2 * p + s)?;
-        let samples = r.samples();
-        // Everything validated: now copy.
-        r.f64s_into(self.x.as_mut_slice());
-        r.f64s_into(self.w_hat.as_mut_slice());
-        r.f64s_into(self.y_cur.as_mut_slice());
-        r.f64s_into(self.y_prev.as_mut_slice());
-        r.f64s_into(self.f_cur.as_mut_slice());
-        self.samples = samples;
+        let id = self.state_id();
+        let mut dst = [self.x.as_mut_slice(), self.w_hat.as_mut_slice(), self.y_cur.as_mut_slice(), self.y_prev.as_mut_slice(), self.f_cur.as_mut_slice()];
+        self.samples = load_discrete_state(bytes, &id, &mut dst, |_| Ok(()))?;
         Ok(())
     }
 }
 
 // ------------------------------------------------------------ state bytes
 //
-// Layout (little endian): magic "IMPOBSST", u32 format version, u32 kind,
-// 5 × u32 dimensions (n, m, p, s, window), f64 dt, u64 configuration
-// fingerprint, u64 samples processed, u32 number of f64 payload values,
-// the payload, u64 FNV-1a checksum of everything before it.
+// The shared layout of `observer::StateWriter` (header with kind and model
+// dimensions, then little-endian f64 values): dt, the configuration
+// fingerprint as two 32-bit halves, the number of samples processed, the
+// observer's variables, and an FNV-1a checksum (two halves) of all bytes
+// before it, so a state only loads into an observer with the same model,
+// gains and Δt, and damaged bytes are refused.
 
-const STATE_MAGIC: &[u8; 8] = b"IMPOBSST";
-const STATE_VERSION: u32 = 1;
-const STATE_HEADER_LEN: usize = 8 + 4 + 4 + 5 * 4 + 8 + 8 + 8 + 4;
-
-pub(super) struct StateHeader {
+/// What a saved state must match besides its length.
+pub(super) struct StateId {
     pub kind: ObserverKind,
-    pub dims: [u32; 5],
+    /// (n, m, s, p) as in `observer::model_dims`.
+    pub dims: [u32; 4],
     pub dt: f64,
     pub fingerprint: u64,
 }
 
-/// FNV-1a, 64 bit: a fingerprint of the configuration and the checksum of
-/// saved states (corruption detection, not security).
+fn u64_halves(v: u64) -> [f64; 2] {
+    [(v >> 32) as f64, (v & 0xffff_ffff) as f64]
+}
+
+fn from_halves(h: &[f64]) -> Option<u64> {
+    let ok = |x: f64| x >= 0.0 && x <= u32::MAX as f64 && x.fract() == 0.0;
+    (ok(h[0]) && ok(h[1])).then(|| ((h[0] as u64) << 32) | h[1] as u64)
+}
+
+/// Writes a discrete observer's state (see the layout above).
+pub(super) fn save_discrete_state(out: &mut Vec<u8>, id: &StateId, samples: u64, parts: &[&[f64]]) {
+    let start = out.len();
+    {
+        let mut w = StateWriter::new(out, id.kind, id.dims);
+        w.f64s(&[id.dt]).f64s(&u64_halves(id.fingerprint)).f64s(&[samples as f64]);
+        for p in parts {
+            w.f64s(p);
+        }
+    }
+    let mut h = Fingerprint::new();
+    h.add_bytes(&out[start..]);
+    for x in u64_halves(h.finish()) {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+/// Reads a state written by [`save_discrete_state`] into `dst` (the same
+/// parts in the same order); `check` may refuse the values. Everything is
+/// validated before anything is copied, so a refused state changes nothing.
+/// Returns the number of samples processed.
+pub(super) fn load_discrete_state(
+    bytes: &[u8],
+    id: &StateId,
+    dst: &mut [&mut [f64]],
+    check: impl Fn(&[f64]) -> Result<(), String>,
+) -> Result<u64, ObserverError> {
+    let bad = |s: &str| ObserverError::Config(format!("cannot load observer state: {}", s));
+    let mut r = StateReader::new(bytes, id.kind, id.dims)?;
+    let mut pre = [0.0; 4];
+    r.f64s(&mut pre)?;
+    if pre[0].to_bits() != id.dt.to_bits() {
+        return Err(bad(&format!("it is for dt = {}, this observer has dt = {}", pre[0], id.dt)));
+    }
+    if from_halves(&pre[1..3]) != Some(id.fingerprint) {
+        return Err(bad("it comes from an observer with another model or other gains"));
+    }
+    let samples = pre[3];
+    if !(samples >= 0.0 && samples.fract() == 0.0 && samples < 9.0e15) {
+        return Err(bad("bad sample count"));
+    }
+    let total: usize = dst.iter().map(|d| d.len()).sum();
+    let mut vals = vec![0.0; total];
+    r.f64s(&mut vals)?;
+    let mut sum = [0.0; 2];
+    r.f64s(&mut sum)?;
+    r.finish()?;
+    let mut h = Fingerprint::new();
+    h.add_bytes(&bytes[..bytes.len() - 16]);
+    if from_halves(&sum) != Some(h.finish()) {
+        return Err(bad("checksum mismatch (damaged bytes)"));
+    }
+    check(&vals).map_err(|e| bad(&e))?;
+    let mut at = 0;
+    for d in dst.iter_mut() {
+        d.copy_from_slice(&vals[at..at + d.len()]);
+        at += d.len();
+    }
+    Ok(samples as u64)
+}
+
+/// FNV-1a, 64 bit: the configuration fingerprint and the checksum of saved
+/// states (corruption detection, not security).
 pub(super) struct Fingerprint(u64);
 
 impl Fingerprint {
@@ -468,112 +520,3 @@ impl Fingerprint {
         self.0
     }
 }
-
-pub(super) struct StateWriter<'a> {
-    out: &'a mut Vec<u8>,
-    start: usize,
-    count_at: usize,
-    count: u32,
-}
-
-impl<'a> StateWriter<'a> {
-    pub fn begin(out: &'a mut Vec<u8>, h: &StateHeader, samples: u64) -> Self {
-        let start = out.len();
-        out.extend_from_slice(STATE_MAGIC);
-        out.extend_from_slice(&STATE_VERSION.to_le_bytes());
-        out.extend_from_slice(&(h.kind as u32).to_le_bytes());
-        for d in h.dims {
-            out.extend_from_slice(&d.to_le_bytes());
-        }
-        out.extend_from_slice(&h.dt.to_bits().to_le_bytes());
-        out.extend_from_slice(&h.fingerprint.to_le_bytes());
-        out.extend_from_slice(&samples.to_le_bytes());
-        let count_at = out.len();
-        out.extend_from_slice(&0u32.to_le_bytes());
-        StateWriter { out, start, count_at, count: 0 }
-    }
-    pub fn f64s(&mut self, v: &[f64]) {
-        for &x in v {
-            self.out.extend_from_slice(&x.to_le_bytes());
-        }
-        self.count += v.len() as u32;
-    }
-    pub fn finish(self) {
-        self.out[self.count_at..self.count_at + 4].copy_from_slice(&self.count.to_le_bytes());
-        let mut h = Fingerprint::new();
-        h.add_bytes(&self.out[self.start..]);
-        let sum = h.finish();
-        self.out.extend_from_slice(&sum.to_le_bytes());
-    }
-}
-
-pub(super) struct StateReader<'a> {
-    payload: &'a [u8],
-    samples: u64,
-}
-
-fn rd_u32(b: &[u8], at: usize) -> u32 {
-    u32::from_le_bytes(b[at..at + 4].try_into().unwrap_or([0; 4]))
-}
-fn rd_u64(b: &[u8], at: usize) -> u64 {
-    u64::from_le_bytes(b[at..at + 8].try_into().unwrap_or([0; 8]))
-}
-
-impl<'a> StateReader<'a> {
-    /// Validates everything (header, sizes, checksum, finite payload)
-    /// before anything is copied, so a failed load changes nothing.
-    pub fn open(bytes: &'a [u8], want: &StateHeader, values: usize) -> Result<Self, ObserverError> {
-        let bad = |s: String| Err(ObserverError::Config(format!("cannot load observer state: {}", s)));
-        let total = STATE_HEADER_LEN + 8 * values + 8;
-        if bytes.len() < STATE_HEADER_LEN || &bytes[..8] != STATE_MAGIC {
-            return bad("not an impactobs observer state".into());
-        }
-        if bytes.len() != total {
-            return bad(format!("expected {} bytes for this observer, got {}", total, bytes.len()));
-        }
-        let mut h = Fingerprint::new();
-        h.add_bytes(&bytes[..total - 8]);
-        if h.finish() != rd_u64(bytes, total - 8) {
-            return bad("checksum mismatch (corrupted bytes)".into());
-        }
-        let version = rd_u32(bytes, 8);
-        if version != STATE_VERSION {
-            return bad(format!("format version {} is not supported (expected {})", version, STATE_VERSION));
-        }
-        let kind = rd_u32(bytes, 12);
-        if kind != want.kind as u32 {
-            let name = ObserverKind::from_index(kind as i64).map(|k| k.name()).unwrap_or("unknown");
-            return bad(format!("state is from a {} observer, this is a {} observer", name, want.kind));
-        }
-        for (i, &d) in want.dims.iter().enumerate() {
-            if rd_u32(bytes, 16 + 4 * i) != d {
-                return bad("state is from a model with other dimensions".into());
-            }
-        }
-        if rd_u64(bytes, 36) != want.dt.to_bits() {
-            return bad(format!("state is for dt = {}, this observer has dt = {}", f64::from_bits(rd_u64(bytes, 36)), want.dt));
-        }
-        if rd_u64(bytes, 44) != want.fingerprint {
-            return bad("state is from an observer with another model or other gains".into());
-        }
-        if rd_u32(bytes, 60) as usize != values {
-            return bad("wrong number of values".into());
-        }
-        let payload = &bytes[STATE_HEADER_LEN..total - 8];
-        if payload.chunks_exact(8).any(|c| !f64::from_le_bytes(c.try_into().unwrap_or([0; 8])).is_finite()) {
-            return bad("non-finite number in the state".into());
-        }
-        Ok(StateReader { payload, samples: rd_u64(bytes, 52) })
-    }
-    pub fn samples(&self) -> u64 {
-        self.samples
-    }
-    pub fn f64s_into(&mut self, dst: &mut [f64]) {
-        let (head, rest) = self.payload.split_at(8 * dst.len());
-        for (d, c) in dst.iter_mut().zip(head.chunks_exact(8)) {
-            *d = f64::from_le_bytes(c.try_into().unwrap_or([0; 8]));
-        }
-        self.payload = rest;
-    }
-}
-
