@@ -7,7 +7,7 @@ use crate::layout::{FmuKind, Layout, Parameters};
 use crate::{guid, model_description_xml, GAINS_RESOURCE, MODEL_RESOURCE};
 use impactobs_core::Model;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use zip::write::SimpleFileOptions;
 
 /// Platform directory of FMI 2.0 for this build.
@@ -55,4 +55,19 @@ pub fn write_fmu(path: &Path, kind: FmuKind, texts: &FmuTexts, so: &[u8]) -> Res
     }
     zip.finish().map_err(|e| err(&e))?;
     Ok(())
+}
+
+/// Writes both FMUs into `out`; returns their paths (observer, plant).
+pub fn bundle(model: &Model, gains: &GainsFile, so: &Path, out: &Path) -> Result<(PathBuf, PathBuf), String> {
+    let so_bytes = std::fs::read(so).map_err(|e| format!("cannot read {}: {}", so.display(), e))?;
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {}", out.display(), e))?;
+    let model_toml = model.to_toml_string();
+    let mut paths = Vec::new();
+    for kind in [FmuKind::Observer, FmuKind::Plant] {
+        let texts = fmu_texts(kind, &model_toml, gains)?;
+        let path = out.join(format!("{}.fmu", kind.model_identifier()));
+        write_fmu(&path, kind, &texts, &so_bytes)?;
+        paths.push(path);
+    }
+    Ok((paths[0].clone(), paths[1].clone()))
 }

@@ -8,6 +8,8 @@ pub mod layout;
 pub mod xml;
 #[cfg(feature = "bundle")]
 pub mod bundle;
+#[cfg(feature = "design")]
+pub mod defaults;
 
 pub use gains::{GainEntry, GainsFile};
 pub use layout::{Causality, FmuKind, GainField, Layout, Param, Parameters, Role, VarType, Variability, Variable};

@@ -1,0 +1,61 @@
+//! Shared helpers: bundle FMUs from the freshly built shared library.
+#![allow(dead_code)]
+
+use impactobs_core::Model;
+use impactobs_model_description::bundle::bundle;
+use impactobs_model_description::defaults::default_gains;
+use std::path::PathBuf;
+
+/// libimpactobs_fmu.so of this build (cargo puts it in deps/ next to the
+/// test executable and in the profile directory above it).
+pub fn so_path() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    let deps = exe.parent().expect("deps dir");
+    for p in [deps.join("libimpactobs_fmu.so"), deps.parent().expect("profile dir").join("libimpactobs_fmu.so")] {
+        if p.is_file() {
+            return p;
+        }
+    }
+    panic!("libimpactobs_fmu.so not found next to {}", exe.display());
+}
+
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("impactobs-fmu-test-{}-{}", std::process::id(), name));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// (observer.fmu, plant.fmu) for `model` with default gains at dt = 1 ms.
+pub fn fmus(model: &Model, name: &str) -> (PathBuf, PathBuf) {
+    let gains = default_gains(model, 1e-3, None);
+    bundle(model, &gains, &so_path(), &temp_dir(name)).expect("bundle")
+}
+
+pub const THREE_DOF: &str = r#"
+name = "three-dof-two-stops"
+[system]
+mass        = [[1.2, 0.1, 0.0], [0.1, 0.8, 0.0], [0.0, 0.0, 0.5]]
+damping     = [[0.8, -0.2, 0.0], [-0.2, 0.6, -0.1], [0.0, -0.1, 0.3]]
+stiffness   = [[2000.0, -800.0, 0.0], [-800.0, 1600.0, -500.0], [0.0, -500.0, 900.0]]
+force_input = [[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]
+[[constraint]]
+w = [0.0, -1.0, 0.0]
+offset = 0.002
+restitution = 0.5
+[[constraint]]
+w = [0.0, 0.0, 1.0]
+offset = 0.003
+restitution = 0.3
+[[friction]]
+w = [1.0, 0.0, 0.0]
+mu = 0.05
+normal_force = 5.0
+[measurement]
+output = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
+"#;
+
+/// Eq. (7.9) with the amplitude modulation of the core's excitation.
+pub fn chapter7_force(t: f64) -> f64 {
+    impactobs_core::excitation::Chapter7Excitation::default().force(t)
+}
