@@ -11,6 +11,7 @@
 //!   (Fig. 6.2), the certificate P coming from `impactobs_core::design`;
 //! * the extended observer (evaluated in the form (6.45) of Remark 6.7)
 //!   equals an independent implementation of its defining form (6.42).
+//!
 //! Also: bad samples, save/load of the state, refusal of unobservable or
 //! uncertified set-ups, and the Fig. 6.2 / 6.4 figures.
 
