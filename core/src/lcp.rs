@@ -371,9 +371,10 @@ impl LcpSolver {
         let mut leaving = self.basis[r];
         self.pivot(r, z0);
         let mut pivots = 1;
+        self.last_pivots = pivots;
         loop {
+            // Complementary rule: the partner of the leaving variable enters.
             let entering = if leaving < n { leaving + n } else { leaving - n };
-            self.last_pivots = pivots;
             if pivots >= self.max_pivots {
                 return Err(LemkeFailure::PivotLimit);
             }
