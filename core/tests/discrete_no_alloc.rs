@@ -2,6 +2,8 @@
 //! allocator over many steps that include impacts (own test binary, so the
 //! counting allocator sees only this test).
 
+#![cfg(feature = "design")]
+
 use impactobs_core::design::{design, DesignOptions};
 use impactobs_core::observer::{build, ObserverConfig, ObserverKind, Sample};
 use impactobs_core::paoli_schatzman::PaoliSchatzman;

@@ -15,6 +15,8 @@
 //! Also: bad samples, save/load of the state, refusal of unobservable or
 //! uncertified set-ups, and the Fig. 6.2 / 6.4 figures.
 
+#![cfg(feature = "design")]
+
 use impactobs_core::analysis;
 use impactobs_core::design::{self, DesignOptions};
 use impactobs_core::lcp::solve_lcp;
