@@ -17,9 +17,12 @@
 //!
 //! where r_i is the restitution term the caller supplies (ε_i w_iᵀ u_k in
 //! the seed's law). The percussion problem itself is the crate's one exact
-//! solver, [`crate::contact`] (active set with Lemke as fallback).
+//! solver, [`crate::contact`] (active set with Lemke as fallback). Steps
+//! with no active normal contact and decoupled friction contacts (W_Tᵀ A⁻¹ W_T
+//! diagonal, as for the seed's oscillator) have the closed-form answer
+//! P_T,j = clamp(−γ_free,j / G_jj, −s_j, s_j), which is used directly.
 
-use crate::contact::ContactSolver;
+use crate::contact::{ContactSolver, FREE, OPEN, SLIDE_NEG, SLIDE_POS, STICK};
 use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
@@ -35,6 +38,11 @@ pub struct ContactImpulses {
     offset: Vec<f64>,
     /// Friction percussion bounds s_j = μ_j N_j Δt.
     bound: Vec<f64>,
+    /// W_T and A⁻¹ W_T, n×nf column-major.
+    wt: Vec<f64>,
+    ainv_wt: Vec<f64>,
+    /// Diagonal of W_Tᵀ A⁻¹ W_T, if that matrix is diagonal (else empty).
+    friction_diag: Vec<f64>,
     solver: ContactSolver,
 }
 
@@ -43,11 +51,20 @@ impl ContactImpulses {
     pub fn new(model: &Model, a: &DMatrix<f64>, dt: f64) -> Result<ContactImpulses, String> {
         let ainv = a.clone().cholesky().ok_or("the effective mass matrix of the step is not positive definite")?.inverse();
         let w = model.w_matrix();
+        let wt = model.w_friction();
+        let ainv_wt = &ainv * &wt;
+        let gtt = wt.transpose() * &ainv_wt;
+        let scale = gtt.diagonal().amax().max(f64::MIN_POSITIVE);
+        let nf = wt.ncols();
+        let decoupled = (0..nf).all(|i| (0..nf).all(|j| i == j || gtt[(i, j)].abs() <= 1e-14 * scale));
         Ok(ContactImpulses {
             n: model.dof(),
             m: model.num_constraints(),
-            nf: model.num_friction(),
-            solver: ContactSolver::new(&ainv, &w, &model.w_friction()),
+            nf,
+            solver: ContactSolver::new(&ainv, &w, &wt),
+            wt: wt.as_slice().to_vec(),
+            ainv_wt: ainv_wt.as_slice().to_vec(),
+            friction_diag: if decoupled { gtt.diagonal().as_slice().to_vec() } else { Vec::new() },
             w,
             offset: model.constraints.iter().map(|c| c.offset).collect(),
             bound: model.friction.iter().map(|c| c.max_force() * dt).collect(),
@@ -64,15 +81,17 @@ impl ContactImpulses {
 
     /// Gaps g = W_Nᵀ q + offset (length m).
     pub fn gaps(&self, q: &DVector<f64>, out: &mut [f64]) {
+        let (n, w, q) = (self.n, self.w.as_slice(), q.as_slice());
         for i in 0..self.m {
-            out[i] = self.w.column(i).dot(q) + self.offset[i];
+            out[i] = dot(&w[i * n..(i + 1) * n], q) + self.offset[i];
         }
     }
 
     /// Normal contact velocities γ_N = W_Nᵀ u (length m).
     pub fn normal_velocities(&self, u: &DVector<f64>, out: &mut [f64]) {
+        let (n, w, u) = (self.n, self.w.as_slice(), u.as_slice());
         for i in 0..self.m {
-            out[i] = self.w.column(i).dot(u);
+            out[i] = dot(&w[i * n..(i + 1) * n], u);
         }
     }
 
@@ -89,6 +108,11 @@ impl ContactImpulses {
         p_t: &mut [f64],
     ) -> Result<(), String> {
         debug_assert_eq!(u_free.len(), self.n);
+        if !self.friction_diag.is_empty() && !active[..self.m].iter().any(|&a| a) {
+            self.decoupled_friction(u_free, u_next, p_t);
+            p_n[..self.m].fill(0.0);
+            return Ok(());
+        }
         self.solver
             .solve(u_free.as_slice(), restitution, active, &self.bound, u_next.as_mut_slice(), p_n, p_t)
             .map_err(|e| e.to_string())?;
@@ -98,6 +122,38 @@ impl ContactImpulses {
             }
         }
         Ok(())
+    }
+
+    /// Closed form for decoupled friction contacts without normal contact:
+    /// each P_T,j minimises ½ G_jj P² + γ_free,j P over [−s_j, s_j].
+    fn decoupled_friction(&mut self, u_free: &DVector<f64>, u_next: &mut DVector<f64>, p_t: &mut [f64]) {
+        let n = self.n;
+        u_next.copy_from(u_free);
+        for j in 0..self.nf {
+            let col = &self.wt[j * n..(j + 1) * n];
+            let gamma = dot(col, u_free.as_slice());
+            let s = self.bound[j];
+            let p = (-gamma / self.friction_diag[j]).clamp(-s, s);
+            p_t[j] = p;
+            if p != 0.0 {
+                let acol = &self.ainv_wt[j * n..(j + 1) * n];
+                for (x, a) in u_next.as_mut_slice().iter_mut().zip(acol) {
+                    *x += a * p;
+                }
+            }
+            self.solver.guess[self.m + j] = if s == 0.0 {
+                FREE
+            } else if p <= -s {
+                SLIDE_POS
+            } else if p >= s {
+                SLIDE_NEG
+            } else {
+                STICK
+            };
+        }
+        for i in 0..self.m {
+            self.solver.guess[i] = OPEN;
+        }
     }
 
     /// The solver's warm start (which contacts were closed / sticking),
@@ -123,6 +179,29 @@ impl ContactImpulses {
     /// Forgets the warm start (after a reset).
     pub fn reset_warm_start(&mut self) {
         self.solver.reset_guess();
+    }
+}
+
+#[inline]
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// out += alpha · A x for a column-major n×k matrix `a` (plain loops: the
+/// matrices here are a few entries, where nalgebra's dynamic gemv costs
+/// more in bookkeeping than in arithmetic).
+#[inline]
+pub(crate) fn mat_vec_acc(out: &mut [f64], a: &DMatrix<f64>, x: &[f64], alpha: f64) {
+    let rows = a.nrows();
+    debug_assert_eq!(out.len(), rows);
+    debug_assert_eq!(x.len(), a.ncols());
+    for (j, col) in a.as_slice().chunks_exact(rows.max(1)).enumerate() {
+        let xj = alpha * x[j];
+        if xj != 0.0 {
+            for (o, c) in out.iter_mut().zip(col) {
+                *o += c * xj;
+            }
+        }
     }
 }
 
@@ -169,14 +248,13 @@ pub(crate) fn solve_spd_in_place(s: &mut DMatrix<f64>, k: usize, r: &mut [f64]) 
 #[derive(Clone, Debug)]
 pub struct MoreauStep {
     pub dt: f64,
-    minv: DMatrix<f64>,
-    damping: DMatrix<f64>,
-    stiffness: DMatrix<f64>,
-    force_input: DMatrix<f64>,
+    /// u_free = Φ_u u_k + Φ_q q_M + Φ_f f: Φ_u = I − Δt M⁻¹D,
+    /// Φ_q = −Δt M⁻¹K, Φ_f = Δt M⁻¹B (3.60 without percussions).
+    phi_u: DMatrix<f64>,
+    phi_q: DMatrix<f64>,
+    phi_f: DMatrix<f64>,
     /// Contact laws with the effective mass M.
     pub contact: ContactImpulses,
-    fgen: DVector<f64>,
-    tmp: DVector<f64>,
 }
 
 impl MoreauStep {
@@ -185,43 +263,35 @@ impl MoreauStep {
         let minv = model.mass.clone().cholesky().ok_or("mass matrix is not positive definite")?.inverse();
         Ok(MoreauStep {
             dt,
-            minv,
-            damping: model.damping.clone(),
-            stiffness: model.stiffness.clone(),
-            force_input: model.force_input.clone(),
+            phi_u: DMatrix::identity(n, n) - &minv * &model.damping * dt,
+            phi_q: -(&minv * &model.stiffness * dt),
+            phi_f: &minv * &model.force_input * dt,
             contact: ContactImpulses::new(model, &model.mass, dt)?,
-            fgen: DVector::zeros(n),
-            tmp: DVector::zeros(n),
         })
     }
 
     /// Midpoint position q_M = q_k + ½Δt u_k of (3.60).
     pub fn midpoint(&self, q: &DVector<f64>, u: &DVector<f64>, q_m: &mut DVector<f64>) {
-        q_m.copy_from(q);
-        q_m.axpy(0.5 * self.dt, u, 1.0);
+        for ((m, a), b) in q_m.as_mut_slice().iter_mut().zip(q.as_slice()).zip(u.as_slice()) {
+            *m = a + 0.5 * self.dt * b;
+        }
     }
 
     /// (3.60) without contact percussions: u_free = u_k + Δt M⁻¹ (B f − D u_k − K q_M),
     /// with the generalized force B f of the step's (midpoint) input f.
     pub fn free_velocity(&mut self, q_m: &DVector<f64>, u: &DVector<f64>, f: &[f64], u_free: &mut DVector<f64>) {
-        for i in 0..self.fgen.len() {
-            let mut v = 0.0;
-            for (j, fj) in f.iter().enumerate() {
-                v += self.force_input[(i, j)] * fj;
-            }
-            self.fgen[i] = v;
-        }
-        self.fgen.gemv(-1.0, &self.damping, u, 1.0);
-        self.fgen.gemv(-1.0, &self.stiffness, q_m, 1.0);
-        self.tmp.gemv(self.dt, &self.minv, &self.fgen, 0.0);
-        u_free.copy_from(u);
-        *u_free += &self.tmp;
+        let out = u_free.as_mut_slice();
+        out.fill(0.0);
+        mat_vec_acc(out, &self.phi_u, u.as_slice(), 1.0);
+        mat_vec_acc(out, &self.phi_q, q_m.as_slice(), 1.0);
+        mat_vec_acc(out, &self.phi_f, f, 1.0);
     }
 
     /// Trapezoidal position update (3.59): q_{k+1} = q_k + ½Δt (u_k + u_{k+1}).
     pub fn positions(&self, q: &DVector<f64>, u: &DVector<f64>, u_next: &DVector<f64>, q_next: &mut DVector<f64>) {
-        q_next.copy_from(q);
-        q_next.axpy(0.5 * self.dt, u, 1.0);
-        q_next.axpy(0.5 * self.dt, u_next, 1.0);
+        let h = 0.5 * self.dt;
+        for (((o, a), b), c) in q_next.as_mut_slice().iter_mut().zip(q.as_slice()).zip(u.as_slice()).zip(u_next.as_slice()) {
+            *o = a + h * (b + c);
+        }
     }
 }

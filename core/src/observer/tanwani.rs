@@ -38,7 +38,7 @@
 //! evaluated at measured positions) and c_full = L2 (q − q̂)_M for the full
 //! observer (zero for the reduced one).
 
-use super::midpoint::ContactImpulses;
+use super::midpoint::{mat_vec_acc, ContactImpulses};
 use super::*;
 use nalgebra::{DMatrix, DVector};
 
@@ -114,11 +114,13 @@ struct TanwaniCore {
     threshold: f64,
     /// L/(1 + ½ΔtL).
     c: f64,
-    /// A⁻¹ = M⁻¹/(1 + ½ΔtL).
-    ainv: DMatrix<f64>,
-    damping: DMatrix<f64>,
-    stiffness: DMatrix<f64>,
-    force_input: DMatrix<f64>,
+    /// The smooth part of the velocity step as one affine map (module
+    /// docs): u_free = Φ_u û + Φ_q q_M + Φ_f f_M + Φ_e c_full + c Δq with
+    /// Φ_u = (1 − cΔt) I − Δt A⁻¹D, Φ_q = −Δt A⁻¹K, Φ_f = Δt A⁻¹B, Φ_e = Δt A⁻¹.
+    phi_u: DMatrix<f64>,
+    phi_q: DMatrix<f64>,
+    phi_f: DMatrix<f64>,
+    phi_e: DMatrix<f64>,
     /// q = S⁺ y with S the position block of G.
     s_pinv: DMatrix<f64>,
     contact: ContactImpulses,
@@ -132,8 +134,6 @@ struct TanwaniCore {
     // work space
     q_meas: DVector<f64>,
     q_mid: DVector<f64>,
-    y: DVector<f64>,
-    fgen: DVector<f64>,
     u_free: DVector<f64>,
     u_next: DVector<f64>,
     gaps: Vec<f64>,
@@ -150,7 +150,6 @@ impl TanwaniCore {
     fn new(model: &Model, cfg: &ObserverConfig, l: f64) -> Result<TanwaniCore, ObserverError> {
         let n = model.dof();
         let m = model.num_constraints();
-        let p = model.num_outputs();
         if !model.output_is_position_only() {
             return Err(ObserverError::Config(
                 "the Tanwani observers need measured positions: the output matrix G must read positions only".into(),
@@ -178,15 +177,17 @@ impl TanwaniCore {
         let a = &model.mass * factor;
         let ainv = model.mass.clone().cholesky().ok_or_else(|| ObserverError::Config("mass matrix is not SPD".into()))?.inverse()
             / factor;
+        let c = l / factor;
+        let dt = cfg.dt;
         Ok(TanwaniCore {
-            dt: cfg.dt,
+            dt,
             dims: model_dims(model),
             threshold: cfg.contact_threshold,
-            c: l / factor,
-            ainv,
-            damping: model.damping.clone(),
-            stiffness: model.stiffness.clone(),
-            force_input: model.force_input.clone(),
+            c,
+            phi_u: DMatrix::identity(n, n) * (1.0 - c * dt) - &ainv * &model.damping * dt,
+            phi_q: -(&ainv * &model.stiffness * dt),
+            phi_f: &ainv * &model.force_input * dt,
+            phi_e: &ainv * dt,
             s_pinv,
             contact: ContactImpulses::new(model, &a, cfg.dt).map_err(ObserverError::Config)?,
             eps: model.constraints.iter().map(|c| c.restitution).collect(),
@@ -197,8 +198,6 @@ impl TanwaniCore {
             started: false,
             q_meas: DVector::zeros(n),
             q_mid: DVector::zeros(n),
-            y: DVector::zeros(p),
-            fgen: DVector::zeros(n),
             u_free: DVector::zeros(n),
             u_next: DVector::zeros(n),
             gaps: vec![0.0; m],
@@ -216,11 +215,11 @@ impl TanwaniCore {
     fn read(&mut self, s: &Sample) -> Result<(), ObserverError> {
         let d = self.dims;
         check_sample((d[3] as usize, d[2] as usize, d[1] as usize), s)?;
-        self.y.copy_from_slice(s.y);
-        self.q_meas.gemv(1.0, &self.s_pinv, &self.y, 0.0);
-        self.q_mid.copy_from(&self.q_prev);
-        self.q_mid += &self.q_meas;
-        self.q_mid *= 0.5;
+        self.q_meas.fill(0.0);
+        mat_vec_acc(self.q_meas.as_mut_slice(), &self.s_pinv, s.y, 1.0);
+        for ((m, a), b) in self.q_mid.as_mut_slice().iter_mut().zip(self.q_prev.as_slice()).zip(self.q_meas.as_slice()) {
+            *m = 0.5 * (a + b);
+        }
         Ok(())
     }
 
@@ -249,24 +248,18 @@ impl TanwaniCore {
         for i in 0..self.gamma.len() {
             self.restitution_term[i] = self.eps[i] * self.gamma[i];
         }
-        for i in 0..self.fgen.len() {
-            let mut v = 0.0;
-            for (j, fj) in f.iter().enumerate() {
-                v += self.force_input[(i, j)] * fj;
-            }
-            self.fgen[i] = v;
-        }
-        self.fgen.gemv(-1.0, &self.damping, u, 1.0);
-        self.fgen.gemv(-1.0, &self.stiffness, &self.q_mid, 1.0);
+        let out = self.u_free.as_mut_slice();
+        out.fill(0.0);
+        mat_vec_acc(out, &self.phi_u, u.as_slice(), 1.0);
+        mat_vec_acc(out, &self.phi_q, self.q_mid.as_slice(), 1.0);
+        mat_vec_acc(out, &self.phi_f, f, 1.0);
         if let Some(e) = extra {
-            self.fgen += e;
+            mat_vec_acc(out, &self.phi_e, e.as_slice(), 1.0);
         }
-        self.u_free.copy_from(u);
-        self.u_free.gemv(self.dt, &self.ainv, &self.fgen, 1.0);
-        // c (Δq − Δt û): the measured-increment correction.
-        self.u_free.axpy(self.c, &self.q_meas, 1.0);
-        self.u_free.axpy(-self.c, &self.q_prev, 1.0);
-        self.u_free.axpy(-self.c * self.dt, u, 1.0);
+        // c Δq: the measured-increment correction.
+        for ((o, a), b) in out.iter_mut().zip(self.q_meas.as_slice()).zip(self.q_prev.as_slice()) {
+            *o += self.c * (a - b);
+        }
         self.contact
             .solve(&self.u_free, &self.active, &self.restitution_term, &mut self.u_next, &mut self.p_n, &mut self.p_t)
             .map_err(ObserverError::Numerics)
@@ -447,20 +440,25 @@ impl TanwaniFullObserver {
     fn full_observer_step(&mut self, s: &Sample) -> Result<(), ObserverError> {
         let dt = self.core.dt;
         self.core.f_mid(s.f, &mut self.f_mid);
-        // q̂_M
-        self.err_mid.copy_from(&self.core.q_prev);
-        self.err_mid -= &self.q;
-        self.q_hat_mid.copy_from(&self.q);
-        self.q_hat_mid.axpy(0.5 * dt, &self.u, 1.0);
-        self.q_hat_mid.gemv(0.5 * dt, &self.l1, &self.err_mid, 1.0);
+        // q̂_M = q̂ + ½Δt (û + L1 (q_{k−1} − q̂))
+        for ((e, a), b) in self.err_mid.as_mut_slice().iter_mut().zip(self.core.q_prev.as_slice()).zip(self.q.as_slice()) {
+            *e = a - b;
+        }
+        for ((m, a), b) in self.q_hat_mid.as_mut_slice().iter_mut().zip(self.q.as_slice()).zip(self.u.as_slice()) {
+            *m = a + 0.5 * dt * b;
+        }
+        mat_vec_acc(self.q_hat_mid.as_mut_slice(), &self.l1, self.err_mid.as_slice(), 0.5 * dt);
         // (q − q̂)_M and L2 (q − q̂)_M
-        self.err_mid.copy_from(&self.core.q_mid);
-        self.err_mid -= &self.q_hat_mid;
-        self.corr.gemv(1.0, &self.l2, &self.err_mid, 0.0);
+        for ((e, a), b) in self.err_mid.as_mut_slice().iter_mut().zip(self.core.q_mid.as_slice()).zip(self.q_hat_mid.as_slice()) {
+            *e = a - b;
+        }
+        self.corr.fill(0.0);
+        mat_vec_acc(self.corr.as_mut_slice(), &self.l2, self.err_mid.as_slice(), 1.0);
         self.core.velocity_step(&self.u, &self.f_mid, Some(&self.corr))?;
-        self.q.axpy(0.5 * dt, &self.u, 1.0);
-        self.q.axpy(0.5 * dt, &self.core.u_next, 1.0);
-        self.q.gemv(dt, &self.l1, &self.err_mid, 1.0);
+        for ((x, a), b) in self.q.as_mut_slice().iter_mut().zip(self.u.as_slice()).zip(self.core.u_next.as_slice()) {
+            *x += 0.5 * dt * (a + b);
+        }
+        mat_vec_acc(self.q.as_mut_slice(), &self.l1, self.err_mid.as_slice(), dt);
         self.u.copy_from(&self.core.u_next);
         Ok(())
     }
