@@ -4,9 +4,13 @@
 //!
 //! Both archives carry the same shared library, libimpactobs_fmu.so of the
 //! `impactobs-fmu` crate, renamed to binaries/linux64/<modelIdentifier>.so.
-//! It is looked up next to this executable (target/<profile>/, where cargo
-//! puts both) unless `--so PATH` is given; build it with
-//! `cargo build --release -p impactobs-fmu`.
+//! It is taken from `--so PATH`, else $IMPACTOBS_FMU_SO, else looked up
+//! from this executable's directory target/<profile>/: first in
+//! target/fmu/<profile>/, then in target/<profile>/ itself. Build it on its
+//! own, `cargo build --release -p impactobs-fmu --target-dir target/fmu`:
+//! built in one cargo invocation with the CLI, cargo unifies features and
+//! the CLI's `design` feature (clarabel + OpenBLAS) reaches the FMU too. The
+//! library is refused if it needs anything beyond the C runtime.
 //!
 //! The FMU binary carries no LMI solver (it must need nothing beyond the C
 //! runtime), so this command designs certified default gains for each
@@ -16,7 +20,7 @@
 
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::Model;
-use impactobs_model_description::bundle::bundle;
+use impactobs_model_description::bundle::{bundle, check_c_runtime_only};
 use impactobs_model_description::defaults::default_gains;
 use impactobs_model_description::layout::DEFAULT_OBSERVER_DT;
 use std::path::PathBuf;
@@ -45,20 +49,33 @@ pub struct Args {
     so: Option<PathBuf>,
 }
 
-/// The shared library next to the running executable.
-fn default_so() -> Result<PathBuf, String> {
+/// Where the FMU library is looked for, in order: `<target>/fmu/<profile>/`
+/// (its own build, `cargo build --release -p impactobs-fmu --target-dir
+/// target/fmu`, which keeps the CLI's `design` feature out of it), then the
+/// profile directory of this executable and its deps/.
+fn so_candidates() -> Result<Vec<PathBuf>, String> {
     let exe = std::env::current_exe().map_err(|e| format!("cannot locate the impactobs executable: {}", e))?;
     let dir = exe.parent().ok_or("the impactobs executable has no parent directory")?;
-    let candidates = [dir.join(SO_NAME), dir.join("deps").join(SO_NAME)];
+    let mut c = Vec::new();
+    if let (Some(profile), Some(target)) = (dir.file_name(), dir.parent()) {
+        c.push(target.join("fmu").join(profile).join(SO_NAME));
+    }
+    c.push(dir.join(SO_NAME));
+    c.push(dir.join("deps").join(SO_NAME));
+    Ok(c)
+}
+
+fn default_so() -> Result<PathBuf, String> {
+    if let Ok(p) = std::env::var("IMPACTOBS_FMU_SO") {
+        return Ok(PathBuf::from(p));
+    }
+    let candidates = so_candidates()?;
     candidates.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
         format!(
-            "cannot find {} next to {} (looked in {} and {}): build it with \
-             `cargo build --release -p impactobs-fmu` (same target directory and profile as this \
-             executable) or pass --so PATH",
+            "cannot find {} (looked in {}): build it with \
+             `cargo build --release -p impactobs-fmu --target-dir target/fmu` or pass --so PATH",
             SO_NAME,
-            exe.display(),
-            candidates[0].display(),
-            candidates[1].display()
+            candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
         )
     })
 }
@@ -79,10 +96,11 @@ pub fn run(args: Args) -> Result<(), String> {
         None => None,
     };
     let so = match &args.so {
-        Some(p) if p.is_file() => p.clone(),
-        Some(p) => return Err(format!("--so {}: no such file", p.display())),
+        Some(p) => p.clone(),
         None => default_so()?,
     };
+    let so_bytes = std::fs::read(&so).map_err(|e| format!("cannot read the FMU library {}: {}", so.display(), e))?;
+    check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
     let gains = default_gains(&model, args.dt, default_observer);
     let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());

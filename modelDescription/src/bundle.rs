@@ -13,6 +13,50 @@ use zip::write::SimpleFileOptions;
 /// Platform directory of FMI 2.0 for this build.
 pub const PLATFORM: &str = "linux64";
 
+/// Shared libraries an FMU binary may need: glibc (libc, libm, libpthread,
+/// libdl and its dynamic loader) and libgcc_s, present on every Linux.
+pub const C_RUNTIME: [&str; 6] = ["libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "libgcc_s.so.1", "ld-linux-x86-64.so.2"];
+
+/// The DT_NEEDED entries of an ELF shared library.
+pub fn needed_libraries(so: &[u8]) -> Result<Vec<String>, String> {
+    use object::elf::{FileHeader64, DT_NEEDED};
+    use object::read::elf::{Dyn, FileHeader, SectionHeader};
+    use object::Endianness;
+    let bad = |e: object::read::Error| format!("not a 64-bit ELF shared library: {}", e);
+    let header = FileHeader64::<Endianness>::parse(so).map_err(bad)?;
+    let endian = header.endian().map_err(bad)?;
+    let sections = header.sections(endian, so).map_err(bad)?;
+    let mut out = Vec::new();
+    for section in sections.iter() {
+        if let Some((entries, link)) = section.dynamic(endian, so).map_err(bad)? {
+            let strings = sections.strings(endian, so, link).map_err(bad)?;
+            for d in entries {
+                if d.tag(endian) == DT_NEEDED {
+                    let name = d.string(endian, strings).map_err(bad)?;
+                    out.push(String::from_utf8_lossy(name).into_owned());
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Refuses a shared library that needs anything beyond [`C_RUNTIME`].
+pub fn check_c_runtime_only(so: &[u8]) -> Result<(), String> {
+    let extra: Vec<String> = needed_libraries(so)?.into_iter().filter(|l| !C_RUNTIME.contains(&l.as_str())).collect();
+    if extra.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "the FMU library needs {} beyond the C runtime, so the FMU would not load on machines without them. \
+             It was probably built together with the CLI, whose `design` feature then also reaches the FMU \
+             crate (cargo unifies features). Build it on its own: \
+             `cargo build --release -p impactobs-fmu --target-dir target/fmu`",
+            extra.join(", ")
+        ))
+    }
+}
+
 /// The texts an FMU is made of (the binary is added by [`write_fmu`]).
 pub struct FmuTexts {
     pub model_toml: String,
@@ -70,4 +114,20 @@ pub fn bundle(model: &Model, gains: &GainsFile, so: &Path, out: &Path) -> Result
         paths.push(path);
     }
     Ok((paths[0].clone(), paths[1].clone()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_the_needed_list_of_a_real_elf() {
+        // This test executable links the C runtime dynamically.
+        let exe = std::fs::read(std::env::current_exe().unwrap()).unwrap();
+        let needed = needed_libraries(&exe).unwrap();
+        assert!(needed.iter().any(|l| l == "libc.so.6"), "{:?}", needed);
+        let extra = needed.iter().any(|l| !C_RUNTIME.contains(&l.as_str()));
+        assert_eq!(check_c_runtime_only(&exe).is_err(), extra);
+        assert!(needed_libraries(b"not an elf file").is_err());
+    }
 }
