@@ -83,6 +83,25 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(160, 160, 160),
 ];
 
+/// Tick text: plain decimals for moderate magnitudes, else `1.5e-9` style,
+/// trimmed of float noise (log axes produce values like 0.99999e-6).
+fn fmt_tick(v: &f64) -> String {
+    let v = *v;
+    if v == 0.0 || !v.is_finite() {
+        return "0".into();
+    }
+    let a = v.abs();
+    if (1e-3..1e5).contains(&a) {
+        let s = format!("{:.4}", v);
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        return if s == "-0" { "0".into() } else { s.to_string() };
+    }
+    let s = format!("{:.2e}", v);
+    let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
+    let mant = mant.trim_end_matches('0').trim_end_matches('.');
+    format!("{}e{}", mant, exp)
+}
+
 fn range(vals: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in vals.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
@@ -149,6 +168,7 @@ pub fn save_png(path: &Path, title: &str, x_label: &str, panels: &[Panel], width
                 let mut chart = $chart;
                 let mut mesh = chart.configure_mesh();
                 mesh.light_line_style(RGBColor(235, 235, 235));
+                mesh.x_label_formatter(&fmt_tick).y_label_formatter(&fmt_tick);
                 if text {
                     mesh.y_desc(panel.y_label.as_str()).label_style(("sans-serif", 13));
                     if last {
@@ -204,6 +224,16 @@ pub fn save_png(path: &Path, title: &str, x_label: &str, panels: &[Panel], width
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tick_text_is_short() {
+        assert_eq!(fmt_tick(&0.999999999e-6), "1e-6");
+        assert_eq!(fmt_tick(&2.5e-9), "2.5e-9");
+        assert_eq!(fmt_tick(&0.25), "0.25");
+        assert_eq!(fmt_tick(&-1200.0), "-1200");
+        assert_eq!(fmt_tick(&0.0), "0");
+        assert_eq!(fmt_tick(&123456.0), "1.23e5");
+    }
 
     #[test]
     fn writes_a_png_with_the_requested_size() {
