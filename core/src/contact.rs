@@ -26,6 +26,43 @@ use crate::lcp::LcpSolver;
 use nalgebra::{DMatrix, DVector};
 use std::fmt;
 
+/// A dimension known at compile time (`Fix<N>`, so small-model kernels
+/// unroll and lose their bounds checks) or at run time (`Dyn`).
+pub(crate) trait Dim: Copy {
+    fn get(self) -> usize;
+}
+#[derive(Clone, Copy)]
+pub(crate) struct Fix<const N: usize>;
+impl<const N: usize> Dim for Fix<N> {
+    #[inline(always)]
+    fn get(self) -> usize {
+        N
+    }
+}
+#[derive(Clone, Copy)]
+pub(crate) struct Dyn(pub usize);
+impl Dim for Dyn {
+    #[inline(always)]
+    fn get(self) -> usize {
+        self.0
+    }
+}
+
+/// Calls `$body` with `$d` bound to the dimension `$n` as a `Dim`,
+/// monomorphised for n <= 4.
+macro_rules! with_dim {
+    ($n:expr, $d:ident => $body:expr) => {
+        match $n {
+            1 => { let $d = $crate::contact::Fix::<1>; $body }
+            2 => { let $d = $crate::contact::Fix::<2>; $body }
+            3 => { let $d = $crate::contact::Fix::<3>; $body }
+            4 => { let $d = $crate::contact::Fix::<4>; $body }
+            n => { let $d = $crate::contact::Dyn(n); $body }
+        }
+    };
+}
+pub(crate) use with_dim;
+
 /// Why a step was refused or failed. The stepper's state is unchanged.
 #[derive(Clone, Debug, PartialEq)]
 pub enum StepError {
@@ -90,6 +127,7 @@ pub(crate) struct ContactSolver {
     v0: Vec<f64>,
     lam: Vec<f64>,
     rhs: Vec<f64>,
+    resid: Vec<f64>,
     eidx: Vec<usize>,
     lcp: LcpSolver,
     lcp_m: DMatrix<f64>,
@@ -159,6 +197,7 @@ impl ContactSolver {
             v0: vec![0.0; nc],
             lam: vec![0.0; nc],
             rhs: vec![0.0; nc],
+            resid: vec![0.0; nc],
             eidx: vec![0; nc],
             lcp: LcpSolver::new(l),
             lcp_m: DMatrix::zeros(l, l),
@@ -192,8 +231,10 @@ impl ContactSolver {
     /// Solves for u (n), P_N (m) and P_T (nf). `b`: normal offsets (m);
     /// `active`: which normal rows take part (others get P = 0); `c`:
     /// friction bounds (nf, >= 0). Allocates nothing.
-    pub(crate) fn solve(
+    #[inline(always)]
+    pub(crate) fn solve<D: Dim>(
         &mut self,
+        dim: D,
         u_free: &[f64],
         b: &[f64],
         active: &[bool],
@@ -202,15 +243,18 @@ impl ContactSolver {
         p: &mut [f64],
         pt: &mut [f64],
     ) -> Result<(), StepError> {
-        let (n, m, nc) = (self.n, self.m, self.nc);
-        for k in 0..n {
-            u[k] = u_free[k];
-        }
+        let n = dim.get();
+        debug_assert_eq!(n, self.n);
+        let (m, nc) = (self.m, self.nc);
+        let u_free = &u_free[..n];
+        let u = &mut u[..n];
         if nc == 0 {
+            u.copy_from_slice(u_free);
             return Ok(());
         }
+        let j = &self.j[..n * nc];
         for cc in 0..nc {
-            let col = &self.j[cc * n..(cc + 1) * n];
+            let col = &j[cc * n..cc * n + n];
             let mut s = 0.0;
             for k in 0..n {
                 s += col[k] * u_free[k];
@@ -226,132 +270,199 @@ impl ContactSolver {
         } else if !self.active_set(active, c) {
             self.lemke(active, c)?;
         }
+        // Only now write u, so that a failed solve leaves it untouched.
+        u.copy_from_slice(u_free);
+        let minv_j = &self.minv_j[..n * nc];
         for cc in 0..nc {
             let l = self.lam[cc];
             if l != 0.0 {
-                let col = &self.minv_j[cc * n..(cc + 1) * n];
+                let col = &minv_j[cc * n..cc * n + n];
                 for k in 0..n {
                     u[k] += col[k] * l;
                 }
             }
         }
-        p.copy_from_slice(&self.lam[..m]);
-        pt.copy_from_slice(&self.lam[m..]);
+        let (p, pt, lam) = (&mut p[..m], &mut pt[..nc - m], &self.lam[..nc]);
+        for j in 0..m {
+            p[j] = lam[j];
+        }
+        for i in 0..nc - m {
+            pt[i] = lam[m + i];
+        }
         Ok(())
     }
 
     /// Primal–dual active set from the stored guess; true if a guess
     /// passed every check (its λ is then in `lam`).
     fn active_set(&mut self, active: &[bool], c: &[f64]) -> bool {
-        let (m, nc) = (self.m, self.nc);
         if self.table_start.is_empty() {
             return false;
         }
-        for i in 0..self.nf {
+        with_dim!(self.nc, d => self.active_set_in(d, active, c))
+    }
+
+    #[inline(always)]
+    fn active_set_in<C: Dim>(&mut self, dim: C, active: &[bool], c: &[f64]) -> bool {
+        let nc = dim.get();
+        let m = self.m;
+        let g = &self.g[..nc * nc];
+        let v0 = &self.v0[..nc];
+        let guess = &mut self.guess[..nc];
+        let lam = &mut self.lam[..nc];
+        let r = &mut self.resid[..nc];
+        let rhs = &mut self.rhs[..nc];
+        let eidx = &mut self.eidx[..nc];
+        let c = &c[..nc - m];
+        let active = &active[..m];
+        for i in 0..nc - m {
             if c[i] == 0.0 {
-                self.guess[m + i] = FREE;
-            } else if self.guess[m + i] == FREE {
-                self.guess[m + i] = STICK;
+                guess[m + i] = FREE;
+            } else if guess[m + i] == FREE {
+                guess[m + i] = STICK;
             }
         }
         for j in 0..m {
             if !active[j] {
-                self.guess[j] = OPEN;
+                guess[j] = OPEN;
+            }
+        }
+        let mut vmax = f64::MIN_POSITIVE;
+        for &v in v0.iter() {
+            if v.abs() > vmax {
+                vmax = v.abs();
             }
         }
         let max_iter = 2 * nc + 4;
         for _ in 0..max_iter {
-            // Equalities E: closed normals and sticking frictions.
+            // Equalities E: closed normals and sticking frictions; fixed λ elsewhere.
             let mut mask = 0usize;
             let mut k = 0usize;
             for cc in 0..nc {
-                let gs = self.guess[cc];
+                let gs = guess[cc];
                 let in_e = if cc < m { gs == CLOSED } else { gs == STICK };
+                lam[cc] = 0.0;
                 if in_e {
                     mask |= 1 << cc;
-                    self.eidx[k] = cc;
+                    eidx[k] = cc;
                     k += 1;
-                    self.lam[cc] = 0.0;
-                } else {
-                    self.lam[cc] = if cc < m {
-                        0.0
-                    } else {
-                        match gs {
-                            SLIDE_POS => -c[cc - m],
-                            SLIDE_NEG => c[cc - m],
-                            _ => 0.0,
-                        }
-                    };
-                }
-            }
-            let start = self.table_start[mask];
-            if start == usize::MAX {
-                return false;
-            }
-            for a in 0..k {
-                let ea = self.eidx[a];
-                let mut s = self.v0[ea];
-                for cc in 0..nc {
-                    let l = self.lam[cc];
-                    if l != 0.0 {
-                        s += self.gat(ea, cc) * l;
+                } else if cc >= m {
+                    if gs == SLIDE_POS {
+                        lam[cc] = -c[cc - m];
+                    } else if gs == SLIDE_NEG {
+                        lam[cc] = c[cc - m];
                     }
                 }
-                self.rhs[a] = -s;
             }
-            for a in 0..k {
-                let row = &self.inv[start + a * k..start + (a + 1) * k];
-                let mut s = 0.0;
-                for bb in 0..k {
-                    s += row[bb] * self.rhs[bb];
+            let mut start = self.table_start[mask];
+            let mut probe = usize::MAX;
+            if start == usize::MAX {
+                // Dependent directions (e.g. a stop and a friction contact on
+                // the same coordinate): a sticking friction cannot be an
+                // equality together with the others. Solve without the last
+                // one and let the resulting γ pick its sliding direction.
+                let Some(a) = (0..k).rev().find(|&a| eidx[a] >= m) else { return false };
+                probe = eidx[a];
+                for b in a..k - 1 {
+                    eidx[b] = eidx[b + 1];
                 }
-                self.lam[self.eidx[a]] = s;
+                k -= 1;
+                mask &= !(1 << probe);
+                start = self.table_start[mask];
+                if start == usize::MAX {
+                    return false;
+                }
             }
-            // Scale for the round-off tolerances.
-            let mut vs = f64::MIN_POSITIVE;
+            // r = v0 + G λ with the fixed part of λ.
+            r.copy_from_slice(v0);
             for cc in 0..nc {
-                vs = vs.max(self.v0[cc].abs()).max((self.gat(cc, cc) * self.lam[cc]).abs());
+                let l = lam[cc];
+                if l != 0.0 {
+                    let col = &g[cc * nc..cc * nc + nc];
+                    for a in 0..nc {
+                        r[a] += col[a] * l;
+                    }
+                }
+            }
+            if k > 0 {
+                // λ_E = −G_EE⁻¹ r_E, then r += G_{:,E} λ_E.
+                for a in 0..k {
+                    rhs[a] = -r[eidx[a]];
+                }
+                let inv = &self.inv[start..start + k * k];
+                for a in 0..k {
+                    let row = &inv[a * k..a * k + k];
+                    let mut s = 0.0;
+                    for b in 0..k {
+                        s += row[b] * rhs[b];
+                    }
+                    lam[eidx[a]] = s;
+                }
+                for a in 0..k {
+                    let e = eidx[a];
+                    let l = lam[e];
+                    let col = &g[e * nc..e * nc + nc];
+                    for b in 0..nc {
+                        r[b] += col[b] * l;
+                    }
+                }
+            }
+            let mut vs = vmax;
+            for cc in 0..nc {
+                let x = (g[cc * nc + cc] * lam[cc]).abs();
+                if x > vs {
+                    vs = x;
+                }
             }
             let tol = TOL * vs;
+            if probe != usize::MAX {
+                if r[probe] > tol {
+                    guess[probe] = SLIDE_POS;
+                } else if r[probe] < -tol {
+                    guess[probe] = SLIDE_NEG;
+                } else {
+                    return false;
+                }
+                continue;
+            }
             let mut ok = true;
             for cc in 0..nc {
-                let gs = self.guess[cc];
+                let gs = guess[cc];
                 if cc < m {
                     if !active[cc] {
                         continue;
                     }
                     if gs == CLOSED {
-                        if self.lam[cc] < -tol / self.gat(cc, cc) {
-                            self.guess[cc] = OPEN;
+                        if lam[cc] < -tol / g[cc * nc + cc] {
+                            guess[cc] = OPEN;
                             ok = false;
                         }
-                    } else if self.resid(cc) < -tol {
-                        self.guess[cc] = CLOSED;
+                    } else if r[cc] < -tol {
+                        guess[cc] = CLOSED;
                         ok = false;
                     }
                 } else {
                     let ci = c[cc - m];
                     match gs {
                         STICK => {
-                            let l = self.lam[cc];
-                            let slack = tol / self.gat(cc, cc);
+                            let l = lam[cc];
+                            let slack = tol / g[cc * nc + cc];
                             if l > ci + slack {
-                                self.guess[cc] = SLIDE_NEG;
+                                guess[cc] = SLIDE_NEG;
                                 ok = false;
                             } else if l < -ci - slack {
-                                self.guess[cc] = SLIDE_POS;
+                                guess[cc] = SLIDE_POS;
                                 ok = false;
                             }
                         }
                         SLIDE_POS => {
-                            if self.resid(cc) < -tol {
-                                self.guess[cc] = STICK;
+                            if r[cc] < -tol {
+                                guess[cc] = STICK;
                                 ok = false;
                             }
                         }
                         SLIDE_NEG => {
-                            if self.resid(cc) > tol {
-                                self.guess[cc] = STICK;
+                            if r[cc] > tol {
+                                guess[cc] = STICK;
                                 ok = false;
                             }
                         }
@@ -363,30 +474,18 @@ impl ContactSolver {
                 // Clamp round-off so that P_N >= 0 and |P_T| <= c hold exactly.
                 for cc in 0..nc {
                     if cc < m {
-                        if self.lam[cc] < 0.0 {
-                            self.lam[cc] = 0.0;
+                        if lam[cc] < 0.0 {
+                            lam[cc] = 0.0;
                         }
                     } else {
                         let ci = c[cc - m];
-                        self.lam[cc] = self.lam[cc].clamp(-ci, ci);
+                        lam[cc] = lam[cc].clamp(-ci, ci);
                     }
                 }
                 return true;
             }
         }
         false
-    }
-
-    #[inline]
-    fn resid(&self, a: usize) -> f64 {
-        let mut s = self.v0[a];
-        for cc in 0..self.nc {
-            let l = self.lam[cc];
-            if l != 0.0 {
-                s += self.gat(a, cc) * l;
-            }
-        }
-        s
     }
 
     /// Lemke on the Stewart–Trinkle LCP; sets `lam` and the guess.
@@ -462,5 +561,56 @@ impl ContactSolver {
             };
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    /// The active-set path and Lemke on the Stewart–Trinkle LCP give the
+    /// same u on random problems (u is unique; P may not be).
+    #[test]
+    fn active_set_agrees_with_lemke() {
+        let mut rng = StdRng::seed_from_u64(7);
+        let (mut via_active, mut cases) = (0, 0);
+        for _ in 0..400 {
+            let n = rng.gen_range(1..=4);
+            let m = rng.gen_range(0..=n.min(2));
+            let nf = rng.gen_range(0..=2);
+            if m + nf == 0 || (m == 1 && nf == 0) {
+                continue;
+            }
+            let a = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+            let mass = &a * a.transpose() + DMatrix::identity(n, n) * 0.3;
+            let minv = mass.clone().cholesky().unwrap().inverse();
+            let w_n = DMatrix::from_fn(n, m, |_, _| rng.gen_range(-1.0..1.0));
+            // Friction directions may repeat a normal direction (as in the chapter-7 model).
+            let w_t = DMatrix::from_fn(n, nf, |i, j| if j < m && rng.gen_bool(0.3) { w_n[(i, j)] } else { rng.gen_range(-1.0..1.0) });
+            let mut s = ContactSolver::new(&minv, &w_n, &w_t);
+            let u_free: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let b: Vec<f64> = (0..m).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let active: Vec<bool> = (0..m).map(|_| rng.gen_bool(0.8)).collect();
+            let c: Vec<f64> = (0..nf).map(|_| if rng.gen_bool(0.1) { 0.0 } else { rng.gen_range(0.0..1.0) }).collect();
+            let (mut u1, mut p1, mut t1) = (vec![0.0; n], vec![0.0; m], vec![0.0; nf]);
+            s.solve(Dyn(n), &u_free, &b, &active, &c, &mut u1, &mut p1, &mut t1).unwrap();
+            let used_lemke = s.lemke_calls > 0;
+            // Force the Lemke path.
+            let mut s2 = ContactSolver::new(&minv, &w_n, &w_t);
+            s2.table_start.clear();
+            let (mut u2, mut p2, mut t2) = (vec![0.0; n], vec![0.0; m], vec![0.0; nf]);
+            s2.solve(Dyn(n), &u_free, &b, &active, &c, &mut u2, &mut p2, &mut t2).unwrap();
+            assert_eq!(s2.lemke_calls, 1);
+            for k in 0..n {
+                assert!((u1[k] - u2[k]).abs() <= 1e-9, "u differs: {:?} vs {:?}", u1, u2);
+            }
+            cases += 1;
+            if !used_lemke {
+                via_active += 1;
+            }
+        }
+        assert!(via_active * 10 >= cases * 9, "active set settled only {} of {} cases", via_active, cases);
     }
 }

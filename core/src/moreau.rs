@@ -12,7 +12,7 @@
 //! caller evaluates the inputs f at the midpoint t_M. Nothing allocates
 //! per step.
 
-use crate::contact::{check_slice, ContactSolver};
+use crate::contact::{check_slice, with_dim, ContactSolver, Dim, Dyn};
 pub use crate::contact::StepError;
 use crate::model::Model;
 use crate::paoli_schatzman::{free_velocity, gaps, step_matrices};
@@ -42,7 +42,7 @@ pub struct Moreau {
     active: Vec<bool>,
     q_mid: Vec<f64>,
     g_mid: Vec<f64>,
-    u_new: Vec<f64>,
+    u_old: Vec<f64>,
     u_free: Vec<f64>,
     b: Vec<f64>,
 }
@@ -80,11 +80,11 @@ impl Moreau {
             active: vec![false; m],
             q_mid: vec![0.0; n],
             g_mid: vec![0.0; m],
-            u_new: vec![0.0; n],
+            u_old: vec![0.0; n],
             u_free: vec![0.0; n],
             b: vec![0.0; m],
         };
-        gaps(n, &mo.w, &mo.offset, &mo.q, &mut mo.gaps);
+        gaps(Dyn(n), &mo.w, &mo.offset, &mo.q, &mut mo.gaps);
         Ok(mo)
     }
 
@@ -98,35 +98,47 @@ impl Moreau {
         self.p.fill(0.0);
         self.pt.fill(0.0);
         self.solver.reset_guess();
-        gaps(self.n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        gaps(Dyn(self.n), &self.w, &self.offset, &self.q, &mut self.gaps);
         Ok(())
     }
 
     /// One step k → k+1 with inputs f = f(t_k + Δt/2) (length s). On error nothing changes.
     pub fn step(&mut self, f: &[f64]) -> Result<(), StepError> {
         check_slice("f", f, self.s)?;
-        let (n, h) = (self.n, self.dt);
-        for i in 0..n {
-            self.q_mid[i] = self.q[i] + 0.5 * h * self.u[i];
+        with_dim!(self.n, d => self.step_in(d, f))
+    }
+
+    #[inline(always)]
+    fn step_in<D: Dim>(&mut self, d: D, f: &[f64]) -> Result<(), StepError> {
+        let (n, h) = (d.get(), self.dt);
+        {
+            let (qm, q, u) = (&mut self.q_mid[..n], &self.q[..n], &self.u[..n]);
+            for i in 0..n {
+                qm[i] = q[i] + 0.5 * h * u[i];
+            }
         }
-        free_velocity(n, self.s, &self.a_u, &self.a_q, &self.b_f, &self.u, &self.q_mid, f, &mut self.u_free);
+        free_velocity(d, self.s, &self.a_u, &self.a_q, &self.b_f, &self.u, &self.q_mid, f, &mut self.u_free);
         // Index set of (3.61): g(q_M) <= 0; ξ = γ_{k+1} + ε γ_k.
-        gaps(n, &self.w, &self.offset, &self.q_mid, &mut self.g_mid);
+        gaps(d, &self.w, &self.offset, &self.q_mid, &mut self.g_mid);
+        let u = &self.u[..n];
         for j in 0..self.m {
             self.active[j] = self.g_mid[j] <= 0.0;
-            let col = &self.w[j * n..(j + 1) * n];
+            let col = &self.w[j * n..j * n + n];
             let mut gamma = 0.0;
             for i in 0..n {
-                gamma += col[i] * self.u[i];
+                gamma += col[i] * u[i];
             }
             self.b[j] = self.eps[j] * gamma;
         }
-        self.solver.solve(&self.u_free, &self.b, &self.active, &self.fric_c, &mut self.u_new, &mut self.p, &mut self.pt)?;
-        for i in 0..n {
-            self.q[i] += 0.5 * h * (self.u[i] + self.u_new[i]);
+        self.u_old[..n].copy_from_slice(&self.u[..n]);
+        self.solver.solve(d, &self.u_free, &self.b, &self.active, &self.fric_c, &mut self.u, &mut self.p, &mut self.pt)?;
+        {
+            let (q, u0, u1) = (&mut self.q[..n], &self.u_old[..n], &self.u[..n]);
+            for i in 0..n {
+                q[i] += 0.5 * h * (u0[i] + u1[i]);
+            }
         }
-        std::mem::swap(&mut self.u, &mut self.u_new);
-        gaps(n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        gaps(d, &self.w, &self.offset, &self.q, &mut self.gaps);
         self.k += 1;
         Ok(())
     }
@@ -224,7 +236,7 @@ impl Moreau {
         for (c, &g) in gs.iter().enumerate() {
             self.solver.guess[c] = g as u8;
         }
-        gaps(n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        gaps(Dyn(n), &self.w, &self.offset, &self.q, &mut self.gaps);
         Ok(())
     }
 }

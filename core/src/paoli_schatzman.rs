@@ -14,7 +14,7 @@
 //! u_{k+1}: P_T,i ∈ [−μN Δt, μN Δt], −P_T,i ∈ μNΔt Sign(w_T,iᵀu_{k+1}).
 //! Inputs f are evaluated at t_k by the caller. Nothing allocates per step.
 
-use crate::contact::{check_slice, ContactSolver};
+use crate::contact::{check_slice, with_dim, ContactSolver, Dim};
 pub use crate::contact::StepError;
 use crate::model::Model;
 use nalgebra::DMatrix;
@@ -49,7 +49,6 @@ pub struct PaoliSchatzman {
     pt: Vec<f64>,
     gaps: Vec<f64>,
     u_free: Vec<f64>,
-    u_new: Vec<f64>,
     b: Vec<f64>,
     g_prev: Vec<f64>,
 }
@@ -66,23 +65,26 @@ pub(crate) fn step_matrices(model: &Model, dt: f64) -> (Vec<f64>, Vec<f64>, Vec<
 }
 
 /// out = a_u u + a_q q + b_f f: the free (contact-less) velocity update.
-#[inline]
-pub(crate) fn free_velocity(n: usize, s: usize, a_u: &[f64], a_q: &[f64], b_f: &[f64], u: &[f64], q: &[f64], f: &[f64], out: &mut [f64]) {
-    for i in 0..n {
-        out[i] = 0.0;
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn free_velocity<D: Dim>(d: D, s: usize, a_u: &[f64], a_q: &[f64], b_f: &[f64], u: &[f64], q: &[f64], f: &[f64], out: &mut [f64]) {
+    let n = d.get();
+    let (a_u, a_q, b_f) = (&a_u[..n * n], &a_q[..n * n], &b_f[..n * s]);
+    let (u, q, out) = (&u[..n], &q[..n], &mut out[..n]);
+    for o in out.iter_mut() {
+        *o = 0.0;
     }
     for j in 0..n {
         let (uj, qj) = (u[j], q[j]);
-        let cu = &a_u[j * n..(j + 1) * n];
-        let cq = &a_q[j * n..(j + 1) * n];
+        let cu = &a_u[j * n..j * n + n];
+        let cq = &a_q[j * n..j * n + n];
         for i in 0..n {
             out[i] += cu[i] * uj + cq[i] * qj;
         }
     }
-    for j in 0..s {
-        let fj = f[j];
+    for (j, &fj) in f[..s].iter().enumerate() {
         if fj != 0.0 {
-            let cb = &b_f[j * n..(j + 1) * n];
+            let cb = &b_f[j * n..j * n + n];
             for i in 0..n {
                 out[i] += cb[i] * fj;
             }
@@ -91,10 +93,12 @@ pub(crate) fn free_velocity(n: usize, s: usize, a_u: &[f64], a_q: &[f64], b_f: &
 }
 
 /// Gaps g = Wᵀq + offset.
-#[inline]
-pub(crate) fn gaps(n: usize, w: &[f64], offset: &[f64], q: &[f64], out: &mut [f64]) {
+#[inline(always)]
+pub(crate) fn gaps<D: Dim>(d: D, w: &[f64], offset: &[f64], q: &[f64], out: &mut [f64]) {
+    let n = d.get();
+    let q = &q[..n];
     for (j, o) in out.iter_mut().enumerate() {
-        let col = &w[j * n..(j + 1) * n];
+        let col = &w[j * n..j * n + n];
         let mut s = offset[j];
         for i in 0..n {
             s += col[i] * q[i];
@@ -136,7 +140,6 @@ impl PaoliSchatzman {
             pt: vec![0.0; nf],
             gaps: vec![0.0; m],
             u_free: vec![0.0; n],
-            u_new: vec![0.0; n],
             b: vec![0.0; m],
             g_prev: vec![0.0; m],
         };
@@ -162,28 +165,35 @@ impl PaoliSchatzman {
     }
 
     fn refresh_gaps(&mut self) {
-        gaps(self.n, &self.w, &self.offset, &self.q, &mut self.gaps);
-        gaps(self.n, &self.w, &self.offset, &self.q_prev, &mut self.g_prev);
+        let d = crate::contact::Dyn(self.n);
+        gaps(d, &self.w, &self.offset, &self.q, &mut self.gaps);
+        gaps(d, &self.w, &self.offset, &self.q_prev, &mut self.g_prev);
     }
 
     /// One step k → k+1 with inputs f = f_k (length s). On error nothing changes.
     pub fn step(&mut self, f: &[f64]) -> Result<(), StepError> {
         check_slice("f", f, self.s)?;
-        let n = self.n;
-        free_velocity(n, self.s, &self.a_u, &self.a_q, &self.b_f, &self.u, &self.q, f, &mut self.u_free);
+        with_dim!(self.n, d => self.step_in(d, f))
+    }
+
+    #[inline(always)]
+    fn step_in<D: Dim>(&mut self, d: D, f: &[f64]) -> Result<(), StepError> {
+        let n = d.get();
+        free_velocity(d, self.s, &self.a_u, &self.a_q, &self.b_f, &self.u, &self.q, f, &mut self.u_free);
         // ζ/Δt = Wᵀu_{k+1} + (g(q_k) + ε g(q_{k−1}))/Δt   (6.5)
         let inv_dt = 1.0 / self.dt;
         for j in 0..self.m {
             self.b[j] = (self.gaps[j] + self.eps[j] * self.g_prev[j]) * inv_dt;
         }
-        self.solver.solve(&self.u_free, &self.b, &self.all_active, &self.fric_c, &mut self.u_new, &mut self.p, &mut self.pt)?;
-        std::mem::swap(&mut self.u, &mut self.u_new);
+        self.solver.solve(d, &self.u_free, &self.b, &self.all_active, &self.fric_c, &mut self.u, &mut self.p, &mut self.pt)?;
+        let (q, qp, u) = (&mut self.q[..n], &mut self.q_prev[..n], &self.u[..n]);
         for i in 0..n {
-            self.q_prev[i] = self.q[i];
-            self.q[i] += self.dt * self.u[i];
+            let qi = q[i];
+            qp[i] = qi;
+            q[i] = qi + self.dt * u[i];
         }
         std::mem::swap(&mut self.g_prev, &mut self.gaps);
-        gaps(n, &self.w, &self.offset, &self.q, &mut self.gaps);
+        gaps(d, &self.w, &self.offset, &self.q, &mut self.gaps);
         self.k += 1;
         Ok(())
     }

@@ -31,8 +31,9 @@ pub fn zi_to_physical(s: f64, v: f64, eps: f64) -> (f64, f64) {
 }
 
 /// The branch `branch` (±1) of φ: s = branch·q and v = branch·u / R, where
-/// R > 0 depends only on sgn(u) because sgn(s v) = sgn(u). A penetration
-/// q < 0 left by a time-stepping scheme is taken as q = 0.
+/// R > 0 depends only on sgn(u) because sgn(s v) = sgn(u). Needs ε > 0
+/// (for ε = 0, R vanishes and rebounding states have no image). A
+/// penetration q < 0 left by a time-stepping scheme is taken as q = 0.
 pub fn zi_from_physical(q: f64, u: f64, eps: f64, branch: f64) -> (f64, f64) {
     let q = q.max(0.0);
     let r = 1.0 - (1.0 - eps) / (1.0 + eps) * sgn(u);
@@ -104,7 +105,7 @@ mod tests {
 
     #[test]
     fn zi_branches_invert_the_forward_map() {
-        for &eps in &[0.0, 0.3, 1.0] {
+        for &eps in &[0.05, 0.3, 1.0] {
             for &(q, u) in &[(0.5, 1.2), (0.5, -1.2), (2.0, 0.0), (1e-3, -7.0)] {
                 for &b in &[1.0, -1.0] {
                     let (s, v) = zi_from_physical(q, u, eps, b);
