@@ -113,8 +113,8 @@ impl ContactImpulses {
             p_n[..self.m].fill(0.0);
             return Ok(());
         }
-        self.solver
-            .solve(u_free.as_slice(), restitution, active, &self.bound, u_next.as_mut_slice(), p_n, p_t)
+        let (solver, bound) = (&mut self.solver, &self.bound);
+        crate::contact::with_dim!(self.n, d => solver.solve(d, u_free.as_slice(), restitution, active, bound, u_next.as_mut_slice(), p_n, p_t))
             .map_err(|e| e.to_string())?;
         for i in 0..self.m {
             if !active[i] {
