@@ -189,6 +189,6 @@ impl ObserverEngine {
 }
 
 pub enum Engine {
-    Plant(PlantEngine),
+    Plant(Box<PlantEngine>),
     Observer(ObserverEngine),
 }

@@ -7,6 +7,7 @@
 //!   inputs held; H must be a positive multiple of h (|H/h − N| ≤ 1e-6).
 //! - observer: every doStep must be exactly one observer step, H = dt
 //!   (relative tolerance 1e-6).
+//!
 //! Time is kept as a step count (t = t_start + k·h or k·dt), so it never
 //! drifts; currentCommunicationPoint must match it within 1e-3 of a step.
 
@@ -420,7 +421,7 @@ impl Instance {
     fn build_engine(&self) -> Result<Engine, String> {
         self.params.model.validate().map_err(|e| format!("invalid model parameters: {}", e))?;
         Ok(match self.kind {
-            FmuKind::Plant => Engine::Plant(PlantEngine::new(&self.params)?),
+            FmuKind::Plant => Engine::Plant(Box::new(PlantEngine::new(&self.params)?)),
             FmuKind::Observer => Engine::Observer(ObserverEngine::new(&self.params, &self.gains_file)?),
         })
     }
