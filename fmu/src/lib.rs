@@ -501,3 +501,51 @@ pub extern "C" fn fmi2GetStringStatus(c: fmi2Component, s: fmi2StatusKind, _valu
         )))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use impactobs_model_description::{guid, FmuKind, MODEL_RESOURCE};
+
+    /// A plant instance on the embedded oscillator, from a temporary resources dir.
+    fn plant_instance() -> fmi2Component {
+        let text = impactobs_core::Model::thesis_oscillator().to_toml_string();
+        let dir = std::env::temp_dir().join(format!("impactobs-fmu-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(MODEL_RESOURCE), &text).unwrap();
+        let g = std::ffi::CString::new(guid(FmuKind::Plant, &text, None)).unwrap();
+        let uri = std::ffi::CString::new(format!("file://{}", dir.display())).unwrap();
+        let c = fmi2Instantiate(c"unit".as_ptr(), fmi2CoSimulation, g.as_ptr(), uri.as_ptr(), std::ptr::null(), fmi2False, fmi2False);
+        assert!(!c.is_null());
+        c
+    }
+
+    #[test]
+    fn a_panic_becomes_fmi2fatal_and_only_free_is_allowed_after_it() {
+        let c = plant_instance();
+        assert_eq!(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
+        assert_eq!(call(c, "test", |_| panic!("injected")), fmi2Fatal);
+        assert_eq!(unsafe { &*(c as *const Instance) }.mode, Mode::Fatal);
+        assert_eq!(fmi2EnterInitializationMode(c), fmi2Fatal);
+        assert_eq!(fmi2Reset(c), fmi2Fatal);
+        fmi2FreeInstance(c);
+    }
+
+    #[test]
+    fn null_instance_is_an_error_for_every_function_that_takes_one() {
+        let n = std::ptr::null_mut();
+        let mut x = 0.0;
+        let mut st: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(fmi2SetupExperiment(n, 0, 0.0, 0.0, 0, 0.0), fmi2Error);
+        assert_eq!(fmi2EnterInitializationMode(n), fmi2Error);
+        assert_eq!(fmi2ExitInitializationMode(n), fmi2Error);
+        assert_eq!(fmi2Terminate(n), fmi2Error);
+        assert_eq!(fmi2Reset(n), fmi2Error);
+        assert_eq!(fmi2DoStep(n, 0.0, 1e-3, 0), fmi2Error);
+        assert_eq!(fmi2GetReal(n, std::ptr::null(), 0, &mut x), fmi2Error);
+        assert_eq!(fmi2GetFMUstate(n, &mut st), fmi2Error);
+        assert_eq!(fmi2GetRealStatus(n, fmi2LastSuccessfulTime, &mut x), fmi2Error);
+        assert_eq!(fmi2SetDebugLogging(n, 1, 0, std::ptr::null()), fmi2Error);
+        fmi2FreeInstance(n);
+    }
+}

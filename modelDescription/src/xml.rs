@@ -88,10 +88,16 @@ pub fn model_description_xml(layout: &Layout, guid: &str, model_name: &str) -> S
     ev(&mut w, Event::Start(root));
 
     let mut cs = BytesStart::new("CoSimulation");
+    // The plant takes any multiple of its internal step h; the observer
+    // only steps of exactly dt.
+    let variable_step = match layout.kind {
+        FmuKind::Plant => "true",
+        FmuKind::Observer => "false",
+    };
     for (k, v) in [
         ("modelIdentifier", layout.kind.model_identifier()),
         ("needsExecutionTool", "false"),
-        ("canHandleVariableCommunicationStepSize", "true"),
+        ("canHandleVariableCommunicationStepSize", variable_step),
         ("canInterpolateInputs", "false"),
         ("maxOutputDerivativeOrder", "0"),
         ("canRunAsynchronuously", "false"),
