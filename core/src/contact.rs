@@ -294,14 +294,19 @@ impl ContactSolver {
 
     /// Primal–dual active set from the stored guess; true if a guess
     /// passed every check (its λ is then in `lam`).
+    #[inline(always)]
     fn active_set(&mut self, active: &[bool], c: &[f64]) -> bool {
         if self.table_start.is_empty() {
             return false;
         }
-        with_dim!(self.nc, d => self.active_set_in(d, active, c))
+        match self.nc {
+            2 => self.active_set_in(Fix::<2>, active, c),
+            3 => self.active_set_in(Fix::<3>, active, c),
+            nc => self.active_set_in(Dyn(nc), active, c),
+        }
     }
 
-    #[inline(always)]
+    #[inline(never)]
     fn active_set_in<C: Dim>(&mut self, dim: C, active: &[bool], c: &[f64]) -> bool {
         let nc = dim.get();
         let m = self.m;
@@ -435,6 +440,8 @@ impl ContactSolver {
                         if lam[cc] < -tol / g[cc * nc + cc] {
                             guess[cc] = OPEN;
                             ok = false;
+                        } else if lam[cc] < 0.0 {
+                            lam[cc] = 0.0; // round-off: keep P_N >= 0 exact
                         }
                     } else if r[cc] < -tol {
                         guess[cc] = CLOSED;
@@ -452,6 +459,8 @@ impl ContactSolver {
                             } else if l < -ci - slack {
                                 guess[cc] = SLIDE_POS;
                                 ok = false;
+                            } else {
+                                lam[cc] = l.clamp(-ci, ci); // round-off: |P_T| <= c exact
                             }
                         }
                         SLIDE_POS => {
@@ -471,17 +480,6 @@ impl ContactSolver {
                 }
             }
             if ok {
-                // Clamp round-off so that P_N >= 0 and |P_T| <= c hold exactly.
-                for cc in 0..nc {
-                    if cc < m {
-                        if lam[cc] < 0.0 {
-                            lam[cc] = 0.0;
-                        }
-                    } else {
-                        let ci = c[cc - m];
-                        lam[cc] = lam[cc].clamp(-ci, ci);
-                    }
-                }
                 return true;
             }
         }
