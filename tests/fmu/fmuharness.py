@@ -23,6 +23,35 @@ from fmpy import calloc, free
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
+THREE_DOF_MODEL = """\
+# Generated for the FMU tests: 3 DOF chain, 2 stops, 2 inputs, one friction contact.
+name = "three-dof-two-stops"
+
+[system]
+mass        = [[1.2, 0.1, 0.0], [0.1, 0.8, 0.0], [0.0, 0.0, 0.5]]
+damping     = [[0.8, -0.2, 0.0], [-0.2, 0.6, -0.1], [0.0, -0.1, 0.3]]
+stiffness   = [[2000.0, -800.0, 0.0], [-800.0, 1600.0, -500.0], [0.0, -500.0, 900.0]]
+force_input = [[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]
+
+[[constraint]]
+w = [0.0, -1.0, 0.0]
+offset = 0.002
+restitution = 0.5
+
+[[constraint]]
+w = [0.0, 0.0, 1.0]
+offset = 0.003
+restitution = 0.3
+
+[[friction]]
+w = [1.0, 0.0, 0.0]
+mu = 0.05
+normal_force = 5.0
+
+[measurement]
+output = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
+"""
+
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
 OBSERVERS = {

@@ -9,8 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from conftest import THREE_DOF_MODEL
-from fmuharness import REPO, impactobs_bin
+from fmuharness import THREE_DOF_MODEL, impactobs_bin
 
 
 def simulate_cli(tmp_path, model, dt, steps, x0, const, sine):
