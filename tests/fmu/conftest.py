@@ -1,17 +1,16 @@
 """Shared fixtures for the fmpy-driven FMU tests.
 
-The FMUs are bundled once per session by the `impactobs fmu` CLI, which
-must already be built together with the FMU library:
+The FMUs are bundled once per session by the `impactobs fmu` CLI; build it
+and the FMU library (on its own, see fmu/README.md) first:
 
-    cargo build --release -p impactobs -p impactobs-fmu
+    cargo build --release -p impactobs
+    cargo build --release -p impactobs-fmu --target-dir target/fmu
 
 The CLI is found at $IMPACTOBS_BIN, else $CARGO_TARGET_DIR/release/impactobs,
-else <repo>/target/release/impactobs; it bundles the libimpactobs_fmu.so
-that sits next to it.
+else <repo>/target/release/impactobs; it finds the library itself
+(target/fmu/release/ next to its own target/release/).
 """
 
-import ctypes
-import os
 import pathlib
 import subprocess
 import sys

@@ -76,8 +76,8 @@ def impactobs_bin():
         p = REPO / "target" / "release" / "impactobs"
     if not p.is_file():
         raise RuntimeError(
-            f"impactobs CLI not found at {p}: run `cargo build --release -p impactobs -p impactobs-fmu` "
-            "or set IMPACTOBS_BIN"
+            f"impactobs CLI not found at {p}: run `cargo build --release -p impactobs` and "
+            "`cargo build --release -p impactobs-fmu --target-dir target/fmu`, or set IMPACTOBS_BIN"
         )
     return p
 
