@@ -516,6 +516,7 @@ mod tests {
         let g = std::ffi::CString::new(guid(FmuKind::Plant, &text, None)).unwrap();
         let uri = std::ffi::CString::new(format!("file://{}", dir.display())).unwrap();
         let c = fmi2Instantiate(c"unit".as_ptr(), fmi2CoSimulation, g.as_ptr(), uri.as_ptr(), std::ptr::null(), fmi2False, fmi2False);
+        let _ = std::fs::remove_dir_all(&dir);
         assert!(!c.is_null());
         c
     }

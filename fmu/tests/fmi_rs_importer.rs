@@ -57,16 +57,17 @@ fn names(prefix: &str, n: usize) -> Vec<String> {
 #[test]
 fn fmi_rs_validates_loads_and_runs_both_fmus() {
     for (model, tag) in [(Model::thesis_oscillator(), "osc"), (Model::from_toml_str(THREE_DOF).unwrap(), "three")] {
-        let (obs_path, plant_path) = fmus(&model, &format!("validate-{}", tag));
-        for path in [&obs_path, &plant_path] {
+        let b = fmus(&model, &format!("validate-{}", tag));
+        let (obs_path, plant_path) = (&b.observer, &b.plant);
+        for path in [obs_path, plant_path] {
             let b = FMU2Builder::new(path).expect("read");
             let problems = b.model_description.validate();
             assert!(problems.is_empty(), "{}: {:?}", path.display(), problems.iter().map(|p| &p.message).collect::<Vec<_>>());
         }
-        let plant = Loaded::new(&plant_path, "plant");
+        let plant = Loaded::new(plant_path, "plant");
         assert_eq!(plant.fmu.getVersion(), "2.0");
         plant.init(&[("h", 1e-4), ("u0[1]", 0.3)], None);
-        let obs = Loaded::new(&obs_path, "observer");
+        let obs = Loaded::new(obs_path, "observer");
         obs.init(&[], Some(ObserverKind::TanwaniReduced));
         let n = model.dof();
         let (qv, yv) = (plant.vrs(&names("q", n)), obs.vrs(&names("y", n)));
@@ -90,10 +91,11 @@ fn fmi_rs_validates_loads_and_runs_both_fmus() {
 #[test]
 fn plant_fmu_equals_the_core_stepper_bit_for_bit() {
     let model = Model::from_toml_str(THREE_DOF).unwrap();
-    let (_, plant_path) = fmus(&model, "plant-vs-core");
+    let b = fmus(&model, "plant-vs-core");
+    let plant_path = &b.plant;
     let h = 1e-4;
     let x0 = [0.001, 0.0, -0.001, 0.3, -0.4, 0.5];
-    let plant = Loaded::new(&plant_path, "plant");
+    let plant = Loaded::new(plant_path, "plant");
     plant.init(&[("h", h), ("q0[1]", x0[0]), ("q0[3]", x0[2]), ("u0[1]", x0[3]), ("u0[2]", x0[4]), ("u0[3]", x0[5])], None);
     let mut ps = PaoliSchatzman::new(&model, h).unwrap();
     ps.set_state(&x0[..3], &x0[3..]).unwrap();
@@ -157,7 +159,8 @@ fn samples(model: &Model, count: usize) -> Vec<(Vec<f64>, f64, bool)> {
 #[test]
 fn observer_fmu_equals_the_core_observer_for_every_kind() {
     let model = Model::thesis_oscillator();
-    let (obs_path, _) = fmus(&model, "observer-vs-core");
+    let b = fmus(&model, "observer-vs-core");
+    let obs_path = &b.observer;
     let dt = 1e-3;
     let data = samples(&model, 1500);
     assert!(data.iter().any(|s| s.2), "the samples should contain impacts");
@@ -173,14 +176,14 @@ fn observer_fmu_equals_the_core_observer_for_every_kind() {
         }
         let Ok(mut reference) = observer::build(&model, &cfg) else {
             // Not applicable to this model (deadbeat): the FMU must refuse too.
-            let fmu = Loaded::new(&obs_path, kind.name());
+            let fmu = Loaded::new(obs_path, kind.name());
             assert_eq!(fmu.fmu.setupExperiment(None, 0.0, None), fmi2Status::Ok);
             assert_eq!(fmu.fmu.setInteger(&[fmu.vr("observer")], &[kind as i32]), fmi2Status::Ok);
             assert_eq!(fmu.fmu.enterInitializationMode(), fmi2Status::Ok);
             assert_eq!(fmu.fmu.exitInitializationMode(), fmi2Status::Error, "{}", kind);
             continue;
         };
-        let fmu = Loaded::new(&obs_path, kind.name());
+        let fmu = Loaded::new(obs_path, kind.name());
         fmu.init(&[], Some(kind));
         let (yv, fv, cv) = (fmu.vrs(&names("y", 2)), fmu.vr("f[1]"), fmu.vr("contact[1]"));
         let ov = fmu.vrs(&[names("q_hat", 2), names("u_hat", 2), vec!["estimate_time".to_string()]].concat());
@@ -206,14 +209,15 @@ fn observer_fmu_equals_the_core_observer_for_every_kind() {
 #[test]
 fn case_ii_closed_loop_through_fmi_rs() {
     let model = Model::from_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../core/models/two-mass-case2.toml")).unwrap();
-    let (obs_path, plant_path) = fmus(&model, "case2");
-    let gains = GainsFile::from_json(&unzip_text(&obs_path, "resources/gains.json")).unwrap();
+    let b = fmus(&model, "case2");
+    let (obs_path, plant_path) = (&b.observer, &b.plant);
+    let gains = GainsFile::from_json(&unzip_text(obs_path, "resources/gains.json")).unwrap();
     assert!(!gains.entry(ObserverKind::Passivity).unwrap().certified, "§6.5: basic LMI infeasible in case II");
     assert!(gains.entry(ObserverKind::ExtendedPassivity).unwrap().certified, "§6.5: extended LMI feasible in case II");
     let dt = 1e-3;
-    let plant = Loaded::new(&plant_path, "plant");
+    let plant = Loaded::new(plant_path, "plant");
     plant.init(&[("h", dt), ("q0[1]", 0.01)], None);
-    let obs = Loaded::new(&obs_path, "observer");
+    let obs = Loaded::new(obs_path, "observer");
     obs.init(&[("dt", dt)], Some(ObserverKind::ExtendedPassivity));
     let xv = plant.vrs(&[names("q", 2), names("u", 2)].concat());
     let ov = obs.vrs(&[names("q_hat", 2), names("u_hat", 2), vec!["estimate_time".into()]].concat());

@@ -26,10 +26,25 @@ pub fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// (observer.fmu, plant.fmu) for `model` with default gains at dt = 1 ms.
-pub fn fmus(model: &Model, name: &str) -> (PathBuf, PathBuf) {
+/// Both FMUs of a model in a temporary directory, removed on drop.
+pub struct Bundle {
+    pub dir: PathBuf,
+    pub observer: PathBuf,
+    pub plant: PathBuf,
+}
+
+impl Drop for Bundle {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Both FMUs for `model` with default gains at dt = 1 ms.
+pub fn fmus(model: &Model, name: &str) -> Bundle {
     let gains = default_gains(model, 1e-3, None);
-    bundle(model, &gains, &so_path(), &temp_dir(name)).expect("bundle")
+    let dir = temp_dir(name);
+    let (observer, plant) = bundle(model, &gains, &so_path(), &dir).expect("bundle");
+    Bundle { dir, observer, plant }
 }
 
 pub const THREE_DOF: &str = r#"
