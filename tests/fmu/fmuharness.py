@@ -2,6 +2,7 @@
 name, log messages recorded per instance, FMI errors as return values when
 asked for. Used by the pytest suite and by scripts/demo_fmpy.py."""
 
+import atexit
 import ctypes
 import itertools
 import weakref
@@ -137,7 +138,9 @@ def extracted(path):
     """Extract each FMU once per process."""
     path = str(path)
     if path not in _extracted:
-        _extracted[path] = extract(path, unzipdir=tempfile.mkdtemp(prefix="impactobs_fmu_"))
+        d = tempfile.mkdtemp(prefix="impactobs_fmu_")
+        atexit.register(shutil.rmtree, d, True)
+        _extracted[path] = extract(path, unzipdir=d)
     return _extracted[path]
 
 
