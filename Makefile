@@ -17,6 +17,9 @@ setup: .venv/.setup-done
 
 build: setup
 	$(CARGO) build --release --workspace
+	# The FMU library on its own: in one invocation with the CLI, cargo's
+	# feature unification would link OpenBLAS into it (see fmu/README.md).
+	$(CARGO) build --release -p impactobs-fmu --target-dir $(or $(CARGO_TARGET_DIR),target)/fmu
 
 demo: build
 	mkdir -p $(OUT)/demo
