@@ -4,6 +4,8 @@
 CARGO ?= cargo
 PY := .venv/bin/python
 OUT := out
+TARGET := $(or $(CARGO_TARGET_DIR),target)
+BIN := $(TARGET)/release/impactobs
 
 .PHONY: all setup build demo test test-rust test-python bench clean
 
@@ -19,13 +21,14 @@ build: setup
 	$(CARGO) build --release --workspace
 	# The FMU library on its own: in one invocation with the CLI, cargo's
 	# feature unification would link OpenBLAS into it (see fmu/README.md).
-	$(CARGO) build --release -p impactobs-fmu --target-dir $(or $(CARGO_TARGET_DIR),target)/fmu
+	# No debug info there: the FMU binary ships to other machines.
+	CARGO_PROFILE_RELEASE_DEBUG=0 $(CARGO) build --release -p impactobs-fmu --target-dir $(TARGET)/fmu
 
+# The main job: the virtual chapter-7 experiment as an fmpy co-simulation
+# (plant FMU -> sensor noise -> one observer FMU per kind).
 demo: build
-	mkdir -p $(OUT)/demo
-	./target/release/impactobs simulate --dt 5e-5 --steps 200000 --excitation chapter7 \
-		--out $(OUT)/demo/oscillator.csv --plot $(OUT)/demo/oscillator.png
-	@echo "demo: wrote $(OUT)/demo/oscillator.csv and $(OUT)/demo/oscillator.png"
+	$(BIN) fmu --out $(OUT)/fmu
+	$(PY) scripts/demo_fmpy.py --fmu-dir $(OUT)/fmu --out $(OUT)/demo-fmu
 
 test: test-rust test-python
 
