@@ -47,7 +47,13 @@ fn largest_gain_grows_like_inverse_dt_squared() {
     let panel = Panel { log_x: true, log_y: true, ..Panel::new("max |gain entry| (scaled system)") }
         .with(Series::points("design (small-gain objective)", dt2.clone(), gmax.clone()))
         .with(Series::dashed(format!("fit, slope {:.2}", s), dt2.clone(), fit));
+    // The committed copy in docs/figures is refreshed only on request, so a
+    // test run leaves the work tree clean.
+    let update_docs = std::env::var_os("IMPACTOBS_UPDATE_DOCS").is_some();
     for dir in ["out/figures", "docs/figures"] {
+        if dir.starts_with("docs") && !update_docs {
+            continue;
+        }
         let d = root.join(dir);
         std::fs::create_dir_all(&d).unwrap();
         save_png(&d.join("fig_6_3.png"), "Fig. 6.3: case II, extended observer", "Δt² (s²)", &[panel.clone()], 800, 500).unwrap();
