@@ -50,12 +50,10 @@ pub const CHAPTER7_SUBSTEPS: usize = 20;
 /// Mean excitation amplitude A (N), see the module docs.
 pub const CHAPTER7_FORCE_AMPLITUDE: f64 = 25.0;
 
-/// The force (7.9) F = a(t) sin φ(t), φ(t) = ∫₀ᵗ ω = 17πt + (1 − cos 0.2πt)/(0.2π),
-/// with a(t) of `ex` (module docs).
+/// The force (7.9) of `ex`; kept as the experiment's name for
+/// [`Chapter7Excitation::force`], where the phase is defined once.
 pub fn chapter7_force(ex: &Chapter7Excitation, t: f64) -> f64 {
-    use std::f64::consts::PI;
-    let phase = 17.0 * PI * t + (1.0 - (0.2 * PI * t).cos()) / (0.2 * PI);
-    ex.amplitude_at(t) * phase.sin()
+    ex.force(t)
 }
 
 /// Position noise σ (m). Laser-vibrometer positions are much finer than
