@@ -20,7 +20,8 @@
 //! each friction box becomes P_T = β⁺ − β⁻ with a slack σ:
 //! `0 <= β⁺ ⟂ γ + σ >= 0, 0 <= β⁻ ⟂ σ − γ >= 0, 0 <= σ ⟂ c − β⁺ − β⁻ >= 0`
 //! (Stewart–Trinkle form). Its matrix is positive semidefinite plus
-//! skew-symmetric, so Lemke processes it.
+//! skew-symmetric, so Lemke processes it. Models with more than
+//! `TABLE_MAX` constraints plus friction contacts use Lemke directly.
 
 use crate::lcp::LcpSolver;
 use nalgebra::{DMatrix, DVector};
