@@ -7,7 +7,9 @@
 //! `cargo bench -p impactobs-lcm --bench latency` (make bench-lcm).
 //! Environment: IMPACTOBS_LCM_BENCH_SECONDS (default 10),
 //! IMPACTOBS_LCM_BENCH_RATE (default 20000), IMPACTOBS_LCM_BENCH_OBSERVER
-//! (default tanwani-full). Writes out/bench-lcm.json.
+//! (default tanwani-full), IMPACTOBS_LCM_BENCH_RT=PRIO to run probe, echo
+//! and node under SCHED_FIFO (`chrt -f PRIO`, as real-time lab machines
+//! do; default off). Writes out/bench-lcm.json.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -23,14 +25,25 @@ const URL: &str = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304";
 const MEAS: &str = "IMPACTOBS_MEASUREMENT";
 const EST: &str = "IMPACTOBS_ESTIMATE";
 
+/// `exe` inside the namespace, under `chrt -f PRIO` when asked.
+fn cmd(ns: &Netns, rt: Option<u32>, exe: impl AsRef<std::ffi::OsStr>) -> std::process::Command {
+    match rt {
+        Some(prio) => {
+            let mut c = ns.command("chrt");
+            c.args(["-f", &prio.to_string()]).arg(exe);
+            c
+        }
+        None => ns.command(exe),
+    }
+}
+
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
 /// Run the probe against whatever answers on EST; parse its key/value line.
-fn probe(ns: &Netns, exe: &std::path::Path, stream: &std::path::Path, rate: f64, seconds: f64) -> BTreeMap<String, f64> {
-    let out = ns
-        .command(exe)
+fn probe(ns: &Netns, rt: Option<u32>, exe: &std::path::Path, stream: &std::path::Path, rate: f64, seconds: f64) -> BTreeMap<String, f64> {
+    let out = cmd(ns, rt, exe)
         .args([URL, MEAS, EST])
         .arg(stream)
         .arg(rate.to_string())
@@ -66,6 +79,7 @@ fn main() {
     let seconds: f64 = env_or("IMPACTOBS_LCM_BENCH_SECONDS", 10.0);
     let rate: f64 = env_or("IMPACTOBS_LCM_BENCH_RATE", 20_000.0);
     let observer: String = env_or("IMPACTOBS_LCM_BENCH_OBSERVER", "tanwani-full".to_string());
+    let rt: Option<u32> = std::env::var("IMPACTOBS_LCM_BENCH_RT").ok().and_then(|v| v.parse().ok());
     let Some(ns) = Netns::new() else {
         eprintln!("bench-lcm: skipped (no network namespace)");
         return;
@@ -78,16 +92,17 @@ fn main() {
     let dt = 1.0 / rate;
     let stream = dir.path().join("meas.bin");
     common::write_stream_file(&stream, &common::oscillator_stream(&model, dt, 20_000));
-    eprintln!("bench-lcm: {} s at {} Hz per run, observer {}, {}", seconds, rate, observer, URL);
+    let sched = rt.map(|p| format!("SCHED_FIFO {}", p)).unwrap_or_else(|| "normal scheduling".into());
+    eprintln!("bench-lcm: {} s at {} Hz per run, observer {}, {}, {}", seconds, rate, observer, sched, URL);
 
     // Baseline: C-only echo.
     let mut echo = start(
         &ns,
         "echo",
-        ns.command(&echo_exe).args([URL, MEAS, EST, &model.dof().to_string()]),
+        cmd(&ns, rt, &echo_exe).args([URL, MEAS, EST, &model.dof().to_string()]),
         "listening",
     );
-    let base = probe(&ns, &probe_exe, &stream, rate, seconds);
+    let base = probe(&ns, rt, &probe_exe, &stream, rate, seconds);
     stop(&mut echo);
 
     // The node.
@@ -95,7 +110,7 @@ fn main() {
     let mut node = start(
         &ns,
         "impactobs-lcm",
-        ns.command(common::node_bin())
+        cmd(&ns, rt, common::node_bin())
             .args(["--lcm-url", URL, "--observer", &observer, "--dt", &dt.to_string(), "--quiet"])
             .arg("--model")
             .arg(&model_path)
@@ -103,12 +118,12 @@ fn main() {
             .arg(&summary),
         "listening on",
     );
-    let nodes = probe(&ns, &probe_exe, &stream, rate, seconds);
+    let nodes = probe(&ns, rt, &probe_exe, &stream, rate, seconds);
     stop(&mut node);
     let s = common::summary_json(&summary);
 
     let keys = ["sent", "received", "lost", "p50_us", "p90_us", "p99_us", "p999_us", "max_us", "mean_us", "slips"];
-    println!("\nend-to-end latency, {} Hz, {} s each (same namespace, same probe)", rate, seconds);
+    println!("\nend-to-end latency, {} Hz, {} s each (same namespace, same probe, {})", rate, seconds, sched);
     println!("{:<22}{}", "", keys.iter().map(|k| format!("{:>10}", k)).collect::<String>());
     for (name, r) in [("C echo (baseline)", &base), (&format!("impactobs-lcm {}", observer)[..], &nodes)] {
         println!("{:<22}{}", name, keys.iter().map(|k| format!("{:>10}", r.get(*k).copied().unwrap_or(f64::NAN))).collect::<String>());
@@ -127,6 +142,7 @@ fn main() {
         "seconds": seconds,
         "observer": observer,
         "url": URL,
+        "scheduling": sched,
         "baseline_c_echo": base,
         "node": nodes,
         "p99_overhead_us": over("p99_us"),

@@ -17,13 +17,14 @@ pub struct ObserverArgs {
     #[arg(long, value_name = "KIND")]
     pub observer: String,
     /// Observer step Δt (s): the measurement period.
-    #[arg(long, value_name = "H")]
+    #[arg(long, value_name = "H", allow_hyphen_values = true)]
     pub dt: f64,
-    /// Gains from `impactobs design --json` (passivity-type observers).
+    /// Gains from `impactobs design --json` (passivity-type observers;
+    /// without it they are designed, and certified, at start-up).
     #[arg(long, value_name = "FILE")]
     pub gains: Option<PathBuf>,
     /// Scalar Tanwani gain L (tanwani-full: also L1 = L2 = L·I).
-    #[arg(long, value_name = "L")]
+    #[arg(long, value_name = "L", allow_hyphen_values = true)]
     pub gain: Option<f64>,
     /// Initial position estimate q1,..,qn (default zero).
     #[arg(long, value_name = "Q", value_delimiter = ',', allow_hyphen_values = true)]
@@ -32,7 +33,7 @@ pub struct ObserverArgs {
     #[arg(long, value_name = "U", value_delimiter = ',', allow_hyphen_values = true)]
     pub u0: Option<Vec<f64>>,
     /// Tanwani observers: gap (m) below which contact is taken as closed.
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", allow_hyphen_values = true)]
     pub contact_threshold: Option<f64>,
 }
 
@@ -140,5 +141,87 @@ impl ObserverArgs {
             cfg.contact_threshold = t;
         }
         Ok((model, cfg))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(kind: ObserverKind, dt: f64) -> ObserverConfig {
+        ObserverConfig::new(&Model::two_mass(None), kind, dt)
+    }
+
+    fn write(dir: &Path, text: &str) -> PathBuf {
+        let p = dir.join("gains.json");
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    #[test]
+    fn design_json_is_read_into_gains() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(
+            dir.path(),
+            r#"{"observer": "passivity", "dt": 0.001, "feasible": true,
+                "observability": {"rank": 4, "states": 4, "p_matrix": true},
+                "gains": {"L1": [[1, 2], [3, 4], [5, 6], [7, 8]], "L2": [[0.5, -0.5]],
+                          "P": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]},
+                "mu": 1e-5}"#,
+        );
+        let mut c = cfg(ObserverKind::Passivity, 1e-3);
+        load_gains(&p, &mut c).unwrap();
+        assert_eq!(c.gains.l1, DMatrix::from_row_slice(4, 2, &[1., 2., 3., 4., 5., 6., 7., 8.]));
+        assert_eq!(c.gains.l2, DMatrix::from_row_slice(1, 2, &[0.5, -0.5]));
+        assert_eq!(c.gains.p, DMatrix::identity(4, 4));
+        assert_eq!(c.gains.mu, 1e-5);
+        assert_eq!(c.gains.l3.len(), 0);
+    }
+
+    #[test]
+    fn gains_for_something_else_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let cases = [
+            (r#"{"observer": "extended-passivity", "dt": 0.001, "feasible": true, "gains": {}}"#, "designed for observer"),
+            (r#"{"observer": "passivity", "dt": 0.002, "feasible": true, "gains": {}}"#, "designed for dt"),
+            (r#"{"observer": "passivity", "dt": 0.001, "feasible": false, "gains": {}}"#, "infeasible"),
+            (r#"{"observer": "passivity", "dt": 0.001, "feasible": true}"#, "no `gains`"),
+            (r#"{"observer": "passivity", "dt": 0.001, "gains": {"L1": [[1, 2], [3]]}}"#, "row 2 has 1 entries"),
+            (r#"{"observer": "passivity", "dt": 0.001, "gains": {"L1": [[1, "x"]]}}"#, "non-number"),
+            ("not json", "not valid JSON"),
+        ];
+        for (text, want) in cases {
+            let p = write(dir.path(), text);
+            let e = load_gains(&p, &mut cfg(ObserverKind::Passivity, 1e-3)).unwrap_err();
+            assert!(e.contains(want), "{:?}: {}", text, e);
+        }
+        let e = load_gains(&dir.path().join("missing.json"), &mut cfg(ObserverKind::Passivity, 1e-3)).unwrap_err();
+        assert!(e.contains("cannot read gains"), "{}", e);
+    }
+
+    #[test]
+    fn flags_build_the_config() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path().join("m.toml");
+        std::fs::write(&model, impactobs_core::model::TWO_MASS_TOML).unwrap();
+        let args = |observer: &str, q0: Option<Vec<f64>>| ObserverArgs {
+            model: model.clone(),
+            observer: observer.into(),
+            dt: 1e-3,
+            gains: None,
+            gain: Some(42.0),
+            q0,
+            u0: None,
+            contact_threshold: Some(1e-4),
+        };
+        let (m, c) = args("tanwani-full", Some(vec![0.1, 0.2])).build().unwrap();
+        assert_eq!(m.dof(), 2);
+        assert_eq!((c.kind, c.dt, c.gains.l, c.contact_threshold), (ObserverKind::TanwaniFull, 1e-3, 42.0, 1e-4));
+        assert_eq!(c.gains.l1, DMatrix::identity(2, 2) * 42.0);
+        assert_eq!((c.q0_hat, c.u0_hat), (vec![0.1, 0.2], vec![0.0, 0.0]));
+        let e = args("tanwani-full", Some(vec![0.1])).build().unwrap_err();
+        assert!(e.contains("--q0 needs 2 values"), "{}", e);
+        let e = args("kalman", None).build().unwrap_err();
+        assert!(e.contains("unknown observer `kalman`") && e.contains("extended-passivity"), "{}", e);
     }
 }
