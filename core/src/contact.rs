@@ -118,8 +118,9 @@ pub(crate) struct ContactSolver {
     j: Vec<f64>,
     /// M⁻¹J, n×nc column-major.
     minv_j: Vec<f64>,
-    /// Delassus matrix JᵀM⁻¹J, nc×nc column-major.
+    /// Delassus matrix JᵀM⁻¹J, nc×nc column-major, and 1 / its diagonal.
     g: Vec<f64>,
+    g_inv_diag: Vec<f64>,
     /// Per subset mask: start in `inv` (usize::MAX when singular).
     table_start: Vec<usize>,
     /// Inverses of the principal sub-matrices, k×k row-major.
@@ -192,6 +193,7 @@ impl ContactSolver {
             j: jm.as_slice().to_vec(),
             minv_j: minv_j.as_slice().to_vec(),
             g: g.as_slice().to_vec(),
+            g_inv_diag: (0..nc).map(|c| 1.0 / g[(c, c)]).collect(),
             table_start,
             inv,
             guess,
@@ -265,7 +267,7 @@ impl ContactSolver {
         if nc == 1 && m == 1 {
             // One frictionless constraint: P = max(0, −r_free / G).
             let v = self.v0[0];
-            let lam = if active[0] && v < 0.0 { -v / self.g[0] } else { 0.0 };
+            let lam = if active[0] && v < 0.0 { -v * self.g_inv_diag[0] } else { 0.0 };
             self.guess[0] = if lam > 0.0 { CLOSED } else { OPEN };
             self.lam[0] = lam;
         } else if !self.active_set(active, c) {
@@ -307,11 +309,12 @@ impl ContactSolver {
         }
     }
 
-    #[inline(never)]
+    #[inline(always)]
     fn active_set_in<C: Dim>(&mut self, dim: C, active: &[bool], c: &[f64]) -> bool {
         let nc = dim.get();
         let m = self.m;
         let g = &self.g[..nc * nc];
+        let gid = &self.g_inv_diag[..nc];
         let v0 = &self.v0[..nc];
         let guess = &mut self.guess[..nc];
         let lam = &mut self.lam[..nc];
@@ -438,7 +441,7 @@ impl ContactSolver {
                         continue;
                     }
                     if gs == CLOSED {
-                        if lam[cc] < -tol / g[cc * nc + cc] {
+                        if lam[cc] < -tol * gid[cc] {
                             guess[cc] = OPEN;
                             ok = false;
                         } else if lam[cc] < 0.0 {
@@ -453,7 +456,7 @@ impl ContactSolver {
                     match gs {
                         STICK => {
                             let l = lam[cc];
-                            let slack = tol / g[cc * nc + cc];
+                            let slack = tol * gid[cc];
                             if l > ci + slack {
                                 guess[cc] = SLIDE_NEG;
                                 ok = false;

@@ -23,6 +23,7 @@ use nalgebra::DMatrix;
 #[derive(Clone, Debug)]
 pub struct PaoliSchatzman {
     dt: f64,
+    inv_dt: f64,
     n: usize,
     m: usize,
     s: usize,
@@ -119,6 +120,7 @@ impl PaoliSchatzman {
         let wm = model.w_matrix();
         let mut ps = PaoliSchatzman {
             dt,
+            inv_dt: 1.0 / dt,
             n,
             m,
             s,
@@ -181,9 +183,10 @@ impl PaoliSchatzman {
         let n = d.get();
         free_velocity(d, self.s, &self.a_u, &self.a_q, &self.b_f, &self.u, &self.q, f, &mut self.u_free);
         // ζ/Δt = Wᵀu_{k+1} + (g(q_k) + ε g(q_{k−1}))/Δt   (6.5)
-        let inv_dt = 1.0 / self.dt;
-        for j in 0..self.m {
-            self.b[j] = (self.gaps[j] + self.eps[j] * self.g_prev[j]) * inv_dt;
+        let m = self.m;
+        let (b, gk, gp, eps) = (&mut self.b[..m], &self.gaps[..m], &self.g_prev[..m], &self.eps[..m]);
+        for j in 0..m {
+            b[j] = (gk[j] + eps[j] * gp[j]) * self.inv_dt;
         }
         self.solver.solve(d, &self.u_free, &self.b, &self.all_active, &self.fric_c, &mut self.u, &mut self.p, &mut self.pt)?;
         let (q, qp, u) = (&mut self.q[..n], &mut self.q_prev[..n], &self.u[..n]);
