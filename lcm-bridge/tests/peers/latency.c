@@ -3,7 +3,8 @@
  * timestamps each state_estimate_t that comes back with the same utime.
  * Send and receive use separate LCM instances; both times are
  * CLOCK_MONOTONIC in this process.
- * usage: latency URL MEAS_CH EST_CH FILE RATE_HZ DURATION_S
+ * usage: latency URL MEAS_CH EST_CH FILE RATE_HZ DURATION_S [RAW_OUT]
+ * RAW_OUT gets one native int64 per sample: latency in ns, -1 if lost.
  * prints: sent N received R lost L duplicates D p50_us .. p90_us .. p99_us ..
  *         p999_us .. max_us .. mean_us .. max_late_us .. slips .. */
 #include <lcm/lcm.h>
@@ -52,8 +53,8 @@ static int cmp64(const void *a, const void *b)
 
 int main(int argc, char **argv)
 {
-    if (argc != 7) {
-        fprintf(stderr, "usage: %s URL MEAS_CH EST_CH FILE RATE_HZ DURATION_S\n", argv[0]);
+    if (argc != 7 && argc != 8) {
+        fprintf(stderr, "usage: %s URL MEAS_CH EST_CH FILE RATE_HZ DURATION_S [RAW_OUT]\n", argv[0]);
         return 2;
     }
     meas_file_t mf;
@@ -93,6 +94,15 @@ int main(int argc, char **argv)
     nanosleep(&pause, NULL);
     rx.stop = 1;
     pthread_join(th, NULL);
+    if (argc == 8) {
+        FILE *raw = fopen(argv[7], "wb");
+        if (!raw) { perror(argv[7]); return 1; }
+        for (int64_t k = 0; k < n; k++) {
+            int64_t v = rx.recv_ns[k] ? rx.recv_ns[k] - send_ns[k] : -1;
+            fwrite(&v, 8, 1, raw);
+        }
+        fclose(raw);
+    }
     int64_t *lat = calloc(n, sizeof(int64_t)), r = 0;
     double sum = 0;
     for (int64_t k = 0; k < n; k++)
