@@ -18,7 +18,7 @@ fn config(model: &Model, kind: ObserverKind, dt: f64) -> ObserverConfig {
     if kind.is_passivity_type() {
         let lcs = DiscreteLcs::new(model, dt);
         let d = design(&lcs, kind, &DesignOptions::default()).unwrap();
-        assert!(d.feasible(), "{} design for {} at dt {} is not feasible: {:?} {} {:?}", kind, model.name, dt, d.outcome, d.solver_status, d.note);
+        assert!(d.feasible(), "{} design for {} at dt {} is not feasible: {:?} {:?} {:?}", kind, model.name, dt, d.outcome, d.solver_status, d.note);
         cfg.gains = d.gains.unwrap();
     }
     cfg
