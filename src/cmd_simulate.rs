@@ -26,8 +26,8 @@ pub enum Scheme {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Excitation {
-    /// The seed's (7.9) on input 1, amplitude modulation as documented in
-    /// impactobs_core::excitation.
+    /// The seed's (7.9): a(t) sin(∫ω dt), ω = 17π + sin(0.2π t) rad/s,
+    /// a(t) = 25 N (1 + 0.3 sin(2π t / 40 s)); see impactobs_core::excitation.
     Chapter7,
 }
 
