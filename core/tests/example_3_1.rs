@@ -129,7 +129,11 @@ fn figure_3_2() {
     save_png(&out, "Example 3.1: Paoli–Schatzman bouncing ball (Δt = 0.01 s)", "t (s)", &panels, 900, 600).unwrap();
     let size = std::fs::metadata(&out).unwrap().len();
     assert!(size > 10_000, "figure suspiciously small ({} bytes)", size);
-    let docs = root.join("docs/figures");
-    std::fs::create_dir_all(&docs).unwrap();
-    std::fs::copy(&out, docs.join("example_3_1.png")).unwrap();
+    // The committed copy in docs/figures is refreshed only on request
+    // (IMPACTOBS_UPDATE_DOCS=1), so a test run leaves the work tree clean.
+    if std::env::var_os("IMPACTOBS_UPDATE_DOCS").is_some() {
+        let docs = root.join("docs/figures");
+        std::fs::create_dir_all(&docs).unwrap();
+        std::fs::copy(&out, docs.join("example_3_1.png")).unwrap();
+    }
 }
