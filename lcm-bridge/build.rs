@@ -8,17 +8,9 @@ use std::env;
 use std::fs;
 use std::path::PathBuf;
 
-fn main() {
-    let out = PathBuf::from(env::var("OUT_DIR").unwrap());
-    println!("cargo:rerun-if-changed=build.rs");
-    println!("cargo:rerun-if-changed=build/lcmtypes_gen.rs");
-    println!("cargo:rerun-if-changed=lcmtypes");
-    println!("cargo:rerun-if-env-changed=LCM_INCLUDE_DIR");
-    println!("cargo:rerun-if-env-changed=LCM_LIB_DIR");
-
-    // ---- LCM types
-    let mut paths: Vec<PathBuf> = fs::read_dir("lcmtypes")
-        .expect("lcm-bridge/lcmtypes/ is missing")
+fn gen_types(dir: &str, out: &std::path::Path) {
+    let mut paths: Vec<PathBuf> = fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("lcm-bridge/{}: {}", dir, e))
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "lcm"))
         .collect();
@@ -35,7 +27,21 @@ fn main() {
             }
         }
     }
-    fs::write(out.join("lcmtypes.rs"), lcmtypes_gen::generate(&files)).unwrap();
+    fs::write(out, lcmtypes_gen::generate(&files)).unwrap();
+}
+
+fn main() {
+    let out = PathBuf::from(env::var("OUT_DIR").unwrap());
+    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=build/lcmtypes_gen.rs");
+    println!("cargo:rerun-if-changed=lcmtypes");
+    println!("cargo:rerun-if-env-changed=LCM_INCLUDE_DIR");
+    println!("cargo:rerun-if-env-changed=LCM_LIB_DIR");
+
+    // ---- LCM types: the node's, and the generator's test type
+    println!("cargo:rerun-if-changed=tests/lcmtypes");
+    gen_types("lcmtypes", &out.join("lcmtypes.rs"));
+    gen_types("tests/lcmtypes", &out.join("test_lcmtypes.rs"));
 
     // ---- liblcm bindings
     let mut builder = bindgen::Builder::default()

@@ -434,8 +434,14 @@ fn emit_decode(m: &Member, out: &mut String) {
             }
             if ok && prod > 0 { Some(prod) } else { None }
         };
-        if let Some(b) = min_inner {
-            let _ = writeln!(out, "{}r.need(\"{}\", {}.saturating_mul({}))?;", pad, m.name, nv, b);
+        match min_inner {
+            Some(b) => {
+                let _ = writeln!(out, "{}r.need(\"{}\", {}.saturating_mul({}))?;", pad, m.name, nv, b);
+            }
+            // rows whose length comes later may be empty: bound their count
+            None => {
+                let _ = writeln!(out, "{}r.rows(\"{}\", {})?;", pad, m.name, nv);
+            }
         }
         if level + 1 == m.dims.len() {
             if m.ty == "string" {

@@ -130,6 +130,15 @@ impl<'a> Reader<'a> {
         Ok(())
     }
 
+    /// A count of array rows whose size is only known row by row: more rows
+    /// than bytes left means empty rows; at most 2^20 of those are accepted.
+    pub fn rows(&self, field: &'static str, n: usize) -> Result<(), DecodeError> {
+        if n > self.remaining().max(1 << 20) {
+            return Err(DecodeError::Truncated { field, needed: n, available: self.remaining() });
+        }
+        Ok(())
+    }
+
     #[inline]
     fn take(&mut self, field: &'static str, n: usize) -> Result<&'a [u8], DecodeError> {
         self.need(field, n)?;

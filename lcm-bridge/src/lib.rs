@@ -18,6 +18,15 @@ pub mod types {
     include!(concat!(env!("OUT_DIR"), "/lcmtypes.rs"));
 }
 
+/// The generator's test type (tests/lcmtypes/), compiled so that the tests
+/// can check every feature of the generator against lcm-gen.
+#[doc(hidden)]
+pub mod test_types {
+    #![allow(clippy::all)]
+    use crate::codec;
+    include!(concat!(env!("OUT_DIR"), "/test_lcmtypes.rs"));
+}
+
 pub mod eventlog;
 pub mod lcm;
 

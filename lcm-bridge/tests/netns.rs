@@ -333,7 +333,7 @@ fn bad_messages_are_dropped_counted_and_survived() {
         let g = Arc::clone(&got);
         lcm.subscribe(EST, move |m, _| g.lock().unwrap().push(StateEstimate::decode(m.data).unwrap())).unwrap();
         let mut k = 0;
-        let mut send_good = |lcm: &mut Lcm, m: &Measurement, sent: &mut Vec<Measurement>| {
+        let send_good = |lcm: &mut Lcm, m: &Measurement, sent: &mut Vec<Measurement>| {
             lcm.publish_str(MEAS, &m.encode().unwrap()).unwrap();
             sent.push(m.clone());
             let t0 = Instant::now();

@@ -63,8 +63,13 @@ pub struct Peers {
 
 impl Peers {
     pub fn generate() -> Peers {
+        Self::generate_from(&manifest_dir().join("lcmtypes"))
+    }
+
+    /// lcm-gen's output for the `.lcm` files of `types_dir`.
+    pub fn generate_from(types_dir: &Path) -> Peers {
         let dir = tempfile::tempdir().unwrap();
-        let mut lcm_files: Vec<PathBuf> = std::fs::read_dir(manifest_dir().join("lcmtypes"))
+        let mut lcm_files: Vec<PathBuf> = std::fs::read_dir(types_dir)
             .unwrap()
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().is_some_and(|x| x == "lcm"))
