@@ -130,9 +130,9 @@ fn udpm_interop_at_20_khz_live_then_replayed() {
     let (_, cfg) = obs_args(&model_path, kind, dt).build().unwrap();
     let reference = common::reference(&model, &cfg, &msgs);
 
-    // A recorder logs both channels of the live run. (lcm-logger 1.3.1
-    // keeps liblcm's default queue of 30 messages per subscription and
-    // loses samples when the loaded 2-core machine stalls it.)
+    // A recorder with a large subscription queue logs both channels of the
+    // live run (lcm-logger 1.3.1 lost samples here when the loaded 2-core
+    // machine stalled it).
     let live_log = d.join("live.lcmlog");
     let stop_rec = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
