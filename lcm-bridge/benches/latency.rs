@@ -102,7 +102,14 @@ fn main() {
     let rounds: usize = env_or("IMPACTOBS_LCM_BENCH_ROUNDS", 2);
     let rate: f64 = env_or("IMPACTOBS_LCM_BENCH_RATE", 20_000.0);
     let observer: String = env_or("IMPACTOBS_LCM_BENCH_OBSERVER", "tanwani-full".to_string());
-    let rt: Option<u32> = std::env::var("IMPACTOBS_LCM_BENCH_RT").ok().and_then(|v| v.parse().ok());
+    let mut rt: Option<u32> = std::env::var("IMPACTOBS_LCM_BENCH_RT").ok().and_then(|v| v.parse().ok());
+    if let Some(prio) = rt {
+        let ok = Command::new("chrt").args(["-f", &prio.to_string(), "true"]).status().is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("bench-lcm: SCHED_FIFO is not permitted here; measuring with normal scheduling");
+            rt = None;
+        }
+    }
     let Some(ns) = Netns::new() else {
         eprintln!("bench-lcm: skipped (no network namespace)");
         return;
