@@ -7,7 +7,7 @@ OUT := out
 TARGET := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET)/release/impactobs
 
-.PHONY: all setup build demo test test-rust test-python bench clean
+.PHONY: all setup build demo test test-rust test-python bench bench-lcm clean
 
 all: build
 
@@ -44,6 +44,11 @@ test-python: build
 
 bench: build
 	$(CARGO) bench --workspace
+
+# LCM end-to-end latency at 20 kHz against a C-only echo, in a private
+# network namespace (root); real-time priority when chrt allows it.
+bench-lcm: build
+	IMPACTOBS_LCM_BENCH_RT=20 $(CARGO) bench -p impactobs-lcm --bench latency
 
 clean:
 	$(CARGO) clean
