@@ -15,7 +15,7 @@
 use crate::contact::{check_slice, with_dim, ContactSolver, Dim, Dyn};
 pub use crate::contact::StepError;
 use crate::model::Model;
-use crate::paoli_schatzman::{free_velocity, gaps, step_matrices};
+use crate::paoli_schatzman::{check_stepper_input, free_velocity, gaps, load_stepper_state, save_stepper_state, stepper_accessors, step_matrices};
 
 /// Moreau midpoint stepper for one model and step Δt.
 #[derive(Clone, Debug)]
@@ -50,11 +50,7 @@ pub struct Moreau {
 impl Moreau {
     /// Builds the stepper; the state starts at rest (q = u = 0).
     pub fn new(model: &Model, dt: f64) -> Result<Moreau, StepError> {
-        if !(dt > 0.0 && dt.is_finite()) {
-            return Err(StepError::BadInput(format!("time step must be positive and finite, got {}", dt)));
-        }
-        model.validate().map_err(|e| StepError::BadInput(e.to_string()))?;
-        let (n, m, s, nf) = (model.dof(), model.num_constraints(), model.num_inputs(), model.num_friction());
+        let (n, m, s, nf) = check_stepper_input(model, dt)?;
         let (a_q, a_u, b_f, minv) = step_matrices(model, dt);
         let wm = model.w_matrix();
         let mut mo = Moreau {
@@ -143,48 +139,7 @@ impl Moreau {
         Ok(())
     }
 
-    pub fn dt(&self) -> f64 {
-        self.dt
-    }
-    pub fn dof(&self) -> usize {
-        self.n
-    }
-    /// q_k.
-    pub fn q(&self) -> &[f64] {
-        &self.q
-    }
-    /// u_k.
-    pub fn u(&self) -> &[f64] {
-        &self.u
-    }
-    /// Normal percussions of the step that ended at t_k (m).
-    pub fn percussion(&self) -> &[f64] {
-        &self.p
-    }
-    /// Friction percussions of that step.
-    pub fn friction_percussion(&self) -> &[f64] {
-        &self.pt
-    }
-    /// Gaps g(q_k) (m).
-    pub fn gaps(&self) -> &[f64] {
-        &self.gaps
-    }
-    /// True if constraint j carried a percussion in the last step.
-    pub fn contact(&self, j: usize) -> bool {
-        self.p[j] > 0.0
-    }
-    pub fn step_index(&self) -> u64 {
-        self.k
-    }
-    pub fn set_step_index(&mut self, k: u64) {
-        self.k = k;
-    }
-    pub fn time(&self) -> f64 {
-        self.k as f64 * self.dt
-    }
-    pub fn lemke_calls(&self) -> u64 {
-        self.solver.lemke_calls
-    }
+    stepper_accessors!();
 
     /// Length of the full internal state: k, q, u, P, P_T and the contact guess.
     pub fn state_len(&self) -> usize {
@@ -192,51 +147,13 @@ impl Moreau {
     }
 
     pub fn save_state(&self, out: &mut [f64]) -> Result<(), StepError> {
-        if out.len() != self.state_len() {
-            return Err(StepError::BadInput(format!("state buffer has {} entries, expected {}", out.len(), self.state_len())));
-        }
-        let mut it = out.iter_mut();
-        *it.next().unwrap() = self.k as f64;
-        for x in self.q.iter().chain(&self.u).chain(&self.p).chain(&self.pt) {
-            *it.next().unwrap() = *x;
-        }
-        for &g in &self.solver.guess {
-            *it.next().unwrap() = g as f64;
-        }
-        Ok(())
+        save_stepper_state(out, self.k, &[&self.q, &self.u], &self.p, &self.pt, &self.solver)
     }
 
+    /// Restores a state written by [`save_state`](Self::save_state); on error nothing changes.
     pub fn load_state(&mut self, s: &[f64]) -> Result<(), StepError> {
-        if s.len() != self.state_len() {
-            return Err(StepError::BadInput(format!("state has {} entries, expected {}", s.len(), self.state_len())));
-        }
-        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
-            return Err(StepError::BadInput(format!("state entry {} is not finite", i + 1)));
-        }
-        let k = s[0];
-        if k < 0.0 || k.fract() != 0.0 || k > 9.0e15 {
-            return Err(StepError::BadInput("state step index is not a non-negative integer".into()));
-        }
-        let (n, m, nf) = (self.n, self.m, self.nf);
-        let base = 1 + 2 * n;
-        let gs = &s[base + m + nf..];
-        for (c, &g) in gs.iter().enumerate() {
-            if g.fract() != 0.0 || !(0.0..=3.0).contains(&g) || !self.solver.valid_guess(c, g as u8) {
-                return Err(StepError::BadInput(format!("state entry {} is not a valid contact state", base + m + nf + c + 1)));
-            }
-        }
-        if s[base..base + m].iter().any(|&p| p < 0.0) {
-            return Err(StepError::BadInput("state holds a negative normal percussion".into()));
-        }
-        self.k = k as u64;
-        self.q.copy_from_slice(&s[1..1 + n]);
-        self.u.copy_from_slice(&s[1 + n..base]);
-        self.p.copy_from_slice(&s[base..base + m]);
-        self.pt.copy_from_slice(&s[base + m..base + m + nf]);
-        for (c, &g) in gs.iter().enumerate() {
-            self.solver.guess[c] = g as u8;
-        }
-        gaps(Dyn(n), &self.w, &self.offset, &self.q, &mut self.gaps);
+        self.k = load_stepper_state(s, &mut [&mut self.q, &mut self.u], &mut self.p, &mut self.pt, &mut self.solver)?;
+        gaps(Dyn(self.n), &self.w, &self.offset, &self.q, &mut self.gaps);
         Ok(())
     }
 }

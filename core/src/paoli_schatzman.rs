@@ -54,6 +54,15 @@ pub struct PaoliSchatzman {
     g_prev: Vec<f64>,
 }
 
+/// Checks Δt and the model for either stepper; returns (n, m, s, nf).
+pub(crate) fn check_stepper_input(model: &Model, dt: f64) -> Result<(usize, usize, usize, usize), StepError> {
+    if !(dt > 0.0 && dt.is_finite()) {
+        return Err(StepError::BadInput(format!("time step must be positive and finite, got {}", dt)));
+    }
+    model.validate().map_err(|e| StepError::BadInput(e.to_string()))?;
+    Ok((model.dof(), model.num_constraints(), model.num_inputs(), model.num_friction()))
+}
+
 /// Constant matrices shared by both schemes: (−Δt M⁻¹K, I − Δt M⁻¹D, Δt M⁻¹B, M⁻¹).
 pub(crate) fn step_matrices(model: &Model, dt: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>, DMatrix<f64>) {
     let n = model.dof();
@@ -108,14 +117,118 @@ pub(crate) fn gaps<D: Dim>(d: D, w: &[f64], offset: &[f64], q: &[f64], out: &mut
     }
 }
 
+/// Accessors shared by both steppers (their fields have the same names).
+macro_rules! stepper_accessors {
+    () => {
+        pub fn dt(&self) -> f64 {
+            self.dt
+        }
+        /// Degrees of freedom n.
+        pub fn dof(&self) -> usize {
+            self.n
+        }
+        /// q_k.
+        pub fn q(&self) -> &[f64] {
+            &self.q
+        }
+        /// u_k.
+        pub fn u(&self) -> &[f64] {
+            &self.u
+        }
+        /// Normal percussions of the step that ended at t_k (m).
+        pub fn percussion(&self) -> &[f64] {
+            &self.p
+        }
+        /// Friction percussions P_T of that step (one per friction contact).
+        pub fn friction_percussion(&self) -> &[f64] {
+            &self.pt
+        }
+        /// Gaps g(q_k) = Wᵀq_k + offset (m).
+        pub fn gaps(&self) -> &[f64] {
+            &self.gaps
+        }
+        /// True if constraint j carried a percussion in the last step.
+        pub fn contact(&self, j: usize) -> bool {
+            self.p[j] > 0.0
+        }
+        /// Time index k (the state is at t = k·Δt).
+        pub fn step_index(&self) -> u64 {
+            self.k
+        }
+        pub fn set_step_index(&mut self, k: u64) {
+            self.k = k;
+        }
+        pub fn time(&self) -> f64 {
+            self.k as f64 * self.dt
+        }
+        /// Steps so far that needed Lemke instead of the active-set path.
+        pub fn lemke_calls(&self) -> u64 {
+            self.solver.lemke_calls
+        }
+    };
+}
+pub(crate) use stepper_accessors;
+
+/// Stepper state layout: k, the position/velocity blocks `qu`, P, P_T, contact guess.
+pub(crate) fn save_stepper_state(out: &mut [f64], k: u64, qu: &[&[f64]], p: &[f64], pt: &[f64], solver: &ContactSolver) -> Result<(), StepError> {
+    let len = 1 + qu.iter().map(|b| b.len()).sum::<usize>() + p.len() + pt.len() + solver.guess.len();
+    if out.len() != len {
+        return Err(StepError::BadInput(format!("state buffer has {} entries, expected {}", out.len(), len)));
+    }
+    let mut it = out.iter_mut();
+    *it.next().unwrap() = k as f64;
+    for x in qu.iter().flat_map(|b| b.iter()).chain(p).chain(pt) {
+        *it.next().unwrap() = *x;
+    }
+    for &g in &solver.guess {
+        *it.next().unwrap() = g as f64;
+    }
+    Ok(())
+}
+
+/// Inverse of [`save_stepper_state`]; validates everything first, so on error nothing changes.
+pub(crate) fn load_stepper_state(s: &[f64], qu: &mut [&mut [f64]], p: &mut [f64], pt: &mut [f64], solver: &mut ContactSolver) -> Result<u64, StepError> {
+    let nq: usize = qu.iter().map(|b| b.len()).sum();
+    let (m, nf) = (p.len(), pt.len());
+    let len = 1 + nq + m + nf + solver.guess.len();
+    if s.len() != len {
+        return Err(StepError::BadInput(format!("state has {} entries, expected {}", s.len(), len)));
+    }
+    if let Some(i) = s.iter().position(|v| !v.is_finite()) {
+        return Err(StepError::BadInput(format!("state entry {} is not finite", i + 1)));
+    }
+    let k = s[0];
+    if k < 0.0 || k.fract() != 0.0 || k > 9.0e15 {
+        return Err(StepError::BadInput("state step index is not a non-negative integer".into()));
+    }
+    let base = 1 + nq;
+    let gs = &s[base + m + nf..];
+    for (c, &g) in gs.iter().enumerate() {
+        if g.fract() != 0.0 || !(0.0..=3.0).contains(&g) || !solver.valid_guess(c, g as u8) {
+            return Err(StepError::BadInput(format!("state entry {} is not a valid contact state", base + m + nf + c + 1)));
+        }
+    }
+    if s[base..base + m].iter().any(|&p| p < 0.0) {
+        return Err(StepError::BadInput("state holds a negative normal percussion".into()));
+    }
+    let mut at = 1;
+    for b in qu.iter_mut() {
+        let l = b.len();
+        b.copy_from_slice(&s[at..at + l]);
+        at += l;
+    }
+    p.copy_from_slice(&s[base..base + m]);
+    pt.copy_from_slice(&s[base + m..base + m + nf]);
+    for (c, &g) in gs.iter().enumerate() {
+        solver.guess[c] = g as u8;
+    }
+    Ok(k as u64)
+}
+
 impl PaoliSchatzman {
     /// Builds the stepper; the state starts at rest (q = u = 0).
     pub fn new(model: &Model, dt: f64) -> Result<PaoliSchatzman, StepError> {
-        if !(dt > 0.0 && dt.is_finite()) {
-            return Err(StepError::BadInput(format!("time step must be positive and finite, got {}", dt)));
-        }
-        model.validate().map_err(|e| StepError::BadInput(e.to_string()))?;
-        let (n, m, s, nf) = (model.dof(), model.num_constraints(), model.num_inputs(), model.num_friction());
+        let (n, m, s, nf) = check_stepper_input(model, dt)?;
         let (a_q, a_u, b_f, minv) = step_matrices(model, dt);
         let wm = model.w_matrix();
         let mut ps = PaoliSchatzman {
@@ -201,54 +314,10 @@ impl PaoliSchatzman {
         Ok(())
     }
 
-    pub fn dt(&self) -> f64 {
-        self.dt
-    }
-    /// Degrees of freedom n.
-    pub fn dof(&self) -> usize {
-        self.n
-    }
-    /// q_k.
-    pub fn q(&self) -> &[f64] {
-        &self.q
-    }
+    stepper_accessors!();
     /// q_{k−1}.
     pub fn q_prev(&self) -> &[f64] {
         &self.q_prev
-    }
-    /// u_k.
-    pub fn u(&self) -> &[f64] {
-        &self.u
-    }
-    /// Normal percussions P_{k−1} of the step that ended at t_k (m).
-    pub fn percussion(&self) -> &[f64] {
-        &self.p
-    }
-    /// Friction percussions P_T of that step (one per friction contact).
-    pub fn friction_percussion(&self) -> &[f64] {
-        &self.pt
-    }
-    /// Gaps g(q_k) = Wᵀq_k + offset (m).
-    pub fn gaps(&self) -> &[f64] {
-        &self.gaps
-    }
-    /// True if constraint j carried a percussion in the last step.
-    pub fn contact(&self, j: usize) -> bool {
-        self.p[j] > 0.0
-    }
-    /// Time index k (the state is at t = k·Δt).
-    pub fn step_index(&self) -> u64 {
-        self.k
-    }
-    pub fn set_step_index(&mut self, k: u64) {
-        self.k = k;
-    }
-    pub fn time(&self) -> f64 {
-        self.k as f64 * self.dt
-    }
-    /// Steps so far that needed Lemke instead of the active-set path.
-    pub fn lemke_calls(&self) -> u64 {
-        self.solver.lemke_calls
     }
 
     /// Length of the full internal state: k, q_{k−1}, q_k, u_k, P, P_T and
@@ -260,52 +329,13 @@ impl PaoliSchatzman {
 
     /// Writes the full internal state (for FMU get/set state).
     pub fn save_state(&self, out: &mut [f64]) -> Result<(), StepError> {
-        if out.len() != self.state_len() {
-            return Err(StepError::BadInput(format!("state buffer has {} entries, expected {}", out.len(), self.state_len())));
-        }
-        let mut it = out.iter_mut();
-        *it.next().unwrap() = self.k as f64;
-        for x in self.q_prev.iter().chain(&self.q).chain(&self.u).chain(&self.p).chain(&self.pt) {
-            *it.next().unwrap() = *x;
-        }
-        for &g in &self.solver.guess {
-            *it.next().unwrap() = g as f64;
-        }
-        Ok(())
+        save_stepper_state(out, self.k, &[&self.q_prev, &self.q, &self.u], &self.p, &self.pt, &self.solver)
     }
 
     /// Restores a state written by [`save_state`](Self::save_state) of a
     /// stepper with the same model and Δt. On error nothing changes.
     pub fn load_state(&mut self, s: &[f64]) -> Result<(), StepError> {
-        if s.len() != self.state_len() {
-            return Err(StepError::BadInput(format!("state has {} entries, expected {}", s.len(), self.state_len())));
-        }
-        if let Some(i) = s.iter().position(|v| !v.is_finite()) {
-            return Err(StepError::BadInput(format!("state entry {} is not finite", i + 1)));
-        }
-        let k = s[0];
-        if k < 0.0 || k.fract() != 0.0 || k > 9.0e15 {
-            return Err(StepError::BadInput("state step index is not a non-negative integer".into()));
-        }
-        let (n, m, nf) = (self.n, self.m, self.nf);
-        let gs = &s[1 + 3 * n + m + nf..];
-        for (c, &g) in gs.iter().enumerate() {
-            if g.fract() != 0.0 || !(0.0..=3.0).contains(&g) || !self.solver.valid_guess(c, g as u8) {
-                return Err(StepError::BadInput(format!("state entry {} is not a valid contact state", 2 + 3 * n + m + nf + c)));
-            }
-        }
-        if s[1 + 3 * n..1 + 3 * n + m].iter().any(|&p| p < 0.0) {
-            return Err(StepError::BadInput("state holds a negative normal percussion".into()));
-        }
-        self.k = k as u64;
-        self.q_prev.copy_from_slice(&s[1..1 + n]);
-        self.q.copy_from_slice(&s[1 + n..1 + 2 * n]);
-        self.u.copy_from_slice(&s[1 + 2 * n..1 + 3 * n]);
-        self.p.copy_from_slice(&s[1 + 3 * n..1 + 3 * n + m]);
-        self.pt.copy_from_slice(&s[1 + 3 * n + m..1 + 3 * n + m + nf]);
-        for (c, &g) in gs.iter().enumerate() {
-            self.solver.guess[c] = g as u8;
-        }
+        self.k = load_stepper_state(s, &mut [&mut self.q_prev, &mut self.q, &mut self.u], &mut self.p, &mut self.pt, &mut self.solver)?;
         self.refresh_gaps();
         Ok(())
     }
