@@ -146,12 +146,9 @@ impl Observer for BaumannLeineObserver {
         self.scheme.contact.reset_warm_start();
     }
     fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
-        let d = self.dims;
-        check_sample((d[3] as usize, d[2] as usize, d[1] as usize), s)?;
+        check_sample_dims(self.dims, s)?;
         if self.started {
-            for j in 0..self.f_mid.len() {
-                self.f_mid[j] = 0.5 * (self.f_prev[j] + s.f[j]);
-            }
+            midpoint_force(&self.f_prev, s.f, &mut self.f_mid);
             self.switched_step(s.contact)?;
             self.position_jump(s.contact)?;
         }

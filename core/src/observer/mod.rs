@@ -285,6 +285,18 @@ pub fn check_sample(model_dims: (usize, usize, usize), s: &Sample) -> Result<(),
     Ok(())
 }
 
+/// [`check_sample`] against dimensions from [`model_dims`].
+pub(crate) fn check_sample_dims(d: [u32; 4], s: &Sample) -> Result<(), ObserverError> {
+    check_sample((d[3] as usize, d[2] as usize, d[1] as usize), s)
+}
+
+/// Force over the step (t_{k−1}, t_k] at its midpoint, ½(f_{k−1} + f_k).
+pub(crate) fn midpoint_force(f_prev: &[f64], f: &[f64], out: &mut [f64]) {
+    for j in 0..out.len() {
+        out[j] = 0.5 * (f_prev[j] + f[j]);
+    }
+}
+
 /// Model dimensions an observer state is tied to: (n, m, s, p).
 pub fn model_dims(model: &Model) -> [u32; 4] {
     [model.dof() as u32, model.num_constraints() as u32, model.num_inputs() as u32, model.num_outputs() as u32]

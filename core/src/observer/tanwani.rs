@@ -213,8 +213,7 @@ impl TanwaniCore {
 
     /// Validates the sample and sets q_meas = S⁺ y, q_mid = ½(q_{k−1} + q_k).
     fn read(&mut self, s: &Sample) -> Result<(), ObserverError> {
-        let d = self.dims;
-        check_sample((d[3] as usize, d[2] as usize, d[1] as usize), s)?;
+        check_sample_dims(self.dims, s)?;
         self.q_meas.fill(0.0);
         mat_vec_acc(self.q_meas.as_mut_slice(), &self.s_pinv, s.y, 1.0);
         for ((m, a), b) in self.q_mid.as_mut_slice().iter_mut().zip(self.q_prev.as_slice()).zip(self.q_meas.as_slice()) {
@@ -273,10 +272,51 @@ impl TanwaniCore {
         self.started = true;
     }
 
-    fn f_mid(&self, f: &[f64], out: &mut [f64]) {
-        for j in 0..out.len() {
-            out[j] = 0.5 * (self.f_prev[j] + f[j]);
+    /// Restart of either observer from (q̂0, û0) with an empty history.
+    fn reset(&mut self, q: &mut DVector<f64>, u: &mut DVector<f64>, q0_hat: &[f64], u0_hat: &[f64]) {
+        q.copy_from_slice(q0_hat);
+        u.copy_from_slice(u0_hat);
+        self.started = false;
+        self.have_prev2 = false;
+        self.contact.reset_warm_start();
+    }
+
+    /// Saves (q̂, û, z) of either observer and the core's history.
+    fn save_state(&self, kind: ObserverKind, est: [&DVector<f64>; 3], out: &mut Vec<u8>) {
+        StateWriter::new(out, kind, self.dims)
+            .f64s(est[0].as_slice())
+            .f64s(est[1].as_slice())
+            .f64s(est[2].as_slice())
+            .f64s(self.q_prev.as_slice())
+            .f64s(self.q_prev2.as_slice())
+            .f64s(&self.f_prev)
+            .flag(self.started)
+            .flag(self.have_prev2)
+            .codes(self.contact.warm_start());
+    }
+
+    /// Inverse of [`save_state`](Self::save_state); on error nothing changes.
+    fn load_state(&mut self, kind: ObserverKind, bytes: &[u8], est: [&mut DVector<f64>; 3]) -> Result<(), ObserverError> {
+        let mut new = [est[0].clone(), est[1].clone(), est[2].clone()];
+        let (mut qp, mut qp2, mut f) = (self.q_prev.clone(), self.q_prev2.clone(), self.f_prev.clone());
+        let mut r = StateReader::new(bytes, kind, self.dims)?;
+        let [q, u, z] = &mut new;
+        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(qp2.as_mut_slice())?.f64s(&mut f)?;
+        let started = r.flag()?;
+        let have_prev2 = r.flag()?;
+        let mut ws = self.contact.warm_start().to_vec();
+        r.codes(&mut ws)?;
+        r.finish()?;
+        self.contact.set_warm_start(&ws).map_err(|e| ObserverError::Config(format!("cannot load observer state: {}", e)))?;
+        for (e, v) in est.into_iter().zip(new) {
+            *e = v;
         }
+        self.q_prev = qp;
+        self.q_prev2 = qp2;
+        self.have_prev2 = have_prev2;
+        self.f_prev = f;
+        self.started = started;
+        Ok(())
     }
 }
 
@@ -314,7 +354,7 @@ impl TanwaniReducedObserver {
 
     /// One step of (5.22)–(5.23): û_k from the velocity step, z_k = û_k − L q_k.
     fn velocity_observer_step(&mut self, s: &Sample) -> Result<(), ObserverError> {
-        self.core.f_mid(s.f, &mut self.f_mid);
+        midpoint_force(&self.core.f_prev, s.f, &mut self.f_mid);
         self.core.velocity_step(&self.u, &self.f_mid, None)?;
         self.u.copy_from(&self.core.u_next);
         Ok(())
@@ -329,11 +369,7 @@ impl Observer for TanwaniReducedObserver {
         self.core.dt
     }
     fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
-        self.q.copy_from_slice(q0_hat);
-        self.u.copy_from_slice(u0_hat);
-        self.core.started = false;
-        self.core.have_prev2 = false;
-        self.core.contact.reset_warm_start();
+        self.core.reset(&mut self.q, &mut self.u, q0_hat, u0_hat);
     }
     fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
         self.core.read(s)?;
@@ -356,38 +392,11 @@ impl Observer for TanwaniReducedObserver {
         0
     }
     fn save_state(&self, out: &mut Vec<u8>) {
-        StateWriter::new(out, self.kind(), self.core.dims)
-            .f64s(self.q.as_slice())
-            .f64s(self.u.as_slice())
-            .f64s(self.z.as_slice())
-            .f64s(self.core.q_prev.as_slice())
-            .f64s(self.core.q_prev2.as_slice())
-            .f64s(&self.core.f_prev)
-            .flag(self.core.started)
-            .flag(self.core.have_prev2)
-            .codes(self.core.contact.warm_start());
+        self.core.save_state(self.kind(), [&self.q, &self.u, &self.z], out);
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
-        let (mut q, mut u, mut z, mut qp, mut f) =
-            (self.q.clone(), self.u.clone(), self.z.clone(), self.core.q_prev.clone(), self.core.f_prev.clone());
-        let mut qp2 = self.core.q_prev2.clone();
-        let mut r = StateReader::new(bytes, self.kind(), self.core.dims)?;
-        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(qp2.as_mut_slice())?.f64s(&mut f)?;
-        let started = r.flag()?;
-        let have_prev2 = r.flag()?;
-        let mut ws = self.core.contact.warm_start().to_vec();
-        r.codes(&mut ws)?;
-        r.finish()?;
-        self.core.contact.set_warm_start(&ws).map_err(|e| ObserverError::Config(format!("cannot load observer state: {}", e)))?;
-        self.q = q;
-        self.u = u;
-        self.z = z;
-        self.core.q_prev = qp;
-        self.core.q_prev2 = qp2;
-        self.core.have_prev2 = have_prev2;
-        self.core.f_prev = f;
-        self.core.started = started;
-        Ok(())
+        let kind = self.kind();
+        self.core.load_state(kind, bytes, [&mut self.q, &mut self.u, &mut self.z])
     }
 }
 
@@ -439,7 +448,7 @@ impl TanwaniFullObserver {
     /// q̂_k = q̂_{k−1} + ½Δt (û_{k−1} + û_k) + Δt L1 (q_M − q̂_M).
     fn full_observer_step(&mut self, s: &Sample) -> Result<(), ObserverError> {
         let dt = self.core.dt;
-        self.core.f_mid(s.f, &mut self.f_mid);
+        midpoint_force(&self.core.f_prev, s.f, &mut self.f_mid);
         // q̂_M = q̂ + ½Δt (û + L1 (q_{k−1} − q̂))
         for ((e, a), b) in self.err_mid.as_mut_slice().iter_mut().zip(self.core.q_prev.as_slice()).zip(self.q.as_slice()) {
             *e = a - b;
@@ -472,11 +481,7 @@ impl Observer for TanwaniFullObserver {
         self.core.dt
     }
     fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
-        self.q.copy_from_slice(q0_hat);
-        self.u.copy_from_slice(u0_hat);
-        self.core.started = false;
-        self.core.have_prev2 = false;
-        self.core.contact.reset_warm_start();
+        self.core.reset(&mut self.q, &mut self.u, q0_hat, u0_hat);
     }
     fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
         self.core.read(s)?;
@@ -500,37 +505,10 @@ impl Observer for TanwaniFullObserver {
         0
     }
     fn save_state(&self, out: &mut Vec<u8>) {
-        StateWriter::new(out, self.kind(), self.core.dims)
-            .f64s(self.q.as_slice())
-            .f64s(self.u.as_slice())
-            .f64s(self.z2.as_slice())
-            .f64s(self.core.q_prev.as_slice())
-            .f64s(self.core.q_prev2.as_slice())
-            .f64s(&self.core.f_prev)
-            .flag(self.core.started)
-            .flag(self.core.have_prev2)
-            .codes(self.core.contact.warm_start());
+        self.core.save_state(self.kind(), [&self.q, &self.u, &self.z2], out);
     }
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
-        let (mut q, mut u, mut z2, mut qp, mut f) =
-            (self.q.clone(), self.u.clone(), self.z2.clone(), self.core.q_prev.clone(), self.core.f_prev.clone());
-        let mut qp2 = self.core.q_prev2.clone();
-        let mut r = StateReader::new(bytes, self.kind(), self.core.dims)?;
-        r.f64s(q.as_mut_slice())?.f64s(u.as_mut_slice())?.f64s(z2.as_mut_slice())?.f64s(qp.as_mut_slice())?.f64s(qp2.as_mut_slice())?.f64s(&mut f)?;
-        let started = r.flag()?;
-        let have_prev2 = r.flag()?;
-        let mut ws = self.core.contact.warm_start().to_vec();
-        r.codes(&mut ws)?;
-        r.finish()?;
-        self.core.contact.set_warm_start(&ws).map_err(|e| ObserverError::Config(format!("cannot load observer state: {}", e)))?;
-        self.q = q;
-        self.u = u;
-        self.z2 = z2;
-        self.core.q_prev = qp;
-        self.core.q_prev2 = qp2;
-        self.core.have_prev2 = have_prev2;
-        self.core.f_prev = f;
-        self.core.started = started;
-        Ok(())
+        let kind = self.kind();
+        self.core.load_state(kind, bytes, [&mut self.q, &mut self.u, &mut self.z2])
     }
 }
