@@ -33,7 +33,7 @@
 //! accepted only if it satisfies the complementarity conditions) and
 //! Lemke's method runs when the contact pattern in the window changes.
 
-use super::passivity::{load_discrete_state, save_discrete_state, Fingerprint, StateId};
+use super::passivity::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
 use super::*;
 use crate::analysis;
 use crate::lcp::LcpSolver;
@@ -385,11 +385,7 @@ impl Observer for DeadbeatObserver {
     /// Restarts from (q̂0, û0) with an empty window; lengths other than n
     /// leave the estimate unchanged.
     fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
-        let n = self.dof;
-        if q0_hat.len() == n && u0_hat.len() == n {
-            self.x.rows_mut(0, n).copy_from_slice(q0_hat);
-            self.x.rows_mut(n, n).copy_from_slice(u0_hat);
-        }
+        set_stacked_estimate(&mut self.x, self.dof, q0_hat, u0_hat);
         self.win.fill(0.0);
         self.lcp_window.reset();
         self.samples = 0;

@@ -317,11 +317,7 @@ impl Observer for PassivityObserver {
     /// Restarts from (q̂0, û0); lengths other than n leave the estimate
     /// unchanged (build() has validated the configured one).
     fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
-        let n = self.dof;
-        if q0_hat.len() == n && u0_hat.len() == n {
-            self.x.rows_mut(0, n).copy_from_slice(q0_hat);
-            self.x.rows_mut(n, n).copy_from_slice(u0_hat);
-        }
+        set_stacked_estimate(&mut self.x, self.dof, q0_hat, u0_hat);
         self.w_hat.fill(0.0);
         self.y_cur.fill(0.0);
         self.y_prev.fill(0.0);
@@ -395,6 +391,14 @@ impl Observer for PassivityObserver {
         let mut dst = [self.x.as_mut_slice(), self.w_hat.as_mut_slice(), self.y_cur.as_mut_slice(), self.y_prev.as_mut_slice(), self.f_cur.as_mut_slice()];
         self.samples = load_discrete_state(bytes, &id, &mut dst, |_| Ok(()))?;
         Ok(())
+    }
+}
+
+/// Writes (q̂0, û0) into x = (q̂, û); lengths other than n leave x unchanged.
+pub(super) fn set_stacked_estimate(x: &mut DVector<f64>, n: usize, q0_hat: &[f64], u0_hat: &[f64]) {
+    if q0_hat.len() == n && u0_hat.len() == n {
+        x.rows_mut(0, n).copy_from_slice(q0_hat);
+        x.rows_mut(n, n).copy_from_slice(u0_hat);
     }
 }
 
