@@ -37,7 +37,7 @@ test-rust: build
 
 # pytest exits 5 when it collects nothing; that is not a failure here.
 test-python: build
-	@if ls tests/*/test_*.py tests/test_*.py >/dev/null 2>&1; then \
+	@if find tests -name 'test_*.py' | grep -q .; then \
 		$(PY) -m pytest -q tests; rc=$$?; \
 		if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc; \
 	else echo "pytest: no Python tests yet"; fi
