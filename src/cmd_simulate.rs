@@ -165,6 +165,9 @@ pub fn run(a: Args) -> Result<(), String> {
         }
     };
 
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
+    }
     let file = std::fs::File::create(&a.out).map_err(|e| format!("cannot write {}: {}", a.out.display(), e))?;
     let mut out = std::io::BufWriter::new(file);
     let mut line = String::with_capacity(32 * (1 + 2 * n + 2 * m));

@@ -95,6 +95,18 @@ fn moreau_csv_with_a_model_file_and_the_chapter7_excitation() {
 }
 
 #[test]
+fn output_folders_are_created() {
+    let out = tmp("new-folder").join("deeper").join("run.csv");
+    let st = Command::new(env!("CARGO_BIN_EXE_impactobs"))
+        .args(["simulate", "--dt", "1e-3", "--steps", "3", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(text.lines().count(), 1 + 4, "header and rows 0..=3");
+}
+
+#[test]
 fn bad_arguments_fail_cleanly() {
     let out = tmp("bad.csv");
     let o = out.to_str().unwrap();
@@ -115,7 +127,8 @@ fn bad_arguments_fail_cleanly() {
         (vec!["--dt", "1e-3", "--steps", "10", "--excitation", "chapter8", "--out", o], "chapter8"),
         (vec!["--dt", "1e-3", "--steps", "10"], "--out"),
         (vec!["--steps", "10", "--out", o], "--dt"),
-        (vec!["--dt", "1e-3", "--steps", "10", "--out", "/nonexistent-dir/x.csv"], "cannot write"),
+        // The parent "folder" is a regular file, so it can be neither used nor created.
+        (vec!["--dt", "1e-3", "--steps", "10", "--out", concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml/x.csv")], "cannot create"),
         (vec!["--dt", "1e-3", "--steps", "10", "--model", "/nonexistent/model.toml", "--out", o], "cannot read"),
         (vec!["--dt", "10", "--steps", "100000", "--x0", "0.01,0,0,0", "--out", o], "diverged"),
     ];
