@@ -58,13 +58,16 @@ pub fn default_gains(model: &Model, dt: f64, default_observer: Option<ObserverKi
         file.observers.insert(kind.name().into(), passivity_entry(model, &lcs, kind));
     }
     let certified = |k: ObserverKind| file.entry(k).map(|e| e.certified).unwrap_or(false);
+    // Tanwani (reduced) first where it applies: it had the smallest velocity
+    // error in the seed's Table 7.2 and in our noisy virtual experiment,
+    // where the passivity-type observers amplify noise (Remark 7.1).
     let chosen = default_observer.unwrap_or_else(|| {
-        if certified(ObserverKind::ExtendedPassivity) {
+        if measures_all_positions(model) {
+            ObserverKind::TanwaniReduced
+        } else if certified(ObserverKind::ExtendedPassivity) {
             ObserverKind::ExtendedPassivity
         } else if certified(ObserverKind::Passivity) {
             ObserverKind::Passivity
-        } else if measures_all_positions(model) {
-            ObserverKind::TanwaniReduced
         } else {
             ObserverKind::Simulation
         }
