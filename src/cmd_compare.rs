@@ -1,4 +1,4 @@
-//! `impactobs compare [--model FILE] [--duration S] [--seed N] [--out DIR]`:
+//! `impactobs compare [--model FILE] [--duration S] [--seed N] [--out DIR] [--spring-mode]`:
 //! the virtual chapter-7 experiment (`impactobs_core::experiment`), every
 //! observer on the same measurements, the Table 7.2 layout on stdout,
 //! DIR/table.json and figures in the manner of Figs. 7.5, 7.6 and 7.8.
@@ -12,7 +12,7 @@
 //! under "skipped" with the reason instead of being run.
 
 use impactobs_core::experiment::{
-    restitution_chapter7, run_built_observer, run_plant_with_progress, ObserverRun, PlantConfig, Recording,
+    restitution_chapter7, run_built_observer, run_plant_with_progress, ObserverRun, PlantConfig, Recording, SpringMode,
 };
 use impactobs_core::metrics::{moving_window_mean, ErrorSummary};
 use impactobs_core::observer::{build, ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
@@ -36,6 +36,10 @@ pub struct Args {
     /// Output directory for table.json and the figures.
     #[arg(long, default_value = "out/compare")]
     pub out: PathBuf,
+    /// Add the unmodelled ≈100 Hz spring-internal mode of §7.5 to the truth
+    /// (on mass 2; the observers keep the nominal model).
+    #[arg(long)]
+    pub spring_mode: bool,
 }
 
 /// The observers in the order of Table 7.2, then the discrete ones.
@@ -102,6 +106,9 @@ pub fn run(args: Args) -> Result<(), String> {
         plant.q0 = vec![0.0; n];
         plant.u0 = vec![0.0; n];
     }
+    if args.spring_mode {
+        plant.spring_mode = Some(SpringMode::chapter7(&model));
+    }
     std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {}", args.out.display(), e))?;
 
     let steps = (args.duration / plant.dt).round() as u64;
@@ -161,6 +168,15 @@ fn print_table(rows: &[Row], skipped: &[(ObserverKind, String)], rec: &Recording
         plant.sigma_f,
         plant.seed
     );
+    if let Some(s) = plant.spring_mode {
+        println!(
+            "truth with an unmodelled spring-internal mode on DOF {}: m_s = {} kg, k_s = {:.0} N/m, c_s = {:.3} N s/m",
+            s.dof + 1,
+            s.mass,
+            s.stiffness,
+            s.damping
+        );
+    }
     let primary: Vec<f64> = rec.impacts.iter().map(|i| -i.gamma_pre).filter(|&v| v >= 0.05).collect();
     let in_range = primary.iter().filter(|&&v| (0.2..=0.5).contains(&v)).count();
     println!(
@@ -258,6 +274,7 @@ fn write_json(
             "sigma_y": plant.sigma_y,
             "sigma_f": plant.sigma_f,
             "force_amplitude": plant.excitation.amplitude,
+            "spring_mode": plant.spring_mode.map(|s| json!({"dof": s.dof, "mass": s.mass, "stiffness": s.stiffness, "damping": s.damping})),
             "samples": rec.len(),
             "primary_impacts": primary.len(),
             "primary_impacts_in_0.2_0.5": in_range,

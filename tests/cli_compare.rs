@@ -143,3 +143,43 @@ fn other_models_run_too() {
     let t = table(&dir);
     assert!(t["rows"].as_array().unwrap().len() >= 4);
 }
+
+/// `--spring-mode` adds §7.5's unmodelled ≈100 Hz spring-internal
+/// vibration to the truth only. Table 7.2's coarse ordering survives it
+/// (simulation worst, Baumann & Leine worse than both Tanwani observers),
+/// but it does not produce the seed's 1.8 % vs 2.0 % split between the two
+/// Tanwani observers: both feel the same unmodelled u2 oscillation, and
+/// their velocity errors stay within 1 % of each other (which one is
+/// smaller changes with the duration).
+#[test]
+fn spring_mode_raises_the_tanwani_errors_but_does_not_split_them() {
+    let (on, off) = (out_dir("compare-spring-on"), out_dir("compare-spring-off"));
+    for (d, extra) in [(&on, Some("--spring-mode")), (&off, None)] {
+        let mut args = vec!["--duration", "20", "--out", d.to_str().unwrap()];
+        args.extend(extra);
+        let out = run(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let (t, t0) = (table(&on), table(&off));
+    let s = &t["experiment"]["spring_mode"];
+    assert_eq!(s["dof"], 1, "the mode hangs on mass 2");
+    assert!(num(s, "mass") > 0.0 && num(s, "stiffness") > 0.0);
+    assert!(t0["experiment"]["spring_mode"].is_null(), "default run has no spring mode");
+
+    let (bl, tr, tf, sim) = (row(&t, "baumann-leine"), row(&t, "tanwani-reduced"), row(&t, "tanwani-full"), row(&t, "simulation"));
+    for key in ["e_q", "e_u"] {
+        for r in [bl, tr, tf] {
+            assert!(num(sim, key) > num(r, key), "{}: simulation {} vs {} {}", key, num(sim, key), r["observer"], num(r, key));
+        }
+    }
+    for r in [tr, tf] {
+        assert!(num(bl, "e_u") > 2.0 * num(r, "e_u"), "baumann-leine e_u {} vs {} {}", num(bl, "e_u"), r["observer"], num(r, "e_u"));
+        assert!(num(bl, "e_q") > 2.0 * num(r, "e_q"), "baumann-leine e_q {} vs {} {}", num(bl, "e_q"), r["observer"], num(r, "e_q"));
+    }
+    // The mode is felt: the unmodelled oscillation dominates the Tanwani velocity error.
+    for name in ["tanwani-reduced", "tanwani-full"] {
+        assert!(num(row(&t, name), "e_u") > 3.0 * num(row(&t0, name), "e_u"), "{}: {} vs {} without the mode", name, num(row(&t, name), "e_u"), num(row(&t0, name), "e_u"));
+    }
+    let split = (num(tr, "e_u") - num(tf, "e_u")).abs() / num(tr, "e_u");
+    assert!(split < 0.01, "Tanwani reduced and full differ by {:.2} % in e_u", 100.0 * split);
+}

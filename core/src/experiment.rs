@@ -28,6 +28,13 @@
 //! The truth is Moreau's midpoint scheme (3.59)–(3.62) with its own gaps;
 //! the one change is the restitution law, ξ = γ_{k+1} + ε(|γ_k|) min(γ_k, 0):
 //! velocity dependent, and applied to approach velocities only.
+//!
+//! Optionally ([`PlantConfig::spring_mode`], `compare --spring-mode`) the
+//! truth carries one more unmodelled effect §7.5 names for the real setup:
+//! a spring-internal vibration near 100 Hz excited by the impacts
+//! ([`SpringMode`]). The observers never see it. It raises both Tanwani
+//! velocity errors about fivefold but leaves them equal to < 0.1 %: it
+//! does not explain the seed's 1.8 % vs 2.0 % split.
 
 use crate::excitation::Chapter7Excitation;
 use crate::metrics::ErrorSummary;
@@ -83,6 +90,67 @@ pub enum RestitutionLaw {
     Chapter7,
 }
 
+/// An unmodelled spring-internal (surge) mode of the truth, §7.5: "the
+/// impacts are exciting unmodeled spring-internal vibrations, which lead to
+/// a superimposed velocity oscillation at a frequency of about 100 Hz",
+/// seen in u2. Lumped as a modal mass m_s on a spring k_s and damper c_s
+/// attached to DOF `dof` (absolute coordinate x_s). The identified mass of
+/// that DOF already contains m_s (the modal analysis of §7.3 sees block and
+/// spring move together below the mode), so the truth's block mass is the
+/// model's minus m_s: the low-frequency dynamics stay the nominal ones.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpringMode {
+    /// Index of the DOF the spring mass hangs on.
+    pub dof: usize,
+    /// Modal mass m_s (kg).
+    pub mass: f64,
+    /// Coupling stiffness k_s (N/m).
+    pub stiffness: f64,
+    /// Coupling damping c_s (N s/m).
+    pub damping: f64,
+}
+
+impl SpringMode {
+    /// The mode for the chapter-7 oscillator, on mass 2. Numbers from
+    /// physics, not fitted to any result: a fixed–fixed coil spring's first
+    /// surge frequency is ½√(k/m_spring); with k2 = 1004 N/m a spring of
+    /// 25 g gives 100 Hz, so m_s = 20 g (≈ 3 % of m2 = 0.696 kg, a plausible
+    /// modal share of the springs on block 2). k_s sets the coupled
+    /// frequency (1/2π)√(k_s (1/m_s + 1/m_block)) to 100 Hz; damping ratio
+    /// ζ = 1 % (steel coil springs are lightly damped):
+    /// c_s = 2 ζ ω m_s m_block / (m_s + m_block).
+    pub fn chapter7(model: &Model) -> SpringMode {
+        let dof = 1.min(model.dof() - 1);
+        let m_s = 0.020;
+        let m_b = model.mass[(dof, dof)] - m_s;
+        let w = 2.0 * std::f64::consts::PI * 100.0;
+        let zeta = 0.01;
+        SpringMode { dof, mass: m_s, stiffness: w * w / (1.0 / m_s + 1.0 / m_b), damping: 2.0 * zeta * w * m_s * m_b / (m_s + m_b) }
+    }
+
+    fn validate(&self, model: &Model) -> Result<(), String> {
+        let n = model.dof();
+        if self.dof >= n {
+            return Err(format!("spring mode on DOF {} but the model has {}", self.dof + 1, n));
+        }
+        if !(self.mass > 0.0 && self.stiffness > 0.0 && self.damping >= 0.0) {
+            return Err("spring mode needs mass > 0, stiffness > 0, damping >= 0".into());
+        }
+        if !(model.mass[(self.dof, self.dof)] > self.mass) {
+            return Err("spring-mode mass must be smaller than the mass of its DOF".into());
+        }
+        Ok(())
+    }
+}
+
+/// State of the [`SpringMode`] in the truth and h M_block⁻¹ e_dof.
+struct SpringState {
+    mode: SpringMode,
+    x: f64,
+    v: f64,
+    h_minv_col: DVector<f64>,
+}
+
 /// How the true plant is simulated and measured.
 #[derive(Clone, Debug)]
 pub struct PlantConfig {
@@ -105,6 +173,8 @@ pub struct PlantConfig {
     /// Contact intervals longer than this (s) are left out of the
     /// restitution estimate (sustained contact, not an impact).
     pub max_impact_duration: f64,
+    /// Unmodelled spring-internal mode of the truth (None: off).
+    pub spring_mode: Option<SpringMode>,
 }
 
 impl PlantConfig {
@@ -122,6 +192,7 @@ impl PlantConfig {
             sigma_f: CHAPTER7_SIGMA_F,
             seed,
             max_impact_duration: 2e-3,
+            spring_mode: None,
         }
     }
 
@@ -156,6 +227,7 @@ pub struct TruthStepper {
     r: Vec<f64>,
     p_n: Vec<f64>,
     p_t: Vec<f64>,
+    spring: Option<SpringState>,
 }
 
 impl TruthStepper {
@@ -181,7 +253,21 @@ impl TruthStepper {
             r: vec![0.0; m],
             p_n: vec![0.0; m],
             p_t: vec![0.0; model.num_friction()],
+            spring: None,
         })
+    }
+
+    /// The same truth with the unmodelled [`SpringMode`]: the block mass of
+    /// its DOF is reduced by m_s, the spring mass starts relaxed, moving with
+    /// the block.
+    pub fn with_spring_mode(model: &Model, h: f64, law: RestitutionLaw, q0: &[f64], u0: &[f64], mode: SpringMode) -> Result<TruthStepper, String> {
+        mode.validate(model)?;
+        let mut block = model.clone();
+        block.mass[(mode.dof, mode.dof)] -= mode.mass;
+        let mut t = TruthStepper::new(&block, h, law, q0, u0)?;
+        let minv = block.mass.clone().cholesky().ok_or("mass matrix is not positive definite")?.inverse();
+        t.spring = Some(SpringState { mode, x: q0[mode.dof], v: u0[mode.dof], h_minv_col: minv.column(mode.dof) * h });
+        Ok(t)
     }
 
     /// One step with the force f at the step's midpoint; contact set
@@ -199,8 +285,23 @@ impl TruthStepper {
             };
         }
         self.scheme.free_velocity(&self.q_m, &self.u, f, &mut self.u_free);
+        // Spring mode: same midpoint rule, coupling force F on the block and
+        // −F on the spring mass (momentum conserving).
+        let mut f_spring = 0.0;
+        if let Some(s) = &self.spring {
+            let j = s.mode.dof;
+            let x_m = s.x + 0.5 * self.scheme.dt * s.v;
+            f_spring = s.mode.stiffness * (x_m - self.q_m[j]) + s.mode.damping * (s.v - self.u[j]);
+            self.u_free.axpy(f_spring, &s.h_minv_col, 1.0);
+        }
         self.scheme.contact.solve(&self.u_free, &self.active, &self.r, &mut self.u_next, &mut self.p_n, &mut self.p_t)?;
         self.scheme.positions(&self.q, &self.u, &self.u_next, &mut self.q_next);
+        if let Some(s) = &mut self.spring {
+            let h = self.scheme.dt;
+            let v_next = s.v - h * f_spring / s.mode.mass;
+            s.x += 0.5 * h * (s.v + v_next);
+            s.v = v_next;
+        }
         self.q.copy_from(&self.q_next);
         self.u.copy_from(&self.u_next);
         Ok(())
@@ -310,7 +411,10 @@ pub fn run_plant_with_progress(
         return Err("noise levels must be >= 0".into());
     }
     let h = cfg.dt / cfg.substeps as f64;
-    let mut truth = TruthStepper::new(model, h, cfg.restitution, &cfg.q0, &cfg.u0)?;
+    let mut truth = match cfg.spring_mode {
+        None => TruthStepper::new(model, h, cfg.restitution, &cfg.q0, &cfg.u0)?,
+        Some(mode) => TruthStepper::with_spring_mode(model, h, cfg.restitution, &cfg.q0, &cfg.u0, mode)?,
+    };
     let samples = (cfg.duration / cfg.dt).round() as usize + 1;
     let mut rec = Recording {
         dt: cfg.dt,
@@ -504,4 +608,92 @@ pub fn run_built_observer(obs: &mut dyn Observer, n: usize, rec: &Recording) -> 
         }
     }
     Ok(run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    /// The truth with the spring mode, started on the highest mode of the
+    /// undamped 3-DOF system (block 1, block 2 without m_s, spring mass),
+    /// oscillates at that mode's eigenfrequency (linear vibration theory,
+    /// computed here independently), which is the §7.5 ≈ 100 Hz.
+    #[test]
+    fn spring_mode_oscillates_at_the_eigenfrequency_of_the_three_mass_system() {
+        let mut model = Model::thesis_oscillator();
+        model.friction.clear();
+        model.constraints[0].offset = 1.0; // stop far away: free vibration
+        let mode = SpringMode::chapter7(&model);
+        let j = mode.dof;
+        // 3-DOF reference: coordinates (q1, q2, x_s).
+        let mut m = DMatrix::zeros(3, 3);
+        let mut k = DMatrix::zeros(3, 3);
+        for a in 0..2 {
+            m[(a, a)] = model.mass[(a, a)];
+            for b in 0..2 {
+                k[(a, b)] = model.stiffness[(a, b)];
+            }
+        }
+        m[(j, j)] -= mode.mass;
+        m[(2, 2)] = mode.mass;
+        k[(j, j)] += mode.stiffness;
+        k[(2, 2)] += mode.stiffness;
+        k[(j, 2)] -= mode.stiffness;
+        k[(2, j)] -= mode.stiffness;
+        let s = DMatrix::from_diagonal(&m.diagonal().map(|x| 1.0 / x.sqrt()));
+        let eig = (&s * &k * &s).symmetric_eigen();
+        let top = (0..3).max_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b])).unwrap();
+        let f_ref = eig.eigenvalues[top].sqrt() / (2.0 * std::f64::consts::PI);
+        assert!((f_ref - 100.0).abs() < 5.0, "reference frequency {} Hz", f_ref);
+        let shape = &s * eig.eigenvectors.column(top) * (1e-4 / (&s * eig.eigenvectors.column(top)).amax());
+
+        let h = CHAPTER7_DT / CHAPTER7_SUBSTEPS as f64;
+        let q0 = [shape[0], shape[1]];
+        let mut t = TruthStepper::with_spring_mode(&model, h, RestitutionLaw::Nominal, &q0, &[0.0, 0.0], mode).unwrap();
+        t.spring.as_mut().unwrap().x = shape[2];
+        let rel = |t: &TruthStepper| t.spring.as_ref().unwrap().x - t.q()[j];
+        let (mut prev, mut crossings) = (rel(&t), Vec::new());
+        for step in 1..=4000 {
+            t.step(&[0.0]).unwrap();
+            let r = rel(&t);
+            if prev < 0.0 && r >= 0.0 {
+                crossings.push(step as f64 * h - h * r / (r - prev));
+            }
+            prev = r;
+        }
+        assert!(crossings.len() >= 10, "{} upward crossings", crossings.len());
+        let f = (crossings.len() - 1) as f64 / (crossings.last().unwrap() - crossings[0]);
+        assert!((f - f_ref).abs() < 0.01 * f_ref, "simulated {} Hz vs eigenfrequency {} Hz", f, f_ref);
+        assert!(t.active().iter().all(|a| !a), "no contact expected");
+    }
+
+    /// Without the model's springs and dampers, block and spring mass only
+    /// exchange momentum: m_block u_j + m_s v_s stays at its initial value.
+    #[test]
+    fn spring_mode_conserves_momentum_between_block_and_spring_mass() {
+        let mut model = Model::thesis_oscillator();
+        model.friction.clear();
+        model.constraints[0].offset = 1.0;
+        model.stiffness.fill(0.0);
+        model.damping.fill(0.0);
+        let mode = SpringMode::chapter7(&model);
+        let j = mode.dof;
+        let m_b = model.mass[(j, j)] - mode.mass;
+        let h = CHAPTER7_DT / CHAPTER7_SUBSTEPS as f64;
+        let mut t = TruthStepper::with_spring_mode(&model, h, RestitutionLaw::Nominal, &[0.0, 0.0], &[0.0, 0.1], mode).unwrap();
+        t.spring.as_mut().unwrap().v = 0.0;
+        let p0 = m_b * 0.1;
+        let (mut max_rel, mut swing) = (0.0f64, 0.0f64);
+        for _ in 0..2000 {
+            t.step(&[0.0]).unwrap();
+            let p = m_b * t.u()[j] + mode.mass * t.spring.as_ref().unwrap().v;
+            max_rel = max_rel.max(((p - p0) / p0).abs());
+            swing = swing.max((t.u()[j] - 0.1).abs());
+        }
+        assert!(max_rel < 1e-10, "momentum drift {:e}", max_rel);
+        // The exchange really happens: the block velocity swings by up to
+        // 2 m_s/(m_s + m_b) · 0.1 m/s ≈ 5.6 mm/s.
+        assert!(swing > 4e-3, "block velocity swing {}", swing);
+    }
 }
