@@ -8,29 +8,8 @@ use impactobs_core::design::{design, DesignOptions};
 use impactobs_core::observer::{build, ObserverConfig, ObserverKind, Sample};
 use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::{DiscreteLcs, Model};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        System.realloc(p, l, n)
-    }
-}
-
-#[global_allocator]
-static A: Counting = Counting;
+mod common_alloc;
 
 #[test]
 fn steps_do_not_allocate() {
@@ -48,9 +27,7 @@ fn steps_do_not_allocate() {
     }
     assert!(impacts > 10);
     // The counter is live.
-    let probe = ALLOCS.load(Ordering::SeqCst);
-    let v = std::hint::black_box(vec![0u8; 16]);
-    assert!(ALLOCS.load(Ordering::SeqCst) > probe && v.len() == 16);
+    assert!(common_alloc::count(|| assert_eq!(std::hint::black_box(vec![0u8; 16]).len(), 16)) > 0);
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity, ObserverKind::Deadbeat] {
         let mut cfg = ObserverConfig::new(&model, kind, dt);
         if kind.is_passivity_type() {
@@ -58,11 +35,11 @@ fn steps_do_not_allocate() {
         }
         let mut obs = build(&model, &cfg).unwrap();
         let contact = [false];
-        let before = ALLOCS.load(Ordering::SeqCst);
-        for k in 0..ys.len() {
-            obs.step(&Sample { y: &ys[k], f: &fs[k], contact: &contact }).unwrap();
-        }
-        let used = ALLOCS.load(Ordering::SeqCst) - before;
+        let used = common_alloc::count(|| {
+            for k in 0..ys.len() {
+                obs.step(&Sample { y: &ys[k], f: &fs[k], contact: &contact }).unwrap();
+            }
+        });
         assert_eq!(used, 0, "{}: {} allocations in {} steps", kind, used, ys.len());
     }
 }
