@@ -25,8 +25,6 @@ def simulate_cli(tmp_path, model, dt, steps, x0, const, sine):
     if sine:
         cmd += ["--force-sine", f"{sine[0]!r},{sine[1]!r}"]
     r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0 and "not implemented yet" in r.stderr:
-        pytest.skip("`impactobs simulate` is not implemented in this build yet")
     assert r.returncode == 0, r.stderr
     with open(out) as fh:
         rows = list(csv.reader(fh))

@@ -234,8 +234,11 @@ impl Netns {
             let _ = std::io::Read::read_to_string(holder.child.stderr.as_mut().unwrap(), &mut err);
             // SAFETY: geteuid has no preconditions.
             let root = unsafe { libc::geteuid() } == 0;
-            if !root && (err.contains("Operation not permitted") || err.contains("Permission denied")) {
-                eprintln!("SKIPPED: cannot create a network namespace without privileges (unshare -n: {})", err.trim());
+            // Without privileges the udpm tests cannot run at all; that is only
+            // accepted when asked for explicitly, never silently.
+            let opted_out = std::env::var_os("IMPACTOBS_SKIP_NETNS").is_some();
+            if !root && opted_out && (err.contains("Operation not permitted") || err.contains("Permission denied")) {
+                eprintln!("SKIPPED (IMPACTOBS_SKIP_NETNS set): no network namespace without privileges (unshare -n: {})", err.trim());
                 return None;
             }
             panic!("cannot set up a network namespace for the udpm tests: {}", err.trim());
