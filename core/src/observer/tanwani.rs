@@ -106,6 +106,44 @@ pub fn check_full_gains(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMatrix<f
     check_velocity_gain(model, l).map_err(|e| e.replace("(7.4)", "(7.5)"))
 }
 
+/// How far the full observer's velocity error can differ from the reduced
+/// one's, by structure alone (linear part, between impacts).
+///
+/// Both use measured positions in ĥ, so with a force disturbance w in the
+/// velocity equation (model error) the errors obey
+///
+/// ```text
+/// reduced (7.3):  R(s) ũ = w                    R(s) = sM + D + M L
+/// full (5.28):    (R(s) + E(s)) ũ = w           E(s) = L2 (sI + L1)⁻¹
+/// ```
+///
+/// so ũ_full = (I − G) ũ_reduced with G = (R + E)⁻¹ E at every frequency,
+/// and ‖ũ_full − ũ_reduced‖ ≤ sup_ω σ_max(G(jω)) ‖ũ_reduced‖ in the RMS
+/// sense (Parseval). Returns that supremum over a log grid (1e-3 to 1e6
+/// rad/s and ω = 0). For the seed's gains (L = 150, L1 = L2 = 150 I) on the
+/// chapter-7 oscillator it is ≈ 0.9 %: the two observers cannot split by
+/// the seed's 1.8 % vs 2.0 % (≈ 10 %) through their structure.
+pub fn full_vs_reduced_velocity_gap(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMatrix<f64>) -> Result<f64, String> {
+    use nalgebra::Complex;
+    check_full_gains(model, l, l1, l2)?;
+    let n = model.dof();
+    let c = |m: &DMatrix<f64>| m.map(|x| Complex::new(x, 0.0));
+    let (mass, r0, l1c, l2c) = (c(&model.mass), c(&(&model.damping + &model.mass * l)), c(l1), c(l2));
+    let eye = DMatrix::<Complex<f64>>::identity(n, n);
+    let gap_at = |w: f64| -> Result<f64, String> {
+        let s = Complex::new(0.0, w);
+        let r = &mass * s + &r0;
+        let e = &l2c * (&eye * s + &l1c).try_inverse().ok_or("sI + L1 is singular")?;
+        let g = (&r + &e).try_inverse().ok_or("R + E is singular")? * e;
+        Ok(g.singular_values().max())
+    };
+    let mut sup = gap_at(0.0)?;
+    for i in 0..=900 {
+        sup = sup.max(gap_at(10f64.powf(-3.0 + i as f64 / 100.0))?);
+    }
+    Ok(sup)
+}
+
 /// What both Tanwani observers share: measured positions, the threshold
 /// contact detection (5.23) and the velocity step.
 struct TanwaniCore {
