@@ -7,7 +7,9 @@
 //! "e_q_rel", "e_u_rel", "estimate_offset"}], "skipped": [{"observer",
 //! "reason"}], "experiment": {...}, "restitution": {...}}`; e_q in m, e_u
 //! in m/s, the relative values as fractions (7.6)–(7.7), over all samples
-//! that have an estimate. Observers whose conditions do not hold for the
+//! that have an estimate; `"tanwani_split": {"measured", "structural_gap",
+//! "seed"}` is (e_u,full − e_u,red)/e_u,red next to the bound of
+//! `tanwani::full_vs_reduced_velocity_gap` and the seed's value. Observers whose conditions do not hold for the
 //! model (LMI infeasible, deadbeat P-matrix test failing, ...) are listed
 //! under "skipped" with the reason instead of being run.
 
@@ -15,7 +17,7 @@ use impactobs_core::experiment::{
     restitution_chapter7, run_built_observer, run_plant_with_progress, ObserverRun, PlantConfig, Recording, SpringMode,
 };
 use impactobs_core::metrics::{moving_window_mean, ErrorSummary};
-use impactobs_core::observer::{build, ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
+use impactobs_core::observer::{build, tanwani, ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
 use impactobs_core::Model;
 use impactobs_plot::{save_png, Panel, Series};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -150,8 +152,9 @@ pub fn run(args: Args) -> Result<(), String> {
     obs_bar.finish_and_clear();
 
     print_table(&rows, &skipped, &rec, &plant);
+    let split = tanwani_split(&rows, &model, plant.dt);
     let restitution = restitution_report(&rec, &model);
-    write_json(&args, &rows, &skipped, &rec, &plant, restitution)?;
+    write_json(&args, &rows, &skipped, &rec, &plant, restitution, split)?;
     figures(&args, &rows, &rec, &model)?;
     println!("wrote {}/table.json and figures fig_7_5_restitution.png, fig_7_6_transient.png, fig_7_6_converged.png, fig_7_8_moving_window.png", args.out.display());
     Ok(())
@@ -218,6 +221,31 @@ fn print_table(rows: &[Row], skipped: &[(ObserverKind, String)], rec: &Recording
     }
 }
 
+/// The measured difference of the two Tanwani velocity errors next to the
+/// most their structures allow (`tanwani::full_vs_reduced_velocity_gap`).
+fn tanwani_split(rows: &[Row], model: &Model, dt: f64) -> serde_json::Value {
+    let e_u = |k| rows.iter().find(|r| r.kind == k).map(|r| r.summary.e_u);
+    let (Some(red), Some(full)) = (e_u(ObserverKind::TanwaniReduced), e_u(ObserverKind::TanwaniFull)) else {
+        return serde_json::Value::Null;
+    };
+    let g = ObserverConfig::new(model, ObserverKind::TanwaniFull, dt).gains;
+    let gap = match tanwani::full_vs_reduced_velocity_gap(model, g.l, &g.l1, &g.l2) {
+        Ok(gap) => gap,
+        Err(e) => {
+            eprintln!("impactobs compare: no structural bound for the Tanwani split: {}", e);
+            return serde_json::Value::Null;
+        }
+    };
+    let measured = (full - red) / red;
+    println!(
+        "Tanwani full vs reduced: e_u differs by {:+.3} %; their structures allow at most {:.2} % (seed: {:+.1} %)",
+        100.0 * measured,
+        100.0 * gap,
+        100.0 * (0.0228 / 0.0210 - 1.0)
+    );
+    json!({"measured": measured, "structural_gap": gap, "seed": 0.0228 / 0.0210 - 1.0})
+}
+
 /// §7.2's per-impact estimate: mean over |γ⁻| in [0.2, 0.5] m/s.
 fn restitution_report(rec: &Recording, model: &Model) -> serde_json::Value {
     let sel: Vec<_> = rec.impacts.iter().filter(|i| (0.2..=0.5).contains(&-i.gamma_pre)).collect();
@@ -250,6 +278,7 @@ fn write_json(
     rec: &Recording,
     plant: &PlantConfig,
     restitution: serde_json::Value,
+    tanwani_split: serde_json::Value,
 ) -> Result<(), String> {
     let primary: Vec<f64> = rec.impacts.iter().map(|i| -i.gamma_pre).filter(|&v| v >= 0.05).collect();
     let in_range = primary.iter().filter(|&&v| (0.2..=0.5).contains(&v)).count();
@@ -280,6 +309,7 @@ fn write_json(
             "primary_impacts_in_0.2_0.5": in_range,
         },
         "restitution": restitution,
+        "tanwani_split": tanwani_split,
     });
     let path = args.out.join("table.json");
     let text = serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?;

@@ -29,6 +29,19 @@ fn num(r: &Value, key: &str) -> f64 {
     r[key].as_f64().unwrap_or_else(|| panic!("{} of {} is not a number", key, r["observer"]))
 }
 
+/// table.json's "tanwani_split": the measured relative difference of the
+/// two Tanwani e_u, inside the bound their structures allow, which in turn
+/// is far below the seed's split.
+fn split_within_structural_gap(t: &Value) {
+    let (tr, tf) = (row(t, "tanwani-reduced"), row(t, "tanwani-full"));
+    let s = &t["tanwani_split"];
+    let measured = (num(tf, "e_u") - num(tr, "e_u")) / num(tr, "e_u");
+    assert!((num(s, "measured") - measured).abs() < 1e-12, "{} vs {}", num(s, "measured"), measured);
+    let gap = num(s, "structural_gap");
+    assert!(measured.abs() <= gap, "Tanwani reduced and full differ by {:.3} % in e_u, above the structural gap {:.3} %", 100.0 * measured, 100.0 * gap);
+    assert!(gap < 0.2 * num(s, "seed"), "gap {} vs the seed's split {}", gap, num(s, "seed"));
+}
+
 #[test]
 fn default_experiment_reproduces_the_ordering_of_table_7_2() {
     let dir = out_dir("compare-default");
@@ -68,15 +81,14 @@ fn default_experiment_reproduces_the_ordering_of_table_7_2() {
     }
     // The Tanwani observers give the smallest velocity errors of all runs.
     // (The seed's 1.8 % vs 2.0 % split between them is not reproduced:
-    // both use the measured increments, so they differ only by the small
-    // L2 (q − q̂) feedback and agree to well within 1 %.)
+    // both use the measured positions in ĥ, so they differ only by the
+    // L2 (q − q̂) feedback, whose effect the structural gap bounds.)
     for r in t["rows"].as_array().unwrap() {
         if r["observer"] != "tanwani-reduced" && r["observer"] != "tanwani-full" {
             assert!(num(r, "e_u") > num(tr, "e_u") && num(r, "e_u") > num(tf, "e_u"), "{} has a smaller e_u", r["observer"]);
         }
     }
-    let split = (num(tr, "e_u") - num(tf, "e_u")).abs() / num(tr, "e_u");
-    assert!(split < 0.01, "Tanwani reduced and full differ by {:.2} % in e_u", 100.0 * split);
+    split_within_structural_gap(&t);
     // Tanwani reduced outputs measured positions: its e_q is the noise,
     // E‖n‖ = σ √(π/2) for two components with σ = 2 µm.
     let sigma = num(e, "sigma_y");
@@ -180,6 +192,5 @@ fn spring_mode_raises_the_tanwani_errors_but_does_not_split_them() {
     for name in ["tanwani-reduced", "tanwani-full"] {
         assert!(num(row(&t, name), "e_u") > 3.0 * num(row(&t0, name), "e_u"), "{}: {} vs {} without the mode", name, num(row(&t, name), "e_u"), num(row(&t0, name), "e_u"));
     }
-    let split = (num(tr, "e_u") - num(tf, "e_u")).abs() / num(tr, "e_u");
-    assert!(split < 0.01, "Tanwani reduced and full differ by {:.2} % in e_u", 100.0 * split);
+    split_within_structural_gap(&t);
 }
