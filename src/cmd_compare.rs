@@ -154,9 +154,14 @@ pub fn run(args: Args) -> Result<(), String> {
     print_table(&rows, &skipped, &rec, &plant);
     let split = tanwani_split(&rows, &model, plant.dt);
     let restitution = restitution_report(&rec, &model);
-    write_json(&args, &rows, &skipped, &rec, &plant, restitution, split)?;
     figures(&args, &rows, &rec, &model)?;
-    println!("wrote {}/table.json and figures fig_7_5_restitution.png, fig_7_6_transient.png, fig_7_6_converged.png, fig_7_8_moving_window.png", args.out.display());
+    let gap_fig = gap_figure(&args, &model, plant.dt, &split)?;
+    write_json(&args, &rows, &skipped, &rec, &plant, restitution, split)?;
+    println!(
+        "wrote {}/table.json and figures fig_7_5_restitution.png, fig_7_6_transient.png, fig_7_6_converged.png, fig_7_8_moving_window.png{}",
+        args.out.display(),
+        if gap_fig { ", fig_tanwani_gap.png" } else { "" }
+    );
     Ok(())
 }
 
@@ -244,6 +249,32 @@ fn tanwani_split(rows: &[Row], model: &Model, dt: f64) -> serde_json::Value {
         100.0 * (0.0228 / 0.0210 - 1.0)
     );
     json!({"measured": measured, "structural_gap": gap, "seed": 0.0228 / 0.0210 - 1.0})
+}
+
+/// σ_max(G(jω)) of the Tanwani structural gap over frequency, with the
+/// measured and the seed's split for scale.
+fn gap_figure(args: &Args, model: &Model, dt: f64, split: &serde_json::Value) -> Result<bool, String> {
+    let (Some(measured), Some(seed)) = (split["measured"].as_f64(), split["seed"].as_f64()) else {
+        return Ok(false);
+    };
+    let g = ObserverConfig::new(model, ObserverKind::TanwaniFull, dt).gains;
+    let w = tanwani::gap_frequencies();
+    let gap = tanwani::full_vs_reduced_gap_at(model, g.l, &g.l1, &g.l2, &w)?;
+    let hz: Vec<f64> = w.iter().map(|x| x / std::f64::consts::TAU).collect();
+    let flat = |v: f64| vec![100.0 * v; hz.len()];
+    let panel = Panel { log_x: true, ..Panel::new("relative difference [%]") }
+        .with(Series::line("structural bound σ_max(G(jω)) of full vs reduced", hz.clone(), gap.iter().map(|x| 100.0 * x).collect()))
+        .with(Series::dashed(format!("measured |e_u,full/e_u,red − 1| = {:.3} %", 100.0 * measured.abs()), hz.clone(), flat(measured.abs())))
+        .with(Series::dashed(format!("seed's Table 7.2: {:.1} %", 100.0 * seed), hz.clone(), flat(seed)));
+    save_png(
+        &args.out.join("fig_tanwani_gap.png"),
+        &format!("Tanwani full vs reduced: how far their velocity errors can differ (L = {}, L1 = L2 = {} I)", g.l, g.l2[(0, 0)]),
+        "frequency of the model-error force [Hz]",
+        &[panel],
+        1000,
+        500,
+    )?;
+    Ok(true)
 }
 
 /// §7.2's per-impact estimate: mean over |γ⁻| in [0.2, 0.5] m/s.

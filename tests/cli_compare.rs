@@ -110,7 +110,7 @@ fn default_experiment_reproduces_the_ordering_of_table_7_2() {
     assert!((law - 0.056).abs() < 0.005, "truth law mean {}", law);
     assert!(est > 0.5 * law && est < 1.2 * law, "estimated {} vs law {}", est, law);
 
-    for f in ["fig_7_5_restitution.png", "fig_7_6_transient.png", "fig_7_6_converged.png", "fig_7_8_moving_window.png"] {
+    for f in ["fig_7_5_restitution.png", "fig_7_6_transient.png", "fig_7_6_converged.png", "fig_7_8_moving_window.png", "fig_tanwani_gap.png"] {
         let meta = std::fs::metadata(dir.join(f)).unwrap_or_else(|_| panic!("{} missing", f));
         assert!(meta.len() > 10_000, "{} is too small", f);
     }

@@ -124,24 +124,36 @@ pub fn check_full_gains(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMatrix<f
 /// chapter-7 oscillator it is ≈ 0.9 %: the two observers cannot split by
 /// the seed's 1.8 % vs 2.0 % (≈ 10 %) through their structure.
 pub fn full_vs_reduced_velocity_gap(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMatrix<f64>) -> Result<f64, String> {
+    let mut sup = full_vs_reduced_gap_at(model, l, l1, l2, &[0.0])?[0];
+    for g in full_vs_reduced_gap_at(model, l, l1, l2, &gap_frequencies())? {
+        sup = sup.max(g);
+    }
+    Ok(sup)
+}
+
+/// The log grid of [`full_vs_reduced_velocity_gap`]: 1e-3 to 1e6 rad/s, 100 per decade.
+pub fn gap_frequencies() -> Vec<f64> {
+    (0..=900).map(|i| 10f64.powf(-3.0 + i as f64 / 100.0)).collect()
+}
+
+/// σ_max(G(jω)) of [`full_vs_reduced_velocity_gap`] at each ω (rad/s).
+pub fn full_vs_reduced_gap_at(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMatrix<f64>, omegas: &[f64]) -> Result<Vec<f64>, String> {
     use nalgebra::Complex;
     check_full_gains(model, l, l1, l2)?;
     let n = model.dof();
     let c = |m: &DMatrix<f64>| m.map(|x| Complex::new(x, 0.0));
     let (mass, r0, l1c, l2c) = (c(&model.mass), c(&(&model.damping + &model.mass * l)), c(l1), c(l2));
     let eye = DMatrix::<Complex<f64>>::identity(n, n);
-    let gap_at = |w: f64| -> Result<f64, String> {
-        let s = Complex::new(0.0, w);
-        let r = &mass * s + &r0;
-        let e = &l2c * (&eye * s + &l1c).try_inverse().ok_or("sI + L1 is singular")?;
-        let g = (&r + &e).try_inverse().ok_or("R + E is singular")? * e;
-        Ok(g.singular_values().max())
-    };
-    let mut sup = gap_at(0.0)?;
-    for i in 0..=900 {
-        sup = sup.max(gap_at(10f64.powf(-3.0 + i as f64 / 100.0))?);
-    }
-    Ok(sup)
+    omegas
+        .iter()
+        .map(|&w| {
+            let s = Complex::new(0.0, w);
+            let r = &mass * s + &r0;
+            let e = &l2c * (&eye * s + &l1c).try_inverse().ok_or("sI + L1 is singular")?;
+            let g = (&r + &e).try_inverse().ok_or("R + E is singular")? * e;
+            Ok(g.singular_values().max())
+        })
+        .collect()
 }
 
 /// What both Tanwani observers share: measured positions, the threshold
