@@ -370,6 +370,38 @@ impl TanwaniCore {
     }
 }
 
+/// The `Observer` members both Tanwani observers share (estimate in
+/// `q`/`u`, the observer state `$z` of (5.22) or (5.26) saved with them).
+macro_rules! tanwani_observer_common {
+    ($kind:ident, $z:ident) => {
+        fn kind(&self) -> ObserverKind {
+            ObserverKind::$kind
+        }
+        fn dt(&self) -> f64 {
+            self.core.dt
+        }
+        fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
+            self.core.reset(&mut self.q, &mut self.u, q0_hat, u0_hat);
+        }
+        fn q_hat(&self) -> &[f64] {
+            self.q.as_slice()
+        }
+        fn u_hat(&self) -> &[f64] {
+            self.u.as_slice()
+        }
+        fn estimate_offset(&self) -> i32 {
+            0
+        }
+        fn save_state(&self, out: &mut Vec<u8>) {
+            self.core.save_state(self.kind(), [&self.q, &self.u, &self.$z], out);
+        }
+        fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
+            let kind = self.kind();
+            self.core.load_state(kind, bytes, [&mut self.q, &mut self.u, &mut self.$z])
+        }
+    };
+}
+
 /// Reduced-order velocity observer (5.22)–(5.23). Its position estimate
 /// is the measured position.
 pub struct TanwaniReducedObserver {
@@ -412,15 +444,7 @@ impl TanwaniReducedObserver {
 }
 
 impl Observer for TanwaniReducedObserver {
-    fn kind(&self) -> ObserverKind {
-        ObserverKind::TanwaniReduced
-    }
-    fn dt(&self) -> f64 {
-        self.core.dt
-    }
-    fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
-        self.core.reset(&mut self.q, &mut self.u, q0_hat, u0_hat);
-    }
+    tanwani_observer_common!(TanwaniReduced, z);
     fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
         self.core.read(s)?;
         if self.core.started {
@@ -431,22 +455,6 @@ impl Observer for TanwaniReducedObserver {
         self.z.axpy(-self.l, &self.q, 1.0);
         self.core.finish(s.f);
         Ok(())
-    }
-    fn q_hat(&self) -> &[f64] {
-        self.q.as_slice()
-    }
-    fn u_hat(&self) -> &[f64] {
-        self.u.as_slice()
-    }
-    fn estimate_offset(&self) -> i32 {
-        0
-    }
-    fn save_state(&self, out: &mut Vec<u8>) {
-        self.core.save_state(self.kind(), [&self.q, &self.u, &self.z], out);
-    }
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
-        let kind = self.kind();
-        self.core.load_state(kind, bytes, [&mut self.q, &mut self.u, &mut self.z])
     }
 }
 
@@ -524,15 +532,7 @@ impl TanwaniFullObserver {
 }
 
 impl Observer for TanwaniFullObserver {
-    fn kind(&self) -> ObserverKind {
-        ObserverKind::TanwaniFull
-    }
-    fn dt(&self) -> f64 {
-        self.core.dt
-    }
-    fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
-        self.core.reset(&mut self.q, &mut self.u, q0_hat, u0_hat);
-    }
+    tanwani_observer_common!(TanwaniFull, z2);
     fn step(&mut self, s: &Sample) -> Result<(), ObserverError> {
         self.core.read(s)?;
         if self.core.started {
@@ -544,21 +544,5 @@ impl Observer for TanwaniFullObserver {
         self.z2.axpy(self.l, &self.q, 1.0);
         self.core.finish(s.f);
         Ok(())
-    }
-    fn q_hat(&self) -> &[f64] {
-        self.q.as_slice()
-    }
-    fn u_hat(&self) -> &[f64] {
-        self.u.as_slice()
-    }
-    fn estimate_offset(&self) -> i32 {
-        0
-    }
-    fn save_state(&self, out: &mut Vec<u8>) {
-        self.core.save_state(self.kind(), [&self.q, &self.u, &self.z2], out);
-    }
-    fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
-        let kind = self.kind();
-        self.core.load_state(kind, bytes, [&mut self.q, &mut self.u, &mut self.z2])
     }
 }
