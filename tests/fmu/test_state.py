@@ -152,7 +152,8 @@ def test_corrupt_serialized_state_is_refused(make_fmu, default_fmus):
     s = p.slave.getFMUstate()
     blob = p.slave.serializeFMUstate(s)
     before = p.get(["q[1]", "u[2]"])
-    for bad in [blob[:-1], blob + b"\0", b"XXXX" + blob[4:], blob[:40]]:
+    # one byte short, one byte too long, wrong magic, cut to 40 bytes
+    for bad in [blob[:-1], blob + b"\0", b"JUNK" + blob[4:], blob[:40]]:
         p.log.clear()
         assert p.status(p.slave.deSerializeFMUstate, bad) == 3
         assert p.log.errors()
