@@ -242,13 +242,18 @@ fn tanwani_split(rows: &[Row], model: &Model, dt: f64) -> serde_json::Value {
         }
     };
     let measured = (full - red) / red;
+    // Table 7.2's e_u [m/s] of the two columns.
+    let seed = match (seed_table(ObserverKind::TanwaniFull), seed_table(ObserverKind::TanwaniReduced)) {
+        (Some(f), Some(r)) => f[3] / r[3] - 1.0,
+        _ => f64::NAN,
+    };
     println!(
         "Tanwani full vs reduced: e_u differs by {:+.3} %; their structures allow at most {:.2} % (seed: {:+.1} %)",
         100.0 * measured,
         100.0 * gap,
-        100.0 * (0.0228 / 0.0210 - 1.0)
+        100.0 * seed
     );
-    json!({"measured": measured, "structural_gap": gap, "seed": 0.0228 / 0.0210 - 1.0})
+    json!({"measured": measured, "structural_gap": gap, "seed": seed})
 }
 
 /// σ_max(G(jω)) of the Tanwani structural gap over frequency, with the
