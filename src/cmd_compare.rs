@@ -17,7 +17,7 @@ use impactobs_core::experiment::{
     restitution_chapter7, run_built_observer, run_plant_with_progress, ObserverRun, PlantConfig, Recording, SpringMode,
 };
 use impactobs_core::metrics::{moving_window_mean, ErrorSummary};
-use impactobs_core::observer::{build, tanwani, ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
+use impactobs_core::observer::{tanwani, ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
 use impactobs_core::Model;
 use impactobs_plot::{save_png, Panel, Series};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -134,7 +134,7 @@ pub fn run(args: Args) -> Result<(), String> {
         obs_bar.set_message(kind.name());
         let mut cfg = ObserverConfig::new(&model, kind, plant.dt);
         cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * plant.sigma_y);
-        match build(&model, &cfg) {
+        match impactobs_design::build_observer(&model, &cfg) {
             Ok(mut obs) => {
                 let offset = obs.estimate_offset();
                 match run_built_observer(obs.as_mut(), n, &rec) {

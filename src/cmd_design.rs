@@ -14,7 +14,7 @@
 //! undecided answer goes to stderr.
 
 use impactobs_core::analysis::{self, PMatrixTest};
-use impactobs_core::design::{self, DesignOptions, Outcome};
+use impactobs_design::{self as design, DesignOptions, Outcome};
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::DMatrix;

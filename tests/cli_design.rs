@@ -69,7 +69,7 @@ fn json_answers_for_section_6_5_are_certified() {
         ("two-mass-case2.toml", "passivity", Some(false), 1, true),
         ("two-mass-case2.toml", "extended-passivity", Some(true), 1, true),
         // The seed reports case III infeasible; at this Δt both LMIs have
-        // certified solutions (core/tests/section_6_5.rs).
+        // certified solutions (design/tests/section_6_5.rs).
         ("two-mass-case3.toml", "passivity", None, 1, false),
         ("two-mass-case3.toml", "extended-passivity", None, 1, false),
     ];

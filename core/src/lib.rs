@@ -1,7 +1,8 @@
 //! impactobs-core: the mathematics of state estimation for mechanical
 //! systems with impacts, after the seed monograph (equation numbers are
-//! the seed's). Models, time-stepping, LCP, observers, gain design and
+//! the seed's). Models, time-stepping, LCP, observers, certificates and
 //! performance measures; the CLI, FMU and LCM crates are adapters over it.
+//! The LMI gain synthesis lives in `impactobs-design`.
 
 pub mod model;
 pub mod lcs;
@@ -13,8 +14,6 @@ pub mod moreau;
 pub mod transforms;
 pub mod observer;
 pub mod analysis;
-#[cfg(feature = "design")]
-pub mod design;
 pub mod metrics;
 pub mod experiment;
 

@@ -148,7 +148,7 @@ fn bench(c: &mut Criterion) {
         let mut cfg = ObserverConfig::new(&model, kind, dt);
         if kind.is_passivity_type() {
             let lcs = impactobs_core::lcs::DiscreteLcs::new(&model, dt);
-            cfg.gains = impactobs_core::design::design(&lcs, kind, &Default::default()).unwrap().gains.unwrap();
+            cfg.gains = impactobs_design::design(&lcs, kind, &Default::default()).unwrap().gains.unwrap();
         }
         let mut obs = observer::build(&model, &cfg).unwrap();
         let (yq, f, contact) = ([1.0e-3, -2.0e-3], [0.5], [false]);

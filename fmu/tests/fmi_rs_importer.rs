@@ -171,7 +171,7 @@ fn observer_fmu_equals_the_core_observer_for_every_kind() {
         let mut cfg = ObserverConfig::new(&model, kind, dt);
         if kind.is_passivity_type() {
             let lcs = impactobs_core::lcs::DiscreteLcs::new(&model, dt);
-            let d = impactobs_core::design::design(&lcs, kind, &Default::default()).unwrap();
+            let d = impactobs_design::design(&lcs, kind, &Default::default()).unwrap();
             cfg.gains = d.gains.expect("feasible for the oscillator at 1 ms");
         }
         let Ok(mut reference) = observer::build(&model, &cfg) else {

@@ -20,7 +20,7 @@ use crate::lcm::{self, Lcm, LcmError, SubscriptionId};
 use crate::types::{Measurement, StateEstimate};
 use hdrhistogram::Histogram;
 use impactobs_core::model::Model;
-use impactobs_core::observer::{self, Observer, ObserverConfig, Sample};
+use impactobs_core::observer::{Observer, ObserverConfig, Sample};
 use std::fmt::Write as _;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -217,7 +217,7 @@ pub struct Node {
 
 impl Node {
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Node, String> {
-        let observer = observer::build(model, cfg).map_err(|e| e.to_string())?;
+        let observer = impactobs_design::build_observer(model, cfg).map_err(|e| e.to_string())?;
         let n = model.dof();
         let est = StateEstimate {
             num_dof: n as i32,

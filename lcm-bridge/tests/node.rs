@@ -4,7 +4,7 @@
 
 mod common;
 
-use impactobs_core::design::{design, DesignOptions};
+use impactobs_design::{design, DesignOptions};
 use impactobs_core::model::Model;
 use impactobs_core::observer::{self, ObserverConfig, ObserverKind, Sample};
 use impactobs_core::DiscreteLcs;

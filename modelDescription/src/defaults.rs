@@ -5,7 +5,7 @@
 
 use crate::gains::{GainEntry, GainsFile};
 use impactobs_core::analysis;
-use impactobs_core::design::{self, DesignOptions, Outcome};
+use impactobs_design::{self as design, DesignOptions, Outcome};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
 use impactobs_core::Model;

@@ -163,10 +163,22 @@ pub const DEFAULT_CONTACT_THRESHOLD: f64 = 5e-6;
 pub const SEED_TANWANI_GAIN: f64 = 150.0;
 
 impl ObserverConfig {
+    /// True for a passivity-type configuration without any gains (to be
+    /// designed, e.g. by `impactobs_design::build_observer`).
+    pub fn gains_missing(&self) -> bool {
+        let g = &self.gains;
+        let mut all = vec![&g.l1, &g.l2, &g.p];
+        if self.kind == ObserverKind::ExtendedPassivity {
+            all.extend([&g.l3, &g.l4, &g.l5, &g.l6]);
+        }
+        self.kind.is_passivity_type() && all.iter().all(|m| m.is_empty())
+    }
+
+
     /// A configuration with zero initial estimate (as in §7.5), the default
     /// contact threshold and default gains where the seed gives them:
     /// Tanwani L = 150, L1 = L2 = 150 I (§7.3). Passivity-type observers
-    /// get empty gains (design them with `impactobs_core::design`).
+    /// get empty gains (design them with the `impactobs-design` crate).
     pub fn new(model: &Model, kind: ObserverKind, dt: f64) -> ObserverConfig {
         let n = model.dof();
         let mut gains = Gains::default();

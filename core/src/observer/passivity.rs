@@ -96,45 +96,19 @@ fn check_gain(name: &str, m: &DMatrix<f64>, want: (usize, usize)) -> Result<(), 
     Ok(())
 }
 
-/// True if no passivity gains were given (design them instead).
-fn gains_empty(g: &Gains, extended: bool) -> bool {
-    let mut all = vec![&g.l1, &g.l2, &g.p];
-    if extended {
-        all.extend([&g.l3, &g.l4, &g.l5, &g.l6]);
-    }
-    all.iter().all(|m| m.is_empty())
-}
-
-#[cfg(feature = "design")]
-fn design_gains(lcs: &DiscreteLcs, cfg: &ObserverConfig) -> Result<Gains, ObserverError> {
-    let d = crate::design::design(lcs, cfg.kind, &crate::design::DesignOptions::default())
-        .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;
-    match d.gains {
-        Some(g) if d.feasible() => Ok(g),
-        _ => Err(ObserverError::Config(format!(
-            "no certified {} gains for this model's output at dt = {} (LMI {:?}{}); \
-             the observer cannot run with this measurement",
-            cfg.kind,
-            cfg.dt,
-            d.outcome,
-            d.note.map(|n| format!(": {}", n)).unwrap_or_default()
-        ))),
-    }
-}
-
-#[cfg(not(feature = "design"))]
-fn design_gains(_lcs: &DiscreteLcs, cfg: &ObserverConfig) -> Result<Gains, ObserverError> {
-    Err(ObserverError::Config(format!(
-        "the {} observer needs gains with their certificate P and mu; this build has no LMI solver: \
-         run `impactobs design --model FILE --observer {} --dt {}` and pass the gains it returns",
+fn missing_gains(cfg: &ObserverConfig) -> ObserverError {
+    ObserverError::Config(format!(
+        "the {} observer needs gains with their certificate P and mu: \
+         run `impactobs design --model FILE --observer {} --dt {}` and pass the gains it returns \
+         (in Rust, impactobs_design::build_observer designs them)",
         cfg.kind, cfg.kind, cfg.dt
-    )))
+    ))
 }
 
 impl PassivityObserver {
-    /// Builds the observer; refuses gains of the wrong size and gains whose
-    /// certificate (6.40) (or its extended analogue for (6.44)) does not hold.
-    /// Without gains it designs them (feature `design`).
+    /// Builds the observer; refuses missing gains, gains of the wrong size
+    /// and gains whose certificate (6.40) (or its extended analogue for
+    /// (6.44)) does not hold.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let extended = match cfg.kind {
             ObserverKind::Passivity => false,
@@ -152,14 +126,11 @@ impl PassivityObserver {
                     .into(),
             ));
         }
+        if cfg.gains_missing() {
+            return Err(missing_gains(cfg));
+        }
         let lcs = DiscreteLcs::new(model, cfg.dt);
-        let designed;
-        let gains = if gains_empty(&cfg.gains, extended) {
-            designed = design_gains(&lcs, cfg)?;
-            &designed
-        } else {
-            &cfg.gains
-        };
+        let gains = &cfg.gains;
         let ns = 2 * n;
         check_gain("L1", &gains.l1, (ns, p))?;
         check_gain("L2", &gains.l2, (m, p))?;

@@ -1,4 +1,3 @@
-#![cfg(feature = "design")]
 //! Fig. 6.3 of the seed: case II, extended observer — the largest entry of
 //! the gains L1..L6 of the scaled system of §6.5 against Δt², log-log.
 //! The seed finds the gains roughly inversely proportional to Δt²; with
@@ -7,7 +6,7 @@
 mod common_design;
 
 use common_design::{assert_certified, case_output};
-use impactobs_core::design::{self, DesignOptions, Objective};
+use impactobs_design::{self as design, DesignOptions, Objective};
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use impactobs_plot::{save_png, Panel, Series};

@@ -46,9 +46,9 @@
 //! as feasible has passed [`analysis::certify`]; if phase 2's does not,
 //! phase 1's is tried, and otherwise the answer is `Undetermined`.
 
-use crate::analysis::{self, Certificate};
-use crate::lcs::DiscreteLcs;
-use crate::observer::{Gains, ObserverKind};
+use impactobs_core::analysis::{self, Certificate};
+use impactobs_core::lcs::DiscreteLcs;
+use impactobs_core::observer::{Gains, ObserverKind};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::DMatrix;

@@ -2,7 +2,7 @@
 //! observer, Δt = 1e-3, default options (phase 1 + small-gain phase 2).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use impactobs_core::design::{self, DesignOptions};
+use impactobs_design::{self as design, DesignOptions};
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::DMatrix;

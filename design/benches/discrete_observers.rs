@@ -7,7 +7,7 @@
 //! The seed reports 2.5e-5 s per step for its extended observer (§6.5).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use impactobs_core::design::{design, DesignOptions};
+use impactobs_design::{design, DesignOptions};
 use impactobs_core::experiment::{run_plant, PlantConfig};
 use impactobs_core::observer::{build, ObserverConfig, ObserverKind, Sample};
 use impactobs_core::paoli_schatzman::PaoliSchatzman;

@@ -2,13 +2,13 @@
 //! allocator over many steps that include impacts (own test binary, so the
 //! counting allocator sees only this test).
 
-#![cfg(feature = "design")]
 
-use impactobs_core::design::{design, DesignOptions};
+use impactobs_design::{design, DesignOptions};
 use impactobs_core::observer::{build, ObserverConfig, ObserverKind, Sample};
 use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::{DiscreteLcs, Model};
 
+#[path = "../../core/tests/common_alloc/mod.rs"]
 mod common_alloc;
 
 #[test]

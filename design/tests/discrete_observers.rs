@@ -8,17 +8,16 @@
 //!   before that;
 //! * the passivity observer (case I) and the extended observer (cases I
 //!   and II) drive x̃ to 0 with V(x̃_k) = x̃_kᵀ P x̃_k non-increasing
-//!   (Fig. 6.2), the certificate P coming from `impactobs_core::design`;
+//!   (Fig. 6.2), the certificate P coming from `impactobs_design`;
 //! * the extended observer (evaluated in the form (6.45) of Remark 6.7)
 //!   equals an independent implementation of its defining form (6.42).
 //!
 //! Also: bad samples, save/load of the state, refusal of unobservable or
 //! uncertified set-ups, and the Fig. 6.2 / 6.4 figures.
 
-#![cfg(feature = "design")]
 
 use impactobs_core::analysis;
-use impactobs_core::design::{self, DesignOptions};
+use impactobs_design::{self as design, DesignOptions};
 use impactobs_core::lcp::solve_lcp;
 use impactobs_core::observer::deadbeat::DeadbeatObserver;
 use impactobs_core::observer::passivity::PassivityObserver;
@@ -495,10 +494,15 @@ fn passivity_refuses_uncertified_gains_and_unsuitable_outputs() {
 #[test]
 fn empty_gains_are_designed_or_refused() {
     let dt = 1e-3;
-    // Case I: designed on the fly, certified, runs.
+    // Case I: the core refuses to run without gains; build_observer
+    // designs them on the fly, certified, and the observer runs.
     let model = Model::two_mass(None);
     let cfg = config(&model, ObserverKind::Passivity, dt, &X0_HAT);
-    let mut obs = build(&model, &cfg).unwrap();
+    match build(&model, &cfg) {
+        Err(ObserverError::Config(msg)) => assert!(msg.contains("impactobs design"), "{}", msg),
+        other => panic!("the core built a passivity observer without gains: {:?}", other.map(|_| ())),
+    }
+    let mut obs = design::build_observer(&model, &cfg).unwrap();
     let run = simulate(&model, dt, &X0, 10, |t| vec![force(t)]);
     for k in 0..run.len() {
         obs.step(&run.sample(k)).unwrap();
@@ -506,7 +510,7 @@ fn empty_gains_are_designed_or_refused() {
     // Case II: the basic LMI has no solution (§6.5), so no observer.
     let model = Model::two_mass(Some(case_output(2)));
     let cfg = config(&model, ObserverKind::Passivity, dt, &X0_HAT);
-    match build(&model, &cfg) {
+    match design::build_observer(&model, &cfg) {
         Err(ObserverError::Config(msg)) => assert!(msg.contains("no certified"), "{}", msg),
         other => panic!("passivity observer built in case II: {:?}", other.map(|_| ())),
     }

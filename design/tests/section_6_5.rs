@@ -1,4 +1,3 @@
-#![cfg(feature = "design")]
 //! §6.5 of the seed: the two-mass oscillator (6.46)–(6.47) at
 //! Δt ∈ {2e-3, 1e-3, 5e-4, 2e-4, 1e-4}, cases I (y = q), II (y = q1),
 //! III (y = q2 − q1): observability tests of §6.3 and the LMIs of §6.4.
@@ -7,7 +6,7 @@ mod common_design;
 
 use common_design::{assert_certified, case_output, DTS};
 use impactobs_core::analysis::{self, DeadbeatWindow, PMatrixTest};
-use impactobs_core::design::{self, DesignOptions, Outcome};
+use impactobs_design::{self as design, DesignOptions, Outcome};
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::{DMatrix, DVector};
@@ -28,7 +27,7 @@ fn observability_conditions_of_section_6_5() {
             assert_eq!(w.p_matrix.result, expect, "case {case}, dt {dt}: P-matrix test {:?}", w.p_matrix);
             assert_eq!(w.is_observable(), case != 3);
             // The matrix files agree: cases II and III only change G.
-            let file = format!("{}/models/two-mass{}.toml", env!("CARGO_MANIFEST_DIR"), ["", "", "-case2", "-case3"][case]);
+            let file = format!("{}/../core/models/two-mass{}.toml", env!("CARGO_MANIFEST_DIR"), ["", "", "-case2", "-case3"][case]);
             let from_file = Model::from_file(&file).unwrap();
             assert_eq!(from_file.output, case_output(case), "{file}");
         }

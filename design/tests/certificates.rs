@@ -1,4 +1,3 @@
-#![cfg(feature = "design")]
 //! The solver-independent certificate check (analysis::certify) against a
 //! second implementation of (6.40)/(6.44), its handling of bad input, and
 //! designs for models other than §6.5's (nothing is hard-wired to 2 DOF).
@@ -7,7 +6,7 @@ mod common_design;
 
 use common_design::{assert_certified, case_output, independent_h};
 use impactobs_core::analysis::{self, certify};
-use impactobs_core::design::{self, DesignError, DesignOptions, Outcome};
+use impactobs_design::{self as design, DesignError, DesignOptions, Outcome};
 use impactobs_core::observer::{Gains, ObserverKind};
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::DMatrix;

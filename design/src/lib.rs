@@ -1,0 +1,46 @@
+//! impactobs-design: LMI gain synthesis for the passivity-type observers
+//! of the seed's §6.4 ((6.41) and its extended counterpart), solved as
+//! SDPs with clarabel over system OpenBLAS.
+//!
+//! Kept out of impactobs-core so that the observers only *use* gains and
+//! check certificates (eigenvalues, no BLAS): the FMU library links the
+//! core alone and needs nothing beyond the C runtime. The CLI, the LCM
+//! node and the FMU bundler design gains here, then build observers with
+//! [`build_observer`].
+
+mod lmi;
+
+pub use lmi::*;
+
+use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError};
+use impactobs_core::{DiscreteLcs, Model};
+
+/// Builds an observer like [`observer::build`], first designing certified
+/// gains (default options) for a passivity-type observer configured
+/// without any.
+pub fn build_observer(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Observer>, ObserverError> {
+    if !(cfg.kind.is_passivity_type() && cfg.gains_missing()) {
+        return observer::build(model, cfg);
+    }
+    if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
+        return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));
+    }
+    let lcs = DiscreteLcs::new(model, cfg.dt);
+    let d = design(&lcs, cfg.kind, &DesignOptions::default())
+        .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;
+    match d.gains {
+        Some(g) if d.feasible() => {
+            let mut cfg = cfg.clone();
+            cfg.gains = g;
+            observer::build(model, &cfg)
+        }
+        _ => Err(ObserverError::Config(format!(
+            "no certified {} gains for this model's output at dt = {} (LMI {:?}{}); \
+             the observer cannot run with this measurement",
+            cfg.kind,
+            cfg.dt,
+            d.outcome,
+            d.note.map(|n| format!(": {}", n)).unwrap_or_default()
+        ))),
+    }
+}
