@@ -2,7 +2,8 @@
 //! software. liblcm through bindgen ([`sys`]) and a small safe wrapper
 //! ([`lcm`], [`eventlog`]); the message types generated at build time from
 //! `lcmtypes/*.lcm` ([`types`], wire format in [`codec`]); the node logic
-//! ([`node`]) shared by the live node and the offline replay.
+//! ([`node`]) shared by the live node and the offline replay ([`replay`],
+//! over the damage-tolerant log reader and writer of [`logfile`]).
 
 #[allow(non_camel_case_types, non_upper_case_globals, non_snake_case, dead_code)]
 pub mod sys {
@@ -29,7 +30,9 @@ pub mod test_types {
 
 pub mod eventlog;
 pub mod lcm;
+pub mod logfile;
 
 pub use types::{Measurement, StateEstimate};
 pub mod config;
 pub mod node;
+pub mod replay;

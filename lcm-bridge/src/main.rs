@@ -3,8 +3,9 @@
 use clap::{Args, Parser};
 use impactobs_lcm::config::ObserverArgs;
 use impactobs_lcm::lcm::{Lcm, LcmError};
-use impactobs_lcm::node::{self, Node, Stats};
-use std::path::{Path, PathBuf};
+use impactobs_lcm::node::{self, Decimate, Node, Stats};
+use impactobs_lcm::replay::{self, ReplayReport};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -14,7 +15,7 @@ use std::sync::{Arc, Mutex};
 #[command(
     name = "impactobs-lcm",
     version,
-    about = "Run an impactobs observer as an LCM node: one state_estimate_t per measurement_t",
+    about = "Run an impactobs observer as an LCM node: one state_estimate_t per observer step (per measurement_t, or per N of them when dt is N sampling periods)",
     after_help = "Offline: impactobs-lcm replay --input LOG --output LOG [observer flags] (see `impactobs-lcm replay --help`)"
 )]
 struct LiveCli {
@@ -50,6 +51,19 @@ struct Common {
     /// Do not log dropped messages and gaps (they are still counted).
     #[arg(long)]
     quiet: bool,
+    /// When dt is N sampling periods of the stream: step on the mean of y
+    /// and f over the N samples, or on the last one (contact flags are
+    /// OR-ed either way).
+    #[arg(long, value_enum, default_value_t = Decimate::Mean)]
+    decimate: Decimate,
+}
+
+fn queue_capacity(s: &str) -> Result<i32, String> {
+    match s.trim().parse::<i64>() {
+        Ok(n) if (1..=i32::MAX as i64).contains(&n) => Ok(n as i32),
+        Ok(n) => Err(format!("{} messages: the queue must hold at least 1 (and at most {}); e.g. 20000 = 1 s at 20 kHz", n, i32::MAX)),
+        Err(_) => Err(format!("`{}` is not a whole number of messages (at least 1; e.g. 20000 = 1 s at 20 kHz)", s)),
+    }
 }
 
 #[derive(Args, Clone)]
@@ -61,7 +75,7 @@ struct LiveArgs {
     lcm_url: String,
     /// Messages liblcm may queue for the node before it drops (at 20 kHz,
     /// 20000 is one second of backlog).
-    #[arg(long, value_name = "N", default_value_t = 20000)]
+    #[arg(long, value_name = "N", default_value_t = 20000, value_parser = queue_capacity, allow_hyphen_values = true)]
     queue_capacity: i32,
 }
 
@@ -77,15 +91,6 @@ struct ReplayArgs {
     output: PathBuf,
 }
 
-fn file_url(path: &Path, options: &str) -> Result<String, String> {
-    let abs = std::path::absolute(path).map_err(|e| format!("{}: {}", path.display(), e))?;
-    let s = abs.to_str().ok_or_else(|| format!("{}: path is not UTF-8", path.display()))?;
-    if s.contains(['?', '&', '=']) {
-        return Err(format!("{}: liblcm's file provider cannot take paths with `?`, `&` or `=`", s));
-    }
-    Ok(format!("file://{}?{}", s, options))
-}
-
 fn stop_flag() -> Result<Arc<AtomicBool>, String> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -96,28 +101,40 @@ fn stop_flag() -> Result<Arc<AtomicBool>, String> {
 
 fn make_node(c: &Common) -> Result<(Arc<Mutex<Node>>, String), String> {
     let (model, cfg) = c.obs.build()?;
-    let mut node = Node::new(&model, &cfg)?;
+    let mut node = Node::new(&model, &cfg, c.decimate)?;
     node.set_quiet(c.quiet);
-    let what = format!("{} observer, dt {} s, model `{}`", cfg.kind.name(), cfg.dt, model.name);
+    let what = format!("{} observer, dt {:e} s, model `{}`", cfg.kind.name(), cfg.dt, model.name);
     Ok((Arc::new(Mutex::new(node)), what))
 }
 
-fn finish(c: &Common, node: &Arc<Mutex<Node>>) -> Result<(), String> {
+fn finish(c: &Common, node: &Arc<Mutex<Node>>, replay: Option<&ReplayReport>) -> Result<(), String> {
     let stats: Stats = node.lock().unwrap_or_else(|p| p.into_inner()).stats().clone();
     eprint!("impactobs-lcm: summary: {}", stats.summary());
+    if let Some(r) = replay {
+        eprint!("impactobs-lcm: {}", r.summary());
+    }
     if let Some(path) = &c.summary {
-        let text = serde_json::to_string_pretty(&stats.to_json()).unwrap();
+        let mut j = stats.to_json();
+        if let Some(r) = replay {
+            j["replay"] = r.to_json();
+        }
+        let text = serde_json::to_string_pretty(&j).unwrap();
         std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
     }
     Ok(())
 }
 
-fn run_live(a: LiveArgs) -> Result<(), String> {
+fn fatal(node: &Arc<Mutex<Node>>) -> Option<String> {
+    node.lock().unwrap_or_else(|p| p.into_inner()).fatal().map(str::to_string)
+}
+
+/// Ok(true): complete; Ok(false): finished with losses (exit status 1).
+fn run_live(a: LiveArgs) -> Result<bool, String> {
     let c = &a.common;
     let (node, what) = make_node(c)?;
     let stop = stop_flag()?;
     let mut lcm = Lcm::new(&a.lcm_url).map_err(|e| e.to_string())?;
-    let sub = node::attach(&mut lcm, &node, &c.in_channel, &c.out_channel, None).map_err(|e| e.to_string())?;
+    let sub = node::attach(&mut lcm, &node, &c.in_channel, &c.out_channel).map_err(|e| e.to_string())?;
     lcm.set_queue_capacity(sub, a.queue_capacity).map_err(|e| e.to_string())?;
     let url = if a.lcm_url.is_empty() { "liblcm default URL" } else { a.lcm_url.as_str() };
     eprintln!("impactobs-lcm: {}; listening on {} -> {} ({})", what, c.in_channel, c.out_channel, url);
@@ -127,37 +144,51 @@ fn run_live(a: LiveArgs) -> Result<(), String> {
             Err(LcmError::CallbackPanicked(ch)) => return Err(format!("internal error while handling `{}`", ch)),
             Err(e) => return Err(e.to_string()),
         }
+        if let Some(e) = fatal(&node) {
+            let _ = finish(c, &node, None);
+            return Err(e);
+        }
     }
     eprintln!("impactobs-lcm: stopping on signal");
+    // Step and publish what the node still holds.
+    node::finish_on(&lcm, &node, &c.out_channel).map_err(|e| e.to_string())?;
     drop(lcm);
-    finish(c, &node)
+    finish(c, &node, None)?;
+    Ok(true)
 }
 
-fn run_replay(a: ReplayArgs) -> Result<(), String> {
+fn run_replay(a: ReplayArgs) -> Result<bool, String> {
     let c = &a.common;
     let (node, what) = make_node(c)?;
     let stop = stop_flag()?;
-    if !a.input.is_file() {
-        return Err(format!("{}: no such log file", a.input.display()));
-    }
-    let output = Lcm::new(&file_url(&a.output, "mode=w")?)
-        .map_err(|e| format!("cannot write log {}: {}", a.output.display(), e))?;
-    let mut input = Lcm::new(&file_url(&a.input, "mode=r&speed=0")?)
-        .map_err(|_| format!("cannot read log {} (not an LCM log, or empty)", a.input.display()))?;
-    node::attach(&mut input, &node, &c.in_channel, &c.out_channel, Some(output)).map_err(|e| e.to_string())?;
+    lcm_channel_ok(&c.in_channel)?;
+    lcm_channel_ok(&c.out_channel)?;
     eprintln!("impactobs-lcm: {}; replaying {} -> {}", what, a.input.display(), a.output.display());
-    // The file provider returns an error from lcm_handle at the end of the log.
-    while !stop.load(Ordering::Relaxed) {
-        match input.handle() {
-            Ok(()) => {}
-            Err(LcmError::Handle) => break,
-            Err(LcmError::CallbackPanicked(ch)) => return Err(format!("internal error while handling `{}`", ch)),
-            Err(e) => return Err(e.to_string()),
+    let report = {
+        let mut n = node.lock().unwrap_or_else(|p| p.into_inner());
+        replay::replay(&a.input, &a.output, &mut n, &c.in_channel, &c.out_channel, &stop, c.quiet)
+    };
+    let report = match report {
+        Ok(r) => r,
+        Err(e) => {
+            // The summary only when the node saw data (e.g. a period that
+            // does not fit dt), not for files that could not be opened.
+            if node.lock().unwrap_or_else(|p| p.into_inner()).stats().received > 0 {
+                let _ = finish(c, &node, None);
+            }
+            return Err(e);
         }
+    };
+    finish(c, &node, Some(&report))?;
+    if !report.complete() {
+        eprintln!("impactobs-lcm: replay incomplete: {} (exit status 1)", report.losses());
+        return Ok(false);
     }
-    // Closes the output log (the subscription owns it).
-    drop(input);
-    finish(c, &node)
+    Ok(true)
+}
+
+fn lcm_channel_ok(name: &str) -> Result<(), String> {
+    impactobs_lcm::lcm::channel(name).map(|_| ()).map_err(|e| e.to_string())
 }
 
 fn main() -> ExitCode {
@@ -169,7 +200,8 @@ fn main() -> ExitCode {
         run_live(LiveCli::parse_from(args).live)
     };
     match res {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
         Err(e) => {
             eprintln!("impactobs-lcm: error: {}", e);
             ExitCode::from(2)

@@ -1,19 +1,46 @@
-//! The node's logic, independent of the transport: one raw
-//! `measurement_t` in, at most one encoded `state_estimate_t` out. Used by
-//! the live node (udpm, memq) and the offline replay (file provider).
+//! The node's logic, independent of the transport: raw `measurement_t`
+//! messages in, encoded `state_estimate_t` messages out. Used by the live
+//! node (udpm, memq) and the offline replay alike.
 //!
 //! A message is dropped (counted by [`DropReason`], logged at most once a
 //! second per reason) when it does not decode, when its array sizes do
-//! not match the model, when y or f hold non-finite numbers, when its
-//! utime does not increase, or when the observer rejects it. Gaps in utime
-//! larger than 1.5 Δt are reported as missing samples; the observer then
-//! steps once on the sample that arrived (it has no data for the gap), and
-//! the estimate says how many samples were missing. A utime more than 1 s
-//! earlier than the last one is taken as a restarted stream: the observer
-//! is reset to its initial estimate.
+//! not match the model, when y or f hold non-finite numbers, or when its
+//! utime does not increase. utime differences are taken in 128-bit
+//! integers, so no pair of utimes wraps.
 //!
-//! Per message (after the first) nothing is allocated: the measurement is
-//! decoded into reused vectors and the estimate encoded into a reused buffer.
+//! # Period and decimation
+//!
+//! The node measures the stream's sampling period P from the utime of the
+//! first [`PERIOD_SAMPLES`] samples (it holds them until then): the lower
+//! median of their intervals, refined as the mean of the intervals within
+//! 1 µs + 1 % of it (so a few gaps or a fractional period stamped in whole
+//! µs do not disturb it). Δt must be a whole multiple N·P (within 1 % of N,
+//! at most a quarter period); otherwise the node refuses, naming both. It
+//! then steps the observer once per N samples: on the mean of y and f over
+//! those samples ([`Decimate::Mean`]) or the last one ([`Decimate::Last`]),
+//! always with the OR of their contact flags (an impact anywhere in the
+//! step is an impact of the step). The estimate carries the utime of the
+//! step, i.e. of the window's last sample.
+//!
+//! Each sample is placed on the stream's grid by rounding its interval to
+//! the previous one to whole periods; an interval of k ≥ 2 periods is a gap
+//! of k − 1 missing samples (counted, and carried by the next estimate). A
+//! window that lost its last samples is stepped on the samples it has when
+//! the first sample of a later window arrives (or at the end of the
+//! stream); one that lost all of them is not stepped. A utime more than 1 s
+//! earlier than the last one is a restarted stream: the pending window is
+//! stepped, the observer reset and the grid restarted.
+//!
+//! # Observer errors
+//!
+//! A step that fails, or that leaves a non-finite estimate (e.g. from a
+//! finite but huge measurement), is an observer error: its samples are
+//! counted as `observer_error`, the observer is reset to its initial
+//! estimate and that estimate is published with the step's utime and the
+//! `resets` counter increased, so subscribers see the reset.
+//!
+//! Per message (after the first) nothing is allocated: measurements are
+//! decoded into reused vectors and estimates encoded into a reused buffer.
 
 use crate::codec::DecodeError;
 use crate::lcm::{self, Lcm, LcmError, SubscriptionId};
@@ -40,7 +67,8 @@ pub enum DropReason {
     NonFinite,
     /// utime not later than the previous measurement's.
     OutOfOrder,
-    /// The observer's step failed (e.g. an LCP without solution).
+    /// The samples of an observer step that failed or left a non-finite
+    /// estimate (the observer was reset).
     ObserverError,
 }
 
@@ -69,24 +97,59 @@ impl DropReason {
     }
 }
 
+/// What one observer step sees of its N samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Decimate {
+    /// Mean of y and f over the samples.
+    #[default]
+    Mean,
+    /// y and f of the last sample.
+    Last,
+}
+
+impl Decimate {
+    pub fn name(self) -> &'static str {
+        match self {
+            Decimate::Mean => "mean",
+            Decimate::Last => "last",
+        }
+    }
+}
+
+/// Samples whose utime intervals give the stream's period.
+pub const PERIOD_SAMPLES: usize = 9;
+
+/// A utime jump back by more than this is a restarted stream (µs).
+const RESTART_BACKSTEP_US: i128 = 1_000_000;
+
+/// At most this many samples per observer step.
+const MAX_DECIMATION: f64 = 1e9;
+
 /// Counters of one node run.
 #[derive(Clone, Debug)]
 pub struct Stats {
     pub received: u64,
     pub published: u64,
     pub dropped: [u64; 7],
-    /// utime gaps seen and samples missing in them.
+    /// utime gaps seen and samples missing in them (saturating).
     pub gaps: u64,
     pub missed: u64,
     /// Stream restarts (utime jumped back by more than 1 s).
     pub restarts: u64,
+    /// Observer resets (restarts and observer errors).
+    pub resets: u64,
     pub publish_errors: u64,
+    /// The stream's period measured from utime (µs; 0 until known).
+    pub period_us: f64,
+    /// Samples per observer step (0 until the period is known).
+    pub decimation: u64,
+    pub decimate: Decimate,
     /// Observer step wall time (ns).
     pub step_ns: Histogram<u64>,
 }
 
 impl Stats {
-    fn new() -> Stats {
+    fn new(decimate: Decimate) -> Stats {
         Stats {
             received: 0,
             published: 0,
@@ -94,7 +157,11 @@ impl Stats {
             gaps: 0,
             missed: 0,
             restarts: 0,
+            resets: 0,
             publish_errors: 0,
+            period_us: 0.0,
+            decimation: 0,
+            decimate,
             // 1 ns .. 10 s, 3 significant digits; records never allocate.
             step_ns: Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("valid histogram bounds"),
         }
@@ -105,7 +172,7 @@ impl Stats {
     }
 
     pub fn dropped_total(&self) -> u64 {
-        self.dropped.iter().sum()
+        self.dropped.iter().fold(0u64, |a, b| a.saturating_add(*b))
     }
 
     /// Step-time percentile in ns (0 when nothing was stepped).
@@ -129,7 +196,11 @@ impl Stats {
             "gaps": self.gaps,
             "missed_samples": self.missed,
             "restarts": self.restarts,
+            "resets": self.resets,
             "publish_errors": self.publish_errors,
+            "period_us": if self.decimation > 0 { serde_json::json!(self.period_us) } else { serde_json::Value::Null },
+            "decimation": self.decimation,
+            "decimate": self.decimate.name(),
             "step_time_ns": {
                 "count": self.step_ns.len(),
                 "p50": self.step_percentile(0.5),
@@ -153,15 +224,27 @@ impl Stats {
         if !by.is_empty() {
             let _ = writeln!(s, "dropped by reason: {}", by.join(", "));
         }
+        if self.decimation > 0 {
+            let _ = writeln!(
+                s,
+                "measurement period {} µs (from utime), {} sample(s) per observer step ({})",
+                self.period_us,
+                self.decimation,
+                self.decimate.name()
+            );
+        } else {
+            let _ = writeln!(s, "measurement period unknown (fewer than 2 samples)");
+        }
         let _ = writeln!(
             s,
-            "utime gaps {} ({} samples missing), stream restarts {}, publish errors {}",
-            self.gaps, self.missed, self.restarts, self.publish_errors
+            "utime gaps {} ({} samples missing), stream restarts {}, observer resets {}, publish errors {}",
+            self.gaps, self.missed, self.restarts, self.resets, self.publish_errors
         );
         if !self.step_ns.is_empty() {
             let _ = writeln!(
                 s,
-                "observer step time: p50 {} ns, p90 {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
+                "observer steps {}, step time: p50 {} ns, p90 {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
+                self.step_ns.len(),
                 self.step_percentile(0.5),
                 self.step_percentile(0.9),
                 self.step_percentile(0.99),
@@ -196,27 +279,120 @@ impl RateLimit {
     }
 }
 
-/// A utime jump back by more than this is a restarted stream (µs).
-const RESTART_BACKSTEP_US: i64 = 1_000_000;
+/// The samples of the observer step being gathered.
+struct Window {
+    /// Mean: running sum of y/N and f/N; last: the latest y and f.
+    y: Vec<f64>,
+    f: Vec<f64>,
+    contact: Vec<bool>,
+    count: u64,
+    /// Window number on the stream's grid (slot / N).
+    index: u128,
+    last_slot: u128,
+    last_utime: i64,
+}
+
+impl Window {
+    fn clear(&mut self) {
+        self.y.iter_mut().for_each(|v| *v = 0.0);
+        self.f.iter_mut().for_each(|v| *v = 0.0);
+        self.contact.iter_mut().for_each(|c| *c = false);
+        self.count = 0;
+    }
+}
+
+/// Copy a measurement into one with enough capacity (no allocation).
+fn copy_measurement(dst: &mut Measurement, src: &Measurement) {
+    dst.utime = src.utime;
+    dst.num_outputs = src.num_outputs;
+    dst.num_inputs = src.num_inputs;
+    dst.num_contacts = src.num_contacts;
+    dst.y.clear();
+    dst.y.extend_from_slice(&src.y);
+    dst.f.clear();
+    dst.f.extend_from_slice(&src.f);
+    dst.contact.clear();
+    dst.contact.extend_from_slice(&src.contact);
+}
+
+/// The stream's period (µs) from increasing utimes (module doc).
+pub fn measured_period(utimes: &[i64]) -> Option<f64> {
+    let mut d = [0i128; PERIOD_SAMPLES];
+    let k = utimes.len().saturating_sub(1).min(PERIOD_SAMPLES);
+    if k == 0 {
+        return None;
+    }
+    for i in 0..k {
+        d[i] = utimes[i + 1] as i128 - utimes[i] as i128;
+    }
+    let d = &mut d[..k];
+    d.sort_unstable();
+    let med = d[(k - 1) / 2] as f64;
+    let tol = 1.0 + 0.01 * med;
+    let (sum, n) = d.iter().map(|&x| x as f64).filter(|x| (x - med).abs() <= tol).fold((0.0, 0.0), |(s, n), x| (s + x, n + 1.0));
+    Some(sum / n)
+}
+
+/// Samples per observer step for period `period_us` (µs) and step `dt`
+/// (s), or the refusal naming both.
+pub fn decimation_factor(period_us: f64, dt: f64) -> Result<u64, String> {
+    let ratio = dt * 1e6 / period_us;
+    let n = ratio.round();
+    if n >= 1.0 && n <= MAX_DECIMATION && (ratio - n).abs() <= (0.01 * n).min(0.25) {
+        return Ok(n as u64);
+    }
+    let hint = if n < 1.0 {
+        format!("--dt must be at least the period ({:e} s)", period_us / 1e6)
+    } else if n > MAX_DECIMATION {
+        format!("--dt may be at most {:e} periods", MAX_DECIMATION)
+    } else {
+        let lo = ratio.floor().max(1.0);
+        format!("--dt must be a whole multiple of it, e.g. {:e} or {:e} s", lo * period_us / 1e6, (lo + 1.0) * period_us / 1e6)
+    };
+    Err(format!(
+        "the measurement period (from utime) is {} µs = {:e} s, and --dt {:e} s is {:.4} periods: {}",
+        period_us,
+        period_us / 1e6,
+        dt,
+        ratio,
+        hint
+    ))
+}
 
 pub struct Node {
     observer: Box<dyn Observer>,
     cfg: ObserverConfig,
     dims: (usize, usize, usize),
     dt_us: f64,
+    decimate: Decimate,
     meas: Measurement,
+    /// Samples held until the period is known.
+    learn: Vec<Measurement>,
+    learn_len: usize,
+    period_us: f64,
+    /// Samples per step; 0 while the period is not known.
+    factor: u64,
+    win: Window,
+    /// utime of the last accepted sample (order check).
+    last_utime: Option<i64>,
+    /// utime and grid slot of the last sample placed into a window.
+    placed: Option<i64>,
+    slot: u128,
+    /// Samples missing since the last estimate.
+    pending_missed: u64,
     est: StateEstimate,
     out: Vec<u8>,
-    last_utime: Option<i64>,
     seq: i64,
     stats: Stats,
     drop_log: [RateLimit; 7],
     gap_log: RateLimit,
     quiet: bool,
+    fatal: Option<String>,
 }
 
 impl Node {
-    pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Node, String> {
+    pub fn new(model: &Model, cfg: &ObserverConfig, decimate: Decimate) -> Result<Node, String> {
+        // The one place the node builds its observer.
         let observer = observer::build(model, cfg).map_err(|e| e.to_string())?;
         let n = model.dof();
         let est = StateEstimate {
@@ -227,22 +403,32 @@ impl Node {
             ..Default::default()
         };
         let (p, s, m) = (model.num_outputs(), model.num_inputs(), model.num_constraints());
-        let meas = Measurement { y: Vec::with_capacity(p), f: Vec::with_capacity(s), contact: Vec::with_capacity(m), ..Default::default() };
+        let empty = || Measurement { y: Vec::with_capacity(p), f: Vec::with_capacity(s), contact: Vec::with_capacity(m), ..Default::default() };
         let out = Vec::with_capacity(est.encoded_size());
         Ok(Node {
             observer,
             cfg: cfg.clone(),
             dims: (p, s, m),
             dt_us: cfg.dt * 1e6,
-            meas,
+            decimate,
+            meas: empty(),
+            learn: (0..PERIOD_SAMPLES).map(|_| empty()).collect(),
+            learn_len: 0,
+            period_us: 0.0,
+            factor: 0,
+            win: Window { y: vec![0.0; p], f: vec![0.0; s], contact: vec![false; m], count: 0, index: 0, last_slot: 0, last_utime: 0 },
+            last_utime: None,
+            placed: None,
+            slot: 0,
+            pending_missed: 0,
             est,
             out,
-            last_utime: None,
             seq: 0,
-            stats: Stats::new(),
+            stats: Stats::new(decimate),
             drop_log: std::array::from_fn(|_| RateLimit::new()),
             gap_log: RateLimit::new(),
             quiet: false,
+            fatal: None,
         })
     }
 
@@ -260,115 +446,280 @@ impl Node {
         (self.observer.q_hat(), self.observer.u_hat())
     }
 
-    fn drop(&mut self, reason: DropReason, detail: impl FnOnce() -> String) -> Option<&[u8]> {
-        self.stats.dropped[reason as usize] += 1;
+    /// Set when the node cannot go on (the stream's period does not fit
+    /// Δt); later messages are ignored.
+    pub fn fatal(&self) -> Option<&str> {
+        self.fatal.as_deref()
+    }
+
+    fn drop(&mut self, reason: DropReason, count: u64, detail: impl FnOnce() -> String) {
+        let c = &mut self.stats.dropped[reason as usize];
+        *c = c.saturating_add(count);
         if !self.quiet {
             self.drop_log[reason as usize].log(Instant::now(), || format!("dropped a message ({}): {}", reason.name(), detail()));
         }
-        None
     }
 
-    /// Handle one raw message. Returns the encoded estimate to publish.
-    pub fn on_message(&mut self, data: &[u8]) -> Option<&[u8]> {
+    /// Handle one raw message; every estimate it completes is passed to
+    /// `publish` (which says whether publishing worked).
+    pub fn on_message(&mut self, data: &[u8], publish: &mut dyn FnMut(&[u8]) -> bool) {
         self.stats.received += 1;
+        if self.fatal.is_some() {
+            return;
+        }
         if let Err(e) = self.meas.decode_into(data) {
             let reason = match e {
                 DecodeError::Fingerprint { .. } => DropReason::Fingerprint,
                 DecodeError::Truncated { .. } => DropReason::Truncated,
                 _ => DropReason::Malformed,
             };
-            return self.drop(reason, || format!("{} ({} bytes)", e, data.len()));
+            return self.drop(reason, 1, || format!("{} ({} bytes)", e, data.len()));
         }
         let (p, s, m) = self.dims;
         let meas = &self.meas;
         if meas.y.len() != p || meas.f.len() != s || meas.contact.len() != m {
             let (a, b, c) = (meas.y.len(), meas.f.len(), meas.contact.len());
-            return self.drop(DropReason::SizeMismatch, || {
+            return self.drop(DropReason::SizeMismatch, 1, || {
                 format!("{} outputs, {} inputs, {} contacts; the model has {}, {}, {}", a, b, c, p, s, m)
             });
         }
         if meas.y.iter().chain(&meas.f).any(|x| !x.is_finite()) {
             let t = meas.utime;
-            return self.drop(DropReason::NonFinite, || format!("NaN or infinity in y or f at utime {}", t));
+            return self.drop(DropReason::NonFinite, 1, || format!("NaN or infinity in y or f at utime {}", t));
         }
         let utime = meas.utime;
-        let mut missed = 0i64;
         if let Some(prev) = self.last_utime {
-            let delta = utime - prev;
+            let delta = utime as i128 - prev as i128;
             if delta < -RESTART_BACKSTEP_US {
-                self.stats.restarts += 1;
-                if !self.quiet {
-                    eprintln!("impactobs-lcm: utime went back from {} to {}: stream restarted, observer reset", prev, utime);
+                self.restart(prev, utime, publish);
+                if self.fatal.is_some() {
+                    return;
                 }
-                self.observer.reset(&self.cfg.q0_hat, &self.cfg.u0_hat);
             } else if delta <= 0 {
-                return self.drop(DropReason::OutOfOrder, || format!("utime {} does not follow {}", utime, prev));
-            } else if delta as f64 > 1.5 * self.dt_us {
-                missed = ((delta as f64 / self.dt_us).round() as i64 - 1).max(1);
-                self.stats.gaps += 1;
-                self.stats.missed += missed as u64;
-                if !self.quiet {
-                    self.gap_log.log(Instant::now(), || {
-                        format!("utime gap: {} samples missing between {} and {} µs", missed, prev, utime)
-                    });
-                }
+                return self.drop(DropReason::OutOfOrder, 1, || format!("utime {} does not follow {}", utime, prev));
             }
         }
-        let sample = Sample { y: &self.meas.y, f: &self.meas.f, contact: &self.meas.contact };
+        self.last_utime = Some(utime);
+        if self.factor == 0 {
+            copy_measurement(&mut self.learn[self.learn_len], &self.meas);
+            self.learn_len += 1;
+            if self.learn_len == PERIOD_SAMPLES {
+                self.settle(publish);
+            }
+            return;
+        }
+        let m = std::mem::take(&mut self.meas);
+        self.place(&m, publish);
+        self.meas = m;
+    }
+
+    /// End of the stream: step what is still held (samples gathered for
+    /// the period, a window that lost its last samples).
+    pub fn finish(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        if self.fatal.is_some() {
+            return;
+        }
+        if self.factor == 0 {
+            if self.learn_len > 0 {
+                self.settle(publish);
+            }
+        } else if self.win.count > 0 {
+            self.close_late(publish);
+        }
+    }
+
+    /// Fix the period and the decimation from the held samples, then
+    /// place them.
+    fn settle(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let n = self.learn_len;
+        let mut utimes = [0i64; PERIOD_SAMPLES];
+        for (t, m) in utimes.iter_mut().zip(&self.learn[..n]) {
+            *t = m.utime;
+        }
+        // A single sample: nothing to measure, step it once at Δt.
+        let period = measured_period(&utimes[..n]).unwrap_or(self.dt_us);
+        match decimation_factor(period, self.cfg.dt) {
+            Ok(f) => self.factor = f,
+            Err(e) => {
+                self.fatal = Some(e);
+                return;
+            }
+        }
+        self.period_us = period;
+        self.stats.period_us = period;
+        self.stats.decimation = self.factor;
+        for i in 0..n {
+            let m = std::mem::take(&mut self.learn[i]);
+            self.place(&m, publish);
+            self.learn[i] = m;
+        }
+        self.learn_len = 0;
+    }
+
+    fn restart(&mut self, prev: i64, utime: i64, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        if self.factor == 0 {
+            self.settle(publish);
+            if self.fatal.is_some() {
+                return;
+            }
+        } else if self.win.count > 0 {
+            self.close_late(publish);
+        }
+        self.stats.restarts += 1;
+        if !self.quiet {
+            eprintln!("impactobs-lcm: utime went back from {} to {}: stream restarted, observer reset", prev, utime);
+        }
+        self.observer.reset(&self.cfg.q0_hat, &self.cfg.u0_hat);
+        self.stats.resets += 1;
+        self.placed = None;
+        self.slot = 0;
+        self.pending_missed = 0;
+    }
+
+    fn add_missed(&mut self, k: u128) {
+        let k = k.min(u64::MAX as u128) as u64;
+        self.stats.missed = self.stats.missed.saturating_add(k);
+        self.pending_missed = self.pending_missed.saturating_add(k);
+    }
+
+    /// Step the current window although its last slots did not arrive;
+    /// its utime is the grid time of its last slot.
+    fn close_late(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let n = self.factor as u128;
+        let end_slot = self.win.index.saturating_mul(n).saturating_add(n - 1);
+        let tail = end_slot.saturating_sub(self.win.last_slot);
+        let t = self.win.last_utime as f64 + tail as f64 * self.period_us;
+        let t = t.round().clamp(i64::MIN as f64, i64::MAX as f64) as i64;
+        self.close(t, publish);
+    }
+
+    /// Put one accepted sample on the grid and into its window.
+    fn place(&mut self, m: &Measurement, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let n = self.factor as u128;
+        let (slot, gap) = match self.placed {
+            None => (0, 0),
+            Some(prev) => {
+                let delta = (m.utime as i128 - prev as i128) as f64;
+                let k = ((delta / self.period_us).round() as u128).max(1);
+                (self.slot.saturating_add(k), k - 1)
+            }
+        };
+        if gap > 0 {
+            self.stats.gaps += 1;
+            if !self.quiet {
+                let prev = self.placed.unwrap_or(0);
+                let t = m.utime;
+                self.gap_log.log(Instant::now(), || format!("utime gap: {} samples missing between {} and {} µs", gap, prev, t));
+            }
+        }
+        let index = slot / n;
+        if self.win.count > 0 && index != self.win.index {
+            // The missing samples at the end of this window belong to it.
+            let end_slot = self.win.index.saturating_mul(n).saturating_add(n - 1);
+            let tail = end_slot.saturating_sub(self.win.last_slot).min(gap);
+            self.add_missed(tail);
+            self.close_late(publish);
+            self.add_missed(gap - tail);
+        } else {
+            self.add_missed(gap);
+        }
+        self.win.index = index;
+        // Sum of x/N rather than x: no overflow for huge finite samples.
+        let nf = self.factor as f64;
+        match self.decimate {
+            Decimate::Mean => {
+                for (a, x) in self.win.y.iter_mut().zip(&m.y) {
+                    *a += x / nf;
+                }
+                for (a, x) in self.win.f.iter_mut().zip(&m.f) {
+                    *a += x / nf;
+                }
+            }
+            Decimate::Last => {
+                self.win.y.copy_from_slice(&m.y);
+                self.win.f.copy_from_slice(&m.f);
+            }
+        }
+        for (a, c) in self.win.contact.iter_mut().zip(&m.contact) {
+            *a |= *c;
+        }
+        self.win.count += 1;
+        self.win.last_slot = slot;
+        self.win.last_utime = m.utime;
+        self.slot = slot;
+        self.placed = Some(m.utime);
+        if slot % n == n - 1 {
+            self.close(m.utime, publish);
+        }
+    }
+
+    /// One observer step on the window, one estimate at `utime`.
+    fn close(&mut self, utime: i64, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let count = self.win.count;
+        if self.decimate == Decimate::Mean && count < self.factor {
+            // A window that lost samples: the mean of those it has.
+            let scale = self.factor as f64 / count as f64;
+            self.win.y.iter_mut().chain(self.win.f.iter_mut()).for_each(|v| *v *= scale);
+        }
+        let sample = Sample { y: &self.win.y, f: &self.win.f, contact: &self.win.contact };
         let t0 = Instant::now();
         let res = self.observer.step(&sample);
         let step_ns = t0.elapsed().as_nanos() as u64;
-        if let Err(e) = res {
-            return self.drop(DropReason::ObserverError, || e.to_string());
+        self.win.clear();
+        let finite = self.observer.q_hat().iter().chain(self.observer.u_hat()).all(|x| x.is_finite());
+        if res.is_ok() && finite {
+            let _ = self.stats.step_ns.record(step_ns.max(1));
+        } else {
+            let why = match res {
+                Err(e) => e.to_string(),
+                Ok(()) => "the estimate became non-finite (NaN or infinity)".to_string(),
+            };
+            self.drop(DropReason::ObserverError, count, || {
+                format!("observer step at utime {} failed: {}; observer reset to its initial estimate", utime, why)
+            });
+            self.observer.reset(&self.cfg.q0_hat, &self.cfg.u0_hat);
+            self.stats.resets += 1;
         }
-        let _ = self.stats.step_ns.record(step_ns.max(1));
-        self.last_utime = Some(utime);
         let est = &mut self.est;
         est.utime = utime;
         est.q.copy_from_slice(self.observer.q_hat());
         est.u.copy_from_slice(self.observer.u_hat());
         est.estimate_offset = self.observer.estimate_offset() as i8;
         est.seq = self.seq;
-        est.missed = missed.min(i32::MAX as i64) as i32;
-        est.dropped = self.stats.dropped_total() as i64;
-        est.step_time_ns = step_ns as i64;
+        est.missed = self.pending_missed.min(i32::MAX as u64) as i32;
+        est.dropped = self.stats.dropped_total().min(i64::MAX as u64) as i64;
+        est.step_time_ns = step_ns.min(i64::MAX as u64) as i64;
+        est.resets = self.stats.resets.min(i32::MAX as u64) as i32;
         self.seq += 1;
+        self.pending_missed = 0;
         // Sizes are fixed at construction, so encoding cannot fail.
-        est.encode_into(&mut self.out).ok()?;
-        Some(&self.out)
-    }
-
-    /// Count a successful or failed publish of the last estimate.
-    pub fn published(&mut self, ok: bool) {
-        if ok {
-            self.stats.published += 1;
-        } else {
-            self.stats.publish_errors += 1;
+        if est.encode_into(&mut self.out).is_ok() {
+            let ok = publish(&self.out);
+            if ok {
+                self.stats.published += 1;
+            } else {
+                self.stats.publish_errors += 1;
+            }
         }
     }
 }
 
-/// Subscribe `node` to `in_channel` on `lcm`: each measurement is stepped
-/// and its estimate published on `out_channel` — on `output` if given
-/// (replay into a log), else on the instance that received it.
-pub fn attach(
-    lcm: &mut Lcm,
-    node: &Arc<Mutex<Node>>,
-    in_channel: &str,
-    out_channel: &str,
-    output: Option<Lcm>,
-) -> Result<SubscriptionId, LcmError> {
+/// Subscribe `node` to `in_channel` on `lcm`: each measurement is handled
+/// and its estimates published on `out_channel` of the same instance.
+pub fn attach(lcm: &mut Lcm, node: &Arc<Mutex<Node>>, in_channel: &str, out_channel: &str) -> Result<SubscriptionId, LcmError> {
     let out_ch = lcm::channel(out_channel)?;
     lcm::channel(in_channel)?;
     let node = Arc::clone(node);
     lcm.subscribe(&lcm::exact_channel_regex(in_channel), move |msg, publisher| {
         let mut n = node.lock().unwrap_or_else(|p| p.into_inner());
-        let ok = n.on_message(msg.data).map(|buf| match &output {
-            Some(out) => out.publish(&out_ch, buf).is_ok(),
-            None => publisher.publish(&out_ch, buf).is_ok(),
-        });
-        if let Some(ok) = ok {
-            n.published(ok);
-        }
+        n.on_message(msg.data, &mut |buf| publisher.publish(&out_ch, buf).is_ok());
     })
+}
+
+/// [`Node::finish`] publishing on `lcm` (the end of a live stream).
+pub fn finish_on(lcm: &Lcm, node: &Arc<Mutex<Node>>, out_channel: &str) -> Result<(), LcmError> {
+    let out_ch = lcm::channel(out_channel)?;
+    let mut n = node.lock().unwrap_or_else(|p| p.into_inner());
+    n.finish(&mut |buf| lcm.publish(&out_ch, buf).is_ok());
+    Ok(())
 }

@@ -132,6 +132,7 @@ fn rand_estimate(rng: &mut StdRng) -> StateEstimate {
         missed: rng.gen(),
         dropped: rng.gen(),
         step_time_ns: rng.gen(),
+        resets: rng.gen(),
     }
 }
 
@@ -146,7 +147,7 @@ fn meas_text(m: &Measurement) -> String {
 
 fn est_text(e: &StateEstimate) -> String {
     format!(
-        "{} {}{}{} {} {} {} {} {} {}",
+        "{} {}{}{} {} {} {} {} {} {} {}",
         e.utime,
         e.num_dof,
         bits(&e.q),
@@ -156,7 +157,8 @@ fn est_text(e: &StateEstimate) -> String {
         e.seq,
         e.missed,
         e.dropped,
-        e.step_time_ns
+        e.step_time_ns,
+        e.resets
     )
 }
 

@@ -3,7 +3,9 @@
 //! C publisher → node → C++ and Python subscribers at 20 kHz, compared
 //! with the in-process observer; the live stream logged and replayed
 //! offline; lcm-logplayer and Python's lcm.EventLog on the
-//! replay's output; bad messages of every kind against the running node.
+//! replay's output; a second node at dt = 1 ms decimating the same 20 kHz
+//! stream, live and replayed, against an explicit decimation; bad messages
+//! of every kind against the running node.
 
 mod common;
 
@@ -24,6 +26,7 @@ use std::time::{Duration, Instant};
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0&recv_buf_size=4194304";
 const MEAS: &str = "IMPACTOBS_MEASUREMENT";
 const EST: &str = "IMPACTOBS_ESTIMATE";
+const EST_1MS: &str = "IMPACTOBS_ESTIMATE_1MS";
 
 /// The two tests share one multicast group and a 2-core machine: one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -92,10 +95,14 @@ fn stop(p: &mut Proc, sig: i32) {
 }
 
 fn estimates_in(path: &Path) -> Vec<(i64, StateEstimate)> {
+    estimates_on(path, EST)
+}
+
+fn estimates_on(path: &Path, channel: &str) -> Vec<(i64, StateEstimate)> {
     EventLog::read_all(path)
         .unwrap()
         .into_iter()
-        .filter(|e| e.channel == EST)
+        .filter(|e| e.channel == channel)
         .map(|e| (e.timestamp, StateEstimate::decode(&e.data).unwrap()))
         .collect()
 }
@@ -155,6 +162,11 @@ fn udpm_interop_at_20_khz_live_then_replayed() {
     ready_rx.recv_timeout(Duration::from_secs(20)).unwrap();
     let summary = d.join("live-summary.json");
     let mut node = start_node(&ns, &node_flags(&model_path, kind, dt, &summary));
+    // The seed's observer step on the same stream: 20 samples per step.
+    let summary_1ms = d.join("live-1ms-summary.json");
+    let mut flags_1ms = node_flags(&model_path, kind, 1e-3, &summary_1ms);
+    flags_1ms.extend(["--out".to_string(), EST_1MS.to_string()]);
+    let mut node_1ms = start_node(&ns, &flags_1ms);
     let cpp_out = d.join("cpp.txt");
     let mut c = ns.command(&cpp_sub);
     sub_args(&mut c, EST, &cpp_out, n, 5000);
@@ -183,6 +195,7 @@ fn udpm_interop_at_20_khz_live_then_replayed() {
         eprintln!("{}: {}", p.name, rest.trim());
     }
     stop(&mut node, libc::SIGTERM);
+    stop(&mut node_1ms, libc::SIGTERM);
     stop_rec.store(true, Ordering::SeqCst);
     recorder.join().unwrap();
 
@@ -260,6 +273,29 @@ fn udpm_interop_at_20_khz_live_then_replayed() {
     let st = player_sub.wait(Duration::from_secs(60));
     assert!(st.success(), "C++ subscriber of lcm-logplayer: {}", st);
     same_estimates("lcm-logplayer of the replay log", &common::read_recs(&played_out, model.dof()), &cpp_recs);
+
+    // ---- the decimating node (dt = 1 ms), live and replayed
+    let s = common::summary_json(&summary_1ms);
+    assert_eq!((s["received"].as_u64(), s["published"].as_u64()), (Some(n as u64), Some(n as u64 / 20)), "{}", s);
+    assert_eq!((s["period_us"].as_f64(), s["decimation"].as_u64(), s["gaps"].as_u64()), (Some(50.0), Some(20), Some(0)), "{}", s);
+    let (_, cfg_1ms) = obs_args(&model_path, kind, 1e-3).build().unwrap();
+    let dec = common::decimate_explicitly(&msgs, 50, 20, impactobs_lcm::node::Decimate::Mean);
+    let reference_1ms = common::reference(&model, &cfg_1ms, &dec);
+    let live_1ms: Vec<Rec> = estimates_on(&live_log, EST_1MS).iter().map(|(_, e)| Rec::from_estimate(e)).collect();
+    common::assert_matches_reference("live node at dt = 1 ms (recorded)", &live_1ms, &reference_1ms);
+    let replay_1ms = d.join("replay-1ms.lcmlog");
+    let st = Command::new(common::node_bin())
+        .arg("replay")
+        .args(&flags_1ms)
+        .arg("--input")
+        .arg(&live_log)
+        .arg("--output")
+        .arg(&replay_1ms)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let replayed_1ms: Vec<Rec> = estimates_on(&replay_1ms, EST_1MS).iter().map(|(_, e)| Rec::from_estimate(e)).collect();
+    same_estimates("replay vs live at dt = 1 ms", &replayed_1ms, &live_1ms);
 }
 
 /// Publish raw messages from a thread inside the namespace, each followed
@@ -323,8 +359,8 @@ fn bad_messages_are_dropped_counted_and_survived() {
         bad.push(("non_finite", m.encode().unwrap()));
     }
 
-    // Drive it: good[0], then (bad, next good) pairs, with one gap and one
-    // repeated utime on the way.
+    // Drive it: the first good samples, then (bad, next good) pairs, with
+    // one gap and one repeated utime on the way.
     let mut sent_good: Vec<Measurement> = Vec::new();
     let mut expect_drop: std::collections::BTreeMap<&str, u64> = Default::default();
     let answers: Vec<StateEstimate> = ns.run(|| {
@@ -332,7 +368,7 @@ fn bad_messages_are_dropped_counted_and_survived() {
         let got: Arc<Mutex<Vec<StateEstimate>>> = Arc::default();
         let g = Arc::clone(&got);
         lcm.subscribe(EST, move |m, _| g.lock().unwrap().push(StateEstimate::decode(m.data).unwrap())).unwrap();
-        let mut k = 0;
+        let mut k = impactobs_lcm::node::PERIOD_SAMPLES - 1;
         let send_good = |lcm: &mut Lcm, m: &Measurement, sent: &mut Vec<Measurement>| {
             lcm.publish_str(MEAS, &m.encode().unwrap()).unwrap();
             sent.push(m.clone());
@@ -342,7 +378,13 @@ fn bad_messages_are_dropped_counted_and_survived() {
                 lcm.handle_timeout(100).unwrap();
             }
         };
-        send_good(&mut lcm, &good[0], &mut sent_good);
+        // The node holds the first samples until it has the stream's period.
+        let k0 = impactobs_lcm::node::PERIOD_SAMPLES;
+        for m in &good[..k0 - 1] {
+            lcm.publish_str(MEAS, &m.encode().unwrap()).unwrap();
+            sent_good.push(m.clone());
+        }
+        send_good(&mut lcm, &good[k], &mut sent_good);
         for (reason, bytes) in &bad {
             lcm.publish_str(MEAS, bytes).unwrap();
             *expect_drop.entry(*reason).or_default() += 1;

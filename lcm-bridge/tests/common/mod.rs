@@ -7,6 +7,7 @@ use impactobs_core::excitation::Chapter7Excitation;
 use impactobs_core::model::Model;
 use impactobs_core::observer::{self, ObserverConfig, Sample};
 use impactobs_core::paoli_schatzman::PaoliSchatzman;
+use impactobs_lcm::node::Decimate;
 use impactobs_lcm::Measurement;
 use std::ffi::OsStr;
 use std::fs::File;
@@ -446,4 +447,51 @@ pub fn thesis_model_file(dir: &Path) -> (PathBuf, Model) {
 pub fn summary_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("summary {}: {}", path.display(), e));
     serde_json::from_str(&text).unwrap()
+}
+
+/// Explicit decimation, independent of the node's incremental grid: sample
+/// at utime t is slot (t − t0)/period (whole multiples in these streams),
+/// window slot/n; per window the mean (Σ x/n, times n/count when samples
+/// are missing) or the last y and f, the OR of the contact flags, and the
+/// utime of the window's last slot.
+pub fn decimate_explicitly(msgs: &[Measurement], period_us: i64, n: i64, d: Decimate) -> Vec<Measurement> {
+    let t0 = msgs[0].utime;
+    let mut out: Vec<(i64, Measurement, i64, i64)> = Vec::new();
+    for m in msgs {
+        assert_eq!((m.utime - t0) % period_us, 0);
+        let slot = (m.utime - t0) / period_us;
+        let w = slot / n;
+        if out.last().map(|o| o.0) != Some(w) {
+            let mut z = m.clone();
+            z.y.iter_mut().chain(z.f.iter_mut()).for_each(|v| *v = 0.0);
+            z.contact.iter_mut().for_each(|c| *c = false);
+            out.push((w, z, 0, 0));
+        }
+        let (_, acc, count, last) = out.last_mut().unwrap();
+        for (a, x) in acc.y.iter_mut().zip(&m.y).chain(acc.f.iter_mut().zip(&m.f)) {
+            match d {
+                Decimate::Mean => *a += x / n as f64,
+                Decimate::Last => *a = *x,
+            }
+        }
+        for (a, c) in acc.contact.iter_mut().zip(&m.contact) {
+            *a |= *c;
+        }
+        *count += 1;
+        *last = slot;
+        acc.utime = m.utime;
+    }
+    out.into_iter()
+        .map(|(w, mut m, count, last)| {
+            if d == Decimate::Mean && count < n {
+                let s = n as f64 / count as f64;
+                m.y.iter_mut().chain(m.f.iter_mut()).for_each(|v| *v *= s);
+            }
+            let end = w * n + n - 1;
+            if last != end {
+                m.utime = t0 + end * period_us;
+            }
+            m
+        })
+        .collect()
 }

@@ -84,6 +84,7 @@ static int encode(const char *type, FILE *in, FILE *out)
             e.missed = (int32_t) rd_int(in);
             e.dropped = rd_int(in);
             e.step_time_ns = rd_int(in);
+            e.resets = (int32_t) rd_int(in);
             int len = impactobs_state_estimate_t_encoded_size(&e);
             void *buf = malloc(len);
             if (impactobs_state_estimate_t_encode(buf, 0, len, &e) != len) return 1;
@@ -122,8 +123,8 @@ static int decode(const char *type, FILE *in, FILE *out)
                 fprintf(out, "%" PRId64 " %d", e.utime, e.num_dof);
                 for (int i = 0; i < e.num_dof; i++) wr_double(out, e.q[i]);
                 for (int i = 0; i < e.num_dof; i++) wr_double(out, e.u[i]);
-                fprintf(out, " %d %d %" PRId64 " %d %" PRId64 " %" PRId64 "\n", e.observer, e.estimate_offset,
-                        e.seq, e.missed, e.dropped, e.step_time_ns);
+                fprintf(out, " %d %d %" PRId64 " %d %" PRId64 " %" PRId64 " %d\n", e.observer, e.estimate_offset,
+                        e.seq, e.missed, e.dropped, e.step_time_ns, e.resets);
                 impactobs_state_estimate_t_decode_cleanup(&e);
             }
         }
