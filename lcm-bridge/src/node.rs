@@ -31,6 +31,14 @@
 //! earlier than the last one is a restarted stream: the pending window is
 //! stepped, the observer reset and the grid restarted.
 //!
+//! Once the period is known, a sample after a gap or a jump back is held
+//! until the next sample decides: if that one lies between the last
+//! accepted sample and the held one (gap) or after the last accepted
+//! sample (jump back), the held utime was corrupt and the held sample is
+//! dropped as `out_of_order`; otherwise the gap or restart stands. So one
+//! corrupt utime costs one sample, not the samples up to it, and the
+//! estimate after a real gap comes one sample later.
+//!
 //! # Observer errors
 //!
 //! A step that fails, or that leaves a non-finite estimate (e.g. from a
@@ -279,6 +287,12 @@ impl RateLimit {
     }
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Discontinuity {
+    Gap,
+    Restart,
+}
+
 /// The samples of the observer step being gathered.
 struct Window {
     /// Mean: running sum of y/N and f/N; last: the latest y and f.
@@ -380,6 +394,11 @@ pub struct Node {
     slot: u128,
     /// Samples missing since the last estimate.
     pending_missed: u64,
+    /// A sample after a gap or jump back, until the next one confirms it.
+    held: Option<Discontinuity>,
+    held_meas: Measurement,
+    held_dropped: bool,
+    held_new: bool,
     est: StateEstimate,
     out: Vec<u8>,
     seq: i64,
@@ -421,6 +440,10 @@ impl Node {
             placed: None,
             slot: 0,
             pending_missed: 0,
+            held: None,
+            held_meas: empty(),
+            held_dropped: false,
+            held_new: false,
             est,
             out,
             seq: 0,
@@ -464,6 +487,8 @@ impl Node {
     /// `publish` (which says whether publishing worked).
     pub fn on_message(&mut self, data: &[u8], publish: &mut dyn FnMut(&[u8]) -> bool) {
         self.stats.received += 1;
+        self.held_dropped = false;
+        self.held_new = false;
         if self.fatal.is_some() {
             return;
         }
@@ -488,15 +513,23 @@ impl Node {
             return self.drop(DropReason::NonFinite, 1, || format!("NaN or infinity in y or f at utime {}", t));
         }
         let utime = meas.utime;
+        if self.held.is_some() {
+            self.resolve_held(utime, publish);
+        }
         if let Some(prev) = self.last_utime {
             let delta = utime as i128 - prev as i128;
             if delta < -RESTART_BACKSTEP_US {
+                if self.factor > 0 {
+                    return self.hold(Discontinuity::Restart);
+                }
                 self.restart(prev, utime, publish);
                 if self.fatal.is_some() {
                     return;
                 }
             } else if delta <= 0 {
                 return self.drop(DropReason::OutOfOrder, 1, || format!("utime {} does not follow {}", utime, prev));
+            } else if self.factor > 0 && delta as f64 > 1.5 * self.period_us {
+                return self.hold(Discontinuity::Gap);
             }
         }
         self.last_utime = Some(utime);
@@ -513,6 +546,61 @@ impl Node {
         self.meas = m;
     }
 
+    /// Whether a sample after a gap or a jump back is held, waiting for
+    /// the next one to confirm it.
+    pub fn holding(&self) -> bool {
+        self.held.is_some()
+    }
+
+    /// Whether the last message dropped the held sample (its utime was
+    /// contradicted by the next sample) rather than, or besides, itself.
+    pub fn dropped_held(&self) -> bool {
+        self.held_dropped
+    }
+
+    /// Whether the last message is the one now held.
+    pub fn held_last(&self) -> bool {
+        self.held_new
+    }
+
+    fn hold(&mut self, kind: Discontinuity) {
+        copy_measurement(&mut self.held_meas, &self.meas);
+        self.held = Some(kind);
+        self.held_new = true;
+    }
+
+    /// The sample after a discontinuity decides it: one between the last
+    /// accepted sample and a gap's far end, or one after the last accepted
+    /// sample for a jump back, shows the held utime was corrupt (it is
+    /// dropped as out of order); anything else confirms it.
+    fn resolve_held(&mut self, next: i64, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let (Some(kind), Some(prev)) = (self.held, self.last_utime) else { return };
+        let h = self.held_meas.utime;
+        let corrupt = match kind {
+            Discontinuity::Gap => prev < next && next < h,
+            Discontinuity::Restart => next > prev,
+        };
+        if corrupt {
+            self.held = None;
+            self.held_dropped = true;
+            return self.drop(DropReason::OutOfOrder, 1, || {
+                format!("utime {} lies off the stream ({} before it, {} after it)", h, prev, next)
+            });
+        }
+        self.accept_held(publish);
+    }
+
+    fn accept_held(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let Some(kind) = self.held.take() else { return };
+        let m = std::mem::take(&mut self.held_meas);
+        if kind == Discontinuity::Restart {
+            self.restart(self.last_utime.unwrap_or(m.utime), m.utime, publish);
+        }
+        self.last_utime = Some(m.utime);
+        self.place(&m, publish);
+        self.held_meas = m;
+    }
+
     /// End of the stream: step what is still held (samples gathered for
     /// the period, a window that lost its last samples).
     pub fn finish(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
@@ -523,7 +611,11 @@ impl Node {
             if self.learn_len > 0 {
                 self.settle(publish);
             }
-        } else if self.win.count > 0 {
+            return;
+        }
+        // A discontinuity no later sample contradicted stands.
+        self.accept_held(publish);
+        if self.win.count > 0 {
             self.close_late(publish);
         }
     }
@@ -670,11 +762,11 @@ impl Node {
         if res.is_ok() && finite {
             let _ = self.stats.step_ns.record(step_ns.max(1));
         } else {
-            let why = match res {
-                Err(e) => e.to_string(),
-                Ok(()) => "the estimate became non-finite (NaN or infinity)".to_string(),
-            };
             self.drop(DropReason::ObserverError, count, || {
+                let why = match res {
+                    Err(e) => e.to_string(),
+                    Ok(()) => "the estimate became non-finite (NaN or infinity)".to_string(),
+                };
                 format!("observer step at utime {} failed: {}; observer reset to its initial estimate", utime, why)
             });
             self.observer.reset(&self.cfg.q0_hat, &self.cfg.u0_hat);

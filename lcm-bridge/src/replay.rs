@@ -51,6 +51,16 @@ pub struct ReplayReport {
 }
 
 impl ReplayReport {
+    fn note_drop(&mut self, d: DroppedEvent, count: u64, quiet: bool) {
+        self.dropped_events += count;
+        if !quiet && self.dropped.len() < PRINTED {
+            eprintln!("impactobs-lcm: replay: measurement event {} at offset {} dropped ({})", d.eventnum, d.offset, d.reason);
+        }
+        if self.dropped.len() < LISTED {
+            self.dropped.push(d);
+        }
+    }
+
     /// Everything in the log went through: nothing skipped, dropped or
     /// unwritten, and the whole log was read.
     pub fn complete(&self) -> bool {
@@ -168,6 +178,8 @@ pub fn replay(
     let in_ch = in_channel.as_bytes();
     let out_ch = out_channel.as_bytes();
     let mut last_ts = 0i64;
+    // Offset and number of the event the node holds (node::Node::holding).
+    let mut held: Option<(u64, i64)> = None;
     let write = |rep: &mut ReplayReport, writer: &mut LogWriter, ts: i64, buf: &[u8]| {
         let at = writer.offset();
         match writer.write_event(ts, out_ch, buf) {
@@ -208,20 +220,23 @@ pub fn replay(
                     return Err(e.to_string());
                 }
                 let after = node.stats().dropped;
-                if let Some(r) = DropReason::ALL.iter().find(|r| after[**r as usize] > before[**r as usize]) {
-                    let n: u64 = after.iter().zip(&before).map(|(a, b)| a - b).sum();
-                    rep.dropped_events += n;
-                    if rep.dropped.len() < LISTED {
-                        rep.dropped.push(DroppedEvent { offset: ev.offset, eventnum: ev.eventnum, reason: r.name() });
+                let mut new: [u64; 7] = std::array::from_fn(|i| after[i] - before[i]);
+                // A sample held after a discontinuity and then found corrupt
+                // is reported at its own offset.
+                if node.dropped_held() {
+                    new[DropReason::OutOfOrder as usize] -= 1;
+                    if let Some((offset, eventnum)) = held.take() {
+                        rep.note_drop(DroppedEvent { offset, eventnum, reason: DropReason::OutOfOrder.name() }, 1, quiet);
                     }
-                    if !quiet && rep.dropped.len() <= PRINTED {
-                        eprintln!(
-                            "impactobs-lcm: replay: measurement event {} at offset {} dropped ({})",
-                            ev.eventnum,
-                            ev.offset,
-                            r.name()
-                        );
-                    }
+                }
+                if let Some(r) = DropReason::ALL.iter().find(|r| new[**r as usize] > 0) {
+                    let n = new.iter().sum();
+                    rep.note_drop(DroppedEvent { offset: ev.offset, eventnum: ev.eventnum, reason: r.name() }, n, quiet);
+                }
+                if node.held_last() {
+                    held = Some((ev.offset, ev.eventnum));
+                } else if !node.holding() {
+                    held = None;
                 }
             }
             Item::Skipped(s) => {

@@ -274,10 +274,9 @@ fn replay_resyncs_after_a_damaged_sync_word_and_bit_flips() {
     assert_eq!(recs[1000].missed, 1, "the lost sample is a reported gap");
 
     // Random bit flips in 30 events: every event left intact is stepped
-    // (its utime is among the estimates) or, when a flipped utime before
-    // it ran ahead of the stream, dropped as out of order and listed with
-    // its offset; the rest is skipped or dropped; all of it is reported
-    // with a non-zero exit.
+    // (its utime is among the estimates; a flipped utime costs only its
+    // own sample), the rest is skipped or dropped, and all of it is
+    // reported with a non-zero exit.
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(17);
     let mut b = std::fs::read(&input).unwrap();
     let mut hit = std::collections::BTreeSet::new();
@@ -295,13 +294,15 @@ fn replay_resyncs_after_a_damaged_sync_word_and_bit_flips() {
     let s = common::summary_json(&summary);
     let got: std::collections::BTreeSet<i64> = estimates(&out).iter().map(|e| e.utime).collect();
     let r = &s["replay"];
-    let listed = |k: usize, why: &str| {
-        r["dropped"].as_array().unwrap().iter().any(|e| e["offset"] == layout[k].0 && e["reason"] == why)
-    };
     for (k, m) in msgs.iter().enumerate() {
         if !hit.contains(&k) {
-            assert!(got.contains(&m.utime) || listed(k, "out_of_order"), "intact measurement {} (utime {}) lost", k, m.utime);
+            assert!(got.contains(&m.utime), "intact measurement {} (utime {}) lost: {}", k, m.utime, r);
         }
+    }
+    // Whatever was dropped is a damaged event, listed at its own offset.
+    for e in r["dropped"].as_array().unwrap() {
+        let k = layout.iter().position(|l| e["offset"] == l.0).unwrap_or_else(|| panic!("{} is no event offset", e));
+        assert!(hit.contains(&k), "intact event {} listed as dropped: {}", k, e);
     }
     let lost = r["skipped_regions"].as_u64().unwrap() + r["dropped_events"].as_u64().unwrap();
     assert!(lost > 0, "{}", r);

@@ -396,7 +396,10 @@ fn bad_messages_are_dropped_counted_and_survived() {
         *expect_drop.entry("out_of_order").or_default() += 1;
         // Skip 5 samples: a gap.
         k += 6;
-        send_good(&mut lcm, &good[k], &mut sent_good);
+        // The node holds the sample after a gap until the next one
+        // confirms the gap; both estimates come then.
+        lcm.publish_str(MEAS, &good[k].encode().unwrap()).unwrap();
+        sent_good.push(good[k].clone());
         k += 1;
         send_good(&mut lcm, &good[k], &mut sent_good);
         // Nothing more arrives (no estimate for any bad message).

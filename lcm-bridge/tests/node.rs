@@ -385,3 +385,33 @@ fn a_huge_finite_measurement_is_an_observer_error_that_resets_the_observer() {
         assert!(reset_kinds.contains(&k), "{} did not fail on 1e308: {:?}", k, reset_kinds);
     }
 }
+
+#[test]
+fn a_corrupt_utime_costs_only_its_own_sample() {
+    // One utime 300 µs ahead (< 1 s: the samples after it would look out
+    // of order), one 2^40 µs ahead, one 5 s back (would look like a
+    // restart): each is contradicted by the next sample and dropped alone.
+    let model = Model::thesis_oscillator();
+    let cfg = config(&model, ObserverKind::TanwaniFull, 5e-5);
+    let msgs = common::oscillator_stream(&model, 5e-5, 300);
+    let mut bad = msgs.clone();
+    bad[50].utime += 300;
+    bad[120].utime += 1 << 40;
+    bad[200].utime -= 5_000_000;
+    let (est, stats) = through_node(&model, &cfg, &bad);
+    assert_eq!((stats.dropped(DropReason::OutOfOrder), stats.dropped_total()), (3, 3));
+    assert_eq!((stats.restarts, stats.resets, stats.gaps, stats.missed), (0, 0, 3, 3));
+    let kept: Vec<Measurement> = msgs.iter().enumerate().filter(|(k, _)| ![50, 120, 200].contains(k)).map(|(_, m)| m.clone()).collect();
+    let recs: Vec<common::Rec> = est.iter().map(common::Rec::from_estimate).collect();
+    common::assert_matches_reference("stream with corrupt utimes", &recs, &common::reference(&model, &cfg, &kept));
+    // A real gap, and a real restart, still stand (the sample after each
+    // confirms it).
+    let mut real = msgs.clone();
+    real.drain(100..110);
+    for m in real[150..].iter_mut() {
+        m.utime -= 5_000_000;
+    }
+    let (est, stats) = through_node(&model, &cfg, &real);
+    assert_eq!((stats.gaps, stats.missed, stats.restarts, stats.dropped_total()), (1, 10, 1, 0));
+    assert_eq!(est.len(), real.len());
+}
