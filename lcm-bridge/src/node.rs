@@ -352,7 +352,7 @@ pub fn measured_period(utimes: &[i64]) -> Option<f64> {
 pub fn decimation_factor(period_us: f64, dt: f64) -> Result<u64, String> {
     let ratio = dt * 1e6 / period_us;
     let n = ratio.round();
-    if n >= 1.0 && n <= MAX_DECIMATION && (ratio - n).abs() <= (0.01 * n).min(0.25) {
+    if (1.0..=MAX_DECIMATION).contains(&n) && (ratio - n).abs() <= (0.01 * n).min(0.25) {
         return Ok(n as u64);
     }
     let hint = if n < 1.0 {

@@ -151,6 +151,10 @@ fn bad_arguments_are_clear_errors() {
     fails_with(&mut live(&bad_model, "simulation", "1e-3"), "model field");
     fails_with(&mut live(&model, "kalman", "1e-3"), "unknown observer `kalman`");
     fails_with(&mut live(&model, "simulation", "-1"), "--dt must be a positive");
+    // Issue 10 item 1 for the node: no gain design (nalgebra's SVD panicked) for a dt no stream can have.
+    for dt in ["5e-324", "1e-310", "1e-7"] {
+        fails_with(&mut live(&model, "passivity", dt), "shorter than 1 µs, the resolution of utime");
+    }
     // Gains of the wrong size for this model: the observer refuses them.
     let gains = d.join("gains.json");
     std::fs::write(
@@ -290,7 +294,7 @@ fn replay_resyncs_after_a_damaged_sync_word_and_bit_flips() {
     let flipped = d.join("flipped.lcmlog");
     std::fs::write(&flipped, &b).unwrap();
     let out = d.join("out2.lcmlog");
-    exits_with(&mut replay_cmd(&model_path, kind.name(), &dt.to_string(), &flipped, &out, &summary).arg("--quiet"), 1, "replay incomplete");
+    exits_with(replay_cmd(&model_path, kind.name(), &dt.to_string(), &flipped, &out, &summary).arg("--quiet"), 1, "replay incomplete");
     let s = common::summary_json(&summary);
     let got: std::collections::BTreeSet<i64> = estimates(&out).iter().map(|e| e.utime).collect();
     let r = &s["replay"];
