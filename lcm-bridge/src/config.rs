@@ -16,7 +16,8 @@ pub struct ObserverArgs {
     /// tanwani-full, passivity, extended-passivity, deadbeat.
     #[arg(long, value_name = "KIND")]
     pub observer: String,
-    /// Observer step Δt (s): the measurement period.
+    /// Observer step Δt (s): the measurement period, or a whole multiple
+    /// N of it (the node then steps once per N samples, see --decimate).
     #[arg(long, value_name = "H", allow_hyphen_values = true)]
     pub dt: f64,
     /// Gains from `impactobs design --json` (passivity-type observers;
