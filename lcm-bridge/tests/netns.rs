@@ -5,7 +5,8 @@
 //! offline; lcm-logplayer and Python's lcm.EventLog on the
 //! replay's output; a second node at dt = 1 ms decimating the same 20 kHz
 //! stream, live and replayed, against an explicit decimation; bad messages
-//! of every kind against the running node.
+//! of every kind against the running node; a stream whose period does not
+//! fit --dt refused live.
 
 mod common;
 
@@ -28,7 +29,7 @@ const MEAS: &str = "IMPACTOBS_MEASUREMENT";
 const EST: &str = "IMPACTOBS_ESTIMATE";
 const EST_1MS: &str = "IMPACTOBS_ESTIMATE_1MS";
 
-/// The two tests share one multicast group and a 2-core machine: one at a time.
+/// The tests share one multicast group and a 2-core machine: one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
 fn obs_args(model: &Path, kind: ObserverKind, dt: f64) -> ObserverArgs {
@@ -433,4 +434,35 @@ fn bad_messages_are_dropped_counted_and_survived() {
     assert_eq!(s["received"], (sent_good.len() + bad.len() + 1) as u64);
     assert_eq!(s["published"], sent_good.len() as u64);
     assert_eq!((s["gaps"].as_u64(), s["missed_samples"].as_u64()), (Some(1), Some(5)));
+}
+
+/// A live stream whose period does not fit --dt: the node says so, naming
+/// both, and exits with status 2 (after its summary).
+#[test]
+fn live_node_refuses_a_stream_whose_period_does_not_fit_dt() {
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let Some(ns) = Netns::new() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let (model_path, model) = common::thesis_model_file(dir.path());
+    let summary = dir.path().join("summary.json");
+    let mut cmd = ns.command(common::node_bin());
+    cmd.args(node_flags(&model_path, ObserverKind::Simulation, 3.3e-4, &summary)).args(["--lcm-url", URL]);
+    cmd.stderr(Stdio::piped());
+    let mut p = Proc::spawn("impactobs-lcm", &mut cmd);
+    let mut err = BufReader::new(p.child.stderr.take().unwrap());
+    Proc::wait_for_line("impactobs-lcm", &mut err, "listening on", Duration::from_secs(20));
+    let msgs = common::oscillator_stream(&model, 5e-5, 40);
+    ns.run(|| {
+        let lcm = Lcm::new(URL).unwrap();
+        for m in &msgs {
+            lcm.publish_str(MEAS, &m.encode().unwrap()).unwrap();
+            std::thread::sleep(Duration::from_micros(50));
+        }
+    });
+    let st = p.wait(Duration::from_secs(20));
+    let mut rest = String::new();
+    let _ = std::io::Read::read_to_string(&mut err, &mut rest);
+    assert_eq!(st.code(), Some(2), "{}", rest);
+    assert!(rest.contains("the measurement period (from utime) is 50 µs = 5e-5 s, and --dt 3.3e-4 s is 6.6000 periods"), "{}", rest);
+    assert_eq!(common::summary_json(&summary)["published"], 0);
 }
