@@ -18,11 +18,12 @@
 //! measurement at `--dt`, checks them with the eigenvalue certificate and
 //! embeds them in resources/gains.json (and as parameter start values).
 
-use impactobs_core::observer::ObserverKind;
+use impactobs_core::observer::{self, ObserverConfig, ObserverKind};
 use impactobs_core::Model;
 use impactobs_model_description::bundle::{bundle, check_c_runtime_only};
 use impactobs_model_description::defaults::default_gains;
 use impactobs_model_description::layout::DEFAULT_OBSERVER_DT;
+use impactobs_model_description::{GainsFile, Parameters};
 use std::path::PathBuf;
 
 pub const SO_NAME: &str = "libimpactobs_fmu.so";
@@ -80,6 +81,29 @@ fn default_so() -> Result<PathBuf, String> {
     })
 }
 
+/// Whether the observer FMU can initialise with `kind` selected and its
+/// default parameters: what fmi2ExitInitializationMode does (passivity-type
+/// gains must be certified, then the core builds the observer).
+fn observer_runs(model: &Model, gains: &GainsFile, kind: ObserverKind) -> Result<(), String> {
+    if kind.is_passivity_type() {
+        match gains.entry(kind) {
+            Some(e) if e.certified => {}
+            Some(e) => return Err(format!("no certified gains ({})", e.note.as_deref().unwrap_or("LMI not feasible"))),
+            None => return Err("no certified gains".into()),
+        }
+    }
+    let p = Parameters::new(model, gains)?;
+    let cfg = ObserverConfig {
+        kind,
+        dt: p.dt,
+        gains: p.gains[kind as usize].clone(),
+        q0_hat: p.q0_hat.clone(),
+        u0_hat: p.u0_hat.clone(),
+        contact_threshold: p.contact_threshold,
+    };
+    observer::build(model, &cfg).map(|_| ()).map_err(|e| e.to_string())
+}
+
 pub fn run(args: Args) -> Result<(), String> {
     if !(args.dt > 0.0 && args.dt.is_finite()) {
         return Err(format!("--dt must be positive, got {}", args.dt));
@@ -102,6 +126,19 @@ pub fn run(args: Args) -> Result<(), String> {
     let so_bytes = std::fs::read(&so).map_err(|e| format!("cannot read the FMU library {}: {}", so.display(), e))?;
     check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
     let gains = default_gains(&model, args.dt, default_observer);
+    let chosen = ObserverKind::from_name(&gains.default_observer).ok_or("internal: unknown default observer")?;
+    // Never write an FMU whose default observer cannot initialise.
+    if let Err(why) = observer_runs(&model, &gains, chosen) {
+        let runs: Vec<&str> = ObserverKind::ALL.iter().filter(|&&k| observer_runs(&model, &gains, k).is_ok()).map(|k| k.name()).collect();
+        return Err(format!(
+            "the {} observer cannot run on model `{}` at dt = {}: {}; observers that can: {} (pass one with --observer)",
+            chosen,
+            model.name,
+            args.dt,
+            why,
+            if runs.is_empty() { "none".to_string() } else { runs.join(", ") }
+        ));
+    }
     let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {

@@ -53,7 +53,7 @@ impl PlantEngine {
                 };
                 return Err((k, fail));
             }
-            if self.ps.u().iter().chain(self.ps.q()).any(|x| !x.is_finite()) {
+            if self.ps.u().iter().chain(self.ps.q()).chain(self.ps.gaps()).any(|x| !x.is_finite()) {
                 return Err((k + 1, StepFail::Failed("the plant state became non-finite (inputs far too large?)".into())));
             }
             for (j, &p) in self.ps.percussion().iter().enumerate() {
@@ -164,11 +164,20 @@ impl ObserverEngine {
         Ok(ObserverEngine { obs })
     }
 
+    /// One observer step. A non-finite estimate is a failure of this step,
+    /// whatever the core observer reports (finite but huge inputs overflow).
     pub fn step(&mut self, sample: &Sample) -> Result<(), StepFail> {
         self.obs.step(sample).map_err(|e| match e {
             ObserverError::BadSample(m) => StepFail::Refused(m),
             e => StepFail::Failed(e.to_string()),
-        })
+        })?;
+        if self.obs.q_hat().iter().chain(self.obs.u_hat()).any(|x| !x.is_finite()) {
+            return Err(StepFail::Failed(format!(
+                "the {} estimate became non-finite (measurements or inputs far too large for the model?)",
+                self.obs.kind()
+            )));
+        }
+        Ok(())
     }
 
     pub fn q_hat(&self) -> &[f64] {

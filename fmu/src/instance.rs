@@ -121,10 +121,15 @@ impl Blocks {
     }
 }
 
-/// Relative tolerance of the step-size rules.
+/// Tolerance of time points: t and t + h of a doStep must be within
+/// TIME_RTOL·|T| + STEP_RTOL·unit of the FMU's grid point T (capped at a
+/// quarter step). Importers that add their step to their time drift by
+/// about k·ε·T after k steps; 1e-9 leaves room for ~1e7 steps.
+const TIME_RTOL: f64 = 1e-9;
 const STEP_RTOL: f64 = 1e-6;
-/// Tolerance of currentCommunicationPoint, in steps.
-const TIME_TOL_STEPS: f64 = 1e-3;
+/// At most this many internal steps in one doStep (about a second of work
+/// for the plant at its default h, 50 s of model time).
+pub const MAX_SUBSTEPS: u64 = 1_000_000;
 
 pub struct Instance {
     pub log: Logger,
@@ -150,6 +155,12 @@ pub struct Instance {
     engine_params: Vec<u64>,
     perc: Vec<f64>,
     contact: Vec<bool>,
+    /// The one-time warnings of the step rules were sent.
+    warned_residual: bool,
+    warned_multi: bool,
+    /// The last fmi2ExitInitializationMode failed (fmi2Terminate is then
+    /// accepted as a no-op, for importers' clean-up paths).
+    init_failed: bool,
 }
 
 /// Path of a `file:` URI (fmi2Instantiate's fmuResourceLocation).
@@ -236,6 +247,9 @@ impl Instance {
             engine_params: Vec::new(),
             perc: vec![0.0; m],
             contact: vec![false; m],
+            warned_residual: false,
+            warned_multi: false,
+            init_failed: false,
         };
         inst.initial_outputs();
         Ok(inst)
@@ -430,7 +444,14 @@ impl Instance {
     /// instance stays in initialization mode, so parameters can be fixed.
     pub fn exit_initialization_mode(&mut self) -> R {
         self.require("fmi2ExitInitializationMode", &[Mode::InitializationMode])?;
-        let engine = self.build_engine().map_err(|e| Fail::refuse(format!("initialisation failed: {}", e)))?;
+        let engine = match self.build_engine() {
+            Ok(e) => e,
+            Err(e) => {
+                self.init_failed = true;
+                return Err(Fail::refuse(format!("initialisation failed: {}", e)));
+            }
+        };
+        self.init_failed = false;
         self.engine = Some(engine);
         self.engine_params = self.param_bits();
         self.steps = 0;
@@ -442,8 +463,14 @@ impl Instance {
         Ok(())
     }
 
+    /// After a failed initialisation and in the error state fmi2Terminate
+    /// is accepted and changes nothing: importers call it on their
+    /// clean-up path before fmi2FreeInstance.
     pub fn terminate(&mut self) -> R {
-        self.require("fmi2Terminate", &[Mode::StepComplete, Mode::StepFailed])?;
+        if self.mode == Mode::Error || (self.mode == Mode::InitializationMode && self.init_failed) {
+            return Ok(());
+        }
+        self.require("fmi2Terminate", &[Mode::StepComplete, Mode::StepFailed, Mode::Error])?;
         self.mode = Mode::Terminated;
         Ok(())
     }
@@ -463,79 +490,143 @@ impl Instance {
         self.stop_time = None;
         self.steps = 0;
         self.samples = 0;
+        self.warned_residual = false;
+        self.warned_multi = false;
+        self.init_failed = false;
         self.mode = Mode::Instantiated;
         self.initial_outputs();
         Ok(())
     }
 
-    pub fn do_step(&mut self, t: f64, h: f64) -> R {
-        self.require("fmi2DoStep", &[Mode::StepComplete])?;
+    /// Tolerance of a time point near `t` (see [`TIME_RTOL`]).
+    fn time_tol(&self, t: f64) -> f64 {
+        let unit = self.unit();
+        (TIME_RTOL * t.abs() + STEP_RTOL * unit).min(0.25 * unit)
+    }
+
+    /// The number of internal steps a doStep(t, h) asks for, by the rules
+    /// of fmu/README.md ("Internal step rules"): `t` must be the FMU's own
+    /// time T_k and `t + h` a grid point T_{k+N}, each to within
+    /// [`time_tol`](Self::time_tol). N = 0 is a residual step (no-op).
+    fn substeps(&self, t: f64, h: f64) -> R<u64> {
         let unit = self.unit();
         let now = self.time();
         if !(h > 0.0 && h.is_finite()) {
-            return Err(Fail::refuse(format!("communicationStepSize must be positive and finite, got {}", h)));
+            return Err(Fail::refuse(format!("communicationStepSize must be positive and finite, got {:e}", h)));
         }
-        if !t.is_finite() || (t - now).abs() > TIME_TOL_STEPS * unit {
+        if !t.is_finite() || (t - now).abs() > self.time_tol(now) {
             return Err(Fail::refuse(format!(
                 "currentCommunicationPoint {} does not match the FMU time {} (steps must follow each other without gaps)",
                 t, now
             )));
         }
-        let ratio = h / unit;
-        let n = ratio.round();
-        match self.kind {
-            FmuKind::Plant if !(n >= 1.0 && (ratio - n).abs() <= STEP_RTOL * n.max(1.0)) => {
-                return Err(Fail::refuse(format!(
-                    "communicationStepSize {} is not a positive multiple of the internal step h = {} \
-                     (ratio {}); use a multiple of h or set the parameter h before initialisation",
-                    h, unit, ratio
-                )))
-            }
-            FmuKind::Observer if (ratio - 1.0).abs() > STEP_RTOL => {
-                return Err(Fail::refuse(format!(
-                    "communicationStepSize {} differs from the observer step dt = {}: every doStep must be \
-                     exactly one observer step (set the parameter dt before initialisation)",
-                    h, unit
-                )))
-            }
-            _ => {}
+        let ratio = (t + h - now) / unit;
+        let n = ratio.round().max(0.0);
+        if n > MAX_SUBSTEPS as f64 {
+            return Err(Fail::refuse(format!(
+                "communicationStepSize {} is {:e} internal steps of {}; at most {:e} are allowed in one doStep \
+                 (a doStep cannot be cancelled, so its length is bounded): split it into steps of at most {} s",
+                h,
+                n,
+                unit,
+                MAX_SUBSTEPS as f64,
+                MAX_SUBSTEPS as f64 * unit
+            )));
+        }
+        let end = self.start_time + (self.steps as f64 + n) * unit;
+        if (t + h - end).abs() > self.time_tol(end) {
+            let what = match self.kind {
+                FmuKind::Plant => "the internal step h",
+                FmuKind::Observer => "the observer step dt",
+            };
+            return Err(Fail::refuse(format!(
+                "communicationStepSize {} is not a whole multiple of {} = {} (it is {} of them); \
+                 use a multiple of it (or set that parameter before initialisation)",
+                h, what, unit, h / unit
+            )));
         }
         if let Some(stop) = self.stop_time {
-            if now + h > stop + TIME_TOL_STEPS * unit {
-                return Err(Fail::refuse(format!("the step to t = {} would pass stopTime = {}", now + h, stop)));
+            if end > stop + self.time_tol(stop) {
+                return Err(Fail::refuse(format!("the step to t = {} would pass stopTime = {}", end, stop)));
             }
+        }
+        Ok(n as u64)
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> R {
+        self.require("fmi2DoStep", &[Mode::StepComplete])?;
+        let n = self.substeps(t, h)?;
+        let now = self.time();
+        if n == 0 {
+            // An importer clipping its last step to stopTime, or drift of
+            // its time by addition: nothing to compute, outputs unchanged.
+            if !self.warned_residual {
+                self.warned_residual = true;
+                self.log.status(
+                    fmi2Warning,
+                    &format!(
+                        "fmi2DoStep: step of {:e} s at t = {} is far shorter than one internal step ({} s): \
+                         taken as a no-op, outputs unchanged (further such steps are logged under logEvents only)",
+                        h,
+                        t,
+                        self.unit()
+                    ),
+                );
+            } else if self.log.enabled(Category::Events) {
+                self.log.log(fmi2OK, Category::Events, &format!("residual step of {:e} s at t = {}: no-op", h, t));
+            }
+            return Ok(());
         }
         let b = self.blocks.clone();
         match self.engine.as_mut() {
             Some(Engine::Plant(e)) => {
-                let sub = n as u64;
-                match e.step(&self.io[b.f.clone()], sub, &mut self.perc, &mut self.contact, &self.log, now) {
-                    Ok(_) => self.steps += sub,
+                match e.step(&self.io[b.f.clone()], n, &mut self.perc, &mut self.contact, &self.log, now) {
+                    Ok(_) => self.steps += n,
                     Err((done, fail)) => {
                         self.steps += done;
                         return Err(match fail {
                             StepFail::Refused(m) if done == 0 => Fail::refuse(m),
                             StepFail::Refused(m) | StepFail::Failed(m) => {
-                                Fail::error(format!("doStep at t = {} failed after {} of {} internal steps: {}", now, done, sub, m))
+                                Fail::error(format!("doStep at t = {} failed after {} of {} internal steps: {}", now, done, n, m))
                             }
                         });
                     }
                 }
             }
             Some(Engine::Observer(e)) => {
+                if n > 1 && !self.warned_multi {
+                    self.warned_multi = true;
+                    self.log.status(
+                        fmi2Warning,
+                        &format!(
+                            "fmi2DoStep: communicationStepSize {} is {} observer steps of dt = {}: each such doStep runs \
+                             that many observer steps on the inputs held over the step (y, f and the contact flags \
+                             as set at its start); logged once",
+                            h,
+                            n,
+                            self.params.dt
+                        ),
+                    );
+                }
                 for (c, x) in self.contact.iter_mut().zip(&self.io[b.contact.clone()]) {
                     *c = *x != 0.0;
                 }
                 let sample = Sample { y: &self.io[b.y.clone()], f: &self.io[b.f.clone()], contact: &self.contact };
-                e.step(&sample).map_err(|f| match f {
-                    StepFail::Refused(m) => Fail::refuse(m),
-                    StepFail::Failed(m) => Fail::error(format!("observer step at t = {} failed: {}", now, m)),
-                })?;
-                self.steps += 1;
+                for k in 0..n {
+                    let tk = now + k as f64 * self.params.dt;
+                    e.step(&sample).map_err(|f| match f {
+                        StepFail::Refused(m) if k == 0 => Fail::refuse(m),
+                        StepFail::Refused(m) | StepFail::Failed(m) => Fail::error(format!("observer step at t = {} failed: {}", tk, m)),
+                    })?;
+                    self.steps += 1;
+                    self.samples += 1;
+                }
             }
             None => return Err(Fail::error("internal: no engine in step-complete state")),
         }
-        self.samples += 1;
+        if self.kind == FmuKind::Plant {
+            self.samples += 1;
+        }
         self.engine_outputs();
         Ok(())
     }

@@ -15,6 +15,11 @@ pub const LOG_CATEGORIES: [(&str, &str); 7] = [
     ("logAll", "all of the above"),
 ];
 
+/// DefaultExperiment stopTime (s) of both FMUs.
+pub const DEFAULT_STOP_TIME: f64 = 10.0;
+/// DefaultExperiment tolerance (unused by the fixed-step FMUs).
+pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+
 /// Shortest text that reads back as the same double.
 pub fn fmt_real(x: f64) -> String {
     let a = x.abs();
@@ -88,12 +93,11 @@ pub fn model_description_xml(layout: &Layout, guid: &str, model_name: &str) -> S
     ev(&mut w, Event::Start(root));
 
     let mut cs = BytesStart::new("CoSimulation");
-    // The plant takes any multiple of its internal step h; the observer
-    // only steps of exactly dt.
-    let variable_step = match layout.kind {
-        FmuKind::Plant => "true",
-        FmuKind::Observer => "false",
-    };
+    // Both FMUs take any whole multiple of their internal step (h or dt)
+    // and residual steps far shorter than it, but not arbitrary sizes (the
+    // Paoli-Schatzman scheme and the observers are fixed-step schemes), so
+    // neither can claim variable communication step sizes.
+    let variable_step = "false";
     for (k, v) in [
         ("modelIdentifier", layout.kind.model_identifier()),
         ("needsExecutionTool", "false"),
@@ -120,8 +124,14 @@ pub fn model_description_xml(layout: &Layout, guid: &str, model_name: &str) -> S
     }
     ev(&mut w, Event::End(BytesEnd::new("LogCategories")));
 
+    // stopTime/500 (what FMUComplianceChecker and PyFMI step by unless told)
+    // is 20 ms, a whole multiple of both default internal steps. The FMUs
+    // are fixed-step schemes and ignore `tolerance`; it is given because
+    // FMI Library based importers warn without one.
     let mut de = BytesStart::new("DefaultExperiment");
     de.push_attribute(("startTime", "0.0"));
+    de.push_attribute(("stopTime", fmt_real(DEFAULT_STOP_TIME).as_str()));
+    de.push_attribute(("tolerance", fmt_real(DEFAULT_TOLERANCE).as_str()));
     let step_s = fmt_real(step);
     de.push_attribute(("stepSize", step_s.as_str()));
     ev(&mut w, Event::Empty(de));
@@ -161,8 +171,15 @@ pub fn model_description_xml(layout: &Layout, guid: &str, model_name: &str) -> S
         .filter(|(_, v)| v.causality == Causality::Output)
         .map(|(i, v)| (i + 1, &v.role))
         .collect();
-    // No direct feedthrough: inputs set at a communication point act during
-    // the following doStep only.
+    // FMI 2.0 defines Outputs dependencies "at Communication Points
+    // (CoSimulation)": which knowns (inputs) an output at t_c is a function
+    // of. Inputs set at t_c act only during the following doStep; the
+    // outputs at t_c are the state (estimate) computed by the last doStep,
+    // so no output depends on any input at the communication point, and an
+    // empty list ("depends on none of the knowns") is the true declaration
+    // (fmu/README.md, "Timing of outputs and inputs"). Listing the inputs
+    // would declare a direct feedthrough and an algebraic loop in every
+    // closed loop plant -> observer -> controller -> plant.
     ev(&mut w, Event::Start(BytesStart::new("Outputs")));
     for (index, _) in &outputs {
         let mut u = BytesStart::new("Unknown");

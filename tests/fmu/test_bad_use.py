@@ -92,20 +92,44 @@ def test_calls_in_the_wrong_state(make_fmu, default_fmus):
 
 def test_step_sizes_must_follow_the_internal_step_rules(plant, observer):
     p = plant
-    refused(p, p.slave.doStep, 0.0, 7.5e-5, says="not a positive multiple of the internal step h")
-    refused(p, p.slave.doStep, 0.0, 2e-5, says="not a positive multiple")
+    refused(p, p.slave.doStep, 0.0, 7.5e-5, says="not a whole multiple of the internal step h")
+    refused(p, p.slave.doStep, 0.0, 2e-5, says="not a whole multiple")
+    # 1e-9 of a step off is still the grid point, 1e-5 is not.
+    refused(p, p.slave.doStep, 0.0, 5e-5 * (1 + 1e-5), says="not a whole multiple")
     refused(p, p.slave.doStep, 0.0, -5e-5, says="must be positive")
     refused(p, p.slave.doStep, 0.0, 0.0, says="must be positive")
     refused(p, p.slave.doStep, 1e-3, 5e-5, says="does not match the FMU time")
     # Multiples are fine: 1 ms is 20 internal steps.
     p.slave.doStep(0.0, 1e-3)
     assert p.slave.getRealStatus(2) == pytest.approx(1e-3, abs=1e-15)
-    refused(observer, observer.slave.doStep, 0.0, 2e-3, says="differs from the observer step dt")
-    refused(observer, observer.slave.doStep, 0.0, 5e-4, says="differs from the observer step dt")
-    observer.slave.doStep(0.0, 1e-3)
-    # A stop time is enforced.
+    o = observer
+    refused(o, o.slave.doStep, 0.0, 5e-4, says="not a whole multiple of the observer step dt")
+    refused(o, o.slave.doStep, 0.0, 1.5e-3, says="not a whole multiple of the observer step dt")
+    o.slave.doStep(0.0, 1e-3 * (1 + 5e-10))
+    assert o.slave.getRealStatus(2) == 1e-3
     q = p.get("q[1]")
     assert math.isfinite(q)
+
+
+def test_steps_longer_than_the_limit_are_refused_up_front(plant, observer):
+    """Issue 10 item 7: doStep(t, 1e8 h) used to block for 17 s. Above 1e6
+    internal steps the call is refused at once, saying what is allowed."""
+    p = plant
+    import time
+
+    t0 = time.perf_counter()
+    msg = refused(p, p.slave.doStep, 0.0, 1e8 * 5e-5, says="at most 1e6 are allowed in one doStep")
+    assert time.perf_counter() - t0 < 1.0
+    assert "split it into steps of at most 50 s" in msg
+    refused(observer, observer.slave.doStep, 0.0, 1e12 * 1e-3, says="at most 1e6")
+    # Refused, not failed: both go on.
+    assert p.slave.getRealStatus(2) == 0.0
+    p.slave.doStep(0.0, 1e-3)
+    observer.slave.doStep(0.0, 1e-3)
+    # The limit itself is allowed (1e6 observer steps would take seconds;
+    # the plant's 1e6 steps of 5e-5 s are 50 s of model time, ~0.1 s of work).
+    p.slave.doStep(1e-3, 1e6 * 5e-5)
+    assert p.slave.getRealStatus(2) == pytest.approx(1e-3 + 50.0, rel=1e-12)
 
 
 def test_stop_time_is_enforced(make_fmu, default_fmus):
@@ -249,3 +273,93 @@ def test_null_component_and_pointers_do_not_crash(observer):
     refused(o, o.slave.fmi2SetFMUstate, o.slave.component, None, says="NULL")
     refused(o, o.slave.fmi2SerializedFMUstateSize, o.slave.component, None, None, says="NULL")
     o.slave.doStep(0.0, 1e-3)
+
+
+def test_terminate_after_failed_initialisation_and_in_error_changes_nothing(make_fmu, default_fmus, case2_fmus):
+    """Issue 11: OMSimulator and libcosim call fmi2Terminate on their clean-up
+    path; after a failed fmi2ExitInitializationMode and in the error state
+    it succeeds and changes nothing."""
+    o = make_fmu(case2_fmus["observer"])
+    o.slave.setupExperiment(startTime=0.0)
+    o.set({"observer": OBSERVERS["passivity"]})
+    o.slave.enterInitializationMode()
+    assert o.status(o.slave.exitInitializationMode) == ERROR
+    o.log.clear()
+    o.slave.terminate()
+    o.slave.terminate()
+    assert not o.log.errors()
+    # Still in initialization mode: the parameter can be fixed and exit retried.
+    o.set({"observer": OBSERVERS["extended-passivity"]})
+    o.slave.exitInitializationMode()
+    o.slave.doStep(0.0, 1e-3)
+    o.slave.terminate()
+    refused(o, o.slave.doStep, 1e-3, 1e-3, says="not allowed in state `terminated`")
+
+    # Before any failure, terminate in initialization mode is still wrong use.
+    o2 = make_fmu(default_fmus["observer"])
+    o2.slave.setupExperiment(startTime=0.0)
+    o2.slave.enterInitializationMode()
+    refused(o2, o2.slave.terminate, says="not allowed in state `initialization mode`")
+
+    p = make_fmu(default_fmus["plant"])
+    p.init({"h": 1e-1, "u0[1]": 1.0})
+    k = 0
+    while p.status(p.slave.doStep, k * 1e-1, 1e-1) == 0:
+        k += 1
+    q = p.get(["q[1]", "u[1]"])
+    p.log.clear()
+    p.slave.terminate()
+    assert not p.log.errors() and p.get(["q[1]", "u[1]"]) == q
+    refused(p, p.slave.doStep, k * 1e-1, 1e-1, says="not allowed in state `error`")
+    p.slave.reset()
+
+
+KINDS_ON_THE_OSCILLATOR = ["simulation", "baumann-leine", "tanwani-reduced", "tanwani-full", "passivity", "extended-passivity"]
+
+
+@pytest.mark.parametrize("kind", KINDS_ON_THE_OSCILLATOR)
+def test_overflowing_inputs_fail_the_step_that_overflows(make_fmu, default_fmus, kind):
+    """Issue 10 item 9: y[1] = 1e308 (finite, so accepted) used to give
+    fmi2OK with u_hat = NaN for the Tanwani observers, step after step.
+    Now no doStep returns fmi2OK with a non-finite output: the one that
+    overflows fails (fmi2Error, logged reason) and leaves the error state."""
+    o = make_fmu(default_fmus["observer"], name=kind)
+    o.init({"observer": OBSERVERS[kind], "dt": 1e-3})
+    outs = [o.vr(v) for v in o.names("q_hat", 2) + o.names("u_hat", 2) + ["estimate_time"]]
+    for k in range(5):
+        o.slave.doStep(k * 1e-3, 1e-3)
+    o.log.clear()
+    o.set({"y[1]": 1e308, "y[2]": -1e308, "f[1]": 1e308})
+    failed_at = None
+    for k in range(5, 20):
+        if o.status(o.slave.doStep, k * 1e-3, 1e-3) == ERROR:
+            failed_at = k
+            break
+        assert all(math.isfinite(x) for x in o.slave.getReal(outs)), (kind, k)
+    assert failed_at is not None, kind
+    msg = last_error(o)
+    # "non-finite" from the estimate checks; the open-loop simulation's
+    # midpoint force (f_prev + f)/2 overflows first ("not a finite number").
+    assert "non-finite" in msg or "not a finite number" in msg, msg
+    assert f"t = {failed_at * 1e-3}" in msg, msg
+    if kind.startswith("tanwani"):
+        assert failed_at == 5  # the very step that read y = 1e308
+    refused(o, o.slave.doStep, failed_at * 1e-3, 1e-3, says="not allowed in state `error`")
+
+
+def test_overflowing_plant_state_fails_the_step(make_fmu, default_fmus):
+    """The plant checks q, u and the gaps after every internal step: with
+    f = 1e308 and an unstable h = 0.1 s the state overflows, and the doStep
+    that overflows fails; no earlier one returned a non-finite output.
+    (At h = 5e-5 the same force leaves a finite, if absurd, state of
+    ~1e306: not an error.)"""
+    p = make_fmu(default_fmus["plant"])
+    p.init({"h": 1e-1})
+    outs = [v.valueReference for v in p.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    p.set({"f[1]": 1e308})
+    for k in range(2000):
+        if p.status(p.slave.doStep, k * 1e-1, 1e-1) == ERROR:
+            break
+        assert all(math.isfinite(x) for x in p.slave.getReal(outs)), k
+    assert k < 100 and "non-finite" in last_error(p)
+    refused(p, p.slave.doStep, p.slave.getRealStatus(2), 1e-1, says="not allowed in state `error`")

@@ -37,3 +37,23 @@ def test_refuses_a_library_that_needs_more_than_the_c_runtime(tmp_path):
     assert r.returncode != 0
     assert "beyond the C runtime" in r.stderr and "--target-dir target/fmu" in r.stderr
     assert not (tmp_path / "o" / "impactobs_observer.fmu").exists()
+
+
+def test_refuses_a_default_observer_that_cannot_initialise(tmp_path):
+    """Issue 10 item 24: case II (y = q1) has no feasible basic passivity LMI,
+    so an FMU defaulting to it could never initialise: refused, naming the
+    observers that do run."""
+    from fmuharness import REPO
+
+    out = tmp_path / "o"
+    r = run("--model", str(REPO / "core/models/two-mass-case2.toml"), "--observer", "passivity", "--out", str(out))
+    assert r.returncode != 0
+    msg = r.stderr
+    assert "the passivity observer cannot run on model" in msg and "infeasible" in msg, msg
+    assert "observers that can:" in msg and "extended-passivity" in msg and "deadbeat" in msg, msg
+    assert "--observer" in msg
+    assert not (out / "impactobs_observer.fmu").exists()
+    # A kind that runs is accepted.
+    r = run("--model", str(REPO / "core/models/two-mass-case2.toml"), "--observer", "deadbeat", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "default observer: deadbeat" in r.stdout

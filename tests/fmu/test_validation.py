@@ -161,3 +161,52 @@ def test_instantiate_refuses_wrong_guid_type_and_resources(default_fmus):
     assert "cannot read" in f.log.errors()[-1][2]
     assert inst(f.md.guid, resources="http://example.invalid/resources") is None
     assert "file: URI" in f.log.errors()[-1][2]
+
+
+def xml_root(fmu_path):
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    with zipfile.ZipFile(fmu_path) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+def test_default_experiment_and_declared_capabilities(default_fmus):
+    """What FMI Library based importers (PyFMI, libcosim, FMUComplianceChecker)
+    read: a full DefaultExperiment whose stopTime/500 is a multiple of both
+    internal steps, and no claim of arbitrary variable step sizes."""
+    for kind, step in (("plant", 5e-5), ("observer", 1e-3)):
+        root = xml_root(default_fmus[kind])
+        de = root.find("DefaultExperiment").attrib
+        assert float(de["startTime"]) == 0.0 and float(de["stepSize"]) == step
+        stop = float(de["stopTime"])
+        assert stop > 0 and float(de["tolerance"]) > 0
+        ratio = stop / 500 / step
+        assert abs(ratio - round(ratio)) < 1e-9 * ratio
+        assert root.find("CoSimulation").attrib["canHandleVariableCommunicationStepSize"] == "false"
+
+
+def test_output_dependencies_are_declared_and_true(make_fmu, default_fmus):
+    """Every output has an explicit, empty dependency list: at a communication
+    point no output depends on the inputs set there (FMI 2.0: Outputs
+    dependencies are "at Communication Points"). Checked by behaviour: new
+    inputs change no output until the next doStep, which they do change."""
+    for kind in ("plant", "observer"):
+        root = xml_root(default_fmus[kind])
+        unknowns = root.find("ModelStructure").find("Outputs").findall("Unknown")
+        outputs = [v for v in root.find("ModelVariables") if v.attrib["causality"] == "output"]
+        assert len(unknowns) == len(outputs) > 0
+        assert all(u.attrib.get("dependencies") == "" for u in unknowns)
+    plant = make_fmu(default_fmus["plant"])
+    obs = make_fmu(default_fmus["observer"])
+    plant.init({"h": 5e-5, "u0[1]": 0.1})
+    obs.init({"observer": 3, "dt": 1e-3})  # tanwani-full: reads y and f
+    for f, inputs in ((plant, {"f[1]": 5.0}), (obs, {"y[1]": 2e-3, "y[2]": -1e-3, "f[1]": 5.0})):
+        f.slave.doStep(0.0, 1e-3)
+        outs = [v.valueReference for v in f.md.modelVariables if v.causality == "output" and v.type == "Real"]
+        before = f.slave.getReal(outs)
+        f.set(inputs)
+        assert f.slave.getReal(outs) == before
+        f.slave.doStep(1e-3, 1e-3)
+        f.slave.doStep(2e-3, 1e-3)
+        assert f.slave.getReal(outs) != before

@@ -7,7 +7,7 @@
 //! sample k's flags ("contact occurred during (t_{k−1}, t_k]") make the
 //! contact law of that step active.
 
-use super::midpoint::{solve_spd_in_place, MoreauStep};
+use super::midpoint::{check_finite_estimate, solve_spd_in_place, MoreauStep};
 use super::*;
 use nalgebra::{DMatrix, DVector};
 
@@ -154,7 +154,7 @@ impl Observer for BaumannLeineObserver {
         }
         self.f_prev.copy_from_slice(s.f);
         self.started = true;
-        Ok(())
+        check_finite_estimate(self.kind(), &[self.q.as_slice(), self.u.as_slice()])
     }
     fn q_hat(&self) -> &[f64] {
         self.q.as_slice()

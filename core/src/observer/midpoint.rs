@@ -182,6 +182,17 @@ impl ContactImpulses {
     }
 }
 
+/// End-of-step check of the observers: a non-finite estimate (finite but
+/// huge inputs overflow) is an error of the step that produced it.
+/// `parts`: the estimate and any internal state the next step reads.
+pub(crate) fn check_finite_estimate(kind: super::ObserverKind, parts: &[&[f64]]) -> Result<(), super::ObserverError> {
+    if parts.iter().all(|p| p.iter().all(|x| x.is_finite())) {
+        Ok(())
+    } else {
+        Err(super::ObserverError::Numerics(format!("{} estimate became non-finite (inputs far too large?)", kind)))
+    }
+}
+
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()

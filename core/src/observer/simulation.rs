@@ -6,6 +6,7 @@
 //! ½(f_{k−1} + f_k).
 
 use super::*;
+use super::midpoint::check_finite_estimate;
 use crate::moreau::Moreau;
 
 pub struct SimulationObserver {
@@ -61,7 +62,7 @@ impl Observer for SimulationObserver {
         }
         self.f_prev.copy_from_slice(s.f);
         self.started = true;
-        Ok(())
+        check_finite_estimate(self.kind(), &[self.scheme.q(), self.scheme.u()])
     }
     fn q_hat(&self) -> &[f64] {
         self.scheme.q()

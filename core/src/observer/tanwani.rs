@@ -38,7 +38,7 @@
 //! evaluated at measured positions) and c_full = L2 (q − q̂)_M for the full
 //! observer (zero for the reduced one).
 
-use super::midpoint::{mat_vec_acc, ContactImpulses};
+use super::midpoint::{check_finite_estimate, mat_vec_acc, ContactImpulses};
 use super::*;
 use nalgebra::{DMatrix, DVector};
 
@@ -454,7 +454,7 @@ impl Observer for TanwaniReducedObserver {
         self.z.copy_from(&self.u);
         self.z.axpy(-self.l, &self.q, 1.0);
         self.core.finish(s.f);
-        Ok(())
+        check_finite_estimate(self.kind(), &[self.q.as_slice(), self.u.as_slice(), self.z.as_slice()])
     }
 }
 
@@ -543,6 +543,6 @@ impl Observer for TanwaniFullObserver {
         self.z2.axpy(-self.l, &self.core.q_meas, 1.0);
         self.z2.axpy(self.l, &self.q, 1.0);
         self.core.finish(s.f);
-        Ok(())
+        check_finite_estimate(self.kind(), &[self.q.as_slice(), self.u.as_slice(), self.z2.as_slice()])
     }
 }
