@@ -2,14 +2,11 @@
 //! access by value reference, doStep with the internal step rules, reset
 //! and FMU state. Everything an instance needs lives in it (no globals).
 //!
-//! Internal step rules (documented in fmu/README.md):
-//! - plant: a doStep of size H runs N = H/h Paoli–Schatzman steps with the
-//!   inputs held; H must be a positive multiple of h (|H/h − N| ≤ 1e-6).
-//! - observer: every doStep must be exactly one observer step, H = dt
-//!   (relative tolerance 1e-6).
-//!
-//! Time is kept as a step count (t = t_start + k·h or k·dt), so it never
-//! drifts; currentCommunicationPoint must match it within 1e-3 of a step.
+//! Internal step rules (documented in fmu/README.md): time is kept as a
+//! step count (T_k = t_start + k·u, u = h or dt), so it never drifts; a
+//! doStep(t, H) must start at T_k and end at a grid point T_{k+N}, each to
+//! [`TIME_RTOL`]·|T| + [`STEP_RTOL`]·u, and then runs N internal steps on
+//! the inputs held (N = 0: a residual step, no-op; N <= [`MAX_SUBSTEPS`]).
 
 use crate::engine::{Engine, ObserverEngine, PlantEngine, StepFail};
 use crate::ffi::*;

@@ -314,16 +314,19 @@ def test_terminate_after_failed_initialisation_and_in_error_changes_nothing(make
     p.slave.reset()
 
 
-KINDS_ON_THE_OSCILLATOR = ["simulation", "baumann-leine", "tanwani-reduced", "tanwani-full", "passivity", "extended-passivity"]
+# Every kind, on a model where it initialises (deadbeat: the two-mass example).
+EVERY_KIND = [("default_fmus", k) for k in ("simulation", "baumann-leine", "tanwani-reduced", "tanwani-full", "passivity", "extended-passivity")] + [
+    ("two_mass_fmus", "deadbeat")
+]
 
 
-@pytest.mark.parametrize("kind", KINDS_ON_THE_OSCILLATOR)
-def test_overflowing_inputs_fail_the_step_that_overflows(make_fmu, default_fmus, kind):
+@pytest.mark.parametrize("fixture,kind", EVERY_KIND, ids=[k for _, k in EVERY_KIND])
+def test_overflowing_inputs_fail_the_step_that_overflows(request, make_fmu, fixture, kind):
     """Issue 10 item 9: y[1] = 1e308 (finite, so accepted) used to give
     fmi2OK with u_hat = NaN for the Tanwani observers, step after step.
     Now no doStep returns fmi2OK with a non-finite output: the one that
     overflows fails (fmi2Error, logged reason) and leaves the error state."""
-    o = make_fmu(default_fmus["observer"], name=kind)
+    o = make_fmu(request.getfixturevalue(fixture)["observer"], name=kind)
     o.init({"observer": OBSERVERS[kind], "dt": 1e-3})
     outs = [o.vr(v) for v in o.names("q_hat", 2) + o.names("u_hat", 2) + ["estimate_time"]]
     for k in range(5):
@@ -339,8 +342,9 @@ def test_overflowing_inputs_fail_the_step_that_overflows(make_fmu, default_fmus,
     assert failed_at is not None, kind
     msg = last_error(o)
     # "non-finite" from the estimate checks; the open-loop simulation's
-    # midpoint force (f_prev + f)/2 overflows first ("not a finite number").
-    assert "non-finite" in msg or "not a finite number" in msg, msg
+    # midpoint force (f_prev + f)/2 ("not a finite number") and the
+    # deadbeat window's LCP data ("not finite") overflow first.
+    assert "finite" in msg, msg
     assert f"t = {failed_at * 1e-3}" in msg, msg
     if kind.startswith("tanwani"):
         assert failed_at == 5  # the very step that read y = 1e308

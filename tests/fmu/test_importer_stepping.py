@@ -155,3 +155,21 @@ def test_multiple_of_dt_equals_explicit_per_dt_steps(make_fmu, default_fmus, kin
     assert "2 observer steps" in w and "held" in w
     assert not warnings(b)
     assert not a.log.errors() and not b.log.errors()
+
+
+@pytest.mark.parametrize("kind", ["plant", "observer"])
+def test_fmpy_simulate_fmu_on_its_defaults(default_fmus, kind):
+    """fmpy's own master on the DefaultExperiment alone, and at stopTime/500
+    (FMUComplianceChecker's and PyFMI's default step, 20 ms here): both run
+    to stopTime = 10 s without an error (fmpy raises on any). With its own
+    choice of interval (3.2 ms for the plant's stepSize 5e-5) fmpy stops at
+    the last output point before stopTime, since the FMUs do not claim
+    variable step sizes."""
+    from fmpy import simulate_fmu
+
+    for interval in (None, 10.0 / 500):
+        res = simulate_fmu(str(default_fmus[kind]), output_interval=interval)
+        assert 10.0 - 4e-3 < res["time"][-1] <= 10.0
+        if interval is not None:
+            assert res["time"][-1] == pytest.approx(10.0)
+        assert all(math.isfinite(x) for x in res[res.dtype.names[1]])
