@@ -116,3 +116,18 @@ def test_libcosim_runs_to_stop_time(default_fmus, kind, H, stop):
     assert CosimErrorCode(st.error_code) == CosimErrorCode.SUCCESS
     est = loop.last.last_real_values(loop.o, loop.out)
     assert est[-1] == pytest.approx(stop - 1e-3, abs=1e-12)
+
+
+def test_fmi_library_reads_the_model_descriptions_without_warnings(default_fmus, capfd):
+    """FMI Library (inside libcosim) parses both modelDescription.xml files,
+    with their DefaultExperiment and empty output dependency lists, and has
+    nothing to warn about."""
+    log_output_level(CosimLogLevel.WARNING)
+    try:
+        capfd.readouterr()
+        loop = CosimLoop(default_fmus, "tanwani-reduced", 1e-3, 5e-5, X0)
+        loop.run(3)
+        err = capfd.readouterr().err
+    finally:
+        log_output_level(CosimLogLevel.ERROR)
+    assert "FMI Library" not in err and "[warning]" not in err, err
