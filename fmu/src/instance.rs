@@ -124,8 +124,9 @@ impl Blocks {
 /// about k·ε·T after k steps; 1e-9 leaves room for ~1e7 steps.
 const TIME_RTOL: f64 = 1e-9;
 const STEP_RTOL: f64 = 1e-6;
-/// At most this many internal steps in one doStep (about a second of work
-/// for the plant at its default h, 50 s of model time).
+/// At most this many internal steps in one doStep: a doStep cannot be
+/// cancelled, so its length is bounded (~0.6 s of work for the plant,
+/// 0.4-2.6 s for the observers; fmu/README.md).
 pub const MAX_SUBSTEPS: u64 = 1_000_000;
 
 pub struct Instance {

@@ -126,8 +126,8 @@ def test_steps_longer_than_the_limit_are_refused_up_front(plant, observer):
     assert p.slave.getRealStatus(2) == 0.0
     p.slave.doStep(0.0, 1e-3)
     observer.slave.doStep(0.0, 1e-3)
-    # The limit itself is allowed (1e6 observer steps would take seconds;
-    # the plant's 1e6 steps of 5e-5 s are 50 s of model time, ~0.1 s of work).
+    # The limit itself is allowed (the plant's 1e6 steps of 5e-5 s are 50 s
+    # of model time and well under a second of work).
     p.slave.doStep(1e-3, 1e6 * 5e-5)
     assert p.slave.getRealStatus(2) == pytest.approx(1e-3 + 50.0, rel=1e-12)
 
