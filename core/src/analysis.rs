@@ -488,6 +488,149 @@ pub fn certify(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Certific
     }
 }
 
+/// Disturbance columns of the error dynamics (6.35) / (6.44) when the
+/// measurements are noisy and the model misses a force (see
+/// docs/robust-design.md): x̃⁺ = a_cl x̃ + b_cl w̃ + bv v,
+/// z̃ = c_cl x̃ + d_cl w̃ + dv v, with the unit-weighted disturbance
+/// v = (n_y/σ_y, n_f/σ_f, d/σ_w) for the basic observer and
+/// v = (n_{y,k}/σ_y, n_{y,k+1}/σ_y, n_{y,k−1}/σ_y, n_f/σ_f, d/σ_w) for the
+/// extended one (it reads three outputs per update). n_y: output noise,
+/// n_f: force-sensor noise, d: unmodelled generalized force per DOF.
+/// `sigmas` = (σ_y, σ_f, σ_w).
+pub fn noise_channels(
+    lcs: &DiscreteLcs,
+    kind: ObserverKind,
+    gains: &Gains,
+    sigmas: [f64; 3],
+) -> Result<(DMatrix<f64>, DMatrix<f64>), String> {
+    let [sy, sf, sw] = sigmas;
+    if sigmas.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+        return Err(format!("noise levels {:?} must be finite and >= 0", sigmas));
+    }
+    error_dynamics(lcs, kind, gains)?;
+    let nx = lcs.states();
+    let (p, m, s, n) = (lcs.g.nrows(), lcs.b.ncols(), lcs.e.ncols(), nx / 2);
+    check_dims("e_dof", &lcs.e_dof, nx, n)?;
+    check_dims("f_dof", &lcs.f_dof, m, n)?;
+    // Output-noise columns: −σ_y times each correction gain. The extended
+    // observer's ŷ⁽⁻⁾_{k+1} also carries the force noise and misses d.
+    let (y_gains_x, y_gains_z, e_eff, ed_eff, f_eff, fd_eff) = if kind == ObserverKind::ExtendedPassivity {
+        let ge = &lcs.g * &lcs.e;
+        let ged = &lcs.g * &lcs.e_dof;
+        (
+            vec![&gains.l1, &gains.l3, &gains.l5],
+            vec![&gains.l2, &gains.l4, &gains.l6],
+            &lcs.e - &gains.l3 * &ge,
+            &lcs.e_dof - &gains.l3 * &ged,
+            &lcs.f - &gains.l4 * &ge,
+            &lcs.f_dof - &gains.l4 * &ged,
+        )
+    } else {
+        (vec![&gains.l1], vec![&gains.l2], lcs.e.clone(), lcs.e_dof.clone(), lcs.f.clone(), lcs.f_dof.clone())
+    };
+    let r = y_gains_x.len();
+    let nv = r * p + s + n;
+    let mut bv = DMatrix::zeros(nx, nv);
+    let mut dv = DMatrix::zeros(m, nv);
+    for i in 0..r {
+        bv.columns_mut(i * p, p).copy_from(&(y_gains_x[i] * -sy));
+        dv.columns_mut(i * p, p).copy_from(&(y_gains_z[i] * -sy));
+    }
+    bv.columns_mut(r * p, s).copy_from(&(e_eff * -sf));
+    dv.columns_mut(r * p, s).copy_from(&(f_eff * -sf));
+    bv.columns_mut(r * p + s, n).copy_from(&(ed_eff * sw));
+    dv.columns_mut(r * p + s, n).copy_from(&(fd_eff * sw));
+    Ok((bv, dv))
+}
+
+/// The dissipation matrix of the ℓ2 bound (docs/robust-design.md): with
+/// ξ = (x̃, w̃, v), e = ũ (velocity error),
+/// ξᵀΨξ = V(x̃⁺) − (1 − μ)V(x̃) + ρ(|e|² − γ²|v|²) − 2 z̃ᵀw̃,
+/// V = x̃ᵀPx̃, P = `gains.p`, μ = `gains.mu`.
+pub fn l2_dissipation_matrix(
+    lcs: &DiscreteLcs,
+    kind: ObserverKind,
+    gains: &Gains,
+    sigmas: [f64; 3],
+    gamma: f64,
+    rho: f64,
+) -> Result<DMatrix<f64>, String> {
+    let err = error_dynamics(lcs, kind, gains)?;
+    let (bv, dv) = noise_channels(lcs, kind, gains, sigmas)?;
+    let nx = lcs.states();
+    let n = nx / 2;
+    let m = err.b_cl.ncols();
+    let nv = bv.ncols();
+    let k = nx + m + nv;
+    let mut big_m = DMatrix::zeros(nx, k);
+    big_m.columns_mut(0, nx).copy_from(&err.a_cl);
+    big_m.columns_mut(nx, m).copy_from(&err.b_cl);
+    big_m.columns_mut(nx + m, nv).copy_from(&bv);
+    let mut big_n = DMatrix::zeros(m, k);
+    big_n.columns_mut(0, nx).copy_from(&err.c_cl);
+    big_n.columns_mut(nx, m).copy_from(&err.d_cl);
+    big_n.columns_mut(nx + m, nv).copy_from(&dv);
+    let p = &gains.p;
+    let mut psi = big_m.transpose() * p * &big_m;
+    let top_left = psi.view((0, 0), (nx, nx)) - p * (1.0 - gains.mu);
+    psi.view_mut((0, 0), (nx, nx)).copy_from(&top_left);
+    for i in 0..n {
+        psi[(n + i, n + i)] += rho;
+    }
+    for i in 0..nv {
+        psi[(nx + m + i, nx + m + i)] -= rho * gamma * gamma;
+    }
+    // −2 z̃ᵀw̃ = −ξᵀ(E_wᵀN + NᵀE_w)ξ, E_w selecting w̃.
+    let mut ew_n = DMatrix::zeros(k, k);
+    ew_n.rows_mut(nx, m).copy_from(&big_n);
+    psi -= &ew_n + ew_n.transpose();
+    Ok((&psi + psi.transpose()) * 0.5)
+}
+
+/// Result of [`certify_l2`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct L2Certificate {
+    /// P ≻ 0, ρ > 0 and the dissipation matrix ⪯ 0 (scaled largest
+    /// eigenvalue ≤ [`CERT_TOL`]): then Σ|e_k|² ≤ γ²Σ|v_k|² + V(x̃_0)/ρ.
+    pub holds: bool,
+    /// The bound γ checked (m/s per unit weighted disturbance).
+    pub gamma: f64,
+    /// Weight ρ of the supply rate (part of the certificate like P).
+    pub rho: f64,
+    /// Largest eigenvalue of the dissipation matrix, scaled to unit diagonal.
+    pub max_eig: f64,
+    pub reason: Option<String>,
+}
+
+/// Checks, independently of any solver, the ℓ2 bound γ from the weighted
+/// noise v to the velocity error for `gains` with storage P = `gains.p`
+/// and supply weight `rho`: [`l2_dissipation_matrix`] ⪯ 0. With
+/// z̃ᵀw̃ ≤ 0 (6.35) this gives Σ_k |ũ_k|² ≤ γ² Σ_k |v_k|² + V(x̃_0)/ρ.
+pub fn certify_l2(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, sigmas: [f64; 3], gamma: f64, rho: f64) -> L2Certificate {
+    let fail = |reason: String| L2Certificate { holds: false, gamma, rho, max_eig: f64::NAN, reason: Some(reason) };
+    if !(gamma.is_finite() && gamma > 0.0 && rho.is_finite() && rho > 0.0) {
+        return fail(format!("gamma = {} and rho = {} must be positive and finite", gamma, rho));
+    }
+    if let Err(e) = check_dims("P", &gains.p, lcs.states(), lcs.states()) {
+        return fail(e);
+    }
+    let p = (&gains.p + gains.p.transpose()) * 0.5;
+    if nalgebra::Cholesky::new(p.clone()).is_none() {
+        return fail("P is not positive definite".into());
+    }
+    let psi = match l2_dissipation_matrix(lcs, kind, gains, sigmas, gamma, rho) {
+        Ok(m) => m,
+        Err(e) => return fail(e),
+    };
+    let max_eig = scaled_max_eigenvalue(&psi);
+    let reason = if max_eig <= CERT_TOL {
+        None
+    } else {
+        Some(format!("the l2 dissipation matrix is not negative semidefinite (scaled largest eigenvalue {:e})", max_eig))
+    };
+    L2Certificate { holds: reason.is_none(), gamma, rho, max_eig, reason }
+}
+
 /// Observability summary for reports (the `observability` object of
 /// `impactobs design --json`).
 #[derive(Clone, Debug, PartialEq)]

@@ -91,6 +91,32 @@ pub enum Objective {
     /// ‖L̄1‖₂ = ‖P⁻¹S‖₂ ≤ ‖S‖₂/δ, so this bounds all gains; large gains
     /// amplify measurement noise (Remark 7.1).
     SmallGains,
+    /// Minimise the certified ℓ2 gain γ from the weighted noise
+    /// ([`DesignOptions::noise`]) to the velocity error; see
+    /// [`crate::design_robust`].
+    Robust,
+}
+
+/// Noise and model-error levels the noise-aware objectives design for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseLevels {
+    /// Output noise σ per measured output (unit of y).
+    pub sigma_y: f64,
+    /// Force-sensor noise σ per force input (N).
+    pub sigma_f: f64,
+    /// Unmodelled generalized force per DOF, σ (N).
+    pub model_error: f64,
+}
+
+impl Default for NoiseLevels {
+    /// The virtual chapter-7 sensors and 0.1 N of model error per DOF.
+    fn default() -> Self {
+        NoiseLevels {
+            sigma_y: crate::experiment::CHAPTER7_SIGMA_Q,
+            sigma_f: crate::experiment::CHAPTER7_SIGMA_F,
+            model_error: 0.1,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,11 +126,13 @@ pub struct DesignOptions {
     pub mu: f64,
     /// Phase-2 margin η ≥ 0 (module docs).
     pub margin: f64,
+    /// Noise levels of the robust objective.
+    pub noise: NoiseLevels,
 }
 
 impl Default for DesignOptions {
     fn default() -> Self {
-        DesignOptions { objective: Objective::SmallGains, mu: DEFAULT_MU, margin: DEFAULT_MARGIN }
+        DesignOptions { objective: Objective::SmallGains, mu: DEFAULT_MU, margin: DEFAULT_MARGIN, noise: NoiseLevels::default() }
     }
 }
 
@@ -140,6 +168,11 @@ pub struct Design {
     pub iterations: u32,
     /// Explanation when undetermined.
     pub note: Option<String>,
+    /// Certified ℓ2 gain from the weighted noise to the velocity error
+    /// (m/s per unit weighted disturbance); robust objective only.
+    pub gamma: Option<f64>,
+    /// Independent check of `gamma` (robust objective only).
+    pub l2_certificate: Option<analysis::L2Certificate>,
 }
 
 impl Design {
@@ -173,20 +206,20 @@ pub fn max_gain_entry(g: &Gains) -> f64 {
 }
 
 /// The scaled system of §6.5 in the generic form of the module docs.
-struct ScaledSystem {
-    a: DMatrix<f64>,
-    b: DMatrix<f64>,
-    c: DMatrix<f64>,
-    d: DMatrix<f64>,
+pub(crate) struct ScaledSystem {
+    pub(crate) a: DMatrix<f64>,
+    pub(crate) b: DMatrix<f64>,
+    pub(crate) c: DMatrix<f64>,
+    pub(crate) d: DMatrix<f64>,
     /// Ḡ_s in the orthonormal output basis (q × N).
-    gbar: DMatrix<f64>,
+    pub(crate) gbar: DMatrix<f64>,
     /// J in the same basis (q × m).
-    j: DMatrix<f64>,
+    pub(crate) j: DMatrix<f64>,
     /// ȳ' = basis · ȳ; gains in the original outputs are L̄' · basis.
-    basis: DMatrix<f64>,
+    pub(crate) basis: DMatrix<f64>,
 }
 
-fn state_scaling(n: usize, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+pub(crate) fn state_scaling(n: usize, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     let t = DMatrix::from_fn(2 * n, 2 * n, |i, j| if i != j { 0.0 } else if i < n { 1.0 } else { dt });
     let tinv = DMatrix::from_fn(2 * n, 2 * n, |i, j| if i != j { 0.0 } else if i < n { 1.0 } else { 1.0 / dt });
     (t, tinv)
@@ -227,7 +260,7 @@ fn output_basis(gbar: &DMatrix<f64>) -> DMatrix<f64> {
     r
 }
 
-fn scaled_system(lcs: &DiscreteLcs, extended: bool) -> ScaledSystem {
+pub(crate) fn scaled_system(lcs: &DiscreteLcs, extended: bool) -> ScaledSystem {
     let nx = lcs.states();
     let n = nx / 2;
     let dt = lcs.dt;
@@ -320,7 +353,7 @@ fn lmi_matrix(sys: &ScaledSystem, p: &DMatrix<f64>, s: &DMatrix<f64>, l2: &DMatr
 
 /// clarabel's PSD-triangle vectorisation: upper triangle column by
 /// column, off-diagonal entries times √2.
-fn svec(m: &DMatrix<f64>) -> Vec<f64> {
+pub(crate) fn svec(m: &DMatrix<f64>) -> Vec<f64> {
     let n = m.nrows();
     let mut v = Vec::with_capacity(n * (n + 1) / 2);
     for j in 0..n {
@@ -331,16 +364,16 @@ fn svec(m: &DMatrix<f64>) -> Vec<f64> {
     v
 }
 
-struct SolveResult {
-    status: SolverStatus,
-    x: Vec<f64>,
-    iterations: u32,
-    primal: f64,
-    dual: f64,
+pub(crate) struct SolveResult {
+    pub(crate) status: SolverStatus,
+    pub(crate) x: Vec<f64>,
+    pub(crate) iterations: u32,
+    pub(crate) primal: f64,
+    pub(crate) dual: f64,
 }
 
 /// Conic program data in clarabel's form min qᵀx, Ax + s = b, s ∈ K.
-struct Conic {
+pub(crate) struct Conic {
     nv: usize,
     rows: Vec<usize>,
     cols: Vec<usize>,
@@ -350,12 +383,12 @@ struct Conic {
 }
 
 impl Conic {
-    fn new(nv: usize) -> Conic {
+    pub(crate) fn new(nv: usize) -> Conic {
         Conic { nv, rows: Vec::new(), cols: Vec::new(), vals: Vec::new(), b: Vec::new(), cones: Vec::new() }
     }
 
     /// F(x) ⪯ 0 for F affine in x: s = −svec(F(x)) ∈ PSD.
-    fn nsd(&mut self, f: impl Fn(&[f64]) -> DMatrix<f64>) {
+    pub(crate) fn nsd(&mut self, f: impl Fn(&[f64]) -> DMatrix<f64>) {
         let mut x = vec![0.0; self.nv];
         let f0 = f(&x);
         let f0v = svec(&f0);
@@ -378,7 +411,7 @@ impl Conic {
     }
 
     /// Σ coef·x_var ≤ rhs, each as one row of a nonnegative cone.
-    fn le(&mut self, rows: &[(Vec<(usize, f64)>, f64)]) {
+    pub(crate) fn le(&mut self, rows: &[(Vec<(usize, f64)>, f64)]) {
         for (terms, rhs) in rows {
             let r = self.b.len();
             for &(v, c) in terms {
@@ -391,7 +424,7 @@ impl Conic {
         self.cones.push(SupportedConeT::NonnegativeConeT(rows.len()));
     }
 
-    fn solve(self, q: &[f64]) -> Result<SolveResult, DesignError> {
+    pub(crate) fn solve(self, q: &[f64]) -> Result<SolveResult, DesignError> {
         let a = CscMatrix::new_from_triplets(self.b.len(), self.nv, self.rows, self.cols, self.vals);
         let p = CscMatrix::<f64>::zeros((self.nv, self.nv));
         let settings = DefaultSettings::<f64> { verbose: false, max_iter: 300, ..DefaultSettings::default() };
@@ -433,6 +466,9 @@ fn base_constraints(sys: &ScaledSystem, lay: &Layout, mu: f64, delta: f64, t_fix
 /// Designs gains for `kind` (passivity or extended-passivity) for `lcs`.
 /// Infeasibility is a result (`Outcome::Infeasible`), not an error.
 pub fn design(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<Design, DesignError> {
+    if opts.objective == Objective::Robust {
+        return crate::design_robust::design_robust(lcs, kind, opts);
+    }
     let extended = match kind {
         ObserverKind::Passivity => false,
         ObserverKind::ExtendedPassivity => true,
@@ -472,6 +508,8 @@ pub fn design(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Re
         solver_status: Vec::new(),
         iterations: 0,
         note: None,
+        gamma: None,
+        l2_certificate: None,
     };
 
     // Phase 1: largest margin.

@@ -34,6 +34,11 @@ pub struct DiscreteLcs {
     pub f: DMatrix<f64>,
     /// Constant term of ζ from the offsets, (I + ε)·offset (m).
     pub c0: DVector<f64>,
+    /// (6.10) for a generalized force on every DOF (force_input = I),
+    /// 2n×n: how an unmodelled force enters (robust design).
+    pub e_dof: DMatrix<f64>,
+    /// (6.13) likewise, m×n: Δt²WᵀM⁻¹.
+    pub f_dof: DMatrix<f64>,
     /// Output matrix G, p×2n.
     pub g: DMatrix<f64>,
 }
@@ -73,9 +78,10 @@ impl DiscreteLcs {
         e_gen.view_mut((0, 0), (n, n)).copy_from(&(&minv * (dt * dt)));
         e_gen.view_mut((n, 0), (n, n)).copy_from(&(&minv * dt));
         let e = &e_gen * &model.force_input;
-        let f = &wt * &minv * (dt * dt) * &model.force_input;
+        let f_dof = &wt * &minv * (dt * dt);
+        let f = &f_dof * &model.force_input;
         let c0 = (&eye_m + &eps) * model.offsets();
-        DiscreteLcs { dt, a, b, c, d, e, f, c0, g: model.output.clone() }
+        DiscreteLcs { dt, a, b, c, d, e, f, c0, e_dof: e_gen, f_dof, g: model.output.clone() }
     }
 
     /// State dimension 2n.

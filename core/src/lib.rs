@@ -15,6 +15,8 @@ pub mod observer;
 pub mod analysis;
 #[cfg(feature = "design")]
 pub mod design;
+#[cfg(feature = "design")]
+pub mod design_robust;
 pub mod metrics;
 pub mod experiment;
 

@@ -1,0 +1,321 @@
+//! Noise-aware certified gains (`--objective robust`): the passivity LMI
+//! (6.41) (or its extended counterpart for (6.44)) with a performance
+//! channel, minimising the ℓ2 gain γ from the weighted measurement noise
+//! and force disturbance to the velocity error. Derivation:
+//! docs/robust-design.md.
+//!
+//! With noise, x̃⁺ = Āx̃ + B̄w̃ + B_v v and z̃ = C̄x̃ + D̄w̃ + D_v v
+//! ([`analysis::noise_channels`]); z̃ᵀw̃ ≤ 0 still holds, since it only
+//! uses the two complementarities (6.36). If, with a multiplier λ > 0,
+//!
+//! ```text
+//! V(x̃⁺) − (1 − μ)V(x̃) + |e|² − γ²|v|² − 2λ z̃ᵀw̃ ≤ 0   for all (x̃, w̃, v),
+//! ```
+//!
+//! e = ũ, then Σ|e_k|² ≤ γ²Σ|v_k|² + V(x̃_0). In the scaled coordinates of
+//! [`crate::design`] (Δq = Δt u, w̄ = Δt w, orthonormal output basis) and
+//! with S = P L̄1, R = λ L̄2 the Schur complement of this inequality is the
+//! LMI (blocks x̃, w̃, v, Schur; generic innovation Ḡx̃ + Jw̃ + K_v v):
+//!
+//! ```text
+//! [ −(1−μ)P + HᵀH   −(λC − RḠ)ᵀ          0                   (PA − SḠ)ᵀ    ]
+//! [ −(λC − RḠ)      −(λ(D+Dᵀ) − RJ − JᵀRᵀ) −(λD_v − RK_v)    (PB − SJ)ᵀ    ]  ⪯ −ηΛ
+//! [ 0               −(λD_v − RK_v)ᵀ       −g I               (PB_v − SK_v)ᵀ ]
+//! [ PA − SḠ         PB − SJ               PB_v − SK_v        −P            ]
+//! ```
+//!
+//! linear in (P, S, R, λ, g = γ_s²); minimise g. Its (x̃, w̃) principal
+//! block is (6.40) for P/λ plus diag(HᵀH, 0), so (6.40) holds with P/λ
+//! and [`analysis::certify`] must accept the gains. Back in physical
+//! units: P_phys = σ T (P/λ) T (σ = 1/Δt), supply weight ρ = Δt/λ,
+//! γ = γ_s/Δt in m/s per unit weighted disturbance; the bound is
+//! re-checked by [`analysis::certify_l2`] on the physical matrices.
+//!
+//! The disturbance columns are multiplied by ν (v = ν v′) so that the
+//! solver sees γ′ = νγ_s of order 1; if it is not, the problem is solved
+//! again with ν rescaled (the LMI in v′ is congruent to the one in v, so
+//! only conditioning changes).
+
+use crate::analysis;
+use crate::design::{self, scaled_system, state_scaling, to_physical, Conic, Design, DesignError, DesignOptions, Objective, Outcome};
+use crate::lcs::DiscreteLcs;
+use crate::observer::{Gains, ObserverKind};
+use clarabel::solver::SolverStatus;
+use nalgebra::DMatrix;
+
+/// Margins η of the robust LMI tried in turn, in units of
+/// Λ = diag(I, D + Dᵀ, I, I) (scaled coordinates): the solution must lie
+/// off the boundary so that the independent checks decide with room to
+/// spare; a larger margin costs a slightly larger γ.
+pub const ROBUST_MARGINS: [f64; 3] = [1e-7, 1e-5, 1e-3];
+
+/// Accept the solver's γ′² if within this factor of 1, else rescale ν.
+const GAMMA_RANGE: f64 = 1e2;
+
+/// Number of solves with rescaled ν before giving up on conditioning.
+const MAX_SOLVES: usize = 3;
+
+/// Decision vector: P (upper triangle by columns), S (nx×q), R (m×q),
+/// λ, g.
+struct RobustLayout {
+    nx: usize,
+    q: usize,
+    m: usize,
+}
+
+impl RobustLayout {
+    fn n_p(&self) -> usize {
+        self.nx * (self.nx + 1) / 2
+    }
+    fn lambda(&self) -> usize {
+        self.n_p() + self.nx * self.q + self.m * self.q
+    }
+    fn g(&self) -> usize {
+        self.lambda() + 1
+    }
+    fn n_vars(&self) -> usize {
+        self.g() + 1
+    }
+    fn unpack(&self, x: &[f64]) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, f64, f64) {
+        let mut p = DMatrix::zeros(self.nx, self.nx);
+        let mut k = 0;
+        for j in 0..self.nx {
+            for i in 0..=j {
+                p[(i, j)] = x[k];
+                p[(j, i)] = x[k];
+                k += 1;
+            }
+        }
+        let s = DMatrix::from_column_slice(self.nx, self.q, &x[k..k + self.nx * self.q]);
+        k += self.nx * self.q;
+        let r = DMatrix::from_column_slice(self.m, self.q, &x[k..k + self.m * self.q]);
+        (p, s, r, x[self.lambda()], x[self.g()])
+    }
+}
+
+/// The scaled problem data: ScaledSystem plus the disturbance columns.
+struct RobustData {
+    sys: design::ScaledSystem,
+    /// Gain-free part of B_v (scaled state), D_v, and K_v in the
+    /// orthonormal output basis; all times ν.
+    bv: DMatrix<f64>,
+    dv: DMatrix<f64>,
+    kv: DMatrix<f64>,
+    /// HᵀH with e = Δq-block of the scaled state (= Δt ũ).
+    hth: DMatrix<f64>,
+}
+
+fn robust_data(lcs: &DiscreteLcs, extended: bool, sigmas: [f64; 3]) -> RobustData {
+    let [sy, sf, sw] = sigmas;
+    let nx = lcs.states();
+    let n = nx / 2;
+    let (p, m, s) = (lcs.g.nrows(), lcs.b.ncols(), lcs.e.ncols());
+    let sys = scaled_system(lcs, extended);
+    let (t, _) = state_scaling(n, lcs.dt);
+    let r = if extended { 3 } else { 1 };
+    let nv = r * p + s + n;
+    let mut bv = DMatrix::zeros(nx, nv);
+    bv.columns_mut(r * p, s).copy_from(&(&t * &lcs.e * -sf));
+    bv.columns_mut(r * p + s, n).copy_from(&(&t * &lcs.e_dof * sw));
+    let mut dv = DMatrix::zeros(m, nv);
+    dv.columns_mut(r * p, s).copy_from(&(&lcs.f * -sf));
+    dv.columns_mut(r * p + s, n).copy_from(&(&lcs.f_dof * sw));
+    // Innovation ȳ − ŷ⁽⁻⁾ = Ḡx̃ + Jw̃ + K_v v (original output order).
+    let mut kv = DMatrix::zeros(r * p, nv);
+    for i in 0..r {
+        kv.view_mut((i * p, i * p), (p, p)).fill_with_identity();
+        kv.view_mut((i * p, i * p), (p, p)).scale_mut(sy);
+    }
+    if extended {
+        kv.view_mut((p, r * p), (p, s)).copy_from(&(&lcs.g * &lcs.e * -sf));
+        kv.view_mut((p, r * p + s), (p, n)).copy_from(&(&lcs.g * &lcs.e_dof * sw));
+    }
+    let kv = &sys.basis * kv;
+    let mut hth = DMatrix::zeros(nx, nx);
+    for i in n..nx {
+        hth[(i, i)] = 1.0;
+    }
+    RobustData { sys, bv, dv, kv, hth }
+}
+
+/// Ψ + ηΛ of the module docs at the decision vector `x`, with the
+/// disturbance columns times ν.
+fn robust_lmi(d: &RobustData, lay: &RobustLayout, nu: f64, mu: f64, eta: f64, x: &[f64]) -> DMatrix<f64> {
+    let sys = &d.sys;
+    let (p, s, r, lambda, g) = lay.unpack(x);
+    let (nx, m) = (lay.nx, lay.m);
+    let nv = d.bv.ncols();
+    let (bv, dv, kv) = (&d.bv * nu, &d.dv * nu, &d.kv * nu);
+    let ax = &p * &sys.a - &s * &sys.gbar;
+    let bx = &p * &sys.b - &s * &sys.j;
+    let vx = &p * &bv - &s * &kv;
+    let cw = &sys.c * lambda - &r * &sys.gbar;
+    let dw = &sys.d * lambda - &r * &sys.j;
+    let dvw = &dv * lambda - &r * &kv;
+    let (ox, ow, ov, os) = (0, nx, nx + m, nx + m + nv);
+    let k = os + nx;
+    let mut f = DMatrix::zeros(k, k);
+    let mut put = |i: usize, j: usize, b: &DMatrix<f64>| {
+        f.view_mut((i, j), (b.nrows(), b.ncols())).copy_from(b);
+        if i != j {
+            f.view_mut((j, i), (b.ncols(), b.nrows())).copy_from(&b.transpose());
+        }
+    };
+    put(ox, ox, &(&d.hth - &p * (1.0 - mu)));
+    put(ow, ox, &(-cw));
+    put(ow, ow, &(-(&dw + dw.transpose())));
+    put(ow, ov, &(-dvw));
+    put(ov, ov, &(DMatrix::identity(nv, nv) * -g));
+    put(os, ox, &ax);
+    put(os, ow, &bx);
+    put(os, ov, &vx);
+    put(os, os, &(-p));
+    // Margin ηΛ, Λ = diag(I, D + Dᵀ, I, I).
+    let dd = &sys.d + sys.d.transpose();
+    for i in 0..k {
+        f[(i, i)] += eta;
+    }
+    let lw = f.view((ow, ow), (m, m)) + (&dd - DMatrix::identity(m, m)) * eta;
+    f.view_mut((ow, ow), (m, m)).copy_from(&lw);
+    f
+}
+
+/// Minimises g for margin `eta`, rescaling ν (from `nu0`) until the
+/// solver's g is of order 1. None if the solver gives no solution.
+fn solve(d: &RobustData, lay: &RobustLayout, mu: f64, eta: f64, nu0: f64, out: &mut Design) -> Result<Option<(Vec<f64>, f64)>, DesignError> {
+    let mut nu = nu0;
+    let mut solution = None;
+    for _ in 0..MAX_SOLVES {
+        let mut c = Conic::new(lay.n_vars());
+        c.nsd(|x| robust_lmi(d, lay, nu, mu, eta, x));
+        let mut q = vec![0.0; lay.n_vars()];
+        q[lay.g()] = 1.0;
+        let r = c.solve(&q)?;
+        out.solver_status.push(format!("{:?}", r.status));
+        out.iterations += r.iterations;
+        if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            break;
+        }
+        let g = r.x[lay.g()];
+        let well_scaled = g > 1.0 / GAMMA_RANGE && g < GAMMA_RANGE;
+        solution = Some((r.x, nu));
+        if well_scaled {
+            break;
+        }
+        nu /= g.max(f64::MIN_POSITIVE).sqrt();
+    }
+    Ok(solution)
+}
+
+/// Designs `kind` gains that minimise the certified ℓ2 gain γ from the
+/// disturbance weighted by `opts.noise` to the velocity error.
+/// Infeasibility is a result, not an error.
+pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<Design, DesignError> {
+    let extended = match kind {
+        ObserverKind::Passivity => false,
+        ObserverKind::ExtendedPassivity => true,
+        other => return Err(DesignError::Invalid(format!("{} has no LMI design (only passivity, extended-passivity)", other.name()))),
+    };
+    if !(opts.mu.is_finite() && opts.mu > 0.0 && opts.mu < 1.0) {
+        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", opts.mu)));
+    }
+    let nl = opts.noise;
+    let sigmas = [nl.sigma_y, nl.sigma_f, nl.model_error];
+    if sigmas.iter().any(|x| !(x.is_finite() && *x >= 0.0)) || sigmas.iter().all(|&x| x == 0.0) {
+        return Err(DesignError::Invalid(format!(
+            "the robust objective needs noise levels >= 0, not all zero (sigma_y = {}, sigma_f = {}, model_error = {})",
+            nl.sigma_y, nl.sigma_f, nl.model_error
+        )));
+    }
+    if extended && !analysis::output_is_position_only(&lcs.g) {
+        return Err(DesignError::Invalid(
+            "the extended observer needs a position-only output (velocity columns of G must be 0)".into(),
+        ));
+    }
+    let nx = lcs.states();
+    let n = nx / 2;
+    let (p, m) = (lcs.g.nrows(), lcs.b.ncols());
+    if lcs.e_dof.shape() != (nx, n) || lcs.f_dof.shape() != (m, n) {
+        return Err(DesignError::Invalid(format!(
+            "the model-error channels e_dof ({:?}) and f_dof ({:?}) of the LCS must be {}×{} and {}×{}",
+            lcs.e_dof.shape(),
+            lcs.f_dof.shape(),
+            nx,
+            n,
+            m,
+            n
+        )));
+    }
+    let data = robust_data(lcs, extended, sigmas);
+    let lay = RobustLayout { nx, q: data.sys.gbar.nrows(), m };
+    let mut out = Design {
+        kind,
+        dt: lcs.dt,
+        outcome: Outcome::Undetermined,
+        margin_t: f64::NAN,
+        gains: None,
+        scaled_gains: None,
+        certificate: None,
+        solver_status: Vec::new(),
+        iterations: 0,
+        note: None,
+        gamma: None,
+        l2_certificate: None,
+    };
+    let scale = data.bv.amax().max(data.dv.amax()).max(data.kv.amax());
+    let mut last_reason = String::new();
+    for eta in ROBUST_MARGINS {
+        let Some((x, nu)) = solve(&data, &lay, opts.mu, eta, 1.0 / scale, &mut out)? else {
+            if out.gains.is_none() && last_reason.is_empty() {
+                // Tell infeasible from undecided with the passivity LMI's phase 1.
+                let base = design::design(lcs, kind, &DesignOptions { objective: Objective::Feasibility, ..*opts })?;
+                out.margin_t = base.margin_t;
+                out.outcome = if base.outcome == Outcome::Infeasible { Outcome::Infeasible } else { Outcome::Undetermined };
+                out.note = Some(format!(
+                    "the robust LMI was not solved ({}); the passivity LMI alone is {:?}",
+                    out.solver_status.join(", "),
+                    base.outcome
+                ));
+                return Ok(out);
+            }
+            break;
+        };
+        let (ps, s, r, lambda, g) = lay.unpack(&x);
+        let chol = nalgebra::Cholesky::new(ps.clone());
+        let Some(chol) = chol.filter(|_| lambda > 0.0) else {
+            last_reason = format!("the solver's P is not positive definite or lambda = {:e} <= 0", lambda);
+            continue;
+        };
+        let basis = &data.sys.basis;
+        let l1bar = chol.solve(&s) * basis;
+        let l2bar = (r / lambda) * basis;
+        let mut scaled = Gains { p: ps / lambda, mu: opts.mu, ..Gains::default() };
+        if extended {
+            let split = |l: &DMatrix<f64>| [l.columns(0, p).into_owned(), l.columns(p, p).into_owned(), l.columns(2 * p, p).into_owned()];
+            [scaled.l1, scaled.l3, scaled.l5] = split(&l1bar);
+            [scaled.l2, scaled.l4, scaled.l6] = split(&l2bar);
+        } else {
+            scaled.l1 = l1bar;
+            scaled.l2 = l2bar;
+        }
+        let gains = to_physical(&scaled, n, lcs.dt);
+        let gamma = g.max(0.0).sqrt() / nu / lcs.dt;
+        let rho = lcs.dt / lambda;
+        let cert = analysis::certify(lcs, kind, &gains);
+        let l2 = analysis::certify_l2(lcs, kind, &gains, sigmas, gamma, rho);
+        let reason = cert.reason.clone().or_else(|| l2.reason.clone());
+        out.certificate = Some(cert);
+        out.l2_certificate = Some(l2);
+        if reason.is_none() {
+            out.outcome = Outcome::Feasible;
+            out.gains = Some(gains);
+            out.scaled_gains = Some(scaled);
+            out.gamma = Some(gamma);
+            out.note = None;
+            return Ok(out);
+        }
+        last_reason = reason.unwrap_or_default();
+    }
+    out.note = Some(format!("the solver's gains failed the independent check: {}", last_reason));
+    Ok(out)
+}
