@@ -52,6 +52,9 @@ pub const ROBUST_MARGINS: [f64; 3] = [1e-7, 1e-5, 1e-3];
 /// Accept the solver's γ′² if within this factor of 1, else rescale ν.
 const GAMMA_RANGE: f64 = 1e2;
 
+/// Factors on the first ν tried in turn when the solver fails outright.
+const NU_TRIES: [f64; 3] = [1.0, 1e-3, 1e3];
+
 /// Number of solves with rescaled ν before giving up on conditioning.
 const MAX_SOLVES: usize = 3;
 
@@ -264,22 +267,21 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
     };
     let scale = data.bv.amax().max(data.dv.amax()).max(data.kv.amax());
     let mut last_reason = String::new();
+    let mut solved_any = false;
     for eta in ROBUST_MARGINS {
-        let Some((x, nu)) = solve(&data, &lay, opts.mu, eta, 1.0 / scale, &mut out)? else {
-            if out.gains.is_none() && last_reason.is_empty() {
-                // Tell infeasible from undecided with the passivity LMI's phase 1.
-                let base = design::design(lcs, kind, &DesignOptions { objective: Objective::Feasibility, ..*opts })?;
-                out.margin_t = base.margin_t;
-                out.outcome = if base.outcome == Outcome::Infeasible { Outcome::Infeasible } else { Outcome::Undetermined };
-                out.note = Some(format!(
-                    "the robust LMI was not solved ({}); the passivity LMI alone is {:?}",
-                    out.solver_status.join(", "),
-                    base.outcome
-                ));
-                return Ok(out);
+        // A solver failure at one margin (conditioning) may not recur at
+        // the next, so try them all before deciding.
+        let mut found = None;
+        for f in NU_TRIES {
+            found = solve(&data, &lay, opts.mu, eta, f / scale, &mut out)?;
+            if found.is_some() {
+                break;
             }
-            break;
+        }
+        let Some((x, nu)) = found else {
+            continue;
         };
+        solved_any = true;
         let (ps, s, r, lambda, g) = lay.unpack(&x);
         let chol = nalgebra::Cholesky::new(ps.clone());
         let Some(chol) = chol.filter(|_| lambda > 0.0) else {
@@ -315,6 +317,18 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
             return Ok(out);
         }
         last_reason = reason.unwrap_or_default();
+    }
+    if !solved_any {
+        // Tell infeasible from undecided with the passivity LMI's phase 1.
+        let base = design::design(lcs, kind, &DesignOptions { objective: Objective::Feasibility, ..*opts })?;
+        out.margin_t = base.margin_t;
+        out.outcome = if base.outcome == Outcome::Infeasible { Outcome::Infeasible } else { Outcome::Undetermined };
+        out.note = Some(format!(
+            "the robust LMI was not solved ({}); the passivity LMI alone is {:?}",
+            out.solver_status.join(", "),
+            base.outcome
+        ));
+        return Ok(out);
     }
     out.note = Some(format!("the solver's gains failed the independent check: {}", last_reason));
     Ok(out)
