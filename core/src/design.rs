@@ -353,7 +353,7 @@ fn lmi_matrix(sys: &ScaledSystem, p: &DMatrix<f64>, s: &DMatrix<f64>, l2: &DMatr
 
 /// clarabel's PSD-triangle vectorisation: upper triangle column by
 /// column, off-diagonal entries times √2.
-pub(crate) fn svec(m: &DMatrix<f64>) -> Vec<f64> {
+fn svec(m: &DMatrix<f64>) -> Vec<f64> {
     let n = m.nrows();
     let mut v = Vec::with_capacity(n * (n + 1) / 2);
     for j in 0..n {
@@ -368,8 +368,8 @@ pub(crate) struct SolveResult {
     pub(crate) status: SolverStatus,
     pub(crate) x: Vec<f64>,
     pub(crate) iterations: u32,
-    pub(crate) primal: f64,
-    pub(crate) dual: f64,
+    primal: f64,
+    dual: f64,
 }
 
 /// Conic program data in clarabel's form min qᵀx, Ax + s = b, s ∈ K.
