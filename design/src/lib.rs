@@ -9,8 +9,10 @@
 //! [`build_observer`].
 
 mod lmi;
+mod robust;
 
 pub use lmi::*;
+pub use robust::design_robust;
 
 use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError};
 use impactobs_core::{DiscreteLcs, Model};

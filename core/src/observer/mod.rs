@@ -305,7 +305,9 @@ pub(crate) fn check_sample_dims(d: [u32; 4], s: &Sample) -> Result<(), ObserverE
 /// Force over the step (t_{k−1}, t_k] at its midpoint, ½(f_{k−1} + f_k).
 pub(crate) fn midpoint_force(f_prev: &[f64], f: &[f64], out: &mut [f64]) {
     for j in 0..out.len() {
-        out[j] = 0.5 * (f_prev[j] + f[j]);
+        // Halves first: the sum of two finite forces may overflow; scaling by
+        // 0.5 is exact above the subnormal range, so the bits are unchanged.
+        out[j] = 0.5 * f_prev[j] + 0.5 * f[j];
     }
 }
 
