@@ -5,6 +5,11 @@
 //! recorded by the virtual experiment without noise). Each step solves the
 //! observer's LCP; impacts occur in their natural proportion.
 //! The seed reports 2.5e-5 s per step for its extended observer (§6.5).
+//!
+//! With friction (docs/discrete-friction.md): the two-mass example with a
+//! Coulomb contact on mass 1's guide, gains designed on
+//! `DiscreteLcs::with_friction`, Δt = 1 ms and 1e-4 (stick, slip and
+//! impacts); each step then solves the plant's contact/friction problem.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use impactobs_core::design::{design, DesignOptions};
@@ -36,6 +41,41 @@ fn two_mass_stream(dt: f64, seconds: f64) -> (Model, Stream) {
     (model, s)
 }
 
+const TWO_MASS_FRICTION: &str = r#"
+name = "two-mass-friction"
+[system]
+mass        = [[1.0, 0.0], [0.0, 1.0]]
+damping     = [[1.0, -0.5], [-0.5, 0.5]]
+stiffness   = [[3000.0, -1500.0], [-1500.0, 1500.0]]
+force_input = [[1.0], [0.0]]
+[[constraint]]
+w = [0.0, -1.0]
+offset = 0.0
+restitution = 0.8
+[[friction]]
+w = [1.0, 0.0]
+mu = 0.3
+normal_force = 9.81
+[measurement]
+output = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]
+"#;
+
+fn two_mass_friction_stream(dt: f64, seconds: f64) -> (Model, Stream) {
+    let model = Model::from_toml_str(TWO_MASS_FRICTION).unwrap();
+    let mut ps = PaoliSchatzman::new(&model, dt).unwrap();
+    ps.set_state(&[0.0, -1e-4], &[0.2, 0.4]).unwrap();
+    let mut s = Stream { y: vec![], f: vec![], contact: vec![] };
+    for k in 0..(seconds / dt) as usize {
+        let t = k as f64 * dt;
+        let f = if (t % 1.0) < 0.6 { 8.0 * (5.25 * 2.0 * std::f64::consts::PI * t).sin() } else { 0.0 };
+        s.y.push(ps.q().to_vec());
+        s.f.push(vec![f]);
+        s.contact.push(vec![false]);
+        ps.step(&[f]).unwrap();
+    }
+    (model, s)
+}
+
 fn thesis_stream(dt: f64, seconds: f64) -> (Model, Stream) {
     let model = Model::thesis_oscillator();
     let rec = run_plant(&model, &PlantConfig::noise_free(seconds, dt)).expect("plant runs");
@@ -48,13 +88,19 @@ fn thesis_stream(dt: f64, seconds: f64) -> (Model, Stream) {
 }
 
 fn bench_discrete(c: &mut Criterion) {
-    let setups = [("two_mass_dt1e-4", two_mass_stream(1e-4, 1.0), 1e-4), ("thesis_dt1e-3", thesis_stream(1e-3, 2.0), 1e-3)];
+    let setups = [
+        ("two_mass_dt1e-4", two_mass_stream(1e-4, 1.0), 1e-4, false),
+        ("thesis_dt1e-3", thesis_stream(1e-3, 2.0), 1e-3, false),
+        ("two_mass_friction_dt1e-3", two_mass_friction_stream(1e-3, 3.0), 1e-3, true),
+        ("two_mass_friction_dt1e-4", two_mass_friction_stream(1e-4, 1.0), 1e-4, true),
+    ];
     let mut group = c.benchmark_group("discrete_observer_step");
-    for (name, (model, stream), dt) in setups {
+    for (name, (model, stream), dt, friction) in setups {
         for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity, ObserverKind::Deadbeat] {
             let mut cfg = ObserverConfig::new(&model, kind, dt);
             if kind.is_passivity_type() {
-                let d = design(&DiscreteLcs::new(&model, dt), kind, &DesignOptions::default()).expect("design runs");
+                let lcs = if friction { DiscreteLcs::with_friction(&model, dt) } else { DiscreteLcs::new(&model, dt) };
+                let d = design(&lcs, kind, &DesignOptions::default()).expect("design runs");
                 cfg.gains = d.gains.expect("feasible for y = q");
             }
             // The window LCP of (6.24) is not a P-matrix for the oscillator

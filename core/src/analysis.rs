@@ -409,8 +409,11 @@ pub const CERT_TOL: f64 = 1e-12;
 #[derive(Clone, Debug, PartialEq)]
 pub struct Certificate {
     /// P ≻ 0, 0 < μ < 1, (6.40)/(6.44) matrix ⪯ 0 (scaled max eigenvalue ≤
-    /// [`CERT_TOL`]) and, for the extended observer, D̄ a P-matrix so the
-    /// observer's LCP (6.45) has a unique solution.
+    /// [`CERT_TOL`]) and, without friction channels, D̄ a P-matrix so the
+    /// observer's LCP (6.45) has a unique solution; with friction channels
+    /// instead the normal block of D̄ + D̄ᵀ positive definite, which with
+    /// (6.40) makes the observer's step solvable with a unique x̂_{k+1}
+    /// (docs/discrete-friction.md §3).
     pub holds: bool,
     /// Largest eigenvalue of the (6.40) matrix, scaled to unit diagonal.
     pub max_eig: f64,
@@ -422,6 +425,13 @@ pub struct Certificate {
     pub p_min_eig_rel: f64,
     /// D (basic) or D̄ = D − L4 G B (extended) is a P-matrix.
     pub lcp_p_matrix: bool,
+    /// D̄ + D̄ᵀ ≻ 0: the observer's channel problem is strongly monotone,
+    /// so also ŵ is unique (reported; not required).
+    pub lcp_monotone: bool,
+    /// The constraint block of D̄ + D̄ᵀ is positive definite: the channel
+    /// problem is coercive in its unbounded directions, so it has a
+    /// solution. Required with friction channels.
+    pub lcp_normal_coercive: bool,
     /// Why it does not hold (None if it holds).
     pub reason: Option<String>,
 }
@@ -435,6 +445,8 @@ impl Certificate {
             p_min_eig: f64::NAN,
             p_min_eig_rel: f64::NAN,
             lcp_p_matrix: false,
+            lcp_monotone: false,
+            lcp_normal_coercive: false,
             reason: Some(reason),
         }
     }
@@ -468,12 +480,18 @@ pub fn certify(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Certific
     let max_eig = scaled_max_eigenvalue(&h);
     let max_eig_abs = h.clone().symmetric_eigenvalues().max();
     let lcp_p_matrix = p_matrix_test(&err.d_cl).result == PMatrixTest::Yes;
+    let lcp_monotone = symmetric_part_positive_definite(&err.d_cl);
+    let mn = lcs.normal;
+    let lcp_normal_coercive = symmetric_part_positive_definite(&err.d_cl.view((0, 0), (mn, mn)).into_owned());
+    let friction = lcs.friction() > 0;
     let reason = if !(pmin > 0.0 && nalgebra::Cholesky::new(p.clone()).is_some()) {
         Some(format!("P is not positive definite (smallest eigenvalue {:e})", pmin))
     } else if !(max_eig <= CERT_TOL) {
         Some(format!("the passivity matrix (6.40) is not negative semidefinite (scaled largest eigenvalue {:e})", max_eig))
-    } else if !lcp_p_matrix {
+    } else if !friction && !lcp_p_matrix {
         Some("the observer's LCP matrix (D, or D − L4 G B) is not a P-matrix".into())
+    } else if friction && !lcp_normal_coercive {
+        Some("the constraint block of the observer's channel matrix (D, or D − L4 G B) has no positive definite symmetric part".into())
     } else {
         None
     };
@@ -484,8 +502,22 @@ pub fn certify(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Certific
         p_min_eig: pmin,
         p_min_eig_rel: pmin / pmax,
         lcp_p_matrix,
+        lcp_monotone,
+        lcp_normal_coercive,
         reason,
     }
+}
+
+/// True if (a + aᵀ)/2 ≻ 0, decided relative to its largest eigenvalue
+/// magnitude ([`MINOR_RTOL`]) and confirmed by a Cholesky factorisation.
+pub fn symmetric_part_positive_definite(a: &DMatrix<f64>) -> bool {
+    if a.is_empty() {
+        return true;
+    }
+    let sym = (a + a.transpose()) * 0.5;
+    let eig = sym.clone().symmetric_eigenvalues();
+    let norm = eig.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
+    eig.min() > MINOR_RTOL * norm && nalgebra::Cholesky::new(sym).is_some()
 }
 
 /// Observability summary for reports (the `observability` object of

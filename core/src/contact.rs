@@ -211,6 +211,111 @@ impl ContactSolver {
         }
     }
 
+    /// The same problem posed directly on the channels of an LCS:
+    /// `z = v0 + G λ` with a general (not necessarily symmetric) channel
+    /// matrix `g` (nc×nc, constraints first, then `nf` friction channels),
+    /// normals 0 <= z ⟂ λ >= 0 and frictions −λ_i ∈ c_i Sign(z_i). Used by
+    /// the discrete observers, whose channel matrix is D or D − L4 G B;
+    /// solve it with [`solve_channels`](Self::solve_channels).
+    pub(crate) fn from_channel_matrix(g: &DMatrix<f64>, nf: usize) -> ContactSolver {
+        let nc = g.nrows();
+        assert_eq!(g.ncols(), nc, "channel matrix must be square");
+        assert!(nf <= nc);
+        let m = nc - nf;
+        let mut table_start = Vec::new();
+        let mut inv = Vec::new();
+        if nc <= TABLE_MAX {
+            table_start = vec![usize::MAX; 1 << nc];
+            for mask in 0usize..(1 << nc) {
+                let idx: Vec<usize> = (0..nc).filter(|&c| mask & (1 << c) != 0).collect();
+                let k = idx.len();
+                if k == 0 {
+                    table_start[mask] = inv.len();
+                    continue;
+                }
+                let sub = DMatrix::from_fn(k, k, |a, b| g[(idx[a], idx[b])]);
+                let sv = sub.clone().singular_values();
+                if sv.min() <= 1e-10 * sv.max().max(f64::MIN_POSITIVE) {
+                    continue;
+                }
+                if let Some(si) = sub.lu().try_inverse() {
+                    table_start[mask] = inv.len();
+                    for a in 0..k {
+                        for b in 0..k {
+                            inv.push(si[(a, b)]);
+                        }
+                    }
+                }
+            }
+        }
+        let l = m + 3 * nf;
+        let mut guess = vec![OPEN; nc];
+        for i in 0..nf {
+            guess[m + i] = STICK;
+        }
+        ContactSolver {
+            n: 0,
+            m,
+            nf,
+            nc,
+            j: Vec::new(),
+            minv_j: Vec::new(),
+            g: g.as_slice().to_vec(),
+            g_inv_diag: (0..nc).map(|c| 1.0 / g[(c, c)]).collect(),
+            table_start,
+            inv,
+            guess,
+            v0: vec![0.0; nc],
+            lam: vec![0.0; nc],
+            rhs: vec![0.0; nc],
+            resid: vec![0.0; nc],
+            eidx: vec![0; nc],
+            lcp: LcpSolver::new(l),
+            lcp_m: DMatrix::zeros(l, l),
+            lcp_q: DVector::zeros(l),
+            lcp_z: DVector::zeros(l),
+            lcp_w: DVector::zeros(l),
+            lemke_calls: 0,
+        }
+    }
+
+    /// Solves `z = v0 + G λ` with the relations of
+    /// [`from_channel_matrix`](Self::from_channel_matrix) for λ (written to
+    /// `lam_out`, nc): the previous answer's active set first, Lemke on the
+    /// Stewart–Trinkle form if that does not settle. `active`: which normal
+    /// channels take part (m); `c`: friction bounds (nf). Allocates nothing;
+    /// on error `lam_out` is unchanged.
+    pub(crate) fn solve_channels(&mut self, v0: &[f64], active: &[bool], c: &[f64], lam_out: &mut [f64]) -> Result<(), StepError> {
+        let (m, nc) = (self.m, self.nc);
+        if nc == 0 {
+            return Ok(());
+        }
+        self.v0.copy_from_slice(&v0[..nc]);
+        if nc == 1 && m == 1 {
+            let v = self.v0[0];
+            let lam = if active[0] && v < 0.0 { -v * self.g_inv_diag[0] } else { 0.0 };
+            self.guess[0] = if lam > 0.0 { CLOSED } else { OPEN };
+            self.lam[0] = lam;
+        } else if !self.active_set(active, c) {
+            self.lemke(active, c)?;
+        }
+        lam_out[..nc].copy_from_slice(&self.lam[..nc]);
+        Ok(())
+    }
+
+    /// The contact guess (one code per channel; see the guess codes).
+    pub(crate) fn guess(&self) -> &[u8] {
+        &self.guess
+    }
+
+    /// Restores a guess read by [`guess`](Self::guess) (codes validated
+    /// by the caller with [`valid_guess`](Self::valid_guess)).
+    pub(crate) fn set_guess(&mut self, codes: &[f64]) {
+        for (g, &c) in self.guess.iter_mut().zip(codes) {
+            *g = c as u8;
+        }
+    }
+
     pub(crate) fn reset_guess(&mut self) {
         for c in 0..self.nc {
             self.guess[c] = if c < self.m { OPEN } else { STICK };

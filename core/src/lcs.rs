@@ -12,7 +12,16 @@
 //! restitution ε_i per constraint (ε = diag ε_i), inputs f through the
 //! model's `force_input` matrix (E and F include it), and the constant
 //! c0 = (I + ε)·offset that affine gaps g = Wᵀq + offset add to ζ.
-//! Friction is not part of the LCS (chapter 6 is frictionless).
+//!
+//! [`DiscreteLcs::new`] is the seed's frictionless LCS (chapter 6 has no
+//! friction). [`DiscreteLcs::with_friction`] adds each Coulomb contact of
+//! the model as one more channel, so that the LCS is the plant's
+//! Paoli–Schatzman step with friction (docs/discrete-friction.md):
+//!
+//! ```text
+//! w = (P_N, P_T),  B = (Δt M⁻¹J; M⁻¹J),  J = [W_N W_T],  D = Δt JᵀM⁻¹J,
+//! z_T = Δt W_Tᵀu_{k+1},   −w_T,i ∈ c_i Sign(z_T,i),  c_i = μ_i N_i Δt.
+//! ```
 
 use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
@@ -36,6 +45,12 @@ pub struct DiscreteLcs {
     pub c0: DVector<f64>,
     /// Output matrix G, p×2n.
     pub g: DMatrix<f64>,
+    /// Channels 0..normal are the constraints' (0 <= z ⟂ w >= 0); the
+    /// rest are friction channels.
+    pub normal: usize,
+    /// Friction bounds c_i = μ_i N_i Δt of the friction channels
+    /// (empty without friction): −w_T,i ∈ c_i Sign(z_T,i).
+    pub friction_bound: DVector<f64>,
 }
 
 impl DiscreteLcs {
@@ -75,7 +90,62 @@ impl DiscreteLcs {
         let e = &e_gen * &model.force_input;
         let f = &wt * &minv * (dt * dt) * &model.force_input;
         let c0 = (&eye_m + &eps) * model.offsets();
-        DiscreteLcs { dt, a, b, c, d, e, f, c0, g: model.output.clone() }
+        DiscreteLcs { dt, a, b, c, d, e, f, c0, g: model.output.clone(), normal: m, friction_bound: DVector::zeros(0) }
+    }
+
+    /// The LCS of the Paoli–Schatzman step with the model's Coulomb
+    /// contacts as friction channels m..m+nf (module docs). Without friction
+    /// contacts it is [`DiscreteLcs::new`]; the constraint channels are
+    /// always those of `new`, bit for bit.
+    pub fn with_friction(model: &Model, dt: f64) -> DiscreteLcs {
+        let base = DiscreteLcs::new(model, dt);
+        let nf = model.num_friction();
+        if nf == 0 {
+            return base;
+        }
+        let n = model.dof();
+        let m = base.normal;
+        let nc = m + nf;
+        let minv = model.mass.clone().cholesky().expect("validated model has SPD mass").inverse();
+        let wt_f = model.w_friction();
+        let minv_wt = &minv * &wt_f;
+        let mut b = DMatrix::zeros(2 * n, nc);
+        b.columns_mut(0, m).copy_from(&base.b);
+        b.view_mut((0, m), (n, nf)).copy_from(&(&minv_wt * dt));
+        b.view_mut((n, m), (n, nf)).copy_from(&minv_wt);
+        // z_T = Δt W_Tᵀu_{k+1}, with u_{k+1} the lower block row of (6.14a).
+        let wtt = wt_f.transpose();
+        let u_next_x = base.a.rows(n, n).into_owned();
+        let mut c = DMatrix::zeros(nc, 2 * n);
+        c.rows_mut(0, m).copy_from(&base.c);
+        c.rows_mut(m, nf).copy_from(&(&wtt * &u_next_x * dt));
+        // D = Δt JᵀM⁻¹J; the N–N block is D of (6.13) unchanged.
+        let w = model.w_matrix();
+        let mut d = DMatrix::zeros(nc, nc);
+        d.view_mut((0, 0), (m, m)).copy_from(&base.d);
+        let d_nt = w.transpose() * &minv_wt * dt;
+        d.view_mut((0, m), (m, nf)).copy_from(&d_nt);
+        d.view_mut((m, 0), (nf, m)).copy_from(&d_nt.transpose());
+        let d_tt = &wtt * &minv_wt * dt;
+        d.view_mut((m, m), (nf, nf)).copy_from(&((&d_tt + d_tt.transpose()) * 0.5));
+        let mut f = DMatrix::zeros(nc, base.f.ncols());
+        f.rows_mut(0, m).copy_from(&base.f);
+        f.rows_mut(m, nf).copy_from(&(&wtt * base.e.rows(n, n) * dt));
+        let mut c0 = DVector::zeros(nc);
+        c0.rows_mut(0, m).copy_from(&base.c0);
+        let friction_bound = DVector::from_iterator(nf, model.friction.iter().map(|fc| fc.max_force() * dt));
+        DiscreteLcs { b, c, d, f, c0, friction_bound, ..base }
+    }
+
+    /// Number of friction channels.
+    pub fn friction(&self) -> usize {
+        self.friction_bound.len()
+    }
+
+    /// Number of channels (constraints plus friction contacts): the
+    /// columns of B and the rows of C, D, F (and of the gains L2, L4, L6).
+    pub fn channels(&self) -> usize {
+        self.b.ncols()
     }
 
     /// State dimension 2n.

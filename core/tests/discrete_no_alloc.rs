@@ -43,3 +43,56 @@ fn steps_do_not_allocate() {
         assert_eq!(used, 0, "{}: {} allocations in {} steps", kind, used, ys.len());
     }
 }
+
+/// With friction channels (docs/discrete-friction.md) the steps solve the
+/// plant's contact/friction problem; they allocate nothing either. Model:
+/// the §6.5 two-mass example with a Coulomb contact on mass 1's guide.
+#[test]
+fn friction_steps_do_not_allocate() {
+    let toml = r#"
+name = "two-mass-friction"
+[system]
+mass        = [[1.0, 0.0], [0.0, 1.0]]
+damping     = [[1.0, -0.5], [-0.5, 0.5]]
+stiffness   = [[3000.0, -1500.0], [-1500.0, 1500.0]]
+force_input = [[1.0], [0.0]]
+[[constraint]]
+w = [0.0, -1.0]
+restitution = 0.8
+[[friction]]
+w = [1.0, 0.0]
+mu = 0.3
+normal_force = 9.81
+"#;
+    let model = Model::from_toml_str(toml).unwrap();
+    let dt = 1e-3;
+    let mut ps = PaoliSchatzman::new(&model, dt).unwrap();
+    ps.set_state(&[0.0, -1e-4], &[0.2, 0.4]).unwrap();
+    let c = model.friction[0].max_force() * dt;
+    let (mut ys, mut fs, mut impacts, mut stick, mut slip) = (vec![], vec![], 0, 0, 0);
+    for k in 0..2000 {
+        let t = k as f64 * dt;
+        let f = if (t % 1.0) < 0.6 { 8.0 * (5.25 * 2.0 * std::f64::consts::PI * t).sin() } else { 0.0 };
+        ys.push(ps.q().to_vec());
+        fs.push([f]);
+        ps.step(&[f]).unwrap();
+        impacts += (ps.percussion()[0] > 0.0) as usize;
+        if ps.friction_percussion()[0].abs() < c * (1.0 - 1e-9) { stick += 1 } else { slip += 1 }
+    }
+    assert!(impacts > 10 && stick > 100 && slip > 100, "impacts {impacts}, stick {stick}, slip {slip}");
+    for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity, ObserverKind::Deadbeat] {
+        let mut cfg = ObserverConfig::new(&model, kind, dt);
+        if kind.is_passivity_type() {
+            cfg.gains = design(&DiscreteLcs::with_friction(&model, dt), kind, &DesignOptions::default()).unwrap().gains.unwrap();
+            assert_eq!(cfg.gains.l2.nrows(), 2, "gains for the friction LCS");
+        }
+        let mut obs = build(&model, &cfg).unwrap();
+        let contact = [false];
+        let used = common_alloc::count(|| {
+            for k in 0..ys.len() {
+                obs.step(&Sample { y: &ys[k], f: &fs[k], contact: &contact }).unwrap();
+            }
+        });
+        assert_eq!(used, 0, "{} with friction: {} allocations in {} steps", kind, used, ys.len());
+    }
+}

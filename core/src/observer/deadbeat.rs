@@ -32,6 +32,18 @@
 //! so the previous step's active set is tried first (one small elimination,
 //! accepted only if it satisfies the complementarity conditions) and
 //! Lemke's method runs when the contact pattern in the window changes.
+//!
+//! Friction: the window is built on the seed's frictionless LCS (6.14)
+//! ([`DiscreteLcs::new`]), also for models with Coulomb contacts, so its
+//! reconstruction is exact for frictionless plants only. The window
+//! formulation does carry over to friction channels (W then holds the
+//! friction impulses, the window problem is a box variational inequality
+//! with the same matrix, unique if that is a P-matrix), but the P-matrix
+//! condition fails structurally: a friction contact whose tangential
+//! velocity is measured has z_T,i = function of Y, so its rows of
+//! M̄ − Ō O† M vanish, and on every other model we tried the friction
+//! entries give negative principal minors (docs/discrete-friction.md §5,
+//! test `deadbeat_window_with_friction_is_not_a_p_matrix`).
 
 use super::passivity::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
 use super::*;

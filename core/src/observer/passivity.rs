@@ -31,9 +31,24 @@
 //! The constant c0 that affine constraint offsets add to ζ (see
 //! [`crate::lcs`]) enters ẑ like it enters ζ, so it cancels in the error
 //! dynamics (6.35)/(6.44).
+//!
+//! # Friction (docs/discrete-friction.md)
+//!
+//! Gains designed on [`DiscreteLcs::with_friction`] (L2, L4, L6 with one
+//! row per constraint *and* friction contact) make the observer predict
+//! with the model's Coulomb contacts: ŵ = (P̂_N, P̂_T), and the per-step
+//! problem is the plant's contact/friction problem on the channels
+//! (normals 0 <= ẑ ⟂ ŵ >= 0, frictions −ŵ_T ∈ c Sign(ẑ_T)), solved by the
+//! plant's solver (`contact::ContactSolver`: active set, then Lemke on the
+//! Stewart–Trinkle form) with channel matrix D̄. Gains with one row per
+//! constraint select the frictionless LCS (6.14), as in the seed. Without
+//! gains, the design is tried on the friction LCS first and, if it gives
+//! no certified gains, on the frictionless one ([`PassivityObserver::uses_friction`]
+//! says which).
 
 use super::*;
 use crate::analysis;
+use crate::contact::ContactSolver;
 use crate::lcp::LcpSolver;
 use crate::lcs::DiscreteLcs;
 use nalgebra::DVector;
@@ -43,8 +58,15 @@ pub struct PassivityObserver {
     kind: ObserverKind,
     dt: f64,
     dof: usize,
-    /// (p, s, m) for sample checks.
+    /// (p, s, m) for sample checks (m: constraints, as in the samples).
     dims: (usize, usize, usize),
+    /// Friction channels of the LCS the observer predicts with (0: (6.14)).
+    nf: usize,
+    /// Friction bounds c_i = μ_i N_i Δt and "every normal channel takes part".
+    fric_c: Vec<f64>,
+    all_active: Vec<bool>,
+    /// The plant's contact/friction solver on D̄ (friction LCS only).
+    channels: Option<ContactSolver>,
     c0: DVector<f64>,
     /// Rows of ẑ in the form (6.45): ẑ = z_mat·u + c0 + D̄ ŵ with the stacked
     /// u = (x̂_k, v_k, y_k[, y_{k+1}, y_{k−1}]); z_mat = [C̄ F̄ L2 (L4 L6)],
@@ -152,23 +174,48 @@ impl PassivityObserver {
                     .into(),
             ));
         }
-        let lcs = DiscreteLcs::new(model, cfg.dt);
+        let nf_model = model.num_friction();
         let designed;
-        let gains = if gains_empty(&cfg.gains, extended) {
-            designed = design_gains(&lcs, cfg)?;
-            &designed
+        let (lcs, gains) = if gains_empty(&cfg.gains, extended) {
+            // Friction LCS first (the plant's step); the seed's frictionless
+            // one if the friction LMI gives no certified gains.
+            let fric = DiscreteLcs::with_friction(model, cfg.dt);
+            match design_gains(&fric, cfg) {
+                Ok(g) => {
+                    designed = g;
+                    (fric, &designed)
+                }
+                Err(e) if nf_model == 0 => return Err(e),
+                Err(_) => {
+                    let plain = DiscreteLcs::new(model, cfg.dt);
+                    designed = design_gains(&plain, cfg)?;
+                    (plain, &designed)
+                }
+            }
         } else {
-            &cfg.gains
+            // The gains' rows say which LCS they were designed for.
+            let with_friction = nf_model > 0 && cfg.gains.l2.nrows() == m + nf_model;
+            let lcs = if with_friction { DiscreteLcs::with_friction(model, cfg.dt) } else { DiscreteLcs::new(model, cfg.dt) };
+            (lcs, &cfg.gains)
         };
         let ns = 2 * n;
+        let nc = lcs.channels();
+        let nf = lcs.friction();
+        let rows = |name: &str| {
+            if nf_model > 0 {
+                format!("{} ({} constraints, or {} with the {} friction contacts)", name, m, m + nf_model, nf_model)
+            } else {
+                name.to_string()
+            }
+        };
+        check_gain(&rows("L2"), &gains.l2, (nc, p))?;
         check_gain("L1", &gains.l1, (ns, p))?;
-        check_gain("L2", &gains.l2, (m, p))?;
         check_gain("P", &gains.p, (ns, ns))?;
         if extended {
             check_gain("L3", &gains.l3, (ns, p))?;
-            check_gain("L4", &gains.l4, (m, p))?;
+            check_gain(&rows("L4"), &gains.l4, (nc, p))?;
             check_gain("L5", &gains.l5, (ns, p))?;
-            check_gain("L6", &gains.l6, (m, p))?;
+            check_gain(&rows("L6"), &gains.l6, (nc, p))?;
         }
         // (6.40) / its analogue for (6.44), checked by eigenvalues, and
         // D (or D̄ = D − L4 G B) a P-matrix (Remark 6.7).
@@ -189,8 +236,8 @@ impl PassivityObserver {
         let err = analysis::error_dynamics(&lcs, cfg.kind, gains).map_err(ObserverError::Config)?;
         let ny = if extended { 3 * p } else { p };
         let nu = ns + s + ny;
-        let mut z_mat = DMatrix::zeros(m, nu);
-        let mut x_mat = DMatrix::zeros(ns, nu + m);
+        let mut z_mat = DMatrix::zeros(nc, nu);
+        let mut x_mat = DMatrix::zeros(ns, nu + nc);
         z_mat.columns_mut(0, ns).copy_from(&err.c_cl);
         x_mat.columns_mut(0, ns).copy_from(&err.a_cl);
         if extended {
@@ -207,8 +254,9 @@ impl PassivityObserver {
             z_mat.columns_mut(ns + s, p).copy_from(&gains.l2);
             x_mat.columns_mut(ns + s, p).copy_from(&gains.l1);
         }
-        x_mat.columns_mut(nu, m).copy_from(&err.b_cl);
+        x_mat.columns_mut(nu, nc).copy_from(&err.b_cl);
         let d_bar = err.d_cl;
+        let channels = (nf > 0).then(|| ContactSolver::from_channel_matrix(&d_bar, nf));
 
         let mut fp = Fingerprint::new();
         fp.add_u64(cfg.kind as u64);
@@ -217,31 +265,36 @@ impl PassivityObserver {
             fp.add_matrix(mat);
         }
         fp.add_slice(lcs.c0.as_slice());
+        fp.add_slice(lcs.friction_bound.as_slice());
 
         let mut obs = PassivityObserver {
             kind: cfg.kind,
             dt: cfg.dt,
             dof: n,
             dims: (p, s, m),
+            nf,
+            fric_c: lcs.friction_bound.as_slice().to_vec(),
+            all_active: vec![true; lcs.normal],
+            channels,
             c0: lcs.c0.clone(),
             z_mat,
             x_mat,
             d_bar,
             p_cert: gains.p.clone(),
             mu: gains.mu,
-            lcp: LcpSolver::new(m),
+            lcp: LcpSolver::new(if nf > 0 { 0 } else { nc }),
             fingerprint: fp.finish(),
             x: DVector::zeros(ns),
-            w_hat: DVector::zeros(m),
+            w_hat: DVector::zeros(nc),
             y_cur: DVector::zeros(p),
             y_prev: DVector::zeros(p),
             f_cur: DVector::zeros(s),
             samples: 0,
-            u: DVector::zeros(nu + m),
+            u: DVector::zeros(nu + nc),
             x_next: DVector::zeros(ns),
-            qv: DVector::zeros(m),
-            z_lcp: DVector::zeros(m),
-            w_lcp: DVector::zeros(m),
+            qv: DVector::zeros(nc),
+            z_lcp: DVector::zeros(nc),
+            w_lcp: DVector::zeros(nc),
         };
         obs.reset(&cfg.q0_hat, &cfg.u0_hat);
         Ok(obs)
@@ -256,9 +309,16 @@ impl PassivityObserver {
         self.x.as_slice()
     }
 
-    /// Percussion estimate ŵ of the last update (m).
+    /// Percussion estimate ŵ of the last update: the m normal
+    /// percussions, then (friction LCS) the friction percussions.
     pub fn w_hat(&self) -> &[f64] {
         self.w_hat.as_slice()
+    }
+
+    /// True if the observer predicts with the model's friction contacts
+    /// ([`DiscreteLcs::with_friction`]), false for the frictionless (6.14).
+    pub fn uses_friction(&self) -> bool {
+        self.nf > 0
     }
 
     /// Certificate P of (6.40) the gains were checked with.
@@ -289,10 +349,16 @@ impl PassivityObserver {
         let nu = self.z_mat.ncols();
         self.qv.copy_from(&self.c0);
         self.qv.gemv(1.0, &self.z_mat, &self.u.rows(0, nu), 1.0);
-        // 0 <= ẑ = D̄ ŵ + qv ⟂ ŵ >= 0; LcpSolver's unknown is our ŵ, its slack our ẑ.
-        self.lcp
-            .solve(&self.d_bar, &self.qv, &mut self.w_lcp, &mut self.z_lcp)
-            .map_err(|e| ObserverError::Numerics(format!("{} observer LCP: {}", self.kind, e)))?;
+        if let Some(cs) = self.channels.as_mut() {
+            // ẑ = qv + D̄ ŵ with the contact and friction relations.
+            cs.solve_channels(self.qv.as_slice(), &self.all_active, &self.fric_c, self.w_lcp.as_mut_slice())
+                .map_err(|e| ObserverError::Numerics(format!("{} observer contact/friction step: {}", self.kind, e)))?;
+        } else {
+            // 0 <= ẑ = D̄ ŵ + qv ⟂ ŵ >= 0; LcpSolver's unknown is our ŵ, its slack our ẑ.
+            self.lcp
+                .solve(&self.d_bar, &self.qv, &mut self.w_lcp, &mut self.z_lcp)
+                .map_err(|e| ObserverError::Numerics(format!("{} observer LCP: {}", self.kind, e)))?;
+        }
         let m = self.w_lcp.len();
         self.u.rows_mut(nu, m).copy_from(&self.w_lcp);
         self.x_next.gemv(1.0, &self.x_mat, &self.u, 0.0);
@@ -323,6 +389,9 @@ impl Observer for PassivityObserver {
         self.y_prev.fill(0.0);
         self.f_cur.fill(0.0);
         self.samples = 0;
+        if let Some(cs) = self.channels.as_mut() {
+            cs.reset_guess();
+        }
     }
 
     fn step(&mut self, sample: &Sample) -> Result<(), ObserverError> {
@@ -381,15 +450,42 @@ impl Observer for PassivityObserver {
         }
     }
 
+    /// With friction the contact solver's guess is saved too (it picks the
+    /// solution path, hence the round-off), so a restored run repeats the
+    /// original bit for bit.
     fn save_state(&self, out: &mut Vec<u8>) {
-        let parts = [self.x.as_slice(), self.w_hat.as_slice(), self.y_cur.as_slice(), self.y_prev.as_slice(), self.f_cur.as_slice()];
+        let guess: Vec<f64> = self.channels.as_ref().map(|cs| cs.guess().iter().map(|&g| g as f64).collect()).unwrap_or_default();
+        let parts = [self.x.as_slice(), self.w_hat.as_slice(), self.y_cur.as_slice(), self.y_prev.as_slice(), self.f_cur.as_slice(), &guess];
         save_discrete_state(out, &self.state_id(), self.samples, &parts);
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
         let id = self.state_id();
-        let mut dst = [self.x.as_mut_slice(), self.w_hat.as_mut_slice(), self.y_cur.as_mut_slice(), self.y_prev.as_mut_slice(), self.f_cur.as_mut_slice()];
-        self.samples = load_discrete_state(bytes, &id, &mut dst, |_| Ok(()))?;
+        let ng = self.channels.as_ref().map(|cs| cs.guess().len()).unwrap_or(0);
+        let mut guess = vec![0.0; ng];
+        let before = self.x.len() + self.w_hat.len() + self.y_cur.len() + self.y_prev.len() + self.f_cur.len();
+        let cs = self.channels.as_ref();
+        let mut dst = [
+            self.x.as_mut_slice(),
+            self.w_hat.as_mut_slice(),
+            self.y_cur.as_mut_slice(),
+            self.y_prev.as_mut_slice(),
+            self.f_cur.as_mut_slice(),
+            guess.as_mut_slice(),
+        ];
+        self.samples = load_discrete_state(bytes, &id, &mut dst, |v| {
+            let ok = v[before..].iter().enumerate().all(|(c, &g)| {
+                g.fract() == 0.0 && (0.0..=3.0).contains(&g) && cs.map(|cs| cs.valid_guess(c, g as u8)).unwrap_or(false)
+            });
+            if ok {
+                Ok(())
+            } else {
+                Err("bad contact-solver state".into())
+            }
+        })?;
+        if let Some(cs) = self.channels.as_mut() {
+            cs.set_guess(&guess);
+        }
         Ok(())
     }
 }
