@@ -137,6 +137,19 @@ impl DiscreteLcs {
         DiscreteLcs { b, c, d, f, c0, friction_bound, ..base }
     }
 
+    /// The LCS a set of passivity gains was designed for: with friction
+    /// channels if L2 has one row per constraint and friction contact
+    /// (and the model has friction), else the frictionless (6.14). Use it
+    /// to certify given gains ([`crate::analysis::certify`]).
+    pub fn for_gains(model: &Model, dt: f64, gains: &crate::observer::Gains) -> DiscreteLcs {
+        let nf = model.num_friction();
+        if nf > 0 && gains.l2.nrows() == model.num_constraints() + nf {
+            DiscreteLcs::with_friction(model, dt)
+        } else {
+            DiscreteLcs::new(model, dt)
+        }
+    }
+
     /// Number of friction channels.
     pub fn friction(&self) -> usize {
         self.friction_bound.len()

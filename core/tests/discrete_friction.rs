@@ -275,7 +275,7 @@ struct Run {
 fn simulate(model: &Model, dt: f64, steps: usize) -> Run {
     let mut ps = PaoliSchatzman::new(model, dt).unwrap();
     ps.set_state(&[0.0, -1e-4], &[0.2, 0.4]).unwrap();
-    let c = model.friction[0].max_force() * dt;
+    let c: Vec<f64> = model.friction.iter().map(|fc| fc.max_force() * dt).collect();
     let mut run = Run { x: vec![], y: vec![], f: vec![], stick: 0, slip: 0, impacts: 0 };
     for k in 0..steps {
         let t = k as f64 * dt;
@@ -287,11 +287,12 @@ fn simulate(model: &Model, dt: f64, steps: usize) -> Run {
         run.x.push(x);
         run.f.push(f);
         ps.step(&f).unwrap();
-        let pt = ps.friction_percussion()[0];
-        if pt.abs() < c * (1.0 - 1e-9) {
-            run.stick += 1;
-        } else {
-            run.slip += 1;
+        for (i, &pt) in ps.friction_percussion().iter().enumerate() {
+            if pt.abs() < c[i] * (1.0 - 1e-9) {
+                run.stick += 1;
+            } else {
+                run.slip += 1;
+            }
         }
         run.impacts += (ps.percussion()[0] > 0.0) as usize;
     }
@@ -306,12 +307,18 @@ fn simulate(model: &Model, dt: f64, steps: usize) -> Run {
 fn observers_with_friction_converge_exactly() {
     let dt = 1e-3;
     let x0_hat = [2e-3, -3e-3, -0.5, 0.3];
-    for (kind, output) in [(ObserverKind::Passivity, None::<DMatrix<f64>>), (ObserverKind::ExtendedPassivity, None)] {
-        let model = two_mass_friction(output.clone());
+    let osc = Model::thesis_oscillator();
+    let tm = two_mass_friction(None);
+    for (what, kind, model) in [
+        ("two-mass-friction", ObserverKind::Passivity, &tm),
+        ("two-mass-friction", ObserverKind::ExtendedPassivity, &tm),
+        ("thesis oscillator", ObserverKind::ExtendedPassivity, &osc),
+    ] {
+        let model = model.clone();
         let lcs = DiscreteLcs::with_friction(&model, dt);
-        let gains = design_certified(&lcs, kind, "two-mass-friction");
+        let gains = design_certified(&lcs, kind, what);
         let run = simulate(&model, dt, 3000);
-        assert!(run.stick > 100 && run.slip > 100 && run.impacts > 10, "stick {} slip {} impacts {}", run.stick, run.slip, run.impacts);
+        assert!(run.stick > 100 && run.slip > 100 && run.impacts > 10, "{what}: stick {} slip {} impacts {}", run.stick, run.slip, run.impacts);
         let mut cfg = ObserverConfig::new(&model, kind, dt);
         cfg.gains = gains;
         cfg.q0_hat = x0_hat[..2].to_vec();
@@ -338,13 +345,14 @@ fn observers_with_friction_converge_exactly() {
             assert!(v <= v_prev + 1e-13 * v0, "{kind}: V rose from {v_prev:e} to {v:e} at step {k}");
             v_prev = v.min(v_prev);
             let e = obs.x_hat().iter().zip(xt.iter()).enumerate().map(|(i, (a, b))| (a - b).abs() / if i < 2 { qs } else { us }).fold(0.0, f64::max);
-            if k == 2 {
+            if first_err == 0.0 {
                 first_err = e;
             }
             last_err = e;
         }
         assert!(first_err > 1e-2, "{kind}: the start should be wrong ({first_err:e})");
-        assert!(last_err < 1e-10, "{kind} {:?}: final relative error {last_err:e}", output.map(|g| g.nrows()));
+        assert!(last_err < 1e-10, "{what} {kind}: final relative error {last_err:e}");
+        eprintln!("{what} {kind}: stick {} slip {} impacts {}, relative error {first_err:.2e} -> {last_err:.2e}", run.stick, run.slip, run.impacts);
     }
 }
 

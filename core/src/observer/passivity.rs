@@ -194,9 +194,7 @@ impl PassivityObserver {
             }
         } else {
             // The gains' rows say which LCS they were designed for.
-            let with_friction = nf_model > 0 && cfg.gains.l2.nrows() == m + nf_model;
-            let lcs = if with_friction { DiscreteLcs::with_friction(model, cfg.dt) } else { DiscreteLcs::new(model, cfg.dt) };
-            (lcs, &cfg.gains)
+            (DiscreteLcs::for_gains(model, cfg.dt, &cfg.gains), &cfg.gains)
         };
         let ns = 2 * n;
         let nc = lcs.channels();
@@ -208,8 +206,8 @@ impl PassivityObserver {
                 name.to_string()
             }
         };
-        check_gain(&rows("L2"), &gains.l2, (nc, p))?;
         check_gain("L1", &gains.l1, (ns, p))?;
+        check_gain(&rows("L2"), &gains.l2, (nc, p))?;
         check_gain("P", &gains.p, (ns, ns))?;
         if extended {
             check_gain("L3", &gains.l3, (ns, p))?;
