@@ -9,7 +9,10 @@
 //! With friction (docs/discrete-friction.md): the two-mass example with a
 //! Coulomb contact on mass 1's guide, gains designed on
 //! `DiscreteLcs::with_friction`, Δt = 1 ms and 1e-4 (stick, slip and
-//! impacts); each step then solves the plant's contact/friction problem.
+//! impacts), and the chapter-7 oscillator's extended observer with its
+//! two friction contacts (Δt = 1 ms); each step then solves the plant's
+//! contact/friction problem. The deadbeat rows of the friction set-ups use
+//! the frictionless window (docs/discrete-friction.md §5).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use impactobs_core::design::{design, DesignOptions};
@@ -93,6 +96,7 @@ fn bench_discrete(c: &mut Criterion) {
         ("thesis_dt1e-3", thesis_stream(1e-3, 2.0), 1e-3, false),
         ("two_mass_friction_dt1e-3", two_mass_friction_stream(1e-3, 3.0), 1e-3, true),
         ("two_mass_friction_dt1e-4", two_mass_friction_stream(1e-4, 1.0), 1e-4, true),
+        ("thesis_friction_dt1e-3", thesis_stream(1e-3, 2.0), 1e-3, true),
     ];
     let mut group = c.benchmark_group("discrete_observer_step");
     for (name, (model, stream), dt, friction) in setups {
@@ -101,7 +105,16 @@ fn bench_discrete(c: &mut Criterion) {
             if kind.is_passivity_type() {
                 let lcs = if friction { DiscreteLcs::with_friction(&model, dt) } else { DiscreteLcs::new(&model, dt) };
                 let d = design(&lcs, kind, &DesignOptions::default()).expect("design runs");
-                cfg.gains = d.gains.expect("feasible for y = q");
+                match d.gains {
+                    Some(g) => cfg.gains = g,
+                    // The oscillator's basic observer has no friction
+                    // certificate (docs/discrete-friction.md §4).
+                    None if friction => {
+                        eprintln!("{} {}: no certified friction gains ({:?}), skipped", name, kind, d.outcome);
+                        continue;
+                    }
+                    None => panic!("{} {}: LMI {:?} for y = q", name, kind, d.outcome),
+                }
             }
             // The window LCP of (6.24) is not a P-matrix for the oscillator
             // with y = q; with y = q1 it is, so the deadbeat runs on that.

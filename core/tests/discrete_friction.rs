@@ -394,3 +394,38 @@ fn deadbeat_window_with_friction_is_not_a_p_matrix() {
     let cfg = ObserverConfig::new(&model, ObserverKind::Deadbeat, dt);
     assert!(DeadbeatObserver::new(&model, &cfg).is_ok());
 }
+
+/// Saved state with friction (it holds the contact solver's guess): a
+/// restored observer repeats the original bit for bit; the state of the
+/// frictionless observer of the same model is refused (other LCS).
+#[test]
+fn friction_observer_state_round_trip() {
+    let dt = 1e-3;
+    let model = two_mass_friction(None);
+    let run = simulate(&model, dt, 1200);
+    let kind = ObserverKind::ExtendedPassivity;
+    let mut cfg = ObserverConfig::new(&model, kind, dt);
+    cfg.gains = design_certified(&DiscreteLcs::with_friction(&model, dt), kind, "two-mass-friction");
+    let contact = [false];
+    let sample = |k: usize| Sample { y: &run.y[k], f: &run.f[k], contact: &contact };
+    let mut a = PassivityObserver::new(&model, &cfg).unwrap();
+    for k in 0..700 {
+        a.step(&sample(k)).unwrap();
+    }
+    let mut bytes = Vec::new();
+    a.save_state(&mut bytes);
+    let mut b = PassivityObserver::new(&model, &cfg).unwrap();
+    b.load_state(&bytes).unwrap();
+    for k in 700..1200 {
+        a.step(&sample(k)).unwrap();
+        b.step(&sample(k)).unwrap();
+        assert_eq!(a.x_hat(), b.x_hat(), "step {k}");
+        assert_eq!(a.w_hat(), b.w_hat());
+    }
+    assert_eq!(a.w_hat().len(), 2);
+    let mut plain_cfg = cfg.clone();
+    plain_cfg.gains = design::design(&DiscreteLcs::new(&model, dt), kind, &DesignOptions::default()).unwrap().gains.unwrap();
+    let mut plain = PassivityObserver::new(&model, &plain_cfg).unwrap();
+    assert!(!plain.uses_friction());
+    assert!(plain.load_state(&bytes).is_err());
+}

@@ -95,4 +95,32 @@ normal_force = 9.81
         });
         assert_eq!(used, 0, "{} with friction: {} allocations in {} steps", kind, used, ys.len());
     }
+    // The chapter-7 oscillator's extended observer with both friction
+    // contacts (D̄ singular along the stop/guide direction: the solver's
+    // dependent-direction and Lemke paths).
+    let osc = Model::thesis_oscillator();
+    let mut ps = PaoliSchatzman::new(&osc, dt).unwrap();
+    ps.set_state(&[0.0, -1e-4], &[0.2, 0.4]).unwrap();
+    let (mut ys, mut fs, mut impacts) = (vec![], vec![], 0);
+    for k in 0..2000 {
+        let t = k as f64 * dt;
+        let f = if (t % 1.0) < 0.6 { 8.0 * (5.25 * 2.0 * std::f64::consts::PI * t).sin() } else { 0.0 };
+        ys.push(ps.q().to_vec());
+        fs.push([f]);
+        ps.step(&[f]).unwrap();
+        impacts += (ps.percussion()[0] > 0.0) as usize;
+    }
+    assert!(impacts > 10);
+    let kind = ObserverKind::ExtendedPassivity;
+    let mut cfg = ObserverConfig::new(&osc, kind, dt);
+    cfg.gains = design(&DiscreteLcs::with_friction(&osc, dt), kind, &DesignOptions::default()).unwrap().gains.unwrap();
+    assert_eq!(cfg.gains.l2.nrows(), 3);
+    let mut obs = build(&osc, &cfg).unwrap();
+    let contact = [false];
+    let used = common_alloc::count(|| {
+        for k in 0..ys.len() {
+            obs.step(&Sample { y: &ys[k], f: &fs[k], contact: &contact }).unwrap();
+        }
+    });
+    assert_eq!(used, 0, "oscillator {} with friction: {} allocations", kind, used);
 }
