@@ -216,7 +216,8 @@ impl PassivityObserver {
             check_gain(&rows("L6"), &gains.l6, (nc, p))?;
         }
         // (6.40) / its analogue for (6.44), checked by eigenvalues, and
-        // D (or D̄ = D − L4 G B) a P-matrix (Remark 6.7).
+        // D (or D̄ = D − L4 G B) a P-matrix (Remark 6.7); with friction
+        // channels its constraint block coercive instead (analysis::certify).
         let cert = analysis::certify(&lcs, cfg.kind, gains);
         if !cert.holds {
             return Err(ObserverError::Config(format!(
@@ -263,7 +264,9 @@ impl PassivityObserver {
             fp.add_matrix(mat);
         }
         fp.add_slice(lcs.c0.as_slice());
-        fp.add_slice(lcs.friction_bound.as_slice());
+        if nf > 0 {
+            fp.add_slice(lcs.friction_bound.as_slice());
+        }
 
         let mut obs = PassivityObserver {
             kind: cfg.kind,
