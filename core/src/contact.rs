@@ -211,6 +211,111 @@ impl ContactSolver {
         }
     }
 
+    /// The same problem posed directly on the channels of an LCS:
+    /// `z = v0 + G λ` with a general (not necessarily symmetric) channel
+    /// matrix `g` (nc×nc, constraints first, then `nf` friction channels),
+    /// normals 0 <= z ⟂ λ >= 0 and frictions −λ_i ∈ c_i Sign(z_i). Used by
+    /// the discrete observers, whose channel matrix is D or D − L4 G B;
+    /// solve it with [`solve_channels`](Self::solve_channels).
+    pub(crate) fn from_channel_matrix(g: &DMatrix<f64>, nf: usize) -> ContactSolver {
+        let nc = g.nrows();
+        assert_eq!(g.ncols(), nc, "channel matrix must be square");
+        assert!(nf <= nc);
+        let m = nc - nf;
+        let mut table_start = Vec::new();
+        let mut inv = Vec::new();
+        if nc <= TABLE_MAX {
+            table_start = vec![usize::MAX; 1 << nc];
+            for mask in 0usize..(1 << nc) {
+                let idx: Vec<usize> = (0..nc).filter(|&c| mask & (1 << c) != 0).collect();
+                let k = idx.len();
+                if k == 0 {
+                    table_start[mask] = inv.len();
+                    continue;
+                }
+                let sub = DMatrix::from_fn(k, k, |a, b| g[(idx[a], idx[b])]);
+                let sv = sub.clone().singular_values();
+                if sv.min() <= 1e-10 * sv.max().max(f64::MIN_POSITIVE) {
+                    continue;
+                }
+                if let Some(si) = sub.lu().try_inverse() {
+                    table_start[mask] = inv.len();
+                    for a in 0..k {
+                        for b in 0..k {
+                            inv.push(si[(a, b)]);
+                        }
+                    }
+                }
+            }
+        }
+        let l = m + 3 * nf;
+        let mut guess = vec![OPEN; nc];
+        for i in 0..nf {
+            guess[m + i] = STICK;
+        }
+        ContactSolver {
+            n: 0,
+            m,
+            nf,
+            nc,
+            j: Vec::new(),
+            minv_j: Vec::new(),
+            g: g.as_slice().to_vec(),
+            g_inv_diag: (0..nc).map(|c| 1.0 / g[(c, c)]).collect(),
+            table_start,
+            inv,
+            guess,
+            v0: vec![0.0; nc],
+            lam: vec![0.0; nc],
+            rhs: vec![0.0; nc],
+            resid: vec![0.0; nc],
+            eidx: vec![0; nc],
+            lcp: LcpSolver::new(l),
+            lcp_m: DMatrix::zeros(l, l),
+            lcp_q: DVector::zeros(l),
+            lcp_z: DVector::zeros(l),
+            lcp_w: DVector::zeros(l),
+            lemke_calls: 0,
+        }
+    }
+
+    /// Solves `z = v0 + G λ` with the relations of
+    /// [`from_channel_matrix`](Self::from_channel_matrix) for λ (written to
+    /// `lam_out`, nc): the previous answer's active set first, Lemke on the
+    /// Stewart–Trinkle form if that does not settle. `active`: which normal
+    /// channels take part (m); `c`: friction bounds (nf). Allocates nothing;
+    /// on error `lam_out` is unchanged.
+    pub(crate) fn solve_channels(&mut self, v0: &[f64], active: &[bool], c: &[f64], lam_out: &mut [f64]) -> Result<(), StepError> {
+        let (m, nc) = (self.m, self.nc);
+        if nc == 0 {
+            return Ok(());
+        }
+        self.v0.copy_from_slice(&v0[..nc]);
+        if nc == 1 && m == 1 {
+            let v = self.v0[0];
+            let lam = if active[0] && v < 0.0 { -v * self.g_inv_diag[0] } else { 0.0 };
+            self.guess[0] = if lam > 0.0 { CLOSED } else { OPEN };
+            self.lam[0] = lam;
+        } else if !self.active_set(active, c) {
+            self.lemke(active, c)?;
+        }
+        lam_out[..nc].copy_from_slice(&self.lam[..nc]);
+        Ok(())
+    }
+
+    /// The contact guess (one code per channel; see the guess codes).
+    pub(crate) fn guess(&self) -> &[u8] {
+        &self.guess
+    }
+
+    /// Restores a guess read by [`guess`](Self::guess) (codes validated
+    /// by the caller with [`valid_guess`](Self::valid_guess)).
+    pub(crate) fn set_guess(&mut self, codes: &[f64]) {
+        for (g, &c) in self.guess.iter_mut().zip(codes) {
+            *g = c as u8;
+        }
+    }
+
     pub(crate) fn reset_guess(&mut self) {
         for c in 0..self.nc {
             self.guess[c] = if c < self.m { OPEN } else { STICK };
@@ -571,6 +676,95 @@ mod tests {
     use super::*;
     use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
+
+    /// Checks z = v0 + Gλ against the channel relations; returns the
+    /// largest violation relative to the problem's scale.
+    fn channel_violation(g: &DMatrix<f64>, v0: &[f64], m: usize, c: &[f64], lam: &[f64]) -> f64 {
+        let nc = v0.len();
+        let z: Vec<f64> = (0..nc).map(|a| v0[a] + (0..nc).map(|b| g[(a, b)] * lam[b]).sum::<f64>()).collect();
+        let scale = v0.iter().chain(&z).fold(1e-300f64, |s, x| s.max(x.abs()));
+        let mut worst = 0.0f64;
+        for a in 0..nc {
+            if a < m {
+                worst = worst.max((-lam[a]).max(0.0) / scale).max((-z[a]).max(0.0) / scale).max((lam[a] * z[a]).abs() / (scale * scale.max(lam[a].abs())));
+            } else {
+                let ci = c[a - m];
+                worst = worst.max((lam[a].abs() - ci).max(0.0) / scale.max(ci));
+                if lam[a].abs() < ci * (1.0 - 1e-9) {
+                    worst = worst.max(z[a].abs() / scale);
+                } else {
+                    // −λ ∈ c Sign(z): λ and z not of the same sign.
+                    worst = worst.max((lam[a] * z[a]).max(0.0) / (scale * ci.max(1e-300)));
+                }
+            }
+        }
+        worst
+    }
+
+    /// The channel form: on the plant's Delassus matrix it gives the same
+    /// percussion effect as `solve`; on random nonsymmetric matrices with a
+    /// positive definite symmetric part (the extended observer's D̄) the
+    /// active-set answer and forced Lemke both satisfy the relations and
+    /// agree (the solution is unique then).
+    #[test]
+    fn channel_form_solves_the_relations() {
+        let mut rng = StdRng::seed_from_u64(19);
+        let (mut nonsym_active, mut nonsym) = (0, 0);
+        for _ in 0..300 {
+            let n = rng.gen_range(1..=4);
+            let m = rng.gen_range(0..=n.min(2));
+            let nf = rng.gen_range(1..=2);
+            let nc = m + nf;
+            let a = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+            let mass = &a * a.transpose() + DMatrix::identity(n, n) * 0.3;
+            let minv = mass.clone().cholesky().unwrap().inverse();
+            let w_n = DMatrix::from_fn(n, m, |_, _| rng.gen_range(-1.0..1.0));
+            let w_t = DMatrix::from_fn(n, nf, |_, _| rng.gen_range(-1.0..1.0));
+            let u_free: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let b: Vec<f64> = (0..m).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let active = vec![true; m];
+            let c: Vec<f64> = (0..nf).map(|_| rng.gen_range(0.0..1.0)).collect();
+            // Plant form.
+            let mut s = ContactSolver::new(&minv, &w_n, &w_t);
+            let (mut u1, mut p1, mut t1) = (vec![0.0; n], vec![0.0; m], vec![0.0; nf]);
+            s.solve(Dyn(n), &u_free, &b, &active, &c, &mut u1, &mut p1, &mut t1).unwrap();
+            // Channel form on G = JᵀM⁻¹J with v0 = Jᵀu_free + (b, 0).
+            let g = DMatrix::from_column_slice(nc, nc, &s.g);
+            let v0: Vec<f64> = (0..nc).map(|cc| s.j[cc * n..cc * n + n].iter().zip(&u_free).map(|(x, y)| x * y).sum::<f64>() + if cc < m { b[cc] } else { 0.0 }).collect();
+            let mut ch = ContactSolver::from_channel_matrix(&g, nf);
+            let mut lam = vec![0.0; nc];
+            ch.solve_channels(&v0, &active, &c, &mut lam).unwrap();
+            let mut u2 = u_free.clone();
+            for cc in 0..nc {
+                for k in 0..n {
+                    u2[k] += s.minv_j[cc * n + k] * lam[cc];
+                }
+            }
+            for k in 0..n {
+                assert!((u1[k] - u2[k]).abs() <= 1e-9, "channel form u {:?} vs plant {:?}", u2, u1);
+            }
+            // Nonsymmetric: G + K with K skew plus a little nonsymmetric noise, symmetric part PD.
+            let sk = DMatrix::from_fn(nc, nc, |_, _| rng.gen_range(-0.5..0.5));
+            let sk = &sk - sk.transpose();
+            let gn = &g + DMatrix::identity(nc, nc) * 0.2 + sk;
+            let mut ca = ContactSolver::from_channel_matrix(&gn, nf);
+            let mut la = vec![0.0; nc];
+            ca.solve_channels(&v0, &active, &c, &mut la).unwrap();
+            let mut cl = ContactSolver::from_channel_matrix(&gn, nf);
+            cl.table_start.clear();
+            let mut ll = vec![0.0; nc];
+            cl.solve_channels(&v0, &active, &c, &mut ll).unwrap();
+            assert_eq!(cl.lemke_calls, 1);
+            assert!(channel_violation(&gn, &v0, m, &c, &la) <= 1e-9, "active set: {:?}", la);
+            assert!(channel_violation(&gn, &v0, m, &c, &ll) <= 1e-9, "Lemke: {:?}", ll);
+            for k in 0..nc {
+                assert!((la[k] - ll[k]).abs() <= 1e-8 * (1.0 + ll[k].abs()), "{:?} vs {:?}", la, ll);
+            }
+            nonsym += 1;
+            nonsym_active += (ca.lemke_calls == 0) as usize;
+        }
+        assert!(nonsym_active * 10 >= nonsym * 7, "active set settled {} of {}", nonsym_active, nonsym);
+    }
 
     /// The active-set path and Lemke on the Stewart–Trinkle LCP give the
     /// same u on random problems (u is unique; P may not be).

@@ -19,7 +19,8 @@ use impactobs_core::{DiscreteLcs, Model};
 
 /// Builds an observer like [`observer::build`], first designing certified
 /// gains (default options) for a passivity-type observer configured
-/// without any.
+/// without any: with the model's friction contacts as LCS channels when
+/// that LMI is feasible, else without them.
 pub fn build_observer(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Observer>, ObserverError> {
     if !(cfg.kind.is_passivity_type() && cfg.gains_missing()) {
         return observer::build(model, cfg);
@@ -27,9 +28,19 @@ pub fn build_observer(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Obs
     if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
         return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));
     }
-    let lcs = DiscreteLcs::new(model, cfg.dt);
-    let d = design(&lcs, cfg.kind, &DesignOptions::default())
-        .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;
+    // The friction LCS first (the plant's own step, docs/discrete-friction.md),
+    // the seed's frictionless (6.14) if that LMI gives no certified gains.
+    let mut d = None;
+    for lcs in [DiscreteLcs::with_friction(model, cfg.dt), DiscreteLcs::new(model, cfg.dt)] {
+        let r = design(&lcs, cfg.kind, &DesignOptions::default())
+            .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;
+        let found = r.feasible() && r.gains.is_some();
+        d = Some(r);
+        if found || model.num_friction() == 0 {
+            break;
+        }
+    }
+    let d = d.expect("at least one design ran");
     match d.gains {
         Some(g) if d.feasible() => {
             let mut cfg = cfg.clone();
