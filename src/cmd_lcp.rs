@@ -3,7 +3,8 @@
 //! `z` and `w` null, `reason` says why); unreadable or malformed files
 //! and non-finite data are errors (non-zero exit).
 
-use impactobs_core::lcp::{parse_siconos_lcp, LcpError, LcpMethod, LcpSolver};
+use impactobs_core::lcp::{parse_siconos_lcp, LcpError, LcpMethod, LcpSolver, LCP_FILE_MAX_BYTES};
+use impactobs_core::model::read_text_file;
 use nalgebra::DVector;
 use std::path::PathBuf;
 
@@ -18,7 +19,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<(), String> {
     let shown = args.file.display();
-    let text = std::fs::read_to_string(&args.file).map_err(|e| format!("cannot read {}: {}", shown, e))?;
+    let text = read_text_file(&args.file, LCP_FILE_MAX_BYTES, "LCP file")?;
     let (m, q) = parse_siconos_lcp(&text).map_err(|e| format!("{}: {}", shown, e))?;
     let n = q.len();
     let mut solver = LcpSolver::new(n);

@@ -100,6 +100,12 @@ const VERIFY_TOL: f64 = 1e-9;
 /// the 2^n complementary bases (4096 small solves at most).
 pub const ENUMERATION_MAX_DIM: usize = 12;
 
+/// Largest LCP read from a file: M (n²) and Lemke's tableau (2n² + 2n)
+/// take 24·n² bytes, 384 MB at n = 4000 (the Siconos test set has n <= 40).
+pub const LCP_MAX_DIM: usize = 4000;
+/// Largest LCP file read: a dense n = 4000 problem in full precision.
+pub const LCP_FILE_MAX_BYTES: u64 = 512 << 20;
+
 /// Reusable LCP solver for one dimension n.
 ///
 /// Lemke's tableau is `n × (2n + 2)`: columns w (n), z (n), the artificial
@@ -124,6 +130,8 @@ pub struct LcpSolver {
     max_pivots: usize,
     last_pivots: usize,
     fast_paths: bool,
+    /// A candidate solution of the last failed solve overflowed.
+    out_of_range_seen: bool,
 }
 
 impl LcpSolver {
@@ -145,6 +153,7 @@ impl LcpSolver {
             max_pivots: 10_000 + 100 * n,
             last_pivots: 0,
             fast_paths: true,
+            out_of_range_seen: false,
         }
     }
 
@@ -232,7 +241,11 @@ impl LcpSolver {
                     z[i] = 0.0;
                     w[i] = qi;
                 } else if mii > 0.0 {
-                    z[i] = -qi / mii;
+                    let zi = -qi / mii;
+                    if !zi.is_finite() {
+                        return Err(out_of_range(i, qi, mii));
+                    }
+                    z[i] = zi;
                     w[i] = 0.0;
                 } else {
                     return Err(LcpError::NoSolution {
@@ -255,6 +268,7 @@ impl LcpSolver {
         };
         let pivots = self.last_pivots;
         let enumerated = n <= ENUMERATION_MAX_DIM;
+        self.out_of_range_seen = matches!(failure, LemkeFailure::Inaccurate(Residual { out_of_range: true, .. }));
         if enumerated && self.enumerate(m, q, z, w) {
             return Ok(LcpInfo { pivots, method: LcpMethod::Enumeration });
         }
@@ -265,13 +279,25 @@ impl LcpSolver {
                 pivots
             ),
             LemkeFailure::PivotLimit => format!("Lemke's method reached its pivot limit ({})", self.max_pivots),
+            LemkeFailure::Inaccurate(r) if r.out_of_range => format!(
+                "Lemke's final basis gives z or w = M z + q beyond the range of doubles (largest {:e}); \
+                 rescale the problem so that its solution is representable",
+                f64::MAX
+            ),
             LemkeFailure::Inaccurate(r) => format!(
-                "Lemke's final basis fails verification (min w = {:e}, max |z_i w_i| = {:e}, tolerance {:e})",
+                "Lemke's final basis fails verification (scaled: min w = {:e}, max |z_i w_i| = {:e}, tolerance {:e})",
                 r.min_w, r.max_zw, r.tol
             ),
         };
         if enumerated {
             reason.push_str(&format!("; none of the 2^{} complementary bases gives a solution either", n));
+        }
+        if self.out_of_range_seen {
+            reason.push_str(&format!(
+                "; a complementary basis gives z or w beyond the range of doubles (largest {:e}), so a solution \
+                 may exist but is not representable: rescale z",
+                f64::MAX
+            ));
         }
         Err(LcpError::NoSolution { reason })
     }
@@ -329,8 +355,9 @@ impl LcpSolver {
             for a in 0..k {
                 z[self.basis[a]] = self.sub_rhs[a].max(0.0);
             }
-            if verify(m, q, z, w).is_ok() {
-                return true;
+            match verify(m, q, z, w, &mut self.xb) {
+                Ok(()) => return true,
+                Err(r) => self.out_of_range_seen |= r.out_of_range,
             }
         }
         false
@@ -507,6 +534,9 @@ impl LcpSolver {
         for i in 0..n {
             let unit = if self.basis[i] < n { beta } else { beta / alpha };
             self.xb[i] = self.tab[i * st + rhs] * unit;
+            if !self.xb[i].is_finite() {
+                return Err(Residual { min_w: f64::NAN, max_zw: f64::NAN, tol: f64::NAN, out_of_range: true });
+            }
         }
         // Residual of B x_B = q with B's columns e_k (w_k) and −M e_k (z_k).
         for i in 0..n {
@@ -538,7 +568,7 @@ impl LcpSolver {
                 z[v - n] = self.xb[k].max(0.0);
             }
         }
-        verify(m, q, z, w)
+        verify(m, q, z, w, &mut self.xb)
     }
 }
 
@@ -550,23 +580,31 @@ enum LemkeFailure {
     Inaccurate(Residual),
 }
 
-/// Why a candidate failed verification.
+/// Why a candidate failed verification (in the scaled units of [`verify`]).
 #[derive(Clone, Copy, Debug)]
 struct Residual {
     min_w: f64,
     max_zw: f64,
     tol: f64,
+    /// z or w is not a finite double.
+    out_of_range: bool,
 }
 
 /// Sets w = M z + q from the data and checks w >= −tol and
 /// |z_i w_i| <= tol·max z, tol = 1e-9·(max|q| + max|M|·Σz); on
-/// success clamps the tiny negative w_i to 0. Data so large that the
-/// scale overflows cannot be verified and fail.
+/// success clamps the tiny negative w_i to 0.
+///
+/// Evaluated on the problem scaled by powers of two, a = 2^⌈log2 max|M|⌉
+/// and b = 2^⌈log2 max|q|⌉: ŵ = (M/a) ẑ + q/b with ẑ = z·a/b, w = b·ŵ.
+/// Power-of-two scaling is exact, so this is the direct M z + q bit for
+/// bit, except that data near the ends of the double range (e.g. all
+/// entries 1e308) can no longer overflow in the sums or the tolerance.
 fn verify<R, C, S, RQ, SQ, RZ, SZ, RW, SW>(
     m: &Matrix<f64, R, C, S>,
     q: &Matrix<f64, RQ, U1, SQ>,
     z: &Matrix<f64, RZ, U1, SZ>,
     w: &mut Matrix<f64, RW, U1, SW>,
+    zh: &mut [f64],
 ) -> Result<(), Residual>
 where
     R: Dim,
@@ -581,31 +619,46 @@ where
 {
     let n = m.nrows();
     let mut m_max = 0.0f64;
-    let mut z_max = 0.0f64;
-    let mut z_sum = 0.0f64;
     let mut q_max = 0.0f64;
-    for i in 0..n {
-        let mut acc = q[i];
-        for j in 0..n {
-            acc += m[(i, j)] * z[j];
+    let mut finite = true;
+    for j in 0..n {
+        for i in 0..n {
             m_max = m_max.max(m[(i, j)].abs());
         }
-        w[i] = acc;
-        z_max = z_max.max(z[i]);
-        z_sum += z[i];
-        q_max = q_max.max(q[i].abs());
+        q_max = q_max.max(q[j].abs());
+        finite &= z[j].is_finite() && z[j] >= 0.0;
     }
-    let tol = VERIFY_TOL * (q_max + m_max * z_sum);
+    if !finite {
+        return Err(Residual { min_w: f64::NAN, max_zw: f64::NAN, tol: f64::NAN, out_of_range: true });
+    }
+    let ea = pow2_exponent(m_max);
+    let eb = pow2_exponent(q_max);
+    // 2^-ea and 2^-eb are doubles (possibly subnormal, still exact).
+    let (fa, fb, b) = (times_pow2(1.0, -ea), times_pow2(1.0, -eb), times_pow2(1.0, eb));
+    let zh = &mut zh[..n];
+    let mut zh_max = 0.0f64;
+    let mut zh_sum = 0.0f64;
+    for (j, v) in zh.iter_mut().enumerate() {
+        *v = times_pow2(z[j], ea - eb);
+        zh_max = zh_max.max(*v);
+        zh_sum += *v;
+    }
+    let tol = VERIFY_TOL * (q_max * fb + m_max * fa * zh_sum);
     let mut min_w = f64::INFINITY;
     let mut max_zw = 0.0f64;
-    let mut finite = true;
+    let mut out_of_range = !zh_sum.is_finite();
     for i in 0..n {
-        finite &= z[i].is_finite() && w[i].is_finite() && z[i] >= 0.0;
-        min_w = min_w.min(w[i]);
-        max_zw = max_zw.max((z[i] * w[i]).abs());
+        let mut acc = q[i] * fb;
+        for (j, &v) in zh.iter().enumerate() {
+            acc += (m[(i, j)] * fa) * v;
+        }
+        min_w = min_w.min(acc);
+        max_zw = max_zw.max((zh[i] * acc).abs());
+        w[i] = acc * b;
+        out_of_range |= !w[i].is_finite() || !acc.is_finite();
     }
-    if !(finite && tol.is_finite() && min_w >= -tol && max_zw <= tol * z_max.max(f64::MIN_POSITIVE)) {
-        return Err(Residual { min_w, max_zw, tol });
+    if out_of_range || !(tol.is_finite() && min_w >= -tol && max_zw <= tol * zh_max.max(f64::MIN_POSITIVE)) {
+        return Err(Residual { min_w, max_zw, tol, out_of_range });
     }
     for i in 0..n {
         if w[i] < 0.0 {
@@ -613,6 +666,32 @@ where
         }
     }
     Ok(())
+}
+
+/// e with 2^e >= x > 2^(e−1) for finite x > 0 (0 for x = 0), clamped to
+/// the normal exponent range.
+fn pow2_exponent(x: f64) -> i32 {
+    if !(x > 0.0) || !x.is_finite() {
+        return 0;
+    }
+    let e = x.log2().ceil() as i32;
+    // log2 may round across a power of two; settle it exactly.
+    let e = if times_pow2(1.0, e) < x { e + 1 } else if times_pow2(1.0, e - 1) >= x { e - 1 } else { e };
+    e.clamp(-1022, 1023)
+}
+
+/// x·2^e, exact unless the result leaves the double range (steps of at
+/// most 2^±1000 so that no intermediate over- or underflows first).
+fn times_pow2(mut x: f64, mut e: i32) -> f64 {
+    while e > 1000 {
+        x *= 2f64.powi(1000);
+        e -= 1000;
+    }
+    while e < -1000 {
+        x *= 2f64.powi(-1000);
+        e += 1000;
+    }
+    x * 2f64.powi(e)
 }
 
 /// Solves the k×k system `a x = b` (a row-major) in place by Gaussian
@@ -675,12 +754,28 @@ fn scalar(m: f64, q: f64, z: &mut f64, w: &mut f64) -> Result<LcpInfo, LcpError>
         (*z, *w) = (0.0, q);
         Ok(LcpInfo { pivots: 0, method: LcpMethod::Trivial })
     } else if m > 0.0 {
-        (*z, *w) = (-q / m, 0.0);
+        let zi = -q / m;
+        if !zi.is_finite() {
+            return Err(out_of_range(0, q, m));
+        }
+        (*z, *w) = (zi, 0.0);
         Ok(LcpInfo { pivots: 0, method: LcpMethod::Scalar })
     } else {
         Err(LcpError::NoSolution {
             reason: format!("q = {:e} < 0 and M = {:e} <= 0, so w = M z + q < 0 for every z >= 0", q, m),
         })
+    }
+}
+
+/// A decoupled row whose solution z_i = −q_i / M_ii exceeds f64's range.
+#[cold]
+fn out_of_range(i: usize, qi: f64, mii: f64) -> LcpError {
+    LcpError::NoSolution {
+        reason: format!(
+            "row {} decouples with z_i = -q_i / M_ii = {:e} / {:e}, beyond the range of doubles (largest {:e}); \
+             the solution exists but is not representable: rescale z (e.g. multiply M by a large factor)",
+            i, -qi, mii, f64::MAX
+        ),
     }
 }
 
@@ -735,20 +830,43 @@ pub fn solve_lcp(m: &DMatrix<f64>, q: &DVector<f64>) -> Result<(DVector<f64>, DV
 /// COLUMN-major order. Sparse-block storage: the block layout (number of
 /// blocks, block rows/cols, cumulative block sizes, row pointers, column
 /// indices), then each block as its index and its entries column-major.
+///
+/// Nothing is allocated before n is checked against the file: q alone needs
+/// n numbers and dense storage n² more, so n is bounded by the number of
+/// tokens actually present, and by [`LCP_MAX_DIM`].
 pub fn parse_siconos_lcp(text: &str) -> Result<(DMatrix<f64>, DVector<f64>), String> {
+    let total = text.split_whitespace().count();
     let mut tok = Tokens { it: text.split_whitespace(), count: 0 };
     let n = tok.usize("problem size n")?;
     if n == 0 {
         return Err("problem size n must be positive".into());
     }
-    if n > 100_000 {
-        return Err(format!("problem size n = {} is unreasonably large", n));
+    if n > LCP_MAX_DIM {
+        return Err(format!("problem size n = {} exceeds the supported maximum of {}", n, LCP_MAX_DIM));
     }
     let storage = tok.usize("storage type")?;
     let rows = tok.usize("matrix rows")?;
     let cols = tok.usize("matrix columns")?;
     if rows != n || cols != n {
         return Err(format!("matrix is {}x{}, but the problem size is {}", rows, cols, n));
+    }
+    if storage > 1 {
+        return Err(format!("storage type {} is not supported (0 dense, 1 sparse block)", storage));
+    }
+    // Header tokens: n, storage, rows, cols (+ rows, cols for dense).
+    if total < 4 + n {
+        return Err(format!(
+            "unexpected end of file: the header says n = {}, but the file has only {} numbers in all (q alone needs {})",
+            n, total, n
+        ));
+    }
+    if storage == 0 && total < 6 + n * n + n {
+        return Err(format!(
+            "unexpected end of file: the header says n = {} in dense storage, which needs {} numbers after the header, but the file has only {}",
+            n,
+            n * n + n,
+            total.saturating_sub(6)
+        ));
     }
     let mut m = DMatrix::zeros(n, n);
     match storage {
