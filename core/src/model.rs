@@ -198,8 +198,23 @@ impl Model {
     /// Parse and validate a model file's text.
     pub fn from_toml_str(text: &str) -> Result<Model, ModelError> {
         let raw: RawModel = toml::from_str(text).map_err(|e| {
-            let line = e.span().map(|s| text[..s.start.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1);
-            err("(file)", line, e.message().to_string())
+            let at = e.span().map(|s| s.start.min(text.len()));
+            let line = at.map(|a| text[..a].bytes().filter(|&b| b == b'\n').count() + 1);
+            let message = e.message().trim_end().to_string();
+            // A syntax error has no field; a type or structure error is
+            // located by its span in the (syntactically valid) text.
+            let field = match (text.parse::<toml::Table>(), at) {
+                (Ok(_), Some(a)) => {
+                    let mut f = field_at(text, a);
+                    if let Some(missing) = missing_field(&message) {
+                        f = if f.is_empty() { missing.to_string() } else { format!("{}.{}", f, missing) };
+                    }
+                    if f.is_empty() { "(top level)".to_string() } else { f }
+                }
+                (Ok(_), None) => "(top level)".to_string(),
+                (Err(_), _) => "(TOML syntax)".to_string(),
+            };
+            err(field, line, message)
         })?;
         let lines = Lines(text);
         let sys = &raw.system;
@@ -219,7 +234,7 @@ impl Model {
             let f = |name: &str| format!("constraint[{}].{}", i + 1, name);
             let restitution = scalar(&f("restitution"), &c.restitution, &lines)?;
             if !(0.0..=1.0).contains(&restitution) {
-                return Err(err(f("restitution"), lines.of(&c.restitution), format!("{} is outside [0, 1]", restitution)));
+                return Err(err(f("restitution"), lines.of(&c.restitution), format!("{} is outside [0, 1]", num(restitution))));
             }
             constraints.push(Constraint {
                 w: vector(&f("w"), &c.w, n, &lines)?,
@@ -265,11 +280,12 @@ impl Model {
         Ok(model)
     }
 
-    /// Read, parse and validate a model file.
+    /// Read, parse and validate a model file: a regular file of at most
+    /// [`MODEL_FILE_MAX_BYTES`] (devices, FIFOs and directories are refused
+    /// before they are opened, so `/dev/zero` or a FIFO cannot hang us).
     pub fn from_file(path: impl AsRef<Path>) -> Result<Model, ModelError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| err("(file)", None, format!("cannot read {}: {}", path.display(), e)))?;
+        let text = read_text_file(path, MODEL_FILE_MAX_BYTES, "model file").map_err(|m| err("(file)", None, m))?;
         Model::from_toml_str(&text).map_err(|mut e| {
             e.message = format!("{} (in {})", e.message, path.display());
             e
@@ -321,24 +337,67 @@ impl Model {
         if self.output.ncols() != 2 * n || self.output.nrows() == 0 {
             return Err(err("measurement.output", None, format!("must have {} columns (x = (q, u))", 2 * n)));
         }
-        let scale = self.mass.amax().max(f64::MIN_POSITIVE);
-        let asym = (&self.mass - self.mass.transpose()).amax();
-        if asym > 1e-12 * scale {
+        if let Some((i, c)) = self.name.char_indices().find(|(_, c)| c.is_control()) {
+            return Err(err(
+                "name",
+                None,
+                format!("contains the control character U+{:04X} at byte {}; use printable characters only", c as u32, i),
+            ));
+        }
+        if self.mass.amax() == 0.0 {
+            return Err(err("system.mass", None, "must be positive definite (it is zero)"));
+        }
+        // Scaled by a power of two (exact), so that entries near f64::MAX
+        // cannot overflow the eigenvalue computation.
+        let s = pow2_at_least(self.mass.amax());
+        let ms = &self.mass / s;
+        let asym = (&ms - ms.transpose()).amax();
+        if asym > 1e-12 {
             return Err(err("system.mass", None, "must be symmetric"));
         }
-        if nalgebra::Cholesky::new(self.mass.clone()).is_none() {
-            return Err(err("system.mass", None, "must be positive definite"));
+        let eig = ms.symmetric_eigenvalues();
+        let (lo, hi) = (eig.min(), eig.max());
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Err(err("system.mass", None, "its eigenvalues could not be computed (badly scaled?)"));
         }
-        let smallest = self.mass.symmetric_eigenvalues().min();
-        if smallest <= 1e-14 * scale {
-            return Err(err("system.mass", None, "must be positive definite (smallest eigenvalue is not positive)"));
+        // Eigenvalues are accurate to about n·eps·max|λ|; below that the
+        // sign says nothing, so "singular" rather than "indefinite".
+        let noise = 64.0 * f64::EPSILON * n as f64 * hi.abs().max(lo.abs());
+        if lo < -noise {
+            return Err(err(
+                "system.mass",
+                None,
+                format!("must be positive definite; its smallest eigenvalue is {}", num(lo * s)),
+            ));
+        }
+        // Between: positive definite or singular, but too badly scaled to
+        // tell or to compute with (e.g. diag(1e308, 0.696)).
+        let cond = if lo > 0.0 { hi / lo } else { f64::INFINITY };
+        if lo <= noise || cond > MASS_MAX_CONDITION {
+            let singular = if lo <= noise { " (singular to working precision)" } else { "" };
+            return Err(err(
+                "system.mass",
+                None,
+                format!(
+                    "is badly scaled / ill-conditioned{}: eigenvalues from {} to {}, condition number {} (at most {} \
+                     is accepted); choose units in which the masses are of comparable size",
+                    singular,
+                    num(lo * s),
+                    num(hi * s),
+                    num(cond),
+                    num(MASS_MAX_CONDITION)
+                ),
+            ));
+        }
+        if nalgebra::Cholesky::new(ms.clone()).is_none() {
+            return Err(err("system.mass", None, "must be positive definite (Cholesky factorisation failed)"));
         }
         for (i, c) in self.constraints.iter().enumerate() {
             if c.w.len() != n {
                 return Err(err(format!("constraint[{}].w", i + 1), None, format!("expected {} entries", n)));
             }
             if !(0.0..=1.0).contains(&c.restitution) {
-                return Err(err(format!("constraint[{}].restitution", i + 1), None, format!("{} is outside [0, 1]", c.restitution)));
+                return Err(err(format!("constraint[{}].restitution", i + 1), None, format!("{} is outside [0, 1]", num(c.restitution))));
             }
             if !c.offset.is_finite() || c.w.iter().any(|x| !x.is_finite()) {
                 return Err(err(format!("constraint[{}]", i + 1), None, "contains a non-finite number"));
@@ -352,22 +411,64 @@ impl Model {
                 return Err(err(format!("friction[{}]", i + 1), None, "mu and normal_force must be finite and >= 0"));
             }
         }
+        // Each direction must be of a size whose Delassus entry wᵀM⁻¹w
+        // (the scale of every contact LCP) is a normal f64; scaling w (and
+        // the offset) by a positive factor does not change the constraint.
+        let chol = nalgebra::Cholesky::new(ms).expect("checked above");
+        let check_scale = |field: String, w: &DVector<f64>| -> Result<(), ModelError> {
+            let a = w.amax();
+            if a == 0.0 {
+                return Err(err(field, None, "the direction w is zero"));
+            }
+            let aw = pow2_at_least(a);
+            let unit = w / aw;
+            let norm = unit.norm() * aw;
+            let delassus = unit.dot(&chol.solve(&unit)) * (aw / s) * aw;
+            if !(DIRECTION_RANGE.0..=DIRECTION_RANGE.1).contains(&norm) || !(delassus.is_normal()) {
+                return Err(err(
+                    field,
+                    None,
+                    format!(
+                        "is badly scaled: |w| = {} and wᵀM⁻¹w = {} (|w| must lie in [{}, {}] and wᵀM⁻¹w be a normal number); \
+                         divide w and offset by a common factor, which leaves the constraint unchanged",
+                        num(norm),
+                        num(delassus),
+                        num(DIRECTION_RANGE.0),
+                        num(DIRECTION_RANGE.1)
+                    ),
+                ));
+            }
+            Ok(())
+        };
+        for (i, c) in self.constraints.iter().enumerate() {
+            check_scale(format!("constraint[{}].w", i + 1), &c.w)?;
+        }
+        for (i, c) in self.friction.iter().enumerate() {
+            check_scale(format!("friction[{}].w", i + 1), &c.w)?;
+        }
         // Constraint directions (and friction directions) must be linearly independent (§5.1, §6.1).
         let check_rank = |field: &str, dirs: Vec<&DVector<f64>>| -> Result<(), ModelError> {
             if dirs.is_empty() {
                 return Ok(());
             }
-            if dirs.iter().any(|w| w.norm() == 0.0) {
-                return Err(err(field, None, "a direction w is zero"));
-            }
             if dirs.len() > n {
                 return Err(err(field, None, format!("{} directions cannot be independent in {} degrees of freedom", dirs.len(), n)));
             }
-            let cols: Vec<DVector<f64>> = dirs.iter().map(|w| w.normalize()).collect();
+            // Divided by the largest entry first, so normalising cannot overflow.
+            let cols: Vec<DVector<f64>> = dirs.iter().map(|w| (*w / w.amax()).normalize()).collect();
             let w = DMatrix::from_columns(&cols);
             let sv = w.singular_values();
-            if sv.min() <= 1e-10 * sv.max() {
-                return Err(err(field, None, "directions w are linearly dependent"));
+            let ratio = sv.min() / sv.max();
+            if !(ratio > 1e-10) {
+                return Err(err(
+                    field,
+                    None,
+                    format!(
+                        "directions w are linearly dependent or nearly so (smallest/largest singular value of the \
+                         normalised directions {}, at least 1e-10 is needed)",
+                        num(ratio)
+                    ),
+                ));
             }
             Ok(())
         };
@@ -437,7 +538,8 @@ impl Model {
         };
         let vec = |v: &DVector<f64>| format!("[{}]", v.iter().map(|&x| fmt_f64(x)).collect::<Vec<_>>().join(", "));
         let mut s = String::new();
-        let _ = writeln!(s, "name = {:?}", self.name);
+        // The toml crate's own string encoding: valid TOML for any name.
+        let _ = writeln!(s, "name = {}", toml::Value::String(self.name.clone()));
         let _ = writeln!(s, "[system]");
         let _ = writeln!(s, "mass = {}", mat(&self.mass));
         let _ = writeln!(s, "damping = {}", mat(&self.damping));
@@ -452,6 +554,140 @@ impl Model {
         let _ = writeln!(s, "\n[measurement]\noutput = {}", mat(&self.output));
         s
     }
+}
+
+/// Largest accepted condition number of the mass matrix: beyond it the
+/// solves with M in every step lose more than 12 of 16 digits.
+pub const MASS_MAX_CONDITION: f64 = 1e12;
+/// Accepted range of a constraint or friction direction's Euclidean norm.
+pub const DIRECTION_RANGE: (f64, f64) = (1e-100, 1e100);
+/// Largest model file read (16 MiB; the largest model that `design` can
+/// handle is a few kB, and a 1000-DOF dense model is about 40 MB of TOML
+/// per matrix, far beyond what the numerics here are meant for).
+pub const MODEL_FILE_MAX_BYTES: u64 = 16 << 20;
+
+/// A number for a message: plain when moderate, `{:e}` when extreme (no
+/// 300-digit decimals).
+pub fn num(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 || (1e-4..1e15).contains(&a) || !a.is_finite() {
+        format!("{}", x)
+    } else {
+        format!("{:e}", x)
+    }
+}
+
+/// The smallest power of two >= x (x > 0, finite); dividing by it is exact.
+fn pow2_at_least(x: f64) -> f64 {
+    let e = x.log2().ceil().clamp(-1022.0, 1023.0) as i32;
+    let p = 2f64.powi(e);
+    // log2 may round down across a power of two; 2^1024 is not a double
+    // (dividing by 2^1023 leaves entries below 2, which is as good).
+    if p < x && e < 1023 {
+        p * 2.0
+    } else {
+        p
+    }
+}
+
+/// Reads a text file of at most `max` bytes. Refuses anything that is not
+/// a regular file before opening it (opening a FIFO blocks; a device may
+/// never end) and never reads more than `max + 1` bytes.
+pub fn read_text_file(path: &Path, max: u64, what: &str) -> Result<String, String> {
+    use std::io::Read;
+    let shown = path.display();
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {} {}: {}", what, shown, e))?;
+    if !meta.is_file() {
+        let kind = if meta.is_dir() { "a directory" } else { "not a regular file (a device, FIFO or socket)" };
+        return Err(format!("cannot read {} {}: it is {}; give the path of a regular file", what, shown, kind));
+    }
+    if meta.len() > max {
+        return Err(format!("cannot read {} {}: it has {} bytes, more than the limit of {} bytes", what, shown, meta.len(), max));
+    }
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read {} {}: {}", what, shown, e))?;
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(max + 1).read_to_end(&mut bytes).map_err(|e| format!("cannot read {} {}: {}", what, shown, e))?;
+    if bytes.len() as u64 > max {
+        return Err(format!("cannot read {} {}: it grew beyond the limit of {} bytes while being read", what, shown, max));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("cannot read {} {}: not UTF-8 text ({})", what, shown, e))
+}
+
+/// The dotted field (`system.mass`, `constraint[2].restitution`) whose
+/// key or value covers byte `at` of a syntactically valid TOML text.
+/// Tracks table headers (counting `[[array]]` entries) and the key of the
+/// current value, skipping strings, comments and multi-line values.
+fn field_at(text: &str, at: usize) -> String {
+    let mut table = String::new();
+    let mut key = String::new();
+    let mut counts: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    let mut depth = 0usize;
+    let mut line_start = 0usize;
+    for line in text.split_inclusive('\n') {
+        if line_start > at {
+            break;
+        }
+        line_start += line.len();
+        let trimmed = line.trim_start();
+        if depth == 0 && trimmed.starts_with('[') {
+            let array = trimmed.starts_with("[[");
+            let inner = trimmed.trim_start_matches('[');
+            let name: String = inner.split(']').next().unwrap_or("").trim().replace(['"', '\''], "");
+            table = if array {
+                let c = counts.entry(name.clone()).or_insert(0);
+                *c += 1;
+                format!("{}[{}]", name, c)
+            } else {
+                name
+            };
+            key.clear();
+            continue;
+        }
+        let mut value = trimmed;
+        if depth == 0 {
+            if trimmed.is_empty() || trimmed.starts_with('#') {
+                continue;
+            }
+            if let Some(eq) = trimmed.find('=') {
+                key = trimmed[..eq].trim().replace(['"', '\''], "");
+                value = &trimmed[eq + 1..];
+            }
+        }
+        // Bracket depth of the value, outside strings and comments.
+        let mut quote: Option<char> = None;
+        let mut escaped = false;
+        for ch in value.chars() {
+            match quote {
+                Some(q) => {
+                    if escaped {
+                        escaped = false;
+                    } else if ch == '\\' && q == '"' {
+                        escaped = true;
+                    } else if ch == q {
+                        quote = None;
+                    }
+                }
+                None => match ch {
+                    '"' | '\'' => quote = Some(ch),
+                    '#' => break,
+                    '[' | '{' => depth += 1,
+                    ']' | '}' => depth = depth.saturating_sub(1),
+                    _ => {}
+                },
+            }
+        }
+    }
+    match (table.is_empty(), key.is_empty()) {
+        (true, _) => key,
+        (false, true) => table,
+        (false, false) => format!("{}.{}", table, key),
+    }
+}
+
+/// `missing field `x`` in a serde message: the missing key.
+fn missing_field(message: &str) -> Option<&str> {
+    let rest = message.split("missing field `").nth(1)?;
+    rest.split('`').next()
 }
 
 /// Shortest text that parses back to the same f64, always with a decimal
