@@ -6,15 +6,37 @@
 //! row 0). Inputs are evaluated where the scheme evaluates forces: t_k for
 //! Paoli–Schatzman, t_k + H/2 for Moreau. Without `--model` the embedded
 //! chapter-7 oscillator is used.
+//!
+//! Output: CSV (shortest round-trip text of every double, one large write
+//! buffer) or, for `--out X.npy`, a numpy v1.0 array of little-endian f8
+//! in C order, shape (rows, columns), with the CSV's header line written
+//! to `X.npy.columns`. `--every N` keeps rows k = 0, N, 2N, ….
+//! Files are written to a temporary file beside `--out` and renamed into
+//! place only when the run succeeds, so a failing run never replaces an
+//! existing file. Limits (refused up front): `--steps` <= [`MAX_STEPS`],
+//! rows × columns written <= [`MAX_VALUES`].
 
 use impactobs_core::excitation::Chapter7Excitation;
 use impactobs_core::moreau::Moreau;
 use impactobs_core::paoli_schatzman::PaoliSchatzman;
+use impactobs_core::model::num;
 use impactobs_core::Model;
 use impactobs_plot::{save_png, Panel, Series, Style};
-use std::fmt::Write as _;
+use nalgebra::DMatrix;
 use std::io::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// Largest `--steps` (about 10 minutes of stepping for a small model).
+pub const MAX_STEPS: u64 = 10_000_000_000;
+/// Largest number of values written (rows × columns): 8 GB as .npy,
+/// up to about 25 GB as CSV.
+pub const MAX_VALUES: u64 = 1_000_000_000;
+/// A state entry beyond this magnitude ends the run as diverged: no
+/// mechanical quantity in SI units gets there, and squares of it (energies,
+/// norms) would overflow.
+pub const STATE_LIMIT: f64 = 1e100;
+/// Output buffer: flushed in chunks of this size.
+const CHUNK: usize = 1 << 20;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Scheme {
@@ -57,9 +79,13 @@ pub struct Args {
     /// Adds a predefined excitation to input 1.
     #[arg(long, value_enum)]
     pub excitation: Option<Excitation>,
-    /// Output CSV file.
-    #[arg(long, value_name = "FILE.csv")]
+    /// Output file: CSV, or a numpy array if the name ends in `.npy` (column
+    /// names then in FILE.npy.columns).
+    #[arg(long, value_name = "FILE.csv|FILE.npy")]
     pub out: PathBuf,
+    /// Write every Nth row only (rows k = 0, N, 2N, … at t = k·H).
+    #[arg(long, value_name = "N", default_value = "1", allow_hyphen_values = true)]
+    pub every: String,
     /// Also draw q, u and contact over time (PNG).
     #[arg(long, value_name = "FILE.png")]
     pub plot: Option<PathBuf>,
@@ -129,11 +155,38 @@ pub fn run(a: Args) -> Result<(), String> {
     let (n, m, s) = (model.dof(), model.num_constraints(), model.num_inputs());
     let dt = parse_f64("--dt", &a.dt)?;
     if dt <= 0.0 {
-        return Err(format!("--dt must be positive, got {}", dt));
+        return Err(format!("--dt must be positive, got {}", num(dt)));
     }
     let steps: u64 = a.steps.trim().parse().map_err(|_| format!("--steps: {:?} is not a non-negative integer", a.steps.trim()))?;
     if steps == 0 {
         return Err("--steps must be at least 1".into());
+    }
+    if steps > MAX_STEPS {
+        return Err(format!("--steps {} is more than the limit of {} steps", steps, MAX_STEPS));
+    }
+    let every: u64 = a.every.trim().parse().map_err(|_| format!("--every: {:?} is not a positive integer", a.every.trim()))?;
+    if every == 0 {
+        return Err("--every must be at least 1".into());
+    }
+    let npy = a.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"));
+    let columns = 1 + 2 * n as u64 + 2 * m as u64;
+    let rows = steps / every + 1;
+    if rows.saturating_mul(columns) > MAX_VALUES {
+        return Err(format!(
+            "--steps {} with --every {} writes {} rows × {} columns = {} values, more than the limit of {} \
+             ({} GB as .npy); use --every {} or more, or fewer steps",
+            steps,
+            every,
+            rows,
+            columns,
+            rows.saturating_mul(columns),
+            MAX_VALUES,
+            MAX_VALUES * 8 / 1_000_000_000,
+            (steps * columns).div_ceil(MAX_VALUES - columns).max(1)
+        ));
+    }
+    if let Some(w) = stability_warning(&model, a.scheme, dt)? {
+        eprintln!("impactobs: warning: {}", w);
     }
     let x0 = match &a.x0 {
         Some(t) => parse_list("--x0", t, 2 * n, &format!("q1..q{n}, u1..u{n} for the model's {n} degrees of freedom"))?,
@@ -168,22 +221,20 @@ pub fn run(a: Args) -> Result<(), String> {
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
     }
-    let file = std::fs::File::create(&a.out).map_err(|e| format!("cannot write {}: {}", a.out.display(), e))?;
-    let mut out = std::io::BufWriter::new(file);
-    let mut line = String::with_capacity(32 * (1 + 2 * n + 2 * m));
-    line.push('t');
+    let mut header = String::from("t");
     for (prefix, count) in [("q", n), ("u", n), ("g", m), ("p", m)] {
         for i in 1..=count {
-            let _ = write!(line, ",{}{}", prefix, i);
+            header.push_str(&format!(",{}{}", prefix, i));
         }
     }
-    line.push('\n');
+    header.push('\n');
+    let mut out = Output::create(&a.out, npy, rows, columns as usize, &header)?;
 
     // Rows kept for the figure (at most ~20000 points per series).
-    let every = (steps / 20_000 + 1) as usize;
+    let fig_every = steps / 20_000 + 1;
     let mut fig: Vec<Vec<f64>> = vec![Vec::new(); 1 + 2 * n + m];
     let record = |k: u64, st: &Stepper, fig: &mut Vec<Vec<f64>>| {
-        if a.plot.is_some() && (k as usize) % every == 0 {
+        if a.plot.is_some() && k % fig_every == 0 {
             fig[0].push(k as f64 * dt);
             for i in 0..n {
                 fig[1 + i].push(st.q()[i]);
@@ -196,6 +247,7 @@ pub fn run(a: Args) -> Result<(), String> {
     };
 
     let mut f = f_const.clone();
+    let mut row = vec![0.0; columns as usize];
     for k in 0..=steps {
         if k > 0 {
             let t = (k - 1) as f64 * dt + t_shift;
@@ -206,21 +258,30 @@ pub fn run(a: Args) -> Result<(), String> {
             if let Some(ex) = &chapter7 {
                 f[0] += ex.force(t);
             }
-            stepper.step(&f).map_err(|e| format!("step {} (t = {} s): {}", k, (k - 1) as f64 * dt, e))?;
-            if stepper.q().iter().chain(stepper.u()).any(|x| !x.is_finite()) {
-                return Err(format!("the simulation diverged at step {} (t = {} s); try a smaller --dt", k, k as f64 * dt));
+            stepper.step(&f).map_err(|e| format!("step {} (t = {} s): {}", k, num((k - 1) as f64 * dt), e))?;
+            // `!(|x| <= limit)` also catches NaN.
+            if let Some(x) = stepper.q().iter().chain(stepper.u()).find(|x| !(x.abs() <= STATE_LIMIT)) {
+                return Err(format!(
+                    "the simulation diverged at step {} (t = {} s): a state entry reached {} (limit ±{}); \
+                     try a smaller --dt; {} was not written",
+                    k,
+                    num(k as f64 * dt),
+                    num(*x),
+                    num(STATE_LIMIT),
+                    a.out.display()
+                ));
             }
         }
-        let _ = write!(line, "{:?}", k as f64 * dt);
-        for x in stepper.q().iter().chain(stepper.u()).chain(stepper.gaps()).chain(stepper.percussion()) {
-            let _ = write!(line, ",{:?}", x);
+        if k % every == 0 {
+            row[0] = k as f64 * dt;
+            for (dst, &x) in row[1..].iter_mut().zip(stepper.q().iter().chain(stepper.u()).chain(stepper.gaps()).chain(stepper.percussion())) {
+                *dst = x;
+            }
+            out.row(&row)?;
         }
-        line.push('\n');
-        out.write_all(line.as_bytes()).map_err(|e| format!("cannot write {}: {}", a.out.display(), e))?;
-        line.clear();
         record(k, &stepper, &mut fig);
     }
-    out.flush().map_err(|e| format!("cannot write {}: {}", a.out.display(), e))?;
+    out.finish()?;
 
     if let Some(path) = &a.plot {
         let t = fig[0].clone();
@@ -241,9 +302,328 @@ pub fn run(a: Args) -> Result<(), String> {
             Scheme::PaoliSchatzman => "Paoli–Schatzman",
             Scheme::Moreau => "Moreau",
         };
-        let title = format!("{} — {}, Δt = {} s", model.name, scheme, dt);
+        let title = format!("{} — {}, Δt = {} s", model.name, scheme, num(dt));
         save_png(path, &title, "t (s)", &panels, 1000, 250 * panels.len() as u32 + 100)
             .map_err(|e| format!("cannot write figure {}: {}", path.display(), e))?;
     }
     Ok(())
+}
+
+/// The trajectory file being written: a temporary file beside the target,
+/// renamed over it by [`Output::finish`]; dropped unfinished, it is removed.
+///
+/// CSV rows are collected in chunks of [`CHUNK_ROWS`] doubles and turned
+/// into text by [`FORMATTERS`] threads while the stepper goes on; a writer
+/// thread writes the chunks in order. Buffers are recycled, so a run
+/// allocates a handful of chunks whatever its length. `.npy` rows are
+/// plain bytes and written from the stepping thread.
+struct Output {
+    tmp: PathBuf,
+    target: PathBuf,
+    /// `X.npy.columns` (with its own temporary) for .npy output.
+    columns_file: Option<(PathBuf, PathBuf)>,
+    columns: usize,
+    sink: Sink,
+    finished: bool,
+}
+
+enum Sink {
+    Npy { file: std::fs::File, buf: Vec<u8> },
+    Csv(CsvPipeline),
+}
+
+/// Rows per CSV chunk (about 1 MB of text for 7 columns).
+const CHUNK_ROWS: usize = 8192;
+/// Threads that format CSV chunks.
+const FORMATTERS: usize = 2;
+
+struct CsvPipeline {
+    chunk: Vec<f64>,
+    sent: usize,
+    to_formatters: Vec<std::sync::mpsc::SyncSender<Vec<f64>>>,
+    recycled: std::sync::mpsc::Receiver<Vec<f64>>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+    writer: Option<std::thread::JoinHandle<Result<std::fs::File, std::io::Error>>>,
+}
+
+impl CsvPipeline {
+    fn start(mut file: std::fs::File, header: &str, columns: usize) -> Result<CsvPipeline, std::io::Error> {
+        use std::sync::mpsc::{channel, sync_channel};
+        file.write_all(header.as_bytes())?;
+        let (recycle_tx, recycled) = channel::<Vec<f64>>();
+        let mut to_formatters = Vec::new();
+        let mut from_formatters = Vec::new();
+        let mut byte_returns = Vec::new();
+        let mut threads = Vec::new();
+        for _ in 0..FORMATTERS {
+            let (tx, rx) = sync_channel::<Vec<f64>>(2);
+            let (text_tx, text_rx) = sync_channel::<Vec<u8>>(2);
+            let (back_tx, back_rx) = channel::<Vec<u8>>();
+            let recycle_tx = recycle_tx.clone();
+            threads.push(std::thread::spawn(move || {
+                let mut fmt = zmij::Buffer::new();
+                for values in rx {
+                    let mut text = back_rx.try_recv().unwrap_or_else(|_| Vec::with_capacity(values.len() * 25));
+                    text.clear();
+                    for row in values.chunks_exact(columns) {
+                        // 25 bytes per number: 24 at most from zmij, and a separator.
+                        text.reserve(25 * columns);
+                        for (i, &x) in row.iter().enumerate() {
+                            let sep = if i + 1 == columns { b'\n' } else { b',' };
+                            put_number(&mut text, fmt.format(x).as_bytes(), sep);
+                        }
+                    }
+                    let _ = recycle_tx.send(values);
+                    if text_tx.send(text).is_err() {
+                        return;
+                    }
+                }
+            }));
+            to_formatters.push(tx);
+            from_formatters.push(text_rx);
+            byte_returns.push(back_tx);
+        }
+        // Chunk k is formatted by thread k mod FORMATTERS; written in order.
+        let writer = std::thread::spawn(move || {
+            let mut k = 0;
+            while let Ok(text) = from_formatters[k % FORMATTERS].recv() {
+                file.write_all(&text)?;
+                let _ = byte_returns[k % FORMATTERS].send(text);
+                k += 1;
+            }
+            Ok(file)
+        });
+        Ok(CsvPipeline {
+            chunk: Vec::with_capacity(CHUNK_ROWS * columns),
+            sent: 0,
+            to_formatters,
+            recycled,
+            threads,
+            writer: Some(writer),
+        })
+    }
+
+    /// Hands the current chunk to its formatter; false if the pipeline has
+    /// stopped (a write failed).
+    fn send(&mut self) -> bool {
+        if self.chunk.is_empty() {
+            return true;
+        }
+        let cap = self.chunk.capacity();
+        let next = self.recycled.try_recv().unwrap_or_else(|_| Vec::with_capacity(cap));
+        let full = std::mem::replace(&mut self.chunk, next);
+        self.chunk.clear();
+        let ok = self.to_formatters[self.sent % FORMATTERS].send(full).is_ok();
+        self.sent += 1;
+        ok
+    }
+
+    /// Stops the threads and returns the file, or the first write error.
+    fn join(&mut self) -> Result<std::fs::File, std::io::Error> {
+        self.to_formatters.clear();
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+        match self.writer.take().map(|w| w.join()) {
+            Some(Ok(r)) => r,
+            _ => Err(std::io::Error::other("the CSV writer thread stopped")),
+        }
+    }
+}
+
+/// Appends `s` (at most 24 bytes, one formatted double) and `sep` to
+/// `text`, which has room for 25 more bytes. Overlapping fixed-size
+/// copies instead of a memcpy call per number: the call was a sixth of
+/// the CSV time.
+#[inline(always)]
+fn put_number(text: &mut Vec<u8>, s: &[u8], sep: u8) {
+    let n = s.len();
+    assert!(n <= 24 && text.capacity() - text.len() >= 25);
+    let len = text.len();
+    // SAFETY: capacity for n + 1 bytes checked above; every byte in
+    // len..len+n+1 is written before set_len.
+    unsafe {
+        let dst = text.as_mut_ptr().add(len);
+        if n >= 8 {
+            let word = |a: usize| u64::from_ne_bytes(s[a..a + 8].try_into().unwrap());
+            if n > 16 {
+                std::ptr::write_unaligned(dst.add(8) as *mut u64, word(8));
+            }
+            std::ptr::write_unaligned(dst as *mut u64, word(0));
+            std::ptr::write_unaligned(dst.add(n - 8) as *mut u64, word(n - 8));
+        } else if n >= 4 {
+            let word = |a: usize| u32::from_ne_bytes(s[a..a + 4].try_into().unwrap());
+            std::ptr::write_unaligned(dst as *mut u32, word(0));
+            std::ptr::write_unaligned(dst.add(n - 4) as *mut u32, word(n - 4));
+        } else if n > 0 {
+            *dst = s[0];
+            *dst.add(n / 2) = s[n / 2];
+            *dst.add(n - 1) = s[n - 1];
+        }
+        *dst.add(n) = sep;
+        text.set_len(len + n + 1);
+    }
+}
+
+impl Output {
+    fn create(target: &Path, npy: bool, rows: u64, columns: usize, header: &str) -> Result<Output, String> {
+        let tmp = temp_beside(target);
+        let cannot = |e: std::io::Error| format!("cannot write {}: {}", target.display(), e);
+        let file = std::fs::File::create(&tmp).map_err(cannot)?;
+        let mut columns_file = None;
+        let sink = if npy {
+            let mut name = target.as_os_str().to_owned();
+            name.push(".columns");
+            let columns_path = PathBuf::from(name);
+            let columns_tmp = temp_beside(&columns_path);
+            std::fs::write(&columns_tmp, header).map_err(|e| format!("cannot write {}: {}", columns_path.display(), e))?;
+            columns_file = Some((columns_tmp, columns_path));
+            let mut buf = Vec::with_capacity(CHUNK + 8 * columns);
+            buf.extend_from_slice(&npy_header(rows, columns));
+            Sink::Npy { file, buf }
+        } else {
+            match CsvPipeline::start(file, header, columns) {
+                Ok(p) => Sink::Csv(p),
+                Err(e) => {
+                    let _ = std::fs::remove_file(&tmp);
+                    return Err(cannot(e));
+                }
+            }
+        };
+        Ok(Output { tmp, target: target.to_path_buf(), columns_file, columns, sink, finished: false })
+    }
+
+    /// Appends one row.
+    #[inline]
+    fn row(&mut self, row: &[f64]) -> Result<(), String> {
+        debug_assert_eq!(row.len(), self.columns);
+        match &mut self.sink {
+            Sink::Npy { file, buf } => {
+                for x in row {
+                    buf.extend_from_slice(&x.to_le_bytes());
+                }
+                if buf.len() >= CHUNK {
+                    file.write_all(buf).map_err(|e| format!("cannot write {}: {}", self.target.display(), e))?;
+                    buf.clear();
+                }
+            }
+            Sink::Csv(p) => {
+                p.chunk.extend_from_slice(row);
+                if p.chunk.len() >= CHUNK_ROWS * self.columns && !p.send() {
+                    let e = p.join().err().map(|e| e.to_string()).unwrap_or_else(|| "writer stopped".into());
+                    return Err(format!("cannot write {}: {}", self.target.display(), e));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the rest and renames the temporaries into place.
+    fn finish(mut self) -> Result<(), String> {
+        let cannot = |e: std::io::Error| format!("cannot write {}: {}", self.target.display(), e);
+        match &mut self.sink {
+            Sink::Npy { file, buf } => file.write_all(buf).map_err(cannot)?,
+            Sink::Csv(p) => {
+                p.send();
+                p.join().map_err(cannot)?;
+            }
+        }
+        if let Some((tmp, path)) = &self.columns_file {
+            std::fs::rename(tmp, path).map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
+        }
+        std::fs::rename(&self.tmp, &self.target).map_err(cannot)?;
+        self.finished = true;
+        Ok(())
+    }
+}
+
+impl Drop for Output {
+    fn drop(&mut self) {
+        if let Sink::Csv(p) = &mut self.sink {
+            if p.writer.is_some() {
+                let _ = p.join();
+            }
+        }
+        if !self.finished {
+            let _ = std::fs::remove_file(&self.tmp);
+            if let Some((tmp, _)) = &self.columns_file {
+                let _ = std::fs::remove_file(tmp);
+            }
+        }
+    }
+}
+
+/// `.NAME.tmp-PID` in the directory of `path` (same file system, so the
+/// final rename is atomic).
+fn temp_beside(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".{}.tmp-{}", name, std::process::id()))
+}
+
+/// numpy format 1.0 header for a C-order little-endian f8 array of
+/// shape (rows, columns): magic, version, header length (u16 LE), and the
+/// dict padded with spaces and a newline to a multiple of 64 bytes.
+fn npy_header(rows: u64, columns: usize) -> Vec<u8> {
+    let dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({}, {}), }}", rows, columns);
+    let unpadded = 10 + dict.len() + 1;
+    let total = unpadded.div_ceil(64) * 64;
+    let mut h = Vec::with_capacity(total);
+    h.extend_from_slice(b"\x93NUMPY\x01\x00");
+    h.extend_from_slice(&((total - 10) as u16).to_le_bytes());
+    h.extend_from_slice(dict.as_bytes());
+    h.resize(total - 1, b' ');
+    h.push(b'\n');
+    h
+}
+
+/// A warning when the free motion (no contacts, no friction, no input)
+/// grows under the scheme at this Δt: the spectral radius of the one-step
+/// map, obtained by stepping each unit state once, exceeds 1.
+fn stability_warning(model: &Model, scheme: Scheme, dt: f64) -> Result<Option<String>, String> {
+    let n = model.dof();
+    let mut free = model.clone();
+    free.constraints.clear();
+    free.friction.clear();
+    let zeros = vec![0.0; free.num_inputs()];
+    let mut phi = DMatrix::<f64>::zeros(2 * n, 2 * n);
+    for c in 0..2 * n {
+        let mut x0 = vec![0.0; 2 * n];
+        x0[c] = 1.0;
+        let mut st = match scheme {
+            Scheme::PaoliSchatzman => Stepper::Ps(PaoliSchatzman::new(&free, dt).map_err(|e| e.to_string())?),
+            Scheme::Moreau => Stepper::Mo(Moreau::new(&free, dt).map_err(|e| e.to_string())?),
+        };
+        match &mut st {
+            Stepper::Ps(s) => s.set_state(&x0[..n], &x0[n..]),
+            Stepper::Mo(s) => s.set_state(&x0[..n], &x0[n..]),
+        }
+        .map_err(|e| e.to_string())?;
+        st.step(&zeros)?;
+        for (r, &x) in st.q().iter().chain(st.u()).enumerate() {
+            phi[(r, c)] = x;
+        }
+    }
+    if phi.iter().any(|x| !x.is_finite()) {
+        return Ok(Some(format!("--dt {} overflows the one-step map of the scheme for this model; the run will diverge", num(dt))));
+    }
+    let rho = phi.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0f64, f64::max);
+    if rho <= 1.0 + 1e-9 {
+        return Ok(None);
+    }
+    // Stiffest mode: largest eigenvalue of M⁻¹K (symmetric form L⁻¹KL⁻ᵀ).
+    let l = model.mass.clone().cholesky().expect("validated").l();
+    let linv = l.try_inverse().unwrap_or_else(|| DMatrix::identity(n, n));
+    let kk = &linv * &model.stiffness * linv.transpose();
+    let omega = ((&kk + kk.transpose()) * 0.5).symmetric_eigenvalues().max().max(0.0).sqrt();
+    let hint = if omega > 0.0 {
+        format!("; the stiffest mode has ω = {} rad/s, and without damping the scheme needs Δt·ω < 2, i.e. --dt < {}", num(omega), num(2.0 / omega))
+    } else {
+        String::new()
+    };
+    Ok(Some(format!(
+        "--dt {} is beyond the stability limit of the scheme for this model: free motion grows by a factor {} per step{}",
+        num(dt),
+        num(rho),
+        hint
+    )))
 }
