@@ -1,0 +1,46 @@
+//! Whole-process `impactobs simulate` of 1e6 steps (issue 11, item 4):
+//! process start, stepping and the complete output file, to CSV and to
+//! .npy, and the CSV with `--every 10`. The output goes to
+//! $IMPACTOBS_BENCH_DIR (default: target/bench-simulate) so that a tmpfs
+//! can be chosen. IMPACTOBS_BIN=path times another build of the CLI (e.g.
+//! an older one, for a before/after; it runs the cases it supports).
+//!
+//! cargo bench -p impactobs --bench simulate_output
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Duration;
+
+fn bench(c: &mut Criterion) {
+    let bin = std::env::var_os("IMPACTOBS_BIN").map(PathBuf::from).unwrap_or_else(|| env!("CARGO_BIN_EXE_impactobs").into());
+    let dir = std::env::var_os("IMPACTOBS_BENCH_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench-simulate"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut g = c.benchmark_group("simulate_1e6_steps");
+    g.sample_size(10).measurement_time(Duration::from_secs(20)).warm_up_time(Duration::from_secs(2));
+    for (name, file, extra) in [("csv", "run.csv", &[][..]), ("npy", "run.npy", &[][..]), ("csv_every_10", "every.csv", &["--every", "10"][..])] {
+        let out = dir.join(file);
+        let run = || {
+            let o = Command::new(&bin)
+                .args(["simulate", "--dt", "1e-4", "--steps", "1000000", "--x0", "0.01,0,0,0", "--force-sine", "20,8.5", "--out"])
+                .arg(&out)
+                .args(extra)
+                .output()
+                .expect("run impactobs");
+            // An older CLI writes CSV whatever the name: not a .npy run.
+            let npy_ok = !file.ends_with(".npy") || std::fs::read(&out).map(|b| b.starts_with(b"\x93NUMPY")).unwrap_or(false);
+            o.status.success() && npy_ok
+        };
+        if !run() {
+            eprintln!("{}: `{}` not supported by {}, skipped", name, extra.join(" "), bin.display());
+            continue;
+        }
+        g.bench_function(name, |b| b.iter(|| assert!(run())));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
