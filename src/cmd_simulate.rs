@@ -259,8 +259,7 @@ pub fn run(a: Args) -> Result<(), String> {
                 f[0] += ex.force(t);
             }
             stepper.step(&f).map_err(|e| format!("step {} (t = {} s): {}", k, num((k - 1) as f64 * dt), e))?;
-            // `!(|x| <= limit)` also catches NaN.
-            if let Some(x) = stepper.q().iter().chain(stepper.u()).find(|x| !(x.abs() <= STATE_LIMIT)) {
+            if let Some(x) = stepper.q().iter().chain(stepper.u()).find(|x| x.is_nan() || x.abs() > STATE_LIMIT) {
                 return Err(format!(
                     "the simulation diverged at step {} (t = {} s): a state entry reached {} (limit ±{}); \
                      try a smaller --dt; {} was not written",

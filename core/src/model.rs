@@ -459,7 +459,7 @@ impl Model {
             let w = DMatrix::from_columns(&cols);
             let sv = w.singular_values();
             let ratio = sv.min() / sv.max();
-            if !(ratio > 1e-10) {
+            if ratio.is_nan() || ratio <= 1e-10 {
                 return Err(err(
                     field,
                     None,
