@@ -317,7 +317,8 @@ pub fn run(a: Args) -> Result<(), String> {
 /// allocates a handful of chunks whatever its length. `.npy` rows are
 /// plain bytes and written from the stepping thread.
 struct Output {
-    tmp: PathBuf,
+    /// None when writing straight to a device or FIFO.
+    tmp: Option<PathBuf>,
     target: PathBuf,
     /// `X.npy.columns` (with its own temporary) for .npy output.
     columns_file: Option<(PathBuf, PathBuf)>,
@@ -466,9 +467,22 @@ fn put_number(text: &mut Vec<u8>, s: &[u8], sep: u8) {
 
 impl Output {
     fn create(target: &Path, npy: bool, rows: u64, columns: usize, header: &str) -> Result<Output, String> {
-        let tmp = temp_beside(target);
         let cannot = |e: std::io::Error| format!("cannot write {}: {}", target.display(), e);
-        let file = std::fs::File::create(&tmp).map_err(cannot)?;
+        // A symlink is followed (the file it names is replaced, not the
+        // link); a device or FIFO (`/dev/null`) is written directly, since
+        // renaming over it would replace the device node.
+        let target = match std::fs::symlink_metadata(target) {
+            Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(target).map_err(cannot)?,
+            _ => target.to_path_buf(),
+        };
+        let target = target.as_path();
+        let direct = match std::fs::metadata(target) {
+            Ok(m) if m.is_dir() => return Err(format!("cannot write {}: it is a directory", target.display())),
+            Ok(m) => !m.is_file(),
+            Err(_) => false,
+        };
+        let tmp = if direct { None } else { Some(temp_beside(target)) };
+        let file = std::fs::File::create(tmp.as_deref().unwrap_or(target)).map_err(cannot)?;
         let mut columns_file = None;
         let sink = if npy {
             let mut name = target.as_os_str().to_owned();
@@ -484,7 +498,9 @@ impl Output {
             match CsvPipeline::start(file, header, columns) {
                 Ok(p) => Sink::Csv(p),
                 Err(e) => {
-                    let _ = std::fs::remove_file(&tmp);
+                    if let Some(tmp) = &tmp {
+                        let _ = std::fs::remove_file(tmp);
+                    }
                     return Err(cannot(e));
                 }
             }
@@ -530,7 +546,9 @@ impl Output {
         if let Some((tmp, path)) = &self.columns_file {
             std::fs::rename(tmp, path).map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
         }
-        std::fs::rename(&self.tmp, &self.target).map_err(cannot)?;
+        if let Some(tmp) = &self.tmp {
+            std::fs::rename(tmp, &self.target).map_err(cannot)?;
+        }
         self.finished = true;
         Ok(())
     }
@@ -544,7 +562,9 @@ impl Drop for Output {
             }
         }
         if !self.finished {
-            let _ = std::fs::remove_file(&self.tmp);
+            if let Some(tmp) = &self.tmp {
+                let _ = std::fs::remove_file(tmp);
+            }
             if let Some((tmp, _)) = &self.columns_file {
                 let _ = std::fs::remove_file(tmp);
             }

@@ -175,3 +175,28 @@ fn outputs_beyond_the_limits_are_refused_up_front() {
     assert!(t0.elapsed() < Duration::from_secs(10));
     assert!(!out.exists());
 }
+
+#[test]
+fn devices_as_output_are_written_not_replaced() {
+    use std::os::unix::fs::FileTypeExt;
+    let o = impactobs(&["simulate", "--dt", "1e-3", "--steps", "100", "--out", "/dev/null"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::metadata("/dev/null").unwrap().file_type().is_char_device(), "/dev/null was replaced");
+    // A full device: the write error is reported, exit non-zero, device intact.
+    if Path::new("/dev/full").exists() {
+        let o = impactobs(&["simulate", "--dt", "1e-3", "--steps", "100000", "--out", "/dev/full"]);
+        refused(&o, &["cannot write /dev/full"]);
+        assert!(std::fs::metadata("/dev/full").unwrap().file_type().is_char_device());
+    }
+    // A symlink to a file: the file gets the data, the link stays a link.
+    let d = dir().join("link");
+    std::fs::create_dir_all(&d).unwrap();
+    let (real, link) = (d.join("real.csv"), d.join("link.csv"));
+    std::fs::write(&real, "old\n").unwrap();
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(&real, &link).unwrap();
+    let o = impactobs(&["simulate", "--dt", "1e-3", "--steps", "3", "--out", link.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    assert_eq!(std::fs::read_to_string(&real).unwrap().lines().count(), 5);
+}
