@@ -91,7 +91,34 @@ pub enum Objective {
     /// ‖L̄1‖₂ = ‖P⁻¹S‖₂ ≤ ‖S‖₂/δ, so this bounds all gains; large gains
     /// amplify measurement noise (Remark 7.1).
     SmallGains,
+    /// Steady-state Kalman gains of the linear part for `DesignOptions::noise`
+    /// ([`crate::kalman`]), then an LMI in P alone for the certificate
+    /// ([`certify_fixed_gains`]); returned uncertified (P empty) if none is found.
+    Kalman,
+    /// Certified synthesis minimising the ℓ2 gain from noise and model error
+    /// to the velocity error ([`crate::design_robust`]).
+    Robust,
 }
+
+impl Objective {
+    pub const ALL: [Objective; 4] = [Objective::Feasibility, Objective::SmallGains, Objective::Kalman, Objective::Robust];
+
+    /// The CLI / JSON name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::Feasibility => "feasibility",
+            Objective::SmallGains => "small-gains",
+            Objective::Kalman => "kalman",
+            Objective::Robust => "robust",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Objective> {
+        Objective::ALL.iter().copied().find(|o| o.name() == s)
+    }
+}
+
+pub use crate::kalman::NoiseLevels;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DesignOptions {
@@ -100,11 +127,13 @@ pub struct DesignOptions {
     pub mu: f64,
     /// Phase-2 margin η ≥ 0 (module docs).
     pub margin: f64,
+    /// Sensor noise and model error (Kalman and robust objectives).
+    pub noise: NoiseLevels,
 }
 
 impl Default for DesignOptions {
     fn default() -> Self {
-        DesignOptions { objective: Objective::SmallGains, mu: DEFAULT_MU, margin: DEFAULT_MARGIN }
+        DesignOptions { objective: Objective::SmallGains, mu: DEFAULT_MU, margin: DEFAULT_MARGIN, noise: NoiseLevels::default() }
     }
 }
 
@@ -138,13 +167,26 @@ pub struct Design {
     /// clarabel's final status per phase, e.g. "Solved".
     pub solver_status: Vec<String>,
     pub iterations: u32,
-    /// Explanation when undetermined.
+    /// Explanation when undetermined (or, for Kalman gains, why they are uncertified).
     pub note: Option<String>,
+    /// Objective the gains were designed for.
+    pub objective: Objective,
+    /// ℓ2-gain bound γ of the robust objective.
+    pub gamma: Option<f64>,
 }
 
 impl Design {
+    /// Gains were produced: for the LMI objectives certified ones, for
+    /// Kalman also uncertified ones (see [`Design::certified`]).
     pub fn feasible(&self) -> bool {
         self.outcome == Outcome::Feasible
+    }
+
+    /// The gains carry a certificate P of (6.40) that [`analysis::certify`] accepted.
+    pub fn certified(&self) -> bool {
+        self.feasible()
+            && self.gains.as_ref().is_some_and(|g| !g.p.is_empty())
+            && self.certificate.as_ref().is_some_and(|c| c.holds)
     }
 }
 
@@ -433,6 +475,11 @@ fn base_constraints(sys: &ScaledSystem, lay: &Layout, mu: f64, delta: f64, t_fix
 /// Designs gains for `kind` (passivity or extended-passivity) for `lcs`.
 /// Infeasibility is a result (`Outcome::Infeasible`), not an error.
 pub fn design(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<Design, DesignError> {
+    match opts.objective {
+        Objective::Kalman => return design_kalman(lcs, kind, opts),
+        Objective::Robust => return Err(DesignError::Invalid("the robust objective is not in this build yet".into())),
+        Objective::Feasibility | Objective::SmallGains => {}
+    }
     let extended = match kind {
         ObserverKind::Passivity => false,
         ObserverKind::ExtendedPassivity => true,
@@ -472,6 +519,8 @@ pub fn design(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Re
         solver_status: Vec::new(),
         iterations: 0,
         note: None,
+        objective: opts.objective,
+        gamma: None,
     };
 
     // Phase 1: largest margin.
@@ -571,4 +620,209 @@ pub fn to_physical(scaled: &Gains, n: usize, dt: f64) -> Gains {
         p: &t * &scaled.p * &t / dt,
         mu: scaled.mu,
     }
+}
+
+// ------------------------------------------------------ fixed-gain certificate
+
+impl Conic {
+    /// Σ coef·x_var = rhs, each as one row of a zero cone.
+    fn eq(&mut self, rows: &[(Vec<(usize, f64)>, f64)]) {
+        for (terms, rhs) in rows {
+            let r = self.b.len();
+            for &(v, c) in terms {
+                self.rows.push(r);
+                self.cols.push(v);
+                self.vals.push(c);
+            }
+            self.b.push(*rhs);
+        }
+        self.cones.push(SupportedConeT::ZeroConeT(rows.len()));
+    }
+}
+
+/// Result of [`certify_fixed_gains`].
+#[derive(Clone, Debug)]
+pub struct FixedGainCertificate {
+    /// Feasible: a P was found and [`analysis::certify`] accepted it.
+    pub outcome: Outcome,
+    /// Phase-1 margin t* of the LMI in P (< 0: strictly feasible); NaN if unknown.
+    pub margin_t: f64,
+    /// P in physical coordinates, only when certified.
+    pub p: Option<DMatrix<f64>>,
+    /// The independent check of the last candidate P (None if there was none).
+    pub certificate: Option<Certificate>,
+    pub solver_status: Vec<String>,
+    pub iterations: u32,
+    pub note: Option<String>,
+}
+
+/// Looks for a certificate P of (6.40) (or its analogue for (6.44)) for
+/// *given* gains: the LMI of the module docs with S = P L̄1 and L̄2 fixed,
+/// an LMI in P alone, decided like phase 1 of [`design`] (same scaling,
+/// normalisation P ⪰ δI and tolerances; the fixed gains enter as linear
+/// equalities on the S and L̄2 variables of the shared constraints). A P
+/// found is mapped back to physical coordinates and re-checked with
+/// [`analysis::certify`]; only then is the outcome `Feasible`.
+pub fn certify_fixed_gains(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, mu: f64) -> Result<FixedGainCertificate, DesignError> {
+    let extended = match kind {
+        ObserverKind::Passivity => false,
+        ObserverKind::ExtendedPassivity => true,
+        other => return Err(DesignError::Invalid(format!("{} has no passivity certificate", other.name()))),
+    };
+    if !(mu.is_finite() && mu > 0.0 && mu < 1.0) {
+        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", mu)));
+    }
+    analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
+    let nx = lcs.states();
+    let n = nx / 2;
+    let m = lcs.b.ncols();
+    let sys = scaled_system(lcs, extended);
+    let lay = Layout { nx, q: sys.gbar.nrows(), m };
+    let delta = if m > 0 {
+        let dd = &sys.d + sys.d.transpose();
+        P_FLOOR_REL * dd.symmetric_eigenvalues().min() / sys.b.norm_squared().max(f64::MIN_POSITIVE)
+    } else {
+        P_FLOOR_REL
+    };
+    // Physical → scaled gains (inverse of `to_physical`), then into the
+    // orthonormal output basis: L̄' = L̄ · basis⁻¹.
+    let (t, _) = state_scaling(n, lcs.dt);
+    let (l1bar, l2bar) = if extended {
+        let cat = |a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>| {
+            let mut out = DMatrix::zeros(a.nrows(), a.ncols() + b.ncols() + c.ncols());
+            out.columns_mut(0, a.ncols()).copy_from(a);
+            out.columns_mut(a.ncols(), b.ncols()).copy_from(b);
+            out.columns_mut(a.ncols() + b.ncols(), c.ncols()).copy_from(c);
+            out
+        };
+        (cat(&gains.l1, &gains.l3, &gains.l5), cat(&gains.l2, &gains.l4, &gains.l6))
+    } else {
+        (gains.l1.clone(), gains.l2.clone())
+    };
+    let binv = sys.basis.clone().try_inverse().ok_or_else(|| DesignError::Invalid("output basis is singular".into()))?;
+    let l1s = &t * l1bar * &binv;
+    let l2s = l2bar * &binv;
+
+    let mut out = FixedGainCertificate {
+        outcome: Outcome::Undetermined,
+        margin_t: f64::NAN,
+        p: None,
+        certificate: None,
+        solver_status: Vec::new(),
+        iterations: 0,
+        note: None,
+    };
+    let ts = lay.scalar();
+    let mut c = base_constraints(&sys, &lay, mu, delta, None);
+    c.le(&[(vec![(ts, -1.0)], PHASE1_CAP)]);
+    // S_ij − Σ_k P_ik L'_kj = 0 and L̄2 = L̄2'.
+    let p_index = |i: usize, j: usize| {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        b * (b + 1) / 2 + a
+    };
+    let mut eqs = Vec::new();
+    for j in 0..lay.q {
+        for i in 0..nx {
+            let mut terms = vec![(lay.n_p() + i + nx * j, 1.0)];
+            for k in 0..nx {
+                let v = l1s[(k, j)];
+                if v != 0.0 {
+                    terms.push((p_index(i, k), -v));
+                }
+            }
+            eqs.push((terms, 0.0));
+        }
+        for i in 0..m {
+            eqs.push((vec![(lay.n_p() + lay.n_s() + i + m * j, 1.0)], l2s[(i, j)]));
+        }
+    }
+    c.eq(&eqs);
+    let mut q = vec![0.0; lay.n_vars()];
+    q[ts] = 1.0;
+    let r = c.solve(&q)?;
+    out.solver_status.push(format!("{:?}", r.status));
+    out.iterations = r.iterations;
+    if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        out.note = Some(format!("the SDP solver stopped without a decision ({:?})", r.status));
+        return Ok(out);
+    }
+    out.margin_t = r.x[ts];
+    if r.primal.min(r.dual) > INFEASIBLE_TOL {
+        out.outcome = Outcome::Infeasible;
+        out.note = Some(format!("no P satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
+        return Ok(out);
+    }
+    if out.margin_t >= -FEASIBLE_TOL || r.primal > -FEASIBLE_TOL {
+        out.note = Some(format!("undecided: the LMI in P is at best marginally feasible (t* = {:e})", out.margin_t));
+        return Ok(out);
+    }
+    let (ps, _, _) = lay.unpack(&r.x);
+    let scaled = Gains { p: ps, mu, ..Gains::default() };
+    let p_phys = to_physical(&scaled, n, lcs.dt).p;
+    let cert = analysis::certify(lcs, kind, &Gains { p: p_phys.clone(), mu, ..gains.clone() });
+    if cert.holds {
+        out.outcome = Outcome::Feasible;
+        out.p = Some(p_phys);
+    } else {
+        out.note = Some(format!("the solver's P failed the independent check: {}", cert.reason.clone().unwrap_or_default()));
+    }
+    out.certificate = Some(cert);
+    Ok(out)
+}
+
+/// [`Objective::Kalman`]: the gains of [`crate::kalman::kalman_gains`], with
+/// the certificate of [`certify_fixed_gains`] when it holds. Outcome
+/// `Feasible` whenever the gains exist; `Design::certified` says whether
+/// they carry a P (otherwise P is empty and `note` says why).
+fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<Design, DesignError> {
+    if !kind.is_passivity_type() {
+        return Err(DesignError::Invalid(format!("{} has no Kalman design (only passivity, extended-passivity)", kind.name())));
+    }
+    if !(opts.mu.is_finite() && opts.mu > 0.0 && opts.mu < 1.0) {
+        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", opts.mu)));
+    }
+    if kind == ObserverKind::ExtendedPassivity && !analysis::output_is_position_only(&lcs.g) {
+        return Err(DesignError::Invalid(
+            "the extended observer needs a position-only output (velocity columns of G must be 0)".into(),
+        ));
+    }
+    let kd = crate::kalman::kalman_gains(lcs, kind, &opts.noise, opts.mu).map_err(DesignError::Invalid)?;
+    let fixed = certify_fixed_gains(lcs, kind, &kd.gains, opts.mu)?;
+    let mut gains = kd.gains;
+    let certified = fixed.outcome == Outcome::Feasible;
+    if let Some(p) = fixed.p {
+        gains.p = p;
+    }
+    let n = lcs.states() / 2;
+    let (t, tinv) = state_scaling(n, lcs.dt);
+    let odd = |l: &DMatrix<f64>| &t * l;
+    let scaled = Gains {
+        l1: odd(&gains.l1),
+        l2: gains.l2.clone(),
+        l3: if gains.l3.is_empty() { DMatrix::zeros(0, 0) } else { odd(&gains.l3) },
+        l4: gains.l4.clone(),
+        l5: if gains.l5.is_empty() { DMatrix::zeros(0, 0) } else { odd(&gains.l5) },
+        l6: gains.l6.clone(),
+        p: if certified { &tinv * &gains.p * &tinv * lcs.dt } else { DMatrix::zeros(0, 0) },
+        mu: opts.mu,
+        l: 0.0,
+    };
+    Ok(Design {
+        kind,
+        dt: lcs.dt,
+        outcome: Outcome::Feasible,
+        margin_t: fixed.margin_t,
+        gains: Some(gains),
+        scaled_gains: Some(scaled),
+        certificate: fixed.certificate,
+        solver_status: fixed.solver_status,
+        iterations: fixed.iterations,
+        note: if certified {
+            None
+        } else {
+            Some(format!("Kalman gains are uncertified: {}", fixed.note.unwrap_or_else(|| "no certificate found".into())))
+        },
+        objective: Objective::Kalman,
+        gamma: None,
+    })
 }

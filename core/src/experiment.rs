@@ -196,6 +196,26 @@ impl PlantConfig {
         }
     }
 
+    /// The same truth (same truth step dt/substeps, excitation, initial
+    /// state) sampled every `dt` instead: for observers that run at a finer
+    /// Δt than the chapter-5 ones. `dt` must be a whole number of truth
+    /// steps. The sensor noise of the new stream has the same σ but its own
+    /// draws (seed mixed with the stride), so the original stream — and
+    /// every number computed from it — is unchanged.
+    pub fn resampled(&self, dt: f64) -> Result<PlantConfig, String> {
+        let h = self.dt / self.substeps as f64;
+        let steps = (dt / h).round();
+        if !(dt.is_finite() && dt > 0.0 && steps >= 1.0 && (steps * h - dt).abs() <= 1e-9 * dt) {
+            return Err(format!("a sampling period of {} s is not a whole number of truth steps ({} s)", dt, h));
+        }
+        Ok(PlantConfig {
+            dt,
+            substeps: steps as usize,
+            seed: self.seed ^ (0x9e37_79b9_7f4a_7c15u64.wrapping_mul(steps as u64)),
+            ..self.clone()
+        })
+    }
+
     /// The same plant without model error or noise: nominal restitution,
     /// exact sensors (truth still 20× finer than `dt`).
     pub fn noise_free(duration: f64, dt: f64) -> PlantConfig {
@@ -551,6 +571,19 @@ impl ObserverRun {
         ErrorSummary::new(&q, &qh, &u, &uh)
     }
 
+    /// (7.6), (7.7) over every `stride`-th sample (k = 0, stride, 2·stride, …)
+    /// that has an estimate: a run on a recording `stride` times finer than
+    /// another, evaluated on the coarser one's time grid.
+    pub fn summary_every(&self, rec: &Recording, stride: usize) -> ErrorSummary {
+        let to = rec.len().min(self.len());
+        let idx: Vec<usize> = (0..to).step_by(stride.max(1)).filter(|&k| self.valid[k]).collect();
+        let q: Vec<&[f64]> = idx.iter().map(|&k| rec.q(k)).collect();
+        let u: Vec<&[f64]> = idx.iter().map(|&k| rec.u(k)).collect();
+        let qh: Vec<&[f64]> = idx.iter().map(|&k| self.q_hat(k).unwrap()).collect();
+        let uh: Vec<&[f64]> = idx.iter().map(|&k| self.u_hat(k).unwrap()).collect();
+        ErrorSummary::new(&q, &qh, &u, &uh)
+    }
+
     /// Error norms ‖q̃_k‖, ‖ũ_k‖ (NaN where there is no estimate).
     pub fn error_norms(&self, rec: &Recording) -> (Vec<f64>, Vec<f64>) {
         let mut eq = Vec::with_capacity(self.len());
@@ -666,6 +699,37 @@ mod tests {
         let f = (crossings.len() - 1) as f64 / (crossings.last().unwrap() - crossings[0]);
         assert!((f - f_ref).abs() < 0.01 * f_ref, "simulated {} Hz vs eigenfrequency {} Hz", f, f_ref);
         assert!(t.active().iter().all(|a| !a), "no contact expected");
+    }
+
+    /// A resampled recording sees the same truth at the shared instants,
+    /// with its own noise draws; the original stream is not affected.
+    #[test]
+    fn resampled_recording_has_the_same_truth_on_the_common_grid() {
+        let model = Model::thesis_oscillator();
+        let coarse = PlantConfig::chapter7(0.5, 3);
+        let fine = coarse.resampled(2e-4).unwrap();
+        assert_eq!(fine.substeps, 4);
+        assert!(coarse.resampled(1.2e-4).is_err(), "not a whole number of 50 µs truth steps");
+        let (a, b) = (run_plant(&model, &coarse).unwrap(), run_plant(&model, &fine).unwrap());
+        assert_eq!(b.len(), 5 * (a.len() - 1) + 1);
+        let mut worst = 0.0f64;
+        for k in 0..a.len() {
+            for (x, y) in a.q(k).iter().zip(b.q(5 * k)).chain(a.u(k).iter().zip(b.u(5 * k))) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        assert!(worst < 1e-12, "truths differ by {:e}", worst);
+        assert_ne!(a.y(1), b.y(5), "the fine stream has its own noise draws");
+        assert!(!a.impacts.is_empty() && a.impacts.len() == b.impacts.len());
+        // Evaluated every 5th fine sample, a run that copies the truth has no error.
+        let run = ObserverRun {
+            kind: ObserverKind::Simulation,
+            n: 2,
+            q_hat: b.q.clone(),
+            u_hat: b.u.clone(),
+            valid: vec![true; b.len()],
+        };
+        assert_eq!(run.summary_every(&b, 5).e_u, 0.0);
     }
 
     /// Without the model's springs and dampers, block and spring mass only

@@ -30,6 +30,10 @@ pub struct DiscreteLcs {
     pub d: DMatrix<f64>,
     /// (6.10) times force_input, 2n×s.
     pub e: DMatrix<f64>,
+    /// (6.10) itself, 2n×n: how a generalised force held over the step
+    /// enters x_{k+1} (E = e_force · force_input); the Kalman design's
+    /// per-DOF model-error channel.
+    pub e_force: DMatrix<f64>,
     /// (6.13) times force_input, m×s.
     pub f: DMatrix<f64>,
     /// Constant term of ζ from the offsets, (I + ε)·offset (m).
@@ -75,7 +79,7 @@ impl DiscreteLcs {
         let e = &e_gen * &model.force_input;
         let f = &wt * &minv * (dt * dt) * &model.force_input;
         let c0 = (&eye_m + &eps) * model.offsets();
-        DiscreteLcs { dt, a, b, c, d, e, f, c0, g: model.output.clone() }
+        DiscreteLcs { dt, a, b, c, d, e, e_force: e_gen, f, c0, g: model.output.clone() }
     }
 
     /// State dimension 2n.

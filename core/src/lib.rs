@@ -13,6 +13,7 @@ pub mod moreau;
 pub mod transforms;
 pub mod observer;
 pub mod analysis;
+pub mod kalman;
 #[cfg(feature = "design")]
 pub mod design;
 pub mod metrics;

@@ -233,6 +233,13 @@ pub trait Observer: Send {
     /// Restore from bytes written by `save_state` of an observer built with
     /// the same model and configuration.
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError>;
+    /// Whether the gains carry a convergence certificate: None for
+    /// observers without that concept, Some(true/false) for the
+    /// passivity-type ones (false: gains run without P, e.g. Kalman gains
+    /// that (6.40) cannot certify).
+    fn certified(&self) -> Option<bool> {
+        None
+    }
 }
 
 /// Build an observer for `model`.

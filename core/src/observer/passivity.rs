@@ -133,7 +133,8 @@ fn design_gains(_lcs: &DiscreteLcs, cfg: &ObserverConfig) -> Result<Gains, Obser
 
 impl PassivityObserver {
     /// Builds the observer; refuses gains of the wrong size and gains whose
-    /// certificate (6.40) (or its extended analogue for (6.44)) does not hold.
+    /// certificate (6.40) (or its extended analogue for (6.44)) does not hold;
+    /// gains without P run uncertified ([`Observer::certified`] = Some(false)).
     /// Without gains it designs them (feature `design`).
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let extended = match cfg.kind {
@@ -163,7 +164,11 @@ impl PassivityObserver {
         let ns = 2 * n;
         check_gain("L1", &gains.l1, (ns, p))?;
         check_gain("L2", &gains.l2, (m, p))?;
-        check_gain("P", &gains.p, (ns, ns))?;
+        // An empty P runs the gains uncertified (e.g. Kalman gains).
+        let certified = !gains.p.is_empty();
+        if certified {
+            check_gain("P", &gains.p, (ns, ns))?;
+        }
         if extended {
             check_gain("L3", &gains.l3, (ns, p))?;
             check_gain("L4", &gains.l4, (m, p))?;
@@ -172,17 +177,29 @@ impl PassivityObserver {
         }
         // (6.40) / its analogue for (6.44), checked by eigenvalues, and
         // D (or D̄ = D − L4 G B) a P-matrix (Remark 6.7).
-        let cert = analysis::certify(&lcs, cfg.kind, gains);
-        if !cert.holds {
-            return Err(ObserverError::Config(format!(
-                "the {} gains are not certified for this model at dt = {}: {}; \
-                 run `impactobs design --model FILE --observer {} --dt {}` and use the gains, P and mu it returns",
-                cfg.kind,
-                cfg.dt,
-                cert.reason.unwrap_or_default(),
-                cfg.kind,
-                cfg.dt
-            )));
+        if certified {
+            let cert = analysis::certify(&lcs, cfg.kind, gains);
+            if !cert.holds {
+                return Err(ObserverError::Config(format!(
+                    "the {} gains are not certified for this model at dt = {}: {}; \
+                     run `impactobs design --model FILE --observer {} --dt {}` and use the gains, P and mu it returns \
+                     (or pass them without P to run them uncertified)",
+                    cfg.kind,
+                    cfg.dt,
+                    cert.reason.unwrap_or_default(),
+                    cfg.kind,
+                    cfg.dt
+                )));
+            }
+        } else {
+            // Uncertified gains still need a uniquely solvable step.
+            let err = analysis::error_dynamics(&lcs, cfg.kind, gains).map_err(ObserverError::Config)?;
+            if analysis::p_matrix_test(&err.d_cl).result != analysis::PMatrixTest::Yes {
+                return Err(ObserverError::Config(format!(
+                    "the {} observer's LCP matrix (D, or D − L4 G B) is not a P-matrix with these gains: its step would not be uniquely solvable",
+                    cfg.kind
+                )));
+            }
         }
         // Closed-loop matrices Ā, B̄, C̄, D̄ of (6.35)/(6.44), which are also
         // the coefficients of x̂ and ŵ in (6.45).
@@ -270,7 +287,7 @@ impl PassivityObserver {
     /// `x_true` the state at the time the estimate refers to.
     pub fn lyapunov(&self, x_true: &[f64]) -> f64 {
         let ns = self.x.len();
-        if x_true.len() != ns {
+        if x_true.len() != ns || self.p_cert.nrows() != ns {
             return f64::NAN;
         }
         let mut v = 0.0;
@@ -384,6 +401,10 @@ impl Observer for PassivityObserver {
     fn save_state(&self, out: &mut Vec<u8>) {
         let parts = [self.x.as_slice(), self.w_hat.as_slice(), self.y_cur.as_slice(), self.y_prev.as_slice(), self.f_cur.as_slice()];
         save_discrete_state(out, &self.state_id(), self.samples, &parts);
+    }
+
+    fn certified(&self) -> Option<bool> {
+        Some(!self.p_cert.is_empty())
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
