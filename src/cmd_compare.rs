@@ -1,13 +1,27 @@
-//! `impactobs compare [--model FILE] [--duration S] [--seed N] [--out DIR] [--spring-mode]`:
+//! `impactobs compare [--model FILE] [--duration S] [--seed N] [--out DIR] [--spring-mode]
+//! [--dt6 H] [--model-error S]`:
 //! the virtual chapter-7 experiment (`impactobs_core::experiment`), every
 //! observer on the same measurements, the Table 7.2 layout on stdout,
 //! DIR/table.json and figures in the manner of Figs. 7.5, 7.6 and 7.8.
 //!
+//! The chapter-6 observers (passivity, extended-passivity, deadbeat) run
+//! once per applicable gain design (objectives small-gains, feasibility,
+//! kalman, robust; the deadbeat observer has none), at Δt = `--dt6` (default
+//! the chapter-5 observers' 1 ms). A finer Δt6 samples the same 20 kHz truth
+//! more often (`PlantConfig::resampled`: its own noise draws, the 1 ms
+//! stream unchanged), and those rows are evaluated on the 1 ms grid, so
+//! every row's (7.6)–(7.7) covers the same instants. Kalman gains use the
+//! experiment's σ_q, σ_f and `--model-error`.
+//!
 //! table.json: `{"rows": [{"observer", "inputs", "estimates", "e_q", "e_u",
-//! "e_q_rel", "e_u_rel", "estimate_offset"}], "skipped": [{"observer",
-//! "reason"}], "experiment": {...}, "restitution": {...}}`; e_q in m, e_u
+//! "e_q_rel", "e_u_rel", "estimate_offset", "dt", "objective", "certified"}],
+//! "skipped": [{"observer", "objective", "reason"}], "experiment": {...},
+//! "restitution": {...}}`; e_q in m, e_u
 //! in m/s, the relative values as fractions (7.6)–(7.7), over all samples
-//! that have an estimate; `"tanwani_split": {"measured", "structural_gap",
+//! that have an estimate; "objective" is the gain design of a passivity-type
+//! row (null for the others), "certified" whether its gains carry a checked
+//! certificate P (null for observers without that concept, e.g. deadbeat);
+//! `"tanwani_split": {"measured", "structural_gap",
 //! "seed"}` is (e_u,full − e_u,red)/e_u,red next to the bound of
 //! `tanwani::full_vs_reduced_velocity_gap` and the seed's value. Observers whose conditions do not hold for the
 //! model (LMI infeasible, deadbeat P-matrix test failing, ...) are listed
@@ -17,8 +31,9 @@ use impactobs_core::experiment::{
     restitution_chapter7, run_built_observer, run_plant_with_progress, ObserverRun, PlantConfig, Recording, SpringMode,
 };
 use impactobs_core::metrics::{moving_window_mean, ErrorSummary};
+use impactobs_core::design::{self, DesignOptions, NoiseLevels, Objective};
 use impactobs_core::observer::{build, tanwani, ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
-use impactobs_core::Model;
+use impactobs_core::{DiscreteLcs, Model};
 use impactobs_plot::{save_png, Panel, Series};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
@@ -42,7 +57,17 @@ pub struct Args {
     /// (on mass 2; the observers keep the nominal model).
     #[arg(long)]
     pub spring_mode: bool,
+    /// Time step of the chapter-6 observers (s), a multiple of the truth's
+    /// 50 µs; default: the chapter-5 observers' 1 ms.
+    #[arg(long)]
+    pub dt6: Option<f64>,
+    /// Model-error level of the Kalman gains (N per DOF and step).
+    #[arg(long, default_value_t = NoiseLevels::default().model_error)]
+    pub model_error: f64,
 }
+
+/// Gain designs tried for the passivity-type observers, today's default first.
+const OBJECTIVES: [Objective; 4] = [Objective::SmallGains, Objective::Feasibility, Objective::Kalman, Objective::Robust];
 
 /// The observers in the order of Table 7.2, then the discrete ones.
 const ORDER: [ObserverKind; 7] = [
@@ -91,6 +116,19 @@ struct Row {
     run: ObserverRun,
     summary: ErrorSummary,
     offset: i32,
+    dt: f64,
+    objective: Option<Objective>,
+    certified: Option<bool>,
+}
+
+struct Skipped {
+    kind: ObserverKind,
+    objective: Option<Objective>,
+    reason: String,
+}
+
+fn is_chapter6(kind: ObserverKind) -> bool {
+    kind.is_passivity_type() || kind == ObserverKind::Deadbeat
 }
 
 pub fn run(args: Args) -> Result<(), String> {
@@ -124,28 +162,80 @@ pub fn run(args: Args) -> Result<(), String> {
     let rec = run_plant_with_progress(&model, &plant, &mut |f| bar.set_position((f * steps as f64) as u64))?;
     bar.finish_and_clear();
 
-    let obs_bar = ProgressBar::new(ORDER.len() as u64);
+    // The chapter-6 stream: the same truth sampled at Δt6.
+    let dt6 = args.dt6.unwrap_or(plant.dt);
+    let stride = (plant.dt / dt6).round() as usize;
+    if !(dt6 > 0.0 && dt6 <= plant.dt && stride >= 1 && ((stride as f64) * dt6 - plant.dt).abs() <= 1e-9 * plant.dt) {
+        return Err(format!("--dt6 must divide the chapter-5 step {} s into whole steps, not {}", plant.dt, dt6));
+    }
+    let plant6 = if stride == 1 { None } else { Some(plant.resampled(dt6)?) };
+    let rec6 = match &plant6 {
+        Some(p6) => {
+            let bar6 = ProgressBar::new(steps);
+            bar6.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {percent:>3}%").map_err(|e| e.to_string())?.progress_chars("=> "));
+            bar6.set_message(format!("samples every {} s", dt6));
+            let r = run_plant_with_progress(&model, p6, &mut |f| bar6.set_position((f * steps as f64) as u64))?;
+            bar6.finish_and_clear();
+            Some(r)
+        }
+        None => None,
+    };
+    let rec_of = |kind: ObserverKind| if is_chapter6(kind) { rec6.as_ref().unwrap_or(&rec) } else { &rec };
+
+    let noise = NoiseLevels { sigma_y: plant.sigma_y, sigma_f: plant.sigma_f, model_error: args.model_error };
+    noise.validate().map_err(|e| format!("noise levels: {}", e))?;
+    // One job per row: (kind, objective) with objective only for the passivity-type observers.
+    let mut jobs: Vec<(ObserverKind, Option<Objective>)> = Vec::new();
+    for kind in ORDER {
+        if kind.is_passivity_type() {
+            jobs.extend(OBJECTIVES.iter().map(|&o| (kind, Some(o))));
+        } else {
+            jobs.push((kind, None));
+        }
+    }
+    let obs_bar = ProgressBar::new(jobs.len() as u64);
     obs_bar.set_style(
         ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len}").map_err(|e| e.to_string())?.progress_chars("=> "),
     );
+    let lcs6 = DiscreteLcs::new(&model, dt6);
     let mut rows = Vec::new();
     let mut skipped = Vec::new();
-    for kind in ORDER {
-        obs_bar.set_message(kind.name());
-        let mut cfg = ObserverConfig::new(&model, kind, plant.dt);
+    for (kind, objective) in jobs {
+        obs_bar.set_message(format!("{} {}", kind.name(), objective.map(|o| o.name()).unwrap_or("")));
+        let dt = if is_chapter6(kind) { dt6 } else { plant.dt };
+        let r = rec_of(kind);
+        let mut cfg = ObserverConfig::new(&model, kind, dt);
         cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * plant.sigma_y);
+        let skip = |reason: String| Skipped { kind, objective, reason };
+        if let Some(obj) = objective {
+            let opts = DesignOptions { objective: obj, noise, ..DesignOptions::default() };
+            match design::design(&lcs6, kind, &opts) {
+                Ok(d) if d.feasible() => cfg.gains = d.gains.expect("feasible designs carry gains"),
+                Ok(d) => {
+                    skipped.push(skip(format!("no {} gains at dt = {}: LMI {:?}{}", obj.name(), dt, d.outcome, d.note.map(|n| format!(" ({})", n)).unwrap_or_default())));
+                    obs_bar.inc(1);
+                    continue;
+                }
+                Err(e) => {
+                    skipped.push(skip(e.to_string()));
+                    obs_bar.inc(1);
+                    continue;
+                }
+            }
+        }
         match build(&model, &cfg) {
             Ok(mut obs) => {
                 let offset = obs.estimate_offset();
-                match run_built_observer(obs.as_mut(), n, &rec) {
+                let certified = obs.certified();
+                match run_built_observer(obs.as_mut(), n, r) {
                     Ok(run) => {
-                        let summary = run.summary(&rec, 0, rec.len());
-                        rows.push(Row { kind, run, summary, offset });
+                        let summary = if std::ptr::eq(r, &rec) { run.summary(&rec, 0, rec.len()) } else { run.summary_every(r, stride) };
+                        rows.push(Row { kind, run, summary, offset, dt, objective, certified });
                     }
-                    Err(e) => skipped.push((kind, format!("failed while running: {}", e))),
+                    Err(e) => skipped.push(skip(format!("failed while running: {}", e))),
                 }
             }
-            Err(e) => skipped.push((kind, e.to_string())),
+            Err(e) => skipped.push(skip(e.to_string())),
         }
         obs_bar.inc(1);
     }
@@ -156,7 +246,7 @@ pub fn run(args: Args) -> Result<(), String> {
     let restitution = restitution_report(&rec, &model);
     figures(&args, &rows, &rec, &model)?;
     let gap_fig = gap_figure(&args, &model, plant.dt, &split)?;
-    write_json(&args, &rows, &skipped, &rec, &plant, restitution, split)?;
+    write_json(&args, &rows, &skipped, &rec, &plant, restitution, split, plant6.as_ref(), args.model_error)?;
     println!(
         "wrote {}/table.json and figures fig_7_5_restitution.png, fig_7_6_transient.png, fig_7_6_converged.png, fig_7_8_moving_window.png{}",
         args.out.display(),
@@ -165,7 +255,7 @@ pub fn run(args: Args) -> Result<(), String> {
     Ok(())
 }
 
-fn print_table(rows: &[Row], skipped: &[(ObserverKind, String)], rec: &Recording, plant: &PlantConfig) {
+fn print_table(all_rows: &[Row], skipped: &[Skipped], rec: &Recording, plant: &PlantConfig) {
     println!(
         "Virtual chapter-7 experiment: {:.0} s, truth at {:.0} kHz (velocity-dependent restitution), observers at Δt = {} s \
          with the nominal model, noise σ_q = {:.1e} m, σ_f = {:.1e} N, seed {}",
@@ -194,15 +284,16 @@ fn print_table(rows: &[Row], skipped: &[(ObserverKind, String)], rec: &Recording
         if primary.is_empty() { 0.0 } else { 100.0 * in_range as f64 / primary.len() as f64 }
     );
     println!();
+    let rows: Vec<&Row> = all_rows.iter().filter(|r| !is_chapter6(r.kind)).collect();
     let w = 18;
     let mut line = format!("{:<14}", "");
-    for r in rows {
+    for r in &rows {
         line += &format!("{:>w$}", title(r.kind));
     }
     println!("{}", line);
     let cell = |f: &dyn Fn(&Row) -> String| {
         let mut s = String::new();
-        for r in rows {
+        for r in &rows {
             s += &format!("{:>w$}", f(r));
         }
         s
@@ -221,8 +312,31 @@ fn print_table(rows: &[Row], skipped: &[(ObserverKind, String)], rec: &Recording
     if rows.iter().any(|r| r.kind == ObserverKind::TanwaniReduced) {
         println!("(Tanwani reduced outputs the measured positions: its e_q is the position noise.)");
     }
-    for (k, reason) in skipped {
-        println!("not run: {}: {}", k.name(), reason);
+    let six: Vec<&Row> = all_rows.iter().filter(|r| is_chapter6(r.kind)).collect();
+    if !six.is_empty() {
+        println!();
+        println!("Chapter-6 observers (errors on the {} s grid of the table above):", plant.dt);
+        println!("{:<20}{:<14}{:<13}{:>10}{:>13}{:>13}{:>11}{:>11}", "observer", "gains", "certified", "dt [s]", "e_q^rel [%]", "e_u^rel [%]", "e_q [mm]", "e_u [m/s]");
+        for r in six {
+            println!(
+                "{:<20}{:<14}{:<13}{:>10}{:>13.3}{:>13.3}{:>11.4}{:>11.4}",
+                title(r.kind),
+                r.objective.map(|o| o.name()).unwrap_or("-"),
+                match r.certified {
+                    Some(true) => "certified",
+                    Some(false) => "UNCERTIFIED",
+                    None => "-",
+                },
+                format!("{:e}", r.dt),
+                100.0 * r.summary.e_q_rel,
+                100.0 * r.summary.e_u_rel,
+                1e3 * r.summary.e_q,
+                r.summary.e_u
+            );
+        }
+    }
+    for sk in skipped {
+        println!("not run: {}{}: {}", sk.kind.name(), sk.objective.map(|o| format!(" ({})", o.name())).unwrap_or_default(), sk.reason);
     }
 }
 
@@ -307,14 +421,17 @@ fn restitution_report(rec: &Recording, model: &Model) -> serde_json::Value {
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn write_json(
     args: &Args,
     rows: &[Row],
-    skipped: &[(ObserverKind, String)],
+    skipped: &[Skipped],
     rec: &Recording,
     plant: &PlantConfig,
     restitution: serde_json::Value,
     tanwani_split: serde_json::Value,
+    plant6: Option<&PlantConfig>,
+    model_error: f64,
 ) -> Result<(), String> {
     let primary: Vec<f64> = rec.impacts.iter().map(|i| -i.gamma_pre).filter(|&v| v >= 0.05).collect();
     let in_range = primary.iter().filter(|&&v| (0.2..=0.5).contains(&v)).count();
@@ -328,12 +445,17 @@ fn write_json(
             "e_q_rel": r.summary.e_q_rel,
             "e_u_rel": r.summary.e_u_rel,
             "estimate_offset": r.offset,
+            "dt": r.dt,
+            "objective": r.objective.map(|o| o.name()),
+            "certified": r.certified,
         })).collect::<Vec<_>>(),
-        "skipped": skipped.iter().map(|(k, why)| json!({"observer": k.name(), "reason": why})).collect::<Vec<_>>(),
+        "skipped": skipped.iter().map(|sk| json!({"observer": sk.kind.name(), "objective": sk.objective.map(|o| o.name()), "reason": sk.reason})).collect::<Vec<_>>(),
         "experiment": {
             "model": args.model.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "thesis-oscillator (embedded)".into()),
             "duration": plant.duration,
             "dt": plant.dt,
+            "dt6": plant6.map(|p| p.dt).unwrap_or(plant.dt),
+            "model_error": model_error,
             "truth_steps_per_sample": plant.substeps,
             "seed": plant.seed,
             "sigma_y": plant.sigma_y,

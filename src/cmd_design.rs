@@ -1,20 +1,29 @@
 //! `impactobs design --model FILE --observer passivity|extended-passivity
-//! --dt H [--json]`: observability of the discrete LCS (rank of O, the
-//! P-matrix test of (6.24)) and LMI gain design, (6.41) or its extended
-//! counterpart. An infeasible (or undecided) LMI is a result: exit 0 with
-//! `"feasible": false` and `"gains": null`. Errors (unreadable model,
-//! dt <= 0, a velocity output for the extended observer, ...) exit non-zero.
+//! --dt H [--objective feasibility|small-gains|kalman|robust]
+//! [--sigma-y S] [--sigma-f S] [--model-error S] [--json]`: observability
+//! of the discrete LCS (rank of O, the P-matrix test of (6.24)) and gain
+//! design: the LMI (6.41) or its extended counterpart (feasibility,
+//! small-gains, robust), or steady-state Kalman gains for the given noise
+//! (`impactobs_core::kalman`) with a search for their certificate P. An
+//! infeasible (or undecided) LMI is a result: exit 0 with `"feasible":
+//! false` and `"gains": null`. Kalman gains without a certificate are a
+//! result too: `"feasible": true, "certified": false`, `"P": null`.
+//! Errors (unreadable model, dt <= 0, a velocity output for the extended
+//! observer, ...) exit non-zero.
 //!
-//! JSON: `{"observer", "dt", "feasible", "observability": {"rank",
-//! "states", "p_matrix"}, "gains": {"L1", "L2", ("L3".."L6"), "P"} | null,
-//! "mu"}`; gains and P in the physical coordinates of (6.34)/(6.45)
-//! (x = (q, u), w = P_k), row-major nested arrays, so (6.40) or its
-//! extended analogue can be checked with them directly. `mu` is the decay
-//! rate used in the LMI (also when infeasible). The reason for an
-//! undecided answer goes to stderr.
+//! JSON: `{"observer", "dt", "objective", "feasible", "certified",
+//! "certificate": {"holds", "margin_t", "max_eig", "p_min_eig",
+//! "lcp_p_matrix", "reason", ("gamma")}, "noise": {"sigma_y", "sigma_f",
+//! "model_error"}, "observability": {"rank", "states", "p_matrix"},
+//! "gains": {"L1", "L2", ("L3".."L6"), "P"} | null, "mu"}`; gains and P in
+//! the physical coordinates of (6.34)/(6.45) (x = (q, u), w = P_k),
+//! row-major nested arrays, so (6.40) or its extended analogue can be
+//! checked with them directly. `mu` is the decay rate used in the LMI (also
+//! when infeasible). The reason for an undecided or uncertified answer goes
+//! to stderr.
 
 use impactobs_core::analysis::{self, PMatrixTest};
-use impactobs_core::design::{self, DesignOptions, Outcome};
+use impactobs_core::design::{self, DesignOptions, NoiseLevels, Objective, Outcome};
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::DMatrix;
@@ -32,9 +41,45 @@ pub struct Args {
     /// Observer time step Δt (s), > 0.
     #[arg(long)]
     pub dt: f64,
+    #[command(flatten)]
+    pub design: DesignFlags,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Gain-design flags shared by `design` and `fmu`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct DesignFlags {
+    /// Gain design: feasibility (largest LMI margin), small-gains (LMI,
+    /// smallest gain entries), kalman (steady-state Kalman gains for the
+    /// noise flags; certified only if an LMI certificate P is found for
+    /// them) or robust (certified, smallest ℓ2 gain from noise to velocity error).
+    #[arg(long, default_value = "small-gains")]
+    pub objective: String,
+    /// Output noise σ (unit of y, m for positions); default: the virtual
+    /// chapter-7 experiment's 2 µm.
+    #[arg(long, default_value_t = NoiseLevels::default().sigma_y)]
+    pub sigma_y: f64,
+    /// Force-sensor noise σ (N); default the experiment's 0.05 N.
+    #[arg(long, default_value_t = NoiseLevels::default().sigma_f)]
+    pub sigma_f: f64,
+    /// Model-error level σ_w: unmodelled generalised force per DOF and
+    /// step (N); default 0.3 N, the size of the oscillator's Coulomb friction.
+    #[arg(long, default_value_t = NoiseLevels::default().model_error)]
+    pub model_error: f64,
+}
+
+impl DesignFlags {
+    pub fn options(&self) -> Result<DesignOptions, String> {
+        let objective = Objective::from_name(&self.objective).ok_or_else(|| {
+            let names: Vec<&str> = Objective::ALL.iter().map(|o| o.name()).collect();
+            format!("--objective must be one of {}, not {:?}", names.join(", "), self.objective)
+        })?;
+        let noise = NoiseLevels { sigma_y: self.sigma_y, sigma_f: self.sigma_f, model_error: self.model_error };
+        noise.validate().map_err(|e| format!("noise flags: {}", e))?;
+        Ok(DesignOptions { objective, noise, ..DesignOptions::default() })
+    }
 }
 
 fn rows(m: &DMatrix<f64>) -> Value {
@@ -54,12 +99,13 @@ pub fn run(args: Args) -> Result<(), String> {
     }
     let lcs = DiscreteLcs::new(&model, args.dt);
     let obs = analysis::observability(&lcs);
-    let opts = DesignOptions::default();
+    let opts = args.design.options()?;
     let d = design::design(&lcs, kind, &opts).map_err(|e| e.to_string())?;
     if let Some(note) = &d.note {
         eprintln!("impactobs design: {}", note);
     }
     let feasible = d.outcome == Outcome::Feasible;
+    let certified = d.certified();
     if args.json {
         let gains = match (&d.gains, feasible) {
             (Some(g), true) => {
@@ -72,15 +118,30 @@ pub fn run(args: Args) -> Result<(), String> {
                     m.insert("L5".into(), rows(&g.l5));
                     m.insert("L6".into(), rows(&g.l6));
                 }
-                m.insert("P".into(), rows(&g.p));
+                m.insert("P".into(), if certified { rows(&g.p) } else { Value::Null });
                 Value::Object(m)
             }
             _ => Value::Null,
         };
+        let mut certificate = json!({
+            "holds": certified,
+            "margin_t": if d.margin_t.is_finite() { json!(d.margin_t) } else { Value::Null },
+            "max_eig": d.certificate.as_ref().filter(|c| c.max_eig.is_finite()).map(|c| c.max_eig),
+            "p_min_eig": d.certificate.as_ref().filter(|c| c.p_min_eig.is_finite()).map(|c| c.p_min_eig),
+            "lcp_p_matrix": d.certificate.as_ref().map(|c| c.lcp_p_matrix),
+            "reason": if certified { None } else { d.note.clone().or_else(|| d.certificate.as_ref().and_then(|c| c.reason.clone())) },
+        });
+        if let Some(gamma) = d.gamma {
+            certificate["gamma"] = json!(gamma);
+        }
         let doc = json!({
             "observer": kind.name(),
             "dt": args.dt,
+            "objective": opts.objective.name(),
             "feasible": feasible,
+            "certified": certified,
+            "certificate": certificate,
+            "noise": {"sigma_y": opts.noise.sigma_y, "sigma_f": opts.noise.sigma_f, "model_error": opts.noise.model_error},
             "observability": {
                 "rank": obs.rank,
                 "states": obs.states,
@@ -104,19 +165,36 @@ pub fn run(args: Args) -> Result<(), String> {
             PMatrixTest::Undetermined => "undetermined",
         }
     );
-    let verdict = match d.outcome {
-        Outcome::Feasible => "feasible (gains certified independently of the solver)",
-        Outcome::Infeasible => "infeasible",
-        Outcome::Undetermined => "undetermined (treated as not feasible)",
-    };
-    out += &format!("{} LMI: {} (phase-1 margin t* = {:.3e})\n", kind.name(), verdict, d.margin_t);
+    if opts.objective == Objective::Kalman {
+        out += &format!(
+            "Kalman gains for sigma_y = {:e}, sigma_f = {:e} N, model error {:e} N per DOF: {} (LMI in P for these gains: t* = {:.3e})\n",
+            opts.noise.sigma_y,
+            opts.noise.sigma_f,
+            opts.noise.model_error,
+            if certified { "certified (P found, checked independently of the solver)" } else { "UNCERTIFIED (no P satisfies (6.40) for them)" },
+            d.margin_t
+        );
+    } else {
+        let verdict = match d.outcome {
+            Outcome::Feasible => "feasible (gains certified independently of the solver)",
+            Outcome::Infeasible => "infeasible",
+            Outcome::Undetermined => "undetermined (treated as not feasible)",
+        };
+        out += &format!("{} LMI ({}): {} (phase-1 margin t* = {:.3e})\n", kind.name(), opts.objective.name(), verdict, d.margin_t);
+        if let Some(gamma) = d.gamma {
+            out += &format!("l2-gain bound gamma = {:.4e}\n", gamma);
+        }
+    }
+    out += &format!("gains: {}\n", if certified { "certified" } else if feasible { "uncertified" } else { "none" });
     if let (Some(g), true) = (&d.gains, feasible) {
         out += &format!("mu = {:e}, largest gain entry {:.4e} (scaled system of §6.5: {:.4e})\n", g.mu, design::max_gain_entry(g), d.scaled_gains.as_ref().map(design::max_gain_entry).unwrap_or(f64::NAN));
         let mut named = vec![("L1", &g.l1), ("L2", &g.l2)];
         if kind == ObserverKind::ExtendedPassivity {
             named.extend([("L3", &g.l3), ("L4", &g.l4), ("L5", &g.l5), ("L6", &g.l6)]);
         }
-        named.push(("P", &g.p));
+        if certified {
+            named.push(("P", &g.p));
+        }
         for (name, m) in named {
             out += &format!("{} =\n", name);
             for i in 0..m.nrows() {

@@ -13,15 +13,18 @@
 //! library is refused if it needs anything beyond the C runtime.
 //!
 //! The FMU binary carries no LMI solver (it must need nothing beyond the C
-//! runtime), so this command designs certified default gains for each
-//! passivity-type observer whose LMI is feasible for the model's
-//! measurement at `--dt`, checks them with the eigenvalue certificate and
-//! embeds them in resources/gains.json (and as parameter start values).
+//! runtime), so this command designs default gains for each passivity-type
+//! observer with `--objective` (default small-gains; the noise flags as in
+//! `impactobs design`) at `--dt`, checks a certificate with the eigenvalues
+//! and embeds them in resources/gains.json (and as parameter start values),
+//! recording objective and certified. LMI objectives embed certified gains
+//! or none; Kalman gains are embedded uncertified (P = 0) when no
+//! certificate exists, and the FMU logs which at initialisation.
 
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::Model;
 use impactobs_model_description::bundle::{bundle, check_c_runtime_only};
-use impactobs_model_description::defaults::default_gains;
+use impactobs_model_description::defaults::default_gains_with;
 use impactobs_model_description::layout::DEFAULT_OBSERVER_DT;
 use std::path::PathBuf;
 
@@ -47,6 +50,9 @@ pub struct Args {
     /// to this executable.
     #[arg(long)]
     so: Option<PathBuf>,
+    /// Design of the embedded passivity-type gains (as `impactobs design`).
+    #[command(flatten)]
+    design: crate::cmd_design::DesignFlags,
 }
 
 /// Where the FMU library is looked for, in order: `<target>/fmu/<profile>/`
@@ -101,12 +107,20 @@ pub fn run(args: Args) -> Result<(), String> {
     };
     let so_bytes = std::fs::read(&so).map_err(|e| format!("cannot read the FMU library {}: {}", so.display(), e))?;
     check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
-    let gains = default_gains(&model, args.dt, default_observer);
+    let opts = args.design.options()?;
+    let gains = default_gains_with(&model, args.dt, default_observer, &opts);
     let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
         match gains.entry(kind) {
-            Some(e) if e.certified => println!("  {}: certified gains embedded (dt = {})", kind, args.dt),
+            Some(e) if e.certified => println!("  {}: certified {} gains embedded (dt = {})", kind, opts.objective.name(), args.dt),
+            Some(e) if e.L1.is_some() => println!(
+                "  {}: UNCERTIFIED {} gains embedded (dt = {}; {})",
+                kind,
+                opts.objective.name(),
+                args.dt,
+                e.note.as_deref().unwrap_or("no certificate P")
+            ),
             Some(e) => println!("  {}: no gains ({})", kind, e.note.as_deref().unwrap_or("not feasible")),
             None => {}
         }

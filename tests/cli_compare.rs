@@ -95,15 +95,15 @@ fn default_experiment_reproduces_the_ordering_of_table_7_2() {
     let expect = sigma * (std::f64::consts::PI / 2.0).sqrt();
     assert!((num(tr, "e_q") - expect).abs() < 0.05 * expect, "e_q of tanwani-reduced {} vs noise {}", num(tr, "e_q"), expect);
 
-    // Discrete observers: run where certified, otherwise listed with a reason.
-    for kind in ["passivity", "extended-passivity", "deadbeat"] {
-        let ran = t["rows"].as_array().unwrap().iter().any(|r| r["observer"] == kind);
-        let skipped = t["skipped"].as_array().unwrap().iter().find(|r| r["observer"] == kind);
-        assert!(ran ^ skipped.is_some(), "{} must be run or skipped", kind);
-        if let Some(s) = skipped {
-            assert!(!s["reason"].as_str().unwrap().is_empty());
-        }
+    // Discrete observers: one row per applicable design, otherwise listed with a reason.
+    discrete_rows_or_reasons(&t);
+    // Today's rows (the default small-gains design at Δt = 1 ms) come first
+    // under their observer's name.
+    for kind in ["passivity", "extended-passivity"] {
+        let r = row(&t, kind);
+        assert_eq!((r["objective"].as_str(), r["certified"].as_bool(), num(r, "dt")), (Some("small-gains"), Some(true), 1e-3));
     }
+    assert!(sim["objective"].is_null() && sim["certified"].is_null() && num(sim, "dt") == 1e-3);
     // §7.2's restitution estimate lands near the truth's law in [0.2, 0.5] m/s.
     let r = &t["restitution"];
     let (est, law) = (num(r, "mean_estimate_0.2_0.5"), num(r, "mean_true_law_0.2_0.5"));
@@ -113,6 +113,88 @@ fn default_experiment_reproduces_the_ordering_of_table_7_2() {
     for f in ["fig_7_5_restitution.png", "fig_7_6_transient.png", "fig_7_6_converged.png", "fig_7_8_moving_window.png", "fig_tanwani_gap.png"] {
         let meta = std::fs::metadata(dir.join(f)).unwrap_or_else(|_| panic!("{} missing", f));
         assert!(meta.len() > 10_000, "{} is too small", f);
+    }
+}
+
+/// Every (observer, objective) of the chapter-6 observers is either a row
+/// (with "objective", "certified" and "dt") or skipped with a reason.
+fn discrete_rows_or_reasons(t: &Value) {
+    let rows = t["rows"].as_array().unwrap();
+    let skipped = t["skipped"].as_array().unwrap();
+    let mut jobs: Vec<(&str, Value)> = vec![("deadbeat", Value::Null)];
+    for kind in ["passivity", "extended-passivity"] {
+        for obj in ["small-gains", "feasibility", "kalman", "robust"] {
+            jobs.push((kind, Value::from(obj)));
+        }
+    }
+    for (kind, obj) in jobs {
+        let ran: Vec<&Value> = rows.iter().filter(|r| r["observer"] == kind && r["objective"] == obj).collect();
+        let sk: Vec<&Value> = skipped.iter().filter(|r| r["observer"] == kind && r["objective"] == obj).collect();
+        assert_eq!(ran.len() + sk.len(), 1, "{} {} must be run or skipped, once", kind, obj);
+        for s in sk {
+            assert!(!s["reason"].as_str().unwrap().is_empty());
+        }
+        for r in ran {
+            if kind != "deadbeat" {
+                assert!(r["certified"].is_boolean(), "{} {}: certified is {:?}", kind, obj, r["certified"]);
+            }
+            assert!(num(r, "dt") > 0.0);
+        }
+    }
+}
+
+/// y = q1 only (core/models/thesis-oscillator-q1.toml): the chapter-6 rows
+/// run (the Tanwani observers cannot), the Kalman rows are labelled
+/// uncertified, `--dt6` runs them on a finer sampling of the same truth and
+/// leaves every 1 ms row unchanged.
+#[test]
+fn q1_model_runs_the_chapter6_rows_at_the_requested_dt() {
+    let q1 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("core/models/thesis-oscillator-q1.toml");
+    let (a, b) = (out_dir("compare-q1-1ms"), out_dir("compare-q1-dt6"));
+    for (d, extra) in [(&a, None), (&b, Some(["--dt6", "2e-4"]))] {
+        let mut args = vec!["--model", q1.to_str().unwrap(), "--duration", "10", "--out", d.to_str().unwrap()];
+        args.extend(extra.into_iter().flatten());
+        let out = run(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains("Chapter-6 observers") && stdout.contains("UNCERTIFIED"), "{}", stdout);
+    }
+    let (ta, tb) = (table(&a), table(&b));
+    for t in [&ta, &tb] {
+        discrete_rows_or_reasons(t);
+        let kalman: Vec<&Value> = t["rows"].as_array().unwrap().iter().filter(|r| r["objective"] == "kalman").collect();
+        assert_eq!(kalman.len(), 2, "basic and extended Kalman rows");
+        for r in kalman {
+            assert_eq!(r["certified"], false, "(6.40) cannot certify Kalman gains with y = q1");
+            assert!(num(r, "e_u_rel") < 0.1, "{}: e_u^rel {}", r["observer"], num(r, "e_u_rel"));
+        }
+        let skipped = t["skipped"].as_array().unwrap();
+        assert!(skipped.iter().any(|s| s["observer"] == "tanwani-reduced"));
+    }
+    assert_eq!(num(&tb["experiment"], "dt6"), 2e-4);
+    for r in tb["rows"].as_array().unwrap() {
+        let chapter6 = ["passivity", "extended-passivity", "deadbeat"].contains(&r["observer"].as_str().unwrap());
+        assert_eq!(num(r, "dt"), if chapter6 { 2e-4 } else { 1e-3 }, "{}", r["observer"]);
+    }
+    // The 1 ms stream is untouched by the finer one.
+    for name in ["baumann-leine", "simulation"] {
+        assert_eq!(row(&ta, name), row(&tb, name));
+    }
+}
+
+/// Issue 9's y = q target: at a finer Δt the Kalman-gain observers beat the
+/// open-loop simulation on the default 100 s experiment (both with and
+/// without certificate; at 1 ms the Paoli–Schatzman step itself limits them).
+#[test]
+fn kalman_rows_at_a_finer_dt_beat_the_open_loop_simulation_with_y_q() {
+    let dir = out_dir("compare-dt6");
+    let out = run(&["--dt6", "2e-4", "--out", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = table(&dir);
+    let sim = num(row(&t, "simulation"), "e_u_rel");
+    for r in t["rows"].as_array().unwrap().iter().filter(|r| r["objective"] == "kalman") {
+        println!("{} kalman: e_u^rel {:.3} % (simulation {:.3} %)", r["observer"], 100.0 * num(r, "e_u_rel"), 100.0 * sim);
+        assert!(num(r, "e_u_rel") < sim, "{}: {} vs simulation {}", r["observer"], num(r, "e_u_rel"), sim);
     }
 }
 

@@ -82,7 +82,11 @@ fn json_answers_for_section_6_5_are_certified() {
         let keys: Vec<&str> = v.as_object().unwrap().keys().map(|s| s.as_str()).collect();
         let mut sorted = keys.clone();
         sorted.sort();
-        assert_eq!(sorted, ["dt", "feasible", "gains", "mu", "observability", "observer"]);
+        assert_eq!(sorted, ["certificate", "certified", "dt", "feasible", "gains", "mu", "noise", "objective", "observability", "observer"]);
+        assert_eq!(v["objective"], "small-gains");
+        // For the LMI objectives every answer with gains is certified.
+        assert_eq!(v["certified"], v["feasible"]);
+        assert_eq!(v["certificate"]["holds"], v["certified"]);
         assert_eq!(v["observer"], observer);
         assert_eq!(v["dt"].as_f64(), Some(dt));
         assert_eq!(v["observability"]["rank"], 4);
@@ -142,6 +146,9 @@ fn text_output_and_errors() {
         vec!["--model", bad_model.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3"],
         vec!["--model", vel.to_str().unwrap(), "--observer", "extended-passivity", "--dt", "1e-3", "--json"],
         vec!["--observer", "passivity", "--dt", "1e-3"],
+        vec!["--model", m, "--observer", "passivity", "--dt", "1e-3", "--objective", "fastest"],
+        vec!["--model", m, "--observer", "passivity", "--dt", "1e-3", "--objective", "kalman", "--sigma-y", "0"],
+        vec!["--model", m, "--observer", "passivity", "--dt", "1e-3", "--objective", "kalman", "--model-error", "-1"],
     ];
     for args in bad {
         let out = run(&args);
@@ -154,4 +161,50 @@ fn text_output_and_errors() {
     let out = run(&["--model", vel.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
     assert!(out.status.success());
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--objective kalman`: the gains come with `"certified"` exactly when the
+/// returned P passes the (6.40) check built in this file; uncertified gains
+/// carry no P. More output noise gives smaller gains (the filter trusts the
+/// sensor less), and the text output says which it is.
+#[test]
+fn kalman_objective_reports_certified_consistently() {
+    let dt = 1e-3;
+    let mut seen = [0usize; 2];
+    for file in ["two-mass.toml", "two-mass-case2.toml", "thesis-oscillator.toml", "thesis-oscillator-q1.toml"] {
+        let path = model_path(file);
+        let model = Model::from_file(&path).unwrap();
+        let lcs = DiscreteLcs::new(&model, dt);
+        for observer in ["passivity", "extended-passivity"] {
+            let out = run(&["--model", path.to_str().unwrap(), "--observer", observer, "--dt", "1e-3", "--objective", "kalman", "--json"]);
+            assert!(out.status.success(), "{file} {observer}: {}", String::from_utf8_lossy(&out.stderr));
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+            assert_eq!(v["objective"], "kalman");
+            assert_eq!(v["feasible"], true, "Kalman gains always exist here");
+            assert_eq!(v["noise"]["sigma_y"].as_f64(), Some(2e-6));
+            let certified = v["certified"].as_bool().unwrap();
+            assert_eq!(v["certificate"]["holds"], certified);
+            let extended = observer == "extended-passivity";
+            let gains = &v["gains"];
+            let key = if extended { "L3" } else { "L1" };
+            assert!(matrix(&gains[key]).amax() > 0.0, "{file} {observer}: {key} is zero");
+            if certified {
+                let (max_eig, p_min) = check_certificate(&lcs, extended, gains, v["mu"].as_f64().unwrap());
+                assert!(max_eig <= 1e-12 && p_min > 0.0, "{file} {observer}: claimed certified, check gives {max_eig:e}, {p_min:e}");
+                seen[0] += 1;
+            } else {
+                assert!(gains["P"].is_null(), "{file} {observer}: uncertified gains with a P");
+                assert!(v["certificate"]["reason"].as_str().is_some_and(|r| !r.is_empty()));
+                seen[1] += 1;
+            }
+            let text = run(&["--model", path.to_str().unwrap(), "--observer", observer, "--dt", "1e-3", "--objective", "kalman"]);
+            let text = String::from_utf8_lossy(&text.stdout);
+            assert!(text.contains(if certified { "gains: certified" } else { "gains: uncertified" }), "{text}");
+            // Ten times the output noise: the filter leans less on y.
+            let noisy = run(&["--model", path.to_str().unwrap(), "--observer", observer, "--dt", "1e-3", "--objective", "kalman", "--sigma-y", "2e-5", "--json"]);
+            let w: serde_json::Value = serde_json::from_slice(&noisy.stdout).expect("JSON");
+            assert!(matrix(&w["gains"][key]).norm() < matrix(&gains[key]).norm(), "{file} {observer}");
+        }
+    }
+    println!("certified {}, uncertified {}", seen[0], seen[1]);
 }
