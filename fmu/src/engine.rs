@@ -138,8 +138,14 @@ impl ObserverEngine {
     /// gains that pass the eigenvalue certificate for the current parameters.
     pub fn new(p: &Parameters, gains_file: &GainsFile) -> Result<ObserverEngine, String> {
         let kind = p.observer_kind();
-        let gains = p.gains[kind as usize].clone();
-        if kind.is_passivity_type() {
+        let mut gains = p.gains[kind as usize].clone();
+        let nonzero = |m: &[f64]| m.iter().any(|&x| x != 0.0);
+        let any_gain = [&gains.l1, &gains.l2, &gains.l3, &gains.l4, &gains.l5, &gains.l6].into_iter().any(|m| nonzero(m.as_slice()));
+        if kind.is_passivity_type() && any_gain && !nonzero(gains.p.as_slice()) {
+            // P = 0 marks gains without certificate (e.g. `impactobs fmu
+            // --objective kalman`): they run uncertified.
+            gains.p.resize_mut(0, 0, 0.0);
+        } else if kind.is_passivity_type() {
             let lcs = DiscreteLcs::new(&p.model, p.dt);
             let cert = analysis::certify(&lcs, kind, &gains);
             if !cert.holds {
@@ -179,6 +185,15 @@ impl ObserverEngine {
     }
     pub fn offset(&self) -> i32 {
         self.obs.estimate_offset()
+    }
+    /// One line for the log at initialisation: which observer, and for the
+    /// passivity-type ones whether their gains are certified.
+    pub fn status_line(&self) -> String {
+        match self.obs.certified() {
+            Some(true) => format!("{} observer, dt = {} s: gains certified (P of (6.40) checked)", self.obs.kind(), self.obs.dt()),
+            Some(false) => format!("{} observer, dt = {} s: gains UNCERTIFIED (no certificate P; convergence not guaranteed)", self.obs.kind(), self.obs.dt()),
+            None => format!("{} observer, dt = {} s", self.obs.kind(), self.obs.dt()),
+        }
     }
     pub fn save(&self, out: &mut Vec<u8>) {
         self.obs.save_state(out);

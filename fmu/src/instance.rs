@@ -431,6 +431,9 @@ impl Instance {
     pub fn exit_initialization_mode(&mut self) -> R {
         self.require("fmi2ExitInitializationMode", &[Mode::InitializationMode])?;
         let engine = self.build_engine().map_err(|e| Fail::refuse(format!("initialisation failed: {}", e)))?;
+        if let Engine::Observer(o) = &engine {
+            self.log.log(crate::ffi::fmi2OK, Category::Events, &o.status_line());
+        }
         self.engine = Some(engine);
         self.engine_params = self.param_bits();
         self.steps = 0;

@@ -17,25 +17,36 @@ pub fn measures_all_positions(model: &Model) -> bool {
         && (0..n).all(|i| (0..2 * n).all(|j| model.output[(i, j)] == if i == j { 1.0 } else { 0.0 }))
 }
 
-/// Designs and certifies the gains of one passivity-type observer.
-pub fn passivity_entry(model: &Model, lcs: &DiscreteLcs, kind: ObserverKind) -> GainEntry {
-    let note = |s: String| GainEntry { certified: false, note: Some(s), ..Default::default() };
+/// Designs the gains of one passivity-type observer with `opts` and
+/// re-checks a certificate independently. LMI objectives give certified
+/// gains or none; Kalman gains are embedded either way, with P only when
+/// certified (`certified` and `objective` record which).
+pub fn passivity_entry(model: &Model, lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> GainEntry {
+    let objective = Some(opts.objective.name().to_string());
+    let note = |s: String| GainEntry { certified: false, note: Some(s), objective: objective.clone(), ..Default::default() };
     if kind == ObserverKind::ExtendedPassivity && !model.output_is_position_only() {
         return note("the extended observer needs an output of positions only".into());
     }
-    let d = match design::design(lcs, kind, &DesignOptions::default()) {
+    let d = match design::design(lcs, kind, opts) {
         Ok(d) => d,
         Err(e) => return note(e.to_string()),
     };
+    let certified = d.certified();
     match (d.outcome, d.gains) {
-        (Outcome::Feasible, Some(g)) => {
+        (Outcome::Feasible, Some(g)) if certified => {
             let cert = analysis::certify(lcs, kind, &g);
             if cert.holds {
-                GainEntry::from_gains(kind, model, &g, true)
+                GainEntry { objective, ..GainEntry::from_gains(kind, model, &g, true) }
             } else {
                 note(format!("designed gains failed the certificate check: {}", cert.reason.unwrap_or_default()))
             }
         }
+        (Outcome::Feasible, Some(g)) => GainEntry {
+            objective,
+            P: None,
+            note: d.note,
+            ..GainEntry::from_gains(kind, model, &g, false)
+        },
         (Outcome::Infeasible, _) => note(format!("LMI infeasible for this model's measurement at dt = {}", lcs.dt)),
         (_, _) => note(format!(
             "LMI undetermined at dt = {} ({}{})",
@@ -48,6 +59,11 @@ pub fn passivity_entry(model: &Model, lcs: &DiscreteLcs, kind: ObserverKind) -> 
 
 /// The gains file for `model` at `dt`.
 pub fn default_gains(model: &Model, dt: f64, default_observer: Option<ObserverKind>) -> GainsFile {
+    default_gains_with(model, dt, default_observer, &DesignOptions::default())
+}
+
+/// [`default_gains`] with the passivity-type gains designed by `opts`.
+pub fn default_gains_with(model: &Model, dt: f64, default_observer: Option<ObserverKind>, opts: &DesignOptions) -> GainsFile {
     let lcs = DiscreteLcs::new(model, dt);
     let mut file = GainsFile::empty(dt, ObserverKind::Simulation, DEFAULT_CONTACT_THRESHOLD);
     for kind in [ObserverKind::TanwaniReduced, ObserverKind::TanwaniFull] {
@@ -55,7 +71,7 @@ pub fn default_gains(model: &Model, dt: f64, default_observer: Option<ObserverKi
         file.observers.insert(kind.name().into(), GainEntry::from_gains(kind, model, &cfg.gains, false));
     }
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
-        file.observers.insert(kind.name().into(), passivity_entry(model, &lcs, kind));
+        file.observers.insert(kind.name().into(), passivity_entry(model, &lcs, kind, opts));
     }
     let certified = |k: ObserverKind| file.entry(k).map(|e| e.certified).unwrap_or(false);
     // Tanwani (reduced) first where it applies: it had the smallest velocity

@@ -35,6 +35,10 @@ pub struct GainEntry {
     /// certificate check passed when the FMU was bundled.
     #[serde(default)]
     pub certified: bool,
+    /// Passivity types: the gain design (`impactobs design --objective`),
+    /// e.g. "small-gains" or "kalman" (Kalman gains may be uncertified: no P).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objective: Option<String>,
     /// Why no gains are given (e.g. "LMI infeasible for this measurement").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
