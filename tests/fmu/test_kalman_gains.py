@@ -1,0 +1,44 @@
+"""FMUs bundled with `impactobs fmu --objective kalman` (issue 9): gains.json
+records objective and certified; Kalman gains that (6.40) cannot certify
+(§6.5 case II, y = q1, basic observer: its LMI is infeasible) are embedded
+without P and run as uncertified, the log at initialisation says so, and
+on a same-model plant (shared Δt, no friction, no noise) they still drive a
+wrong initial estimate to the exact state."""
+
+import json
+import math
+import zipfile
+
+import numpy as np
+
+from conftest import bundle
+from fmuharness import OBSERVERS, REPO, closed_loop, estimate_errors
+
+
+def two_mass_force(t):
+    return [10.0 * math.sin(5.25 * 2.0 * math.pi * t)]
+
+
+def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
+    fmus = bundle(tmp_path, REPO / "core/models/two-mass-case2.toml", ["--objective", "kalman"])
+    assert "UNCERTIFIED kalman gains embedded" in fmus["log"], fmus["log"]
+    with zipfile.ZipFile(fmus["observer"]) as z:
+        gains = json.loads(z.read("resources/gains.json"))["observers"]
+    entry = gains["passivity"]
+    assert entry["objective"] == "kalman" and entry["certified"] is False
+    assert "P" not in entry and entry["L1"], entry
+
+    dt = 1e-3
+    plant = make_fmu(fmus["plant"], name="plant")
+    obs = make_fmu(fmus["observer"], name="passivity", logging_on=True)
+    plant.init({"q0[1]": 0.01, "q0[2]": 0.0, "u0[1]": 0.0, "u0[2]": 0.0, "h": dt})
+    obs.init({"observer": OBSERVERS["passivity"], "dt": dt})
+    assert any("gains UNCERTIFIED" in m for _, _, m in obs.log.messages), obs.log.messages
+    truth, (est,) = closed_loop(plant, [obs], 3.0, dt, 1, two_mass_force)
+    err = np.array(estimate_errors(truth, est, dt, 2))
+    x = np.array(truth)
+    qmax = np.linalg.norm(x[:, :2], axis=1).max()
+    umax = np.linalg.norm(x[:, 2:], axis=1).max()
+    assert err[0, 1] > 0.1 * qmax
+    late = err[err[:, 0] >= 2.5]
+    assert late[:, 1].max() < 1e-9 * qmax and late[:, 2].max() < 1e-9 * umax, (late[:, 1].max(), late[:, 2].max())
