@@ -2,8 +2,10 @@
 //! (a JSON written by `impactobs design --json`, or the scalar Tanwani
 //! gain), initial estimate and contact threshold.
 
+use impactobs_core::design::{self, DesignOptions, NoiseLevels, Objective};
 use impactobs_core::model::Model;
 use impactobs_core::observer::{ObserverConfig, ObserverKind};
+use impactobs_core::DiscreteLcs;
 use nalgebra::DMatrix;
 use std::path::{Path, PathBuf};
 
@@ -35,6 +37,59 @@ pub struct ObserverArgs {
     /// Tanwani observers: gap (m) below which contact is taken as closed.
     #[arg(long, value_name = "M", allow_hyphen_values = true)]
     pub contact_threshold: Option<f64>,
+    #[command(flatten)]
+    pub design: DesignArgs,
+}
+
+/// Gain design at start-up when no --gains are given (passivity-type observers).
+#[derive(clap::Args, Clone, Debug)]
+pub struct DesignArgs {
+    /// feasibility, small-gains, kalman or robust, as in `impactobs design
+    /// --objective`. Kalman gains may be uncertified.
+    #[arg(long, value_name = "OBJECTIVE", default_value = "small-gains")]
+    pub objective: String,
+    /// Output noise σ for --objective kalman/robust (unit of y).
+    #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().sigma_y)]
+    pub sigma_y: f64,
+    /// Force-sensor noise σ (N) for --objective kalman/robust.
+    #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().sigma_f)]
+    pub sigma_f: f64,
+    /// Model-error level (N per DOF and step) for --objective kalman/robust.
+    #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().model_error)]
+    pub model_error: f64,
+}
+
+impl Default for DesignArgs {
+    fn default() -> Self {
+        let n = NoiseLevels::default();
+        DesignArgs { objective: "small-gains".into(), sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
+    }
+}
+
+/// Designs passivity-type gains for `cfg` with the objective and noise of `a`.
+fn design_gains(a: &DesignArgs, model: &Model, cfg: &mut ObserverConfig) -> Result<(), String> {
+    let objective = Objective::from_name(&a.objective).ok_or_else(|| {
+        let names: Vec<&str> = Objective::ALL.iter().map(|o| o.name()).collect();
+        format!("--objective must be one of {}, not `{}`", names.join(", "), a.objective)
+    })?;
+    let noise = NoiseLevels { sigma_y: a.sigma_y, sigma_f: a.sigma_f, model_error: a.model_error };
+    noise.validate()?;
+    let opts = DesignOptions { objective, noise, ..DesignOptions::default() };
+    let d = design::design(&DiscreteLcs::new(model, cfg.dt), cfg.kind, &opts).map_err(|e| e.to_string())?;
+    match d.gains {
+        Some(g) if d.feasible() => {
+            cfg.gains = g;
+            Ok(())
+        }
+        _ => Err(format!(
+            "no {} gains ({}) for this model at dt = {}: LMI {:?}{}",
+            cfg.kind,
+            objective.name(),
+            cfg.dt,
+            d.outcome,
+            d.note.map(|n| format!(" ({})", n)).unwrap_or_default()
+        )),
+    }
 }
 
 fn matrix(v: &serde_json::Value, key: &str) -> Result<DMatrix<f64>, String> {
@@ -90,8 +145,11 @@ pub fn load_gains(path: &Path, cfg: &mut ObserverConfig) -> Result<(), String> {
         ("L6", &mut gains.l6),
         ("P", &mut gains.p),
     ] {
-        if let Some(m) = g.get(key) {
-            *slot = matrix(m, key).map_err(ctx)?;
+        match g.get(key) {
+            // Uncertified gains (e.g. --objective kalman) come with "P": null.
+            Some(serde_json::Value::Null) if key == "P" => *slot = DMatrix::zeros(0, 0),
+            Some(m) => *slot = matrix(m, key).map_err(ctx)?,
+            None => {}
         }
     }
     if let Some(l) = g.get("L").and_then(|x| x.as_f64()) {
@@ -118,6 +176,8 @@ impl ObserverArgs {
         let mut cfg = ObserverConfig::new(&model, kind, self.dt);
         if let Some(path) = &self.gains {
             load_gains(path, &mut cfg)?;
+        } else if kind.is_passivity_type() {
+            design_gains(&self.design, &model, &mut cfg)?;
         }
         if let Some(l) = self.gain {
             if !l.is_finite() {
@@ -213,6 +273,7 @@ mod tests {
             q0,
             u0: None,
             contact_threshold: Some(1e-4),
+            design: DesignArgs::default(),
         };
         let (m, c) = args("tanwani-full", Some(vec![0.1, 0.2])).build().unwrap();
         assert_eq!(m.dof(), 2);
@@ -223,5 +284,38 @@ mod tests {
         assert!(e.contains("--q0 needs 2 values"), "{}", e);
         let e = args("kalman", None).build().unwrap_err();
         assert!(e.contains("unknown observer `kalman`") && e.contains("extended-passivity"), "{}", e);
+    }
+
+    /// `--objective kalman` without --gains designs Kalman gains at start-up
+    /// (uncertified for the two-mass case I at 1 ms: no P); a design JSON
+    /// with `"P": null` loads as gains without P.
+    #[test]
+    fn kalman_objective_and_uncertified_gains_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path().join("m.toml");
+        std::fs::write(&model, impactobs_core::model::TWO_MASS_TOML).unwrap();
+        let args = ObserverArgs {
+            model,
+            observer: "passivity".into(),
+            dt: 1e-3,
+            gains: None,
+            gain: None,
+            q0: None,
+            u0: None,
+            contact_threshold: None,
+            design: DesignArgs { objective: "kalman".into(), ..DesignArgs::default() },
+        };
+        let (m, c) = args.build().unwrap();
+        let lcs = DiscreteLcs::new(&m, 1e-3);
+        let k = impactobs_core::kalman::kalman_gains(&lcs, ObserverKind::Passivity, &NoiseLevels::default(), c.gains.mu).unwrap();
+        assert_eq!(c.gains.l1, k.gains.l1);
+        assert!(c.gains.p.is_empty());
+        let bad = ObserverArgs { design: DesignArgs { objective: "best".into(), ..DesignArgs::default() }, ..args };
+        assert!(bad.build().unwrap_err().contains("--objective"));
+        let p = write(dir.path(), r#"{"observer": "passivity", "dt": 0.001, "feasible": true, "certified": false,
+            "gains": {"L1": [[1, 2], [3, 4], [5, 6], [7, 8]], "L2": [[0.5, -0.5]], "P": null}, "mu": 1e-5}"#);
+        let mut c = cfg(ObserverKind::Passivity, 1e-3);
+        load_gains(&p, &mut c).unwrap();
+        assert!(c.gains.p.is_empty() && c.gains.l1[(3, 1)] == 8.0);
     }
 }

@@ -98,7 +98,14 @@ fn make_node(c: &Common) -> Result<(Arc<Mutex<Node>>, String), String> {
     let (model, cfg) = c.obs.build()?;
     let mut node = Node::new(&model, &cfg)?;
     node.set_quiet(c.quiet);
-    let what = format!("{} observer, dt {} s, model `{}`", cfg.kind.name(), cfg.dt, model.name);
+    let gains = if !cfg.kind.is_passivity_type() {
+        String::new()
+    } else if cfg.gains.p.is_empty() {
+        ", gains UNCERTIFIED (no certificate P)".to_string()
+    } else {
+        ", gains certified".to_string()
+    };
+    let what = format!("{} observer, dt {} s, model `{}`{}", cfg.kind.name(), cfg.dt, model.name, gains);
     Ok((Arc::new(Mutex::new(node)), what))
 }
 

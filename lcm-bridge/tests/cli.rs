@@ -76,6 +76,7 @@ fn replay_of_a_log_with_other_channels_and_bad_messages() {
         q0: None,
         u0: None,
         contact_threshold: None,
+        design: Default::default(),
     };
     let (_, cfg) = args.build().unwrap();
     common::assert_matches_reference("replay", &recs, &common::reference(&model, &cfg, &msgs));

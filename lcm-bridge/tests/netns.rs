@@ -38,6 +38,7 @@ fn obs_args(model: &Path, kind: ObserverKind, dt: f64) -> ObserverArgs {
         q0: None,
         u0: None,
         contact_threshold: None,
+        design: Default::default(),
     }
 }
 
