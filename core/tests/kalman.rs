@@ -215,3 +215,64 @@ fn uncertified_gains_run_but_an_lcp_without_unique_solution_is_refused() {
     cfg.gains.l3[(0, 0)] = f64::NAN;
     assert!(matches!(PassivityObserver::new(&model, &cfg), Err(ObserverError::Config(m)) if m.contains("non-finite")));
 }
+
+/// The gains are the optimal ones for the noise they were designed for: on
+/// the linear LCS with the stop out of reach, driven by exactly that noise
+/// (seeded), the basic observer's prediction error has covariance Σ and the
+/// extended observer's update error (I − K G) Σ, both entry by entry to
+/// within the sampling error of 4·10⁵ steps.
+#[test]
+fn error_covariance_matches_the_riccati_solution_under_the_design_noise() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let dt = 1e-3;
+    let mut model = q1_only(&Model::two_mass(None));
+    model.constraints[0].offset = 10.0; // never reached: the linear part alone
+    let lcs = DiscreteLcs::new(&model, dt);
+    let noise = NoiseLevels { sigma_y: 1e-5, sigma_f: 0.05, model_error: 0.3 };
+    let n = model.dof();
+    let nx = 2 * n;
+    let std = Normal::new(0.0, 1.0).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+        let kd = kalman::kalman_gains(&lcs, kind, &noise, 1e-5).unwrap();
+        let want = match kind {
+            ObserverKind::Passivity => kd.sigma.clone(),
+            _ => (DMatrix::identity(nx, nx) - &kd.filter_gain * &lcs.g) * &kd.sigma,
+        };
+        let mut cfg = ObserverConfig::new(&model, kind, dt);
+        cfg.gains = kd.gains.clone();
+        let mut obs = PassivityObserver::new(&model, &cfg).unwrap();
+        let steps = 400_000;
+        let burn = 5_000;
+        let mut x = DVector::<f64>::zeros(nx);
+        let mut xs = Vec::with_capacity(steps);
+        let mut acc = DMatrix::<f64>::zeros(nx, nx);
+        let mut count = 0.0;
+        let contact = [false];
+        for k in 0..steps {
+            let f = 10.0 * (2.0 * PI * 3.0 * k as f64 * dt).sin();
+            let y = &lcs.g * &x + DVector::from_fn(1, |_, _| noise.sigma_y * std.sample(&mut rng));
+            let fm = [f + noise.sigma_f * std.sample(&mut rng)];
+            obs.step(&Sample { y: y.as_slice(), f: &fm, contact: &contact }).unwrap();
+            assert_eq!(obs.w_hat()[0], 0.0);
+            xs.push(x.clone());
+            let d = DVector::from_fn(n, |_, _| noise.model_error * std.sample(&mut rng));
+            x = &lcs.a * &x + &lcs.e * f + &lcs.e_force * d;
+            // Estimate of x at index j (predictor: the next state).
+            let j = k as i64 + obs.estimate_offset() as i64;
+            if k >= burn && j >= 0 {
+                let truth = if (j as usize) < xs.len() { xs[j as usize].clone() } else { x.clone() };
+                let e = truth - DVector::from_column_slice(obs.x_hat());
+                acc += &e * e.transpose();
+                count += 1.0;
+            }
+        }
+        let got = acc / count;
+        for i in 0..nx {
+            let rel = (got[(i, i)] - want[(i, i)]).abs() / want[(i, i)];
+            println!("{} var x{}: simulated {:.4e}, Riccati {:.4e} ({:+.2} %)", kind, i + 1, got[(i, i)], want[(i, i)], 100.0 * rel);
+            assert!(rel < 0.05, "{} x{}: {:e} vs {:e}", kind, i + 1, got[(i, i)], want[(i, i)]);
+        }
+    }
+}
