@@ -171,7 +171,7 @@ pub fn run(args: Args) -> Result<(), String> {
             opts.noise.sigma_y,
             opts.noise.sigma_f,
             opts.noise.model_error,
-            if certified { "certified (P found, checked independently of the solver)" } else { "UNCERTIFIED (no P satisfies (6.40) for them)" },
+            if certified { "certified (P found, checked independently of the solver)" } else { "UNCERTIFIED (no certificate P of (6.40) found for them)" },
             d.margin_t
         );
     } else {

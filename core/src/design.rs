@@ -749,7 +749,7 @@ pub fn certify_fixed_gains(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains,
     out.margin_t = r.x[ts];
     if r.primal.min(r.dual) > INFEASIBLE_TOL {
         out.outcome = Outcome::Infeasible;
-        out.note = Some(format!("no P satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
+        out.note = Some(format!("no P ⪰ δI (the normalisation of §6.5) satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
         return Ok(out);
     }
     if out.margin_t >= -FEASIBLE_TOL || r.primal > -FEASIBLE_TOL {
