@@ -651,6 +651,40 @@ pub fn certify_l2(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, sigmas: 
     L2Certificate { holds: reason.is_none(), gamma, rho, max_eig, reason }
 }
 
+/// Whether the observer step of given (possibly uncertified) gains has a
+/// solution with a unique next estimate, without a certificate P.
+/// Frictionless (`normal` = all channels): D̄ a P-matrix (Remark 6.7).
+/// With friction channels (docs/discrete-friction.md §3): D̄ + D̄ᵀ ⪰ 0
+/// (monotone), its constraint block ≻ 0 (a solution exists), and every
+/// direction d with dᵀ(D̄ + D̄ᵀ)d = 0 has B̄d = 0, so two solutions give the
+/// same x̂_{k+1}. Decided relative to the matrices' scale.
+pub fn step_uniquely_solvable(err: &ErrorDynamics, normal: usize) -> Result<(), String> {
+    let d = &err.d_cl;
+    let nc = d.nrows();
+    if normal >= nc {
+        return match p_matrix_test(d).result {
+            PMatrixTest::Yes => Ok(()),
+            _ => Err("the LCP matrix (D, or D − L4 G B) is not a P-matrix with these gains: the step would not be uniquely solvable".into()),
+        };
+    }
+    let sym = d + d.transpose();
+    let eig = sym.clone().symmetric_eigen();
+    let norm = eig.eigenvalues.iter().fold(0.0f64, |a, x| a.max(x.abs())).max(f64::MIN_POSITIVE);
+    if eig.eigenvalues.min() < -MINOR_RTOL * norm {
+        return Err("D̄ + D̄ᵀ is not positive semidefinite: the friction/contact step is not monotone with these gains".into());
+    }
+    if !symmetric_part_positive_definite(&d.view((0, 0), (normal, normal)).into_owned()) {
+        return Err("the constraint block of D̄ + D̄ᵀ is not positive definite: the step may have no solution".into());
+    }
+    let bn = err.b_cl.norm().max(f64::MIN_POSITIVE);
+    for (i, &l) in eig.eigenvalues.iter().enumerate() {
+        if l <= MINOR_RTOL.sqrt() * norm && (&err.b_cl * eig.eigenvectors.column(i)).norm() > MINOR_RTOL.sqrt() * bn {
+            return Err("D̄ + D̄ᵀ is singular along a direction that moves the estimate: x̂_{k+1} would not be unique".into());
+        }
+    }
+    Ok(())
+}
+
 /// True if (a + aᵀ)/2 ≻ 0, decided relative to its largest eigenvalue
 /// magnitude ([`MINOR_RTOL`]) and confirmed by a Cholesky factorisation.
 pub fn symmetric_part_positive_definite(a: &DMatrix<f64>) -> bool {

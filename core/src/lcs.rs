@@ -43,8 +43,9 @@ pub struct DiscreteLcs {
     pub f: DMatrix<f64>,
     /// Constant term of ζ from the offsets, (I + ε)·offset (m).
     pub c0: DVector<f64>,
-    /// (6.10) for a generalized force on every DOF (force_input = I),
-    /// 2n×n: how an unmodelled force enters (robust design).
+    /// (6.10) itself, for a generalized force on every DOF
+    /// (E = e_dof · force_input), 2n×n: how an unmodelled force enters
+    /// (the model-error channel of the Kalman and robust designs).
     pub e_dof: DMatrix<f64>,
     /// (6.13) likewise, m×n: Δt²WᵀM⁻¹.
     pub f_dof: DMatrix<f64>,

@@ -14,6 +14,7 @@ pub mod moreau;
 pub mod transforms;
 pub mod observer;
 pub mod analysis;
+pub mod kalman;
 pub mod metrics;
 pub mod experiment;
 

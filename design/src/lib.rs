@@ -15,7 +15,27 @@ pub use lmi::*;
 pub use robust::design_robust;
 
 use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError};
+use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
+
+/// Designs gains for `model` at `dt` on the LCS with the model's friction
+/// contacts as channels (the plant's own step, docs/discrete-friction.md)
+/// and, if that gives no gains, on the seed's frictionless (6.14). Returns
+/// the design and the LCS it was made for (`lcs.friction() > 0` means the
+/// observer will predict with friction).
+pub fn design_for_model(model: &Model, dt: f64, kind: ObserverKind, opts: &DesignOptions) -> Result<(Design, DiscreteLcs), DesignError> {
+    let fric = DiscreteLcs::with_friction(model, dt);
+    let first = design(&fric, kind, opts)?;
+    if first.gains.is_some() || fric.friction() == 0 {
+        return Ok((first, fric));
+    }
+    let plain = DiscreteLcs::new(model, dt);
+    match design(&plain, kind, opts)? {
+        d if d.gains.is_some() => Ok((d, plain)),
+        // Neither: report the friction LCS's answer (the model's own).
+        _ => Ok((first, fric)),
+    }
+}
 
 /// Builds an observer like [`observer::build`], first designing certified
 /// gains (default options) for a passivity-type observer configured
@@ -28,19 +48,8 @@ pub fn build_observer(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Obs
     if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
         return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));
     }
-    // The friction LCS first (the plant's own step, docs/discrete-friction.md),
-    // the seed's frictionless (6.14) if that LMI gives no certified gains.
-    let mut d = None;
-    for lcs in [DiscreteLcs::with_friction(model, cfg.dt), DiscreteLcs::new(model, cfg.dt)] {
-        let r = design(&lcs, cfg.kind, &DesignOptions::default())
-            .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;
-        let found = r.feasible() && r.gains.is_some();
-        d = Some(r);
-        if found || model.num_friction() == 0 {
-            break;
-        }
-    }
-    let d = d.expect("at least one design ran");
+    let (d, _) = design_for_model(model, cfg.dt, cfg.kind, &DesignOptions::default())
+        .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;
     match d.gains {
         Some(g) if d.feasible() => {
             let mut cfg = cfg.clone();

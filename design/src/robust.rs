@@ -262,6 +262,7 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
         solver_status: Vec::new(),
         iterations: 0,
         note: None,
+        objective: Objective::Robust,
         gamma: None,
         l2_certificate: None,
     };

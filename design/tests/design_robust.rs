@@ -61,8 +61,9 @@ fn cases() -> Vec<Case> {
     ]
 }
 
+/// The levels the measured numbers of docs/robust-design.md were taken at.
 fn noise() -> NoiseLevels {
-    NoiseLevels::default()
+    NoiseLevels { model_error: 0.1, ..NoiseLevels::default() }
 }
 
 fn sigmas(nl: &NoiseLevels) -> [f64; 3] {

@@ -450,6 +450,9 @@ impl Instance {
             }
         };
         self.init_failed = false;
+        if let Engine::Observer(o) = &engine {
+            self.log.log(crate::ffi::fmi2OK, Category::Events, &o.status_line());
+        }
         self.engine = Some(engine);
         self.engine_params = self.param_bits();
         self.steps = 0;

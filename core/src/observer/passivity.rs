@@ -130,7 +130,8 @@ fn missing_gains(cfg: &ObserverConfig) -> ObserverError {
 impl PassivityObserver {
     /// Builds the observer; refuses missing gains, gains of the wrong size
     /// and gains whose certificate (6.40) (or its extended analogue for
-    /// (6.44)) does not hold.
+    /// (6.44)) does not hold; gains without P run uncertified
+    /// ([`Observer::certified`] = Some(false)).
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let extended = match cfg.kind {
             ObserverKind::Passivity => false,
@@ -167,7 +168,11 @@ impl PassivityObserver {
         };
         check_gain("L1", &gains.l1, (ns, p))?;
         check_gain(&rows("L2"), &gains.l2, (nc, p))?;
-        check_gain("P", &gains.p, (ns, ns))?;
+        // An empty P runs the gains uncertified (e.g. Kalman gains).
+        let certified = !gains.p.is_empty();
+        if certified {
+            check_gain("P", &gains.p, (ns, ns))?;
+        }
         if extended {
             check_gain("L3", &gains.l3, (ns, p))?;
             check_gain(&rows("L4"), &gains.l4, (nc, p))?;
@@ -177,17 +182,25 @@ impl PassivityObserver {
         // (6.40) / its analogue for (6.44), checked by eigenvalues, and
         // D (or D̄ = D − L4 G B) a P-matrix (Remark 6.7); with friction
         // channels its constraint block coercive instead (analysis::certify).
-        let cert = analysis::certify(&lcs, cfg.kind, gains);
-        if !cert.holds {
-            return Err(ObserverError::Config(format!(
-                "the {} gains are not certified for this model at dt = {}: {}; \
-                 run `impactobs design --model FILE --observer {} --dt {}` and use the gains, P and mu it returns",
-                cfg.kind,
-                cfg.dt,
-                cert.reason.unwrap_or_default(),
-                cfg.kind,
-                cfg.dt
-            )));
+        if certified {
+            let cert = analysis::certify(&lcs, cfg.kind, gains);
+            if !cert.holds {
+                return Err(ObserverError::Config(format!(
+                    "the {} gains are not certified for this model at dt = {}: {}; \
+                     run `impactobs design --model FILE --observer {} --dt {}` and use the gains, P and mu it returns \
+                     (or pass them without P to run them uncertified)",
+                    cfg.kind,
+                    cfg.dt,
+                    cert.reason.unwrap_or_default(),
+                    cfg.kind,
+                    cfg.dt
+                )));
+            }
+        } else {
+            // Uncertified gains still need a step with a unique next estimate.
+            let err = analysis::error_dynamics(&lcs, cfg.kind, gains).map_err(ObserverError::Config)?;
+            analysis::step_uniquely_solvable(&err, lcs.normal)
+                .map_err(|e| ObserverError::Config(format!("the {} observer: {}", cfg.kind, e)))?;
         }
         // Closed-loop matrices Ā, B̄, C̄, D̄ of (6.35)/(6.44), which are also
         // the coefficients of x̂ and ŵ in (6.45).
@@ -290,7 +303,7 @@ impl PassivityObserver {
     /// `x_true` the state at the time the estimate refers to.
     pub fn lyapunov(&self, x_true: &[f64]) -> f64 {
         let ns = self.x.len();
-        if x_true.len() != ns {
+        if x_true.len() != ns || self.p_cert.nrows() != ns {
             return f64::NAN;
         }
         let mut v = 0.0;
@@ -417,6 +430,10 @@ impl Observer for PassivityObserver {
         let guess: Vec<f64> = self.channels.as_ref().map(|cs| cs.guess().iter().map(|&g| g as f64).collect()).unwrap_or_default();
         let parts = [self.x.as_slice(), self.w_hat.as_slice(), self.y_cur.as_slice(), self.y_prev.as_slice(), self.f_cur.as_slice(), &guess];
         save_discrete_state(out, &self.state_id(), self.samples, &parts);
+    }
+
+    fn certified(&self) -> Option<bool> {
+        Some(!self.p_cert.is_empty())
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
