@@ -1,8 +1,6 @@
 //! Generates (1) liblcm bindings with bindgen from lcm.h/eventlog.h and
-//! (2) the Rust codec of the `.lcm` files in lcmtypes/ (see build/lcmtypes_gen.rs).
-
-#[path = "build/lcmtypes_gen.rs"]
-mod lcmtypes_gen;
+//! (2) the Rust codec of the `.lcm` files in lcmtypes/ (with the generator
+//! crate impactobs-lcmgen, lcmgen/).
 
 use std::env;
 use std::fs;
@@ -19,7 +17,7 @@ fn gen_types(dir: &str, out: &std::path::Path) {
     for p in &paths {
         println!("cargo:rerun-if-changed={}", p.display());
         let text = fs::read_to_string(p).unwrap();
-        match lcmtypes_gen::parse(&text, &p.display().to_string()) {
+        match impactobs_lcmgen::parse(&text, &p.display().to_string()) {
             Ok(f) => files.push(f),
             Err(e) => {
                 eprintln!("error: {}", e);
@@ -27,13 +25,12 @@ fn gen_types(dir: &str, out: &std::path::Path) {
             }
         }
     }
-    fs::write(out, lcmtypes_gen::generate(&files)).unwrap();
+    fs::write(out, impactobs_lcmgen::generate(&files)).unwrap();
 }
 
 fn main() {
     let out = PathBuf::from(env::var("OUT_DIR").unwrap());
     println!("cargo:rerun-if-changed=build.rs");
-    println!("cargo:rerun-if-changed=build/lcmtypes_gen.rs");
     println!("cargo:rerun-if-changed=lcmtypes");
     println!("cargo:rerun-if-env-changed=LCM_INCLUDE_DIR");
     println!("cargo:rerun-if-env-changed=LCM_LIB_DIR");

@@ -1,290 +1,11 @@
-//! Build-time generator: parses the `.lcm` files (the single source of
-//! truth for the message layout) and writes Rust structs with LCM
-//! encode/decode and lcm-gen's fingerprints.
-//!
-//! Supported: primitive members (int8_t .. int64_t, byte, float, double,
-//! boolean, string), fixed and variable dimensions (any number), constants.
-//! Nested struct members are rejected with a clear message.
+//! The Rust code for parsed `.lcm` files: one struct per LCM type with
+//! its fingerprint, constants, encode and decode (over the `codec` module
+//! that the including crate provides), and the `.lcm` comments as docs.
 
+use crate::fingerprint::{base_hash, fingerprint};
+use crate::parse::{Const, Dim, LcmFile, Member};
 use std::fmt::Write as _;
 
-#[derive(Clone, Debug)]
-pub struct LcmFile {
-    pub package: String,
-    pub structs: Vec<LcmStruct>,
-}
-
-#[derive(Clone, Debug)]
-pub struct LcmStruct {
-    pub name: String,
-    pub members: Vec<Member>,
-    pub consts: Vec<Const>,
-}
-
-#[derive(Clone, Debug)]
-pub struct Member {
-    pub name: String,
-    pub ty: String,
-    pub dims: Vec<Dim>,
-}
-
-#[derive(Clone, Debug)]
-pub enum Dim {
-    Const(usize),
-    /// Length given by an earlier integer member.
-    Var(String),
-}
-
-#[derive(Clone, Debug)]
-pub struct Const {
-    pub name: String,
-    pub ty: String,
-    pub value: String,
-}
-
-const PRIMITIVES: [&str; 9] = ["int8_t", "int16_t", "int32_t", "int64_t", "byte", "float", "double", "string", "boolean"];
-const INTEGERS: [&str; 4] = ["int8_t", "int16_t", "int32_t", "int64_t"];
-
-// ------------------------------------------------------------------ lexer
-
-#[derive(Clone, Debug, PartialEq)]
-enum Tok {
-    Word(String),
-    Punct(char),
-}
-
-fn lex(src: &str, file: &str) -> Result<Vec<(Tok, usize)>, String> {
-    let b = src.as_bytes();
-    let mut i = 0;
-    let mut line = 1;
-    let mut out = Vec::new();
-    while i < b.len() {
-        let c = b[i] as char;
-        if c == '\n' {
-            line += 1;
-            i += 1;
-        } else if c.is_ascii_whitespace() {
-            i += 1;
-        } else if src[i..].starts_with("//") {
-            while i < b.len() && b[i] != b'\n' {
-                i += 1;
-            }
-        } else if src[i..].starts_with("/*") {
-            let end = src[i + 2..].find("*/").ok_or_else(|| format!("{}:{}: unterminated comment", file, line))?;
-            line += src[i..i + 2 + end].matches('\n').count();
-            i += end + 4;
-        } else if "{}[];,=".contains(c) {
-            out.push((Tok::Punct(c), line));
-            i += 1;
-        } else if c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '+' || c == '.' {
-            let start = i;
-            while i < b.len() && ((b[i] as char).is_ascii_alphanumeric() || b"_.-+".contains(&b[i])) {
-                i += 1;
-            }
-            out.push((Tok::Word(src[start..i].to_string()), line));
-        } else {
-            return Err(format!("{}:{}: unexpected character {:?}", file, line, c));
-        }
-    }
-    Ok(out)
-}
-
-// ----------------------------------------------------------------- parser
-
-struct Parser<'a> {
-    toks: Vec<(Tok, usize)>,
-    pos: usize,
-    file: &'a str,
-}
-
-impl Parser<'_> {
-    fn line(&self) -> usize {
-        self.toks.get(self.pos).or(self.toks.last()).map(|t| t.1).unwrap_or(0)
-    }
-    fn err<T>(&self, msg: impl AsRef<str>) -> Result<T, String> {
-        Err(format!("{}:{}: {}", self.file, self.line(), msg.as_ref()))
-    }
-    fn peek(&self) -> Option<&Tok> {
-        self.toks.get(self.pos).map(|t| &t.0)
-    }
-    fn word(&mut self) -> Result<String, String> {
-        match self.toks.get(self.pos) {
-            Some((Tok::Word(w), _)) => {
-                self.pos += 1;
-                Ok(w.clone())
-            }
-            _ => self.err("expected a name"),
-        }
-    }
-    fn ident(&mut self) -> Result<String, String> {
-        let w = self.word()?;
-        let ok = w.chars().next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
-            && w.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
-        if !ok {
-            self.pos -= 1;
-            return self.err(format!("`{}` is not a valid identifier", w));
-        }
-        Ok(w)
-    }
-    fn punct(&mut self, c: char) -> Result<(), String> {
-        match self.toks.get(self.pos) {
-            Some((Tok::Punct(p), _)) if *p == c => {
-                self.pos += 1;
-                Ok(())
-            }
-            _ => self.err(format!("expected `{}`", c)),
-        }
-    }
-    fn eat(&mut self, c: char) -> bool {
-        if self.peek() == Some(&Tok::Punct(c)) {
-            self.pos += 1;
-            true
-        } else {
-            false
-        }
-    }
-}
-
-pub fn parse(src: &str, file: &str) -> Result<LcmFile, String> {
-    let mut p = Parser { toks: lex(src, file)?, pos: 0, file };
-    let mut package = String::new();
-    let mut structs = Vec::new();
-    while p.peek().is_some() {
-        let kw = p.word()?;
-        match kw.as_str() {
-            "package" => {
-                package = p.word()?;
-                p.punct(';')?;
-            }
-            "struct" => structs.push(parse_struct(&mut p)?),
-            "enum" => return p.err("LCM enums are not supported by this generator"),
-            _ => return p.err(format!("expected `package` or `struct`, found `{}`", kw)),
-        }
-    }
-    if structs.is_empty() {
-        return p.err("no struct in file");
-    }
-    Ok(LcmFile { package, structs })
-}
-
-fn parse_struct(p: &mut Parser) -> Result<LcmStruct, String> {
-    let name = p.ident()?;
-    p.punct('{')?;
-    let mut s = LcmStruct { name, members: Vec::new(), consts: Vec::new() };
-    while !p.eat('}') {
-        let ty = p.word()?;
-        if ty == "const" {
-            let ty = p.word()?;
-            if !PRIMITIVES.contains(&ty.as_str()) || ty == "string" || ty == "boolean" || ty == "byte" {
-                return p.err(format!("constant of unsupported type `{}`", ty));
-            }
-            loop {
-                let name = p.ident()?;
-                p.punct('=')?;
-                let value = p.word()?;
-                check_const(p, &ty, &value)?;
-                s.consts.push(Const { name, ty: ty.clone(), value });
-                if !p.eat(',') {
-                    break;
-                }
-            }
-            p.punct(';')?;
-            continue;
-        }
-        if !PRIMITIVES.contains(&ty.as_str()) {
-            return p.err(format!("member type `{}`: nested types are not supported, use primitives", ty));
-        }
-        loop {
-            let name = p.ident()?;
-            if s.members.iter().any(|m| m.name == name) || s.consts.iter().any(|c| c.name == name) {
-                return p.err(format!("duplicate name `{}`", name));
-            }
-            let mut dims = Vec::new();
-            while p.eat('[') {
-                let d = p.word()?;
-                if let Ok(n) = d.parse::<usize>() {
-                    dims.push(Dim::Const(n));
-                } else {
-                    match s.members.iter().find(|m| m.name == d) {
-                        Some(m) if INTEGERS.contains(&m.ty.as_str()) && m.dims.is_empty() => dims.push(Dim::Var(d)),
-                        Some(_) => return p.err(format!("array size `{}` must be a scalar integer member", d)),
-                        None => return p.err(format!("array size `{}` is not an earlier member", d)),
-                    }
-                }
-                p.punct(']')?;
-            }
-            s.members.push(Member { name, ty: ty.clone(), dims });
-            if !p.eat(',') {
-                break;
-            }
-        }
-        p.punct(';')?;
-    }
-    Ok(s)
-}
-
-fn check_const(p: &Parser, ty: &str, v: &str) -> Result<(), String> {
-    let ok = match ty {
-        "int8_t" => v.parse::<i8>().is_ok(),
-        "int16_t" => v.parse::<i16>().is_ok(),
-        "int32_t" => v.parse::<i32>().is_ok(),
-        "int64_t" => v.parse::<i64>().is_ok(),
-        "float" | "double" => v.parse::<f64>().is_ok(),
-        _ => false,
-    };
-    if ok {
-        Ok(())
-    } else {
-        p.err(format!("`{}` is not a valid {} constant", v, ty))
-    }
-}
-
-// ------------------------------------------------------------ fingerprint
-
-/// lcm-gen's `hash_update`: signed 64-bit arithmetic, `c` a C `char`.
-fn hash_update(v: i64, c: i8) -> i64 {
-    ((v.wrapping_shl(8)) ^ (v >> 55)).wrapping_add(c as i64)
-}
-
-fn hash_string_update(mut v: i64, s: &str) -> i64 {
-    v = hash_update(v, s.len() as u8 as i8);
-    for b in s.bytes() {
-        v = hash_update(v, b as i8);
-    }
-    v
-}
-
-/// lcm-gen's per-type base hash over member names, primitive type names
-/// and dimensions (mode 0 = constant, 1 = variable, then the size token).
-pub fn base_hash(s: &LcmStruct) -> u64 {
-    let mut v: i64 = 0x12345678;
-    for m in &s.members {
-        v = hash_string_update(v, &m.name);
-        v = hash_string_update(v, &m.ty); // every member is primitive here
-        v = hash_update(v, m.dims.len() as i8);
-        for d in &m.dims {
-            match d {
-                Dim::Const(n) => {
-                    v = hash_update(v, 0);
-                    v = hash_string_update(v, &n.to_string());
-                }
-                Dim::Var(name) => {
-                    v = hash_update(v, 1);
-                    v = hash_string_update(v, name);
-                }
-            }
-        }
-    }
-    v as u64
-}
-
-/// The fingerprint on the wire: the recursive hash, which for a struct of
-/// primitives is the base hash rotated left by one.
-pub fn fingerprint(s: &LcmStruct) -> u64 {
-    base_hash(s).rotate_left(1)
-}
-
-// ------------------------------------------------------------- Rust output
 
 fn rust_name(lcm_name: &str) -> String {
     let base = lcm_name.strip_suffix("_t").unwrap_or(lcm_name);
@@ -466,6 +187,8 @@ fn emit_decode(m: &Member, out: &mut String) {
     rec(m, 0, &format!("self.{}", m.name), sfx, es, out, 8);
 }
 
+/// The Rust code for `files`, to be `include!`d in a module that has the
+/// codec in scope as `codec`.
 pub fn generate(files: &[LcmFile]) -> String {
     let mut o = String::new();
     let mut all = Vec::new();
@@ -475,9 +198,11 @@ pub fn generate(files: &[LcmFile]) -> String {
             let full = if f.package.is_empty() { s.name.clone() } else { format!("{}.{}", f.package, s.name) };
             all.push((full.clone(), rn.clone()));
             let _ = writeln!(o, "/// LCM type `{}` (generated from its .lcm file).", full);
+            write_doc(&mut o, "", &s.doc, None);
             let _ = writeln!(o, "#[derive(Clone, Debug, Default, PartialEq)]");
             let _ = writeln!(o, "pub struct {} {{", rn);
             for m in &s.members {
+                write_doc(&mut o, "    ", &m.doc, Some(&lcm_decl(m)));
                 let _ = writeln!(o, "    pub {}: {},", m.name, rust_type(m));
             }
             let _ = writeln!(o, "}}\n");
@@ -495,6 +220,7 @@ pub fn generate(files: &[LcmFile]) -> String {
                 } else {
                     c.value.clone()
                 };
+                write_doc(&mut o, "    ", &c.doc, Some(&lcm_const_decl(c)));
                 let _ = writeln!(o, "    pub const {}: {} = {};", c.name, rt, v);
             }
             let _ = writeln!(o, "\n    /// Bytes of the encoding, fingerprint included.");
@@ -514,6 +240,7 @@ pub fn generate(files: &[LcmFile]) -> String {
                 emit_encode(m, &mut o);
             }
             let _ = writeln!(o, "        Ok(())\n    }}\n");
+            let _ = writeln!(o, "    /// Encode into a new vector.");
             let _ = writeln!(o, "    pub fn encode(&self) -> Result<Vec<u8>, codec::EncodeError> {{");
             let _ = writeln!(o, "        let mut v = Vec::new();\n        self.encode_into(&mut v)?;\n        Ok(v)\n    }}\n");
             let _ = writeln!(o, "    /// Decode a whole message into `self`, reusing its vectors' capacity.");
@@ -525,6 +252,7 @@ pub fn generate(files: &[LcmFile]) -> String {
                 emit_decode(m, &mut o);
             }
             let _ = writeln!(o, "        r.finish()\n    }}\n");
+            let _ = writeln!(o, "    /// Decode a whole message (see `decode_into`).");
             let _ = writeln!(o, "    pub fn decode(buf: &[u8]) -> Result<Self, codec::DecodeError> {{");
             let _ = writeln!(o, "        let mut v = Self::default();\n        v.decode_into(buf)?;\n        Ok(v)\n    }}");
             let _ = writeln!(o, "}}\n");
@@ -537,4 +265,106 @@ pub fn generate(files: &[LcmFile]) -> String {
     }
     let _ = writeln!(o, "];");
     o
+}
+
+/// The member's declaration as written in LCM, e.g. `double y[num_outputs]`.
+fn lcm_decl(m: &Member) -> String {
+    let mut d = format!("{} {}", m.ty, m.name);
+    for dim in &m.dims {
+        match dim {
+            Dim::Const(n) => {
+                let _ = write!(d, "[{}]", n);
+            }
+            Dim::Var(v) => {
+                let _ = write!(d, "[{}]", v);
+            }
+        }
+    }
+    d
+}
+
+fn lcm_const_decl(c: &Const) -> String {
+    format!("const {} {} = {}", c.ty, c.name, c.value)
+}
+
+/// `///` lines: the comment text (Markdown link and HTML brackets escaped,
+/// so that rustdoc shows it as written), then the LCM declaration if given.
+fn write_doc(o: &mut String, pad: &str, doc: &[String], decl: Option<&str>) {
+    let mut lines: Vec<String> = doc.iter().map(|l| escape_doc(l)).collect();
+    while lines.last().is_some_and(|l| l.is_empty()) {
+        lines.pop();
+    }
+    if let Some(d) = decl {
+        if !lines.is_empty() {
+            lines.push(String::new());
+        }
+        lines.push(format!("LCM: `{}`.", d));
+    } else if !lines.is_empty() {
+        lines.insert(0, String::new());
+    }
+    for l in lines {
+        let sep = if l.is_empty() { "" } else { " " };
+        let _ = writeln!(o, "{}///{}{}", pad, sep, l);
+    }
+}
+
+fn escape_doc(line: &str) -> String {
+    let mut s = String::with_capacity(line.len());
+    for c in line.chars() {
+        if matches!(c, '[' | ']' | '<' | '>' | '\\') {
+            s.push('\\');
+        }
+        s.push(c);
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::parse::parse;
+
+    /// The doc lines right above the first line that starts with `item`.
+    fn doc_above(code: &str, item: &str) -> Vec<String> {
+        let lines: Vec<&str> = code.lines().collect();
+        let at = lines.iter().position(|l| l.trim_start().starts_with(item)).unwrap_or_else(|| panic!("no `{}`", item));
+        let mut doc: Vec<String> = lines[..at]
+            .iter()
+            .rev()
+            .take_while(|l| l.trim_start().starts_with("///") || l.trim_start().starts_with("#["))
+            .filter(|l| l.trim_start().starts_with("///"))
+            .map(|l| l.trim_start().to_string())
+            .collect();
+        doc.reverse();
+        doc
+    }
+
+    #[test]
+    fn lcm_comments_become_rust_docs() {
+        let src = "package p;\n// A sample,\n// in two lines.\nstruct sample_t {\n\
+                   \x20 const double GAIN = 2; // a <gain> [1]\n  int32_t n;\n  /* the values */\n\
+                   \x20 double y[n][3];  // in m\n}\n";
+        let code = generate(&[parse(src, "t.lcm").unwrap()]);
+        assert_eq!(
+            doc_above(&code, "pub struct Sample "),
+            ["/// LCM type `p.sample_t` (generated from its .lcm file).", "///", "/// A sample,", "/// in two lines."]
+        );
+        assert_eq!(doc_above(&code, "pub n:"), ["/// LCM: `int32_t n`."]);
+        assert_eq!(doc_above(&code, "pub y:"), ["/// the values", "/// in m", "///", "/// LCM: `double y[n][3]`."]);
+        assert_eq!(doc_above(&code, "pub const GAIN"), ["/// a \\<gain\\> \\[1\\]", "///", "/// LCM: `const double GAIN = 2`."]);
+        assert!(code.contains("pub const GAIN: f64 = 2.0;"));
+        assert!(code.contains("pub y: Vec<Vec<f64>>,"));
+    }
+
+    #[test]
+    fn names_types_and_the_type_table() {
+        let src = "package pk;\nstruct my_long_name_t { int64_t a; string s[a]; boolean b; }\nstruct x { byte c; }\n";
+        let code = generate(&[parse(src, "t.lcm").unwrap()]);
+        assert!(code.contains("pub struct MyLongName {"));
+        assert!(code.contains("pub struct X {"));
+        assert!(code.contains("pub s: Vec<String>,"));
+        assert!(code.contains("pub b: bool,"));
+        assert!(code.contains("pub const TYPE_NAME: &'static str = \"pk.my_long_name_t\";"));
+        assert!(code.contains("(\"pk.my_long_name_t\", MyLongName::FINGERPRINT),\n    (\"pk.x\", X::FINGERPRINT),\n];"));
+    }
 }
