@@ -1,8 +1,10 @@
-//! The build-time generator on every feature it supports (all primitive
-//! types, strings, constants, fixed, variable and multi-dimensional
-//! arrays; tests/lcmtypes/codec_test_t.lcm) against lcm-gen: fingerprint
-//! and constants (C, Python), and random messages that lcm-gen's Python
-//! code decodes to the same field values and re-encodes to the same bytes.
+//! The build-time generator (impactobs-lcmgen, lcmgen/) on every feature
+//! it supports (all primitive types, strings, constants, fixed, variable
+//! and multi-dimensional arrays; tests/lcmtypes/codec_test_t.lcm) against
+//! lcm-gen: fingerprint and constants (C, Python), and random messages that
+//! lcm-gen's Python code decodes to the same field values and re-encodes to
+//! the same bytes. Also: the node's generated types carry the `.lcm`
+//! comments as docs.
 
 mod common;
 
@@ -148,4 +150,29 @@ fn generator_matches_lcm_gen_on_every_supported_feature() {
     let mut bad = msgs.iter().find(|m| m.n > 0).unwrap().clone();
     bad.grid[0].pop();
     assert!(bad.encode().is_err());
+}
+
+/// Every `//` comment of lcmtypes/*.lcm after the `package` line is a doc
+/// line of the generated code, and each field's doc names its declaration.
+#[test]
+fn generated_types_carry_the_lcm_comments_as_docs() {
+    let code = std::fs::read_to_string(concat!(env!("OUT_DIR"), "/lcmtypes.rs")).unwrap();
+    let docs: Vec<&str> = code.lines().map(str::trim).filter(|l| l.starts_with("///")).collect();
+    let mut comments = 0;
+    for name in ["measurement_t", "state_estimate_t"] {
+        let src = std::fs::read_to_string(common::manifest_dir().join(format!("lcmtypes/{}.lcm", name))).unwrap();
+        for line in src.lines().skip_while(|l| !l.starts_with("package")).skip(1) {
+            if let Some((decl, comment)) = line.split_once("//") {
+                let want = format!("/// {}", comment.trim());
+                assert!(docs.contains(&want.as_str()), "{}.lcm: `{}` is not a doc line of the generated code", name, want);
+                comments += 1;
+                let decl = decl.trim().trim_end_matches(';').split_whitespace().collect::<Vec<_>>().join(" ");
+                if !decl.is_empty() {
+                    let want = format!("/// LCM: `{}`.", decl);
+                    assert!(docs.contains(&want.as_str()), "{}.lcm: no doc line `{}`", name, want);
+                }
+            }
+        }
+    }
+    assert!(comments > 0, "no comments found in lcmtypes/*.lcm");
 }
