@@ -6,7 +6,6 @@ use crate::fingerprint::{base_hash, fingerprint};
 use crate::parse::{Const, Dim, LcmFile, Member};
 use std::fmt::Write as _;
 
-
 fn rust_name(lcm_name: &str) -> String {
     let base = lcm_name.strip_suffix("_t").unwrap_or(lcm_name);
     base.split('_')

@@ -4,8 +4,8 @@
 //! `.lcm` comments become their doc comments.
 //!
 //! Layers, each using only those before it: [`lex`] (tokens and comments
-//! with positions) → [`parse`] (the syntax tree, with errors naming file
-//! and line) → [`fingerprint`] (lcm-gen's hash) and [`emit`] (the Rust
+//! with positions) → [`mod@parse`] (the syntax tree, with errors naming file
+//! and line) → [`mod@fingerprint`] (lcm-gen's hash) and [`emit`] (the Rust
 //! code, which needs the fingerprint).
 //!
 //! Supported: primitive members (int8_t .. int64_t, byte, float, double,
