@@ -82,7 +82,12 @@ fn json_answers_for_section_6_5_are_certified() {
         let keys: Vec<&str> = v.as_object().unwrap().keys().map(|s| s.as_str()).collect();
         let mut sorted = keys.clone();
         sorted.sort();
-        assert_eq!(sorted, ["certificate", "certified", "dt", "feasible", "gains", "mu", "noise", "objective", "observability", "observer"]);
+        assert_eq!(
+            sorted,
+            ["certificate", "certified", "dt", "feasible", "friction_channels", "gains", "mu", "noise", "objective", "observability", "observer"]
+        );
+        // The §6.5 models have no friction contacts.
+        assert_eq!(v["friction_channels"], 0, "{file}");
         assert_eq!(v["objective"], "small-gains");
         // For the LMI objectives every answer with gains is certified.
         assert_eq!(v["certified"], v["feasible"]);
@@ -207,4 +212,37 @@ fn kalman_objective_reports_certified_consistently() {
         }
     }
     println!("certified {}, uncertified {}", seen[0], seen[1]);
+}
+
+/// The chapter-7 oscillator has two Coulomb contacts: the extended design
+/// is made on the LCS with them as channels (docs/discrete-friction.md), so
+/// L2, L4, L6 get a row per constraint and friction contact, and the gains
+/// are certified on that LCS by the core's independent check.
+#[test]
+fn designs_on_a_friction_model_use_the_friction_channels() {
+    let path = model_path("thesis-oscillator.toml");
+    let out = run(&["--model", path.to_str().unwrap(), "--observer", "extended-passivity", "--dt", "1e-3", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    assert_eq!(v["friction_channels"], 2);
+    assert_eq!(v["certified"], true);
+    let model = impactobs_core::Model::from_file(&path).unwrap();
+    let lcs = DiscreteLcs::with_friction(&model, 1e-3);
+    let g = &v["gains"];
+    for name in ["L2", "L4", "L6"] {
+        assert_eq!(matrix(&g[name]).nrows(), 3, "{name}");
+    }
+    let gains = impactobs_core::observer::Gains {
+        l1: matrix(&g["L1"]),
+        l2: matrix(&g["L2"]),
+        l3: matrix(&g["L3"]),
+        l4: matrix(&g["L4"]),
+        l5: matrix(&g["L5"]),
+        l6: matrix(&g["L6"]),
+        p: matrix(&g["P"]),
+        mu: v["mu"].as_f64().unwrap(),
+        ..Default::default()
+    };
+    let cert = impactobs_core::analysis::certify(&lcs, impactobs_core::observer::ObserverKind::ExtendedPassivity, &gains);
+    assert!(cert.holds, "{:?}", cert.reason);
 }
