@@ -276,3 +276,31 @@ fn spring_mode_raises_the_tanwani_errors_but_does_not_split_them() {
     }
     split_within_structural_gap(&t);
 }
+
+/// Issue 9's must-shows on the default 100 s experiment: with the model's
+/// friction in the LCS and a model-error level for what is left (0.03 N),
+/// the Kalman-gain chapter-6 observers at Δt = 0.1 ms beat the open-loop
+/// simulation of the same run, and reach the goals (0.3 % with y = q,
+/// 0.5 % with y = q1 only), both without a contact signal.
+#[test]
+fn friction_aware_kalman_rows_beat_open_loop_with_y_q_and_y_q1() {
+    let q1 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("core/models/thesis-oscillator-q1.toml");
+    for (name, model, goal) in [("y = q", None, 0.003), ("y = q1", Some(q1), 0.005)] {
+        let dir = out_dir(&format!("compare-friction-kalman-{}", goal));
+        let mut args = vec!["--dt6", "1e-4", "--model-error", "0.03", "--out", dir.to_str().unwrap()];
+        if let Some(m) = &model {
+            args.extend(["--model", m.to_str().unwrap()]);
+        }
+        let out = run(&args);
+        assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
+        let t = table(&dir);
+        let sim = num(row(&t, "simulation"), "e_u_rel");
+        let kalman: Vec<&Value> = t["rows"].as_array().unwrap().iter().filter(|r| r["objective"] == "kalman").collect();
+        assert_eq!(kalman.len(), 2, "{name}: basic and extended Kalman rows");
+        for r in kalman {
+            let e = num(r, "e_u_rel");
+            println!("{name}: {} kalman at 0.1 ms: e_u^rel {:.3} % (simulation {:.3} %)", r["observer"], 100.0 * e, 100.0 * sim);
+            assert!(e < sim && e < goal, "{name}: {} e_u^rel {} vs simulation {} and goal {}", r["observer"], e, sim, goal);
+        }
+    }
+}
