@@ -334,17 +334,23 @@ def test_overflowing_inputs_fail_the_step_that_overflows(request, make_fmu, fixt
     o.log.clear()
     o.set({"y[1]": 1e308, "y[2]": -1e308, "f[1]": 1e308})
     failed_at = None
-    for k in range(5, 20):
+    # Observers that read only f (simulation, baumann-leine) carry the
+    # force into a spring: their state settles near f/k ~ 1e304, finite if
+    # absurd, so they must keep returning finite outputs; the others
+    # overflow and the step that does must fail.
+    for k in range(5, 2000):
         if o.status(o.slave.doStep, k * 1e-3, 1e-3) == ERROR:
             failed_at = k
             break
         assert all(math.isfinite(x) for x in o.slave.getReal(outs)), (kind, k)
-    assert failed_at is not None, kind
+    if failed_at is None:
+        assert max(abs(x) for x in o.slave.getReal(outs[:4])) > 1e300, kind
+        return
     msg = last_error(o)
-    # "non-finite" from the estimate checks; the open-loop simulation's
-    # midpoint force (f_prev + f)/2 ("not a finite number") and the
-    # deadbeat window's LCP data ("not finite") overflow first.
-    assert "finite" in msg, msg
+    # "non-finite" from the estimate checks, "not finite" from the deadbeat
+    # window's LCP data, "range of doubles" from an LCP whose solution is
+    # not representable.
+    assert "finite" in msg or "range of doubles" in msg, msg
     assert f"t = {failed_at * 1e-3}" in msg, msg
     if kind.startswith("tanwani"):
         assert failed_at == 5  # the very step that read y = 1e308
