@@ -99,6 +99,9 @@ pub fn run(args: Args) -> Result<(), String> {
     if kind == ObserverKind::ExtendedPassivity && !analysis::output_is_position_only(&model.output) {
         return Err("the extended observer needs a position-only output: measurement.output must have zero velocity columns".into());
     }
+    // The usable Δt range from the model's time scales, before any discrete
+    // model is built (1/Δt and Δt² overflow outside it).
+    design::check_model_dt(&model, kind, args.dt).map_err(|e| e.to_string())?;
     let opts = args.design.options()?;
     // With the model's friction contacts as LCS channels where that works
     // (the observer then predicts with friction), else the seed's (6.14).

@@ -8,9 +8,11 @@
 //! node and the FMU bundler design gains here, then build observers with
 //! [`build_observer`].
 
+mod limits;
 mod lmi;
 mod robust;
 
+pub use limits::{check_model_dt, model_dt_range, usable_dt_range, EXTENDED_DIRECTION_MIN, SCALED_RATE_MAX};
 pub use lmi::*;
 pub use robust::design_robust;
 

@@ -479,6 +479,10 @@ fn base_constraints(sys: &ScaledSystem, lay: &Layout, mu: f64, delta: f64, t_fix
 /// Designs gains for `kind` (passivity or extended-passivity) for `lcs`.
 /// Infeasibility is a result (`Outcome::Infeasible`), not an error.
 pub fn design(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<Design, DesignError> {
+    if kind.is_passivity_type() {
+        // Before anything is scaled by 1/Δt (crate::limits).
+        crate::limits::check_dt(lcs, kind)?;
+    }
     match opts.objective {
         Objective::Kalman => return design_kalman(lcs, kind, opts),
         Objective::Robust => return crate::robust::design_robust(lcs, kind, opts),
