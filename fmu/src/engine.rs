@@ -2,6 +2,7 @@
 //! or one observer of the core's observer API (observer FMU). Built at
 //! fmi2ExitInitializationMode (allocating), stepped without allocation.
 
+use crate::boundary::Failure;
 use crate::log::{Category, Logger};
 use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
@@ -9,14 +10,6 @@ use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError, Ob
 use impactobs_core::paoli_schatzman::{PaoliSchatzman, StepError};
 use impactobs_model_description::layout::{gain_prefix, gain_shape, GainField};
 use impactobs_model_description::{GainsFile, Parameters};
-
-/// Why a step did not complete.
-pub enum StepFail {
-    /// Nothing was computed (bad arguments); the instance is unchanged.
-    Refused(String),
-    /// The computation failed part-way; the instance is in error.
-    Failed(String),
-}
 
 pub struct PlantEngine {
     ps: PaoliSchatzman,
@@ -42,19 +35,19 @@ impl PlantEngine {
         contact: &mut [bool],
         log: &Logger,
         t0: f64,
-    ) -> Result<u64, (u64, StepFail)> {
+    ) -> Result<u64, (u64, Failure)> {
         perc.fill(0.0);
         contact.fill(false);
         for k in 0..substeps {
             if let Err(e) = self.ps.step(f) {
                 let fail = match e {
-                    StepError::BadInput(m) => StepFail::Refused(m),
-                    StepError::Contact(m) => StepFail::Failed(format!("Paoli-Schatzman step failed: {}", m)),
+                    StepError::BadInput(m) => Failure::Refused(m),
+                    StepError::Contact(m) => Failure::Failed(format!("Paoli-Schatzman step failed: {}", m)),
                 };
                 return Err((k, fail));
             }
             if self.ps.u().iter().chain(self.ps.q()).chain(self.ps.gaps()).any(|x| !x.is_finite()) {
-                return Err((k + 1, StepFail::Failed("the plant state became non-finite (inputs far too large?)".into())));
+                return Err((k + 1, Failure::Failed("the plant state became non-finite (inputs far too large?)".into())));
             }
             for (j, &p) in self.ps.percussion().iter().enumerate() {
                 perc[j] += p;
@@ -166,13 +159,13 @@ impl ObserverEngine {
 
     /// One observer step. A non-finite estimate is a failure of this step,
     /// whatever the core observer reports (finite but huge inputs overflow).
-    pub fn step(&mut self, sample: &Sample) -> Result<(), StepFail> {
+    pub fn step(&mut self, sample: &Sample) -> Result<(), Failure> {
         self.obs.step(sample).map_err(|e| match e {
-            ObserverError::BadSample(m) => StepFail::Refused(m),
-            e => StepFail::Failed(e.to_string()),
+            ObserverError::BadSample(m) => Failure::Refused(m),
+            e => Failure::Failed(e.to_string()),
         })?;
         if self.obs.q_hat().iter().chain(self.obs.u_hat()).any(|x| !x.is_finite()) {
-            return Err(StepFail::Failed(format!(
+            return Err(Failure::Failed(format!(
                 "the {} estimate became non-finite (measurements or inputs far too large for the model?)",
                 self.obs.kind()
             )));

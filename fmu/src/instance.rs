@@ -8,7 +8,8 @@
 //! [`TIME_RTOL`]·|T| + [`STEP_RTOL`]·u, and then runs N internal steps on
 //! the inputs held (N = 0: a residual step, no-op; N <= [`MAX_SUBSTEPS`]).
 
-use crate::engine::{Engine, ObserverEngine, PlantEngine, StepFail};
+pub use crate::boundary::{Failure, Mode, R};
+use crate::engine::{Engine, ObserverEngine, PlantEngine};
 use crate::ffi::*;
 use crate::log::{Category, Logger};
 use impactobs_core::observer::Sample;
@@ -17,63 +18,6 @@ use impactobs_model_description::layout::{Causality, FmuKind, Layout, Param, Par
 use impactobs_model_description::{guid, GainsFile, GAINS_RESOURCE, MODEL_RESOURCE};
 use std::ops::Range;
 use std::path::PathBuf;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    Instantiated = 0,
-    InitializationMode = 1,
-    StepComplete = 2,
-    StepFailed = 3,
-    Terminated = 4,
-    Error = 5,
-    Fatal = 6,
-}
-
-impl Mode {
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Instantiated => "instantiated",
-            Mode::InitializationMode => "initialization mode",
-            Mode::StepComplete => "step complete",
-            Mode::StepFailed => "step failed",
-            Mode::Terminated => "terminated",
-            Mode::Error => "error",
-            Mode::Fatal => "fatal",
-        }
-    }
-    pub fn from_u8(b: u8) -> Option<Mode> {
-        Some(match b {
-            0 => Mode::Instantiated,
-            1 => Mode::InitializationMode,
-            2 => Mode::StepComplete,
-            3 => Mode::StepFailed,
-            4 => Mode::Terminated,
-            _ => return None,
-        })
-    }
-}
-
-/// A call that did not succeed.
-pub struct Fail {
-    pub status: fmi2Status,
-    pub msg: String,
-    /// Move the instance to [`Mode::Error`] (the computation failed);
-    /// otherwise the call was refused and nothing changed.
-    pub to_error: bool,
-}
-
-impl Fail {
-    /// Bad arguments or a call in the wrong state: refused, instance unchanged.
-    pub fn refuse(msg: impl Into<String>) -> Fail {
-        Fail { status: fmi2Error, msg: msg.into(), to_error: false }
-    }
-    /// The computation failed; the instance is in error.
-    pub fn error(msg: impl Into<String>) -> Fail {
-        Fail { status: fmi2Error, msg: msg.into(), to_error: true }
-    }
-}
-
-pub type R<T = ()> = Result<T, Fail>;
 
 /// Value-reference ranges of the input and output blocks.
 #[derive(Clone, Debug, Default)]
@@ -253,20 +197,6 @@ impl Instance {
         Ok(inst)
     }
 
-    fn require(&self, fname: &str, allowed: &[Mode]) -> R {
-        if allowed.contains(&self.mode) {
-            Ok(())
-        } else {
-            let names: Vec<&str> = allowed.iter().map(|m| m.name()).collect();
-            Err(Fail::refuse(format!(
-                "{} is not allowed in state `{}` (allowed in: {})",
-                fname,
-                self.mode.name(),
-                names.join(", ")
-            )))
-        }
-    }
-
     /// Length of one internal step: h (plant) or dt (observer).
     fn unit(&self) -> f64 {
         match self.kind {
@@ -326,10 +256,10 @@ impl Instance {
 
     fn variable(&self, vr: fmi2ValueReference, ty: VarType) -> R<&impactobs_model_description::Variable> {
         let v = self.layout.get(vr).ok_or_else(|| {
-            Fail::refuse(format!("unknown value reference {} ({} has value references 0..{})", vr, self.kind.model_identifier(), self.layout.variables.len()))
+            Failure::Refused(format!("unknown value reference {} ({} has value references 0..{})", vr, self.kind.model_identifier(), self.layout.variables.len()))
         })?;
         if v.ty != ty {
-            return Err(Fail::refuse(format!("value reference {} (`{}`) is of type {:?}, not {:?}", vr, v.name, v.ty, ty)));
+            return Err(Failure::Refused(format!("value reference {} (`{}`) is of type {:?}, not {:?}", vr, v.name, v.ty, ty)));
         }
         Ok(v)
     }
@@ -342,10 +272,7 @@ impl Instance {
         })
     }
 
-    const GET_MODES: [Mode; 5] = [Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated, Mode::Error];
-
-    pub fn get(&mut self, fname: &str, vrs: &[fmi2ValueReference], ty: VarType, out: &mut dyn FnMut(usize, f64)) -> R {
-        self.require(fname, &Self::GET_MODES)?;
+    pub fn get(&mut self, vrs: &[fmi2ValueReference], ty: VarType, out: &mut dyn FnMut(usize, f64)) -> R {
         if self.mode == Mode::InitializationMode {
             self.initial_outputs();
         }
@@ -360,28 +287,27 @@ impl Instance {
     }
 
     /// Set values of type `ty`; all are checked before any is applied.
-    pub fn set(&mut self, fname: &str, vrs: &[fmi2ValueReference], ty: VarType, vals: &dyn Fn(usize) -> f64) -> R {
-        self.require(fname, &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete])?;
+    pub fn set(&mut self, vrs: &[fmi2ValueReference], ty: VarType, vals: &dyn Fn(usize) -> f64) -> R {
         let before_init = matches!(self.mode, Mode::Instantiated | Mode::InitializationMode);
         for (i, &vr) in vrs.iter().enumerate() {
             let v = self.variable(vr, ty)?;
             let x = vals(i);
             match (v.causality, v.role) {
                 (Causality::Output, _) => {
-                    return Err(Fail::refuse(format!("`{}` (value reference {}) is an output and cannot be set", v.name, vr)))
+                    return Err(Failure::Refused(format!("`{}` (value reference {}) is an output and cannot be set", v.name, vr)))
                 }
                 (Causality::Parameter, Role::Param(p)) => {
                     if !before_init {
-                        return Err(Fail::refuse(format!(
+                        return Err(Failure::Refused(format!(
                             "`{}` is a fixed parameter: set it before fmi2ExitInitializationMode (or fmi2Reset first)",
                             v.name
                         )));
                     }
-                    Parameters::check(p, x).map_err(|e| Fail::refuse(format!("`{}` = {} rejected: {}", v.name, x, e)))?;
+                    Parameters::check(p, x).map_err(|e| Failure::Refused(format!("`{}` = {} rejected: {}", v.name, x, e)))?;
                 }
                 _ => {
                     if !x.is_finite() {
-                        return Err(Fail::refuse(format!("input `{}` = {} rejected: inputs must be finite numbers", v.name, x)));
+                        return Err(Failure::Refused(format!("input `{}` = {} rejected: inputs must be finite numbers", v.name, x)));
                     }
                 }
             }
@@ -389,7 +315,7 @@ impl Instance {
         for (i, &vr) in vrs.iter().enumerate() {
             let x = vals(i);
             match self.layout.variables[vr as usize].role {
-                Role::Param(p) => self.params.set(p, x).map_err(Fail::refuse)?,
+                Role::Param(p) => self.params.set(p, x).map_err(Failure::Refused)?,
                 _ => self.io[vr as usize] = x,
             }
         }
@@ -397,13 +323,12 @@ impl Instance {
     }
 
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> R {
-        self.require("fmi2SetupExperiment", &[Mode::Instantiated])?;
         if !start.is_finite() {
-            return Err(Fail::refuse(format!("startTime {} is not finite", start)));
+            return Err(Failure::Refused(format!("startTime {} is not finite", start)));
         }
         if let Some(s) = stop {
             if !(s.is_finite() && s >= start) {
-                return Err(Fail::refuse(format!("stopTime {} must be finite and >= startTime {}", s, start)));
+                return Err(Failure::Refused(format!("stopTime {} must be finite and >= startTime {}", s, start)));
             }
         }
         self.start_time = start;
@@ -412,7 +337,6 @@ impl Instance {
     }
 
     pub fn enter_initialization_mode(&mut self) -> R {
-        self.require("fmi2EnterInitializationMode", &[Mode::Instantiated])?;
         self.mode = Mode::InitializationMode;
         self.initial_outputs();
         Ok(())
@@ -441,12 +365,11 @@ impl Instance {
     /// Validates the parameters and builds the engine. On failure the
     /// instance stays in initialization mode, so parameters can be fixed.
     pub fn exit_initialization_mode(&mut self) -> R {
-        self.require("fmi2ExitInitializationMode", &[Mode::InitializationMode])?;
         let engine = match self.build_engine() {
             Ok(e) => e,
             Err(e) => {
                 self.init_failed = true;
-                return Err(Fail::refuse(format!("initialisation failed: {}", e)));
+                return Err(Failure::Refused(format!("initialisation failed: {}", e)));
             }
         };
         self.init_failed = false;
@@ -465,10 +388,18 @@ impl Instance {
     /// is accepted and changes nothing: importers call it on their
     /// clean-up path before fmi2FreeInstance.
     pub fn terminate(&mut self) -> R {
-        if self.mode == Mode::Error || (self.mode == Mode::InitializationMode && self.init_failed) {
-            return Ok(());
+        match self.mode {
+            Mode::Error => return Ok(()),
+            Mode::InitializationMode if self.init_failed => return Ok(()),
+            Mode::InitializationMode => {
+                return Err(Failure::Refused(
+                    "fmi2Terminate is not allowed in state `initialization mode` (allowed in: step complete, error; \
+                     in initialization mode only after a failed fmi2ExitInitializationMode, as a no-op)"
+                        .into(),
+                ))
+            }
+            _ => {}
         }
-        self.require("fmi2Terminate", &[Mode::StepComplete, Mode::StepFailed, Mode::Error])?;
         self.mode = Mode::Terminated;
         Ok(())
     }
@@ -476,10 +407,6 @@ impl Instance {
     /// fmi2Reset: back to the state right after fmi2Instantiate (default
     /// parameters and inputs); debug-logging settings are kept.
     pub fn reset(&mut self) -> R {
-        self.require(
-            "fmi2Reset",
-            &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated, Mode::Error],
-        )?;
         self.params = self.base.clone();
         self.io.copy_from_slice(&self.io_start);
         self.engine = None;
@@ -510,10 +437,10 @@ impl Instance {
         let unit = self.unit();
         let now = self.time();
         if !(h > 0.0 && h.is_finite()) {
-            return Err(Fail::refuse(format!("communicationStepSize must be positive and finite, got {:e}", h)));
+            return Err(Failure::Refused(format!("communicationStepSize must be positive and finite, got {:e}", h)));
         }
         if !t.is_finite() || (t - now).abs() > self.time_tol(now) {
-            return Err(Fail::refuse(format!(
+            return Err(Failure::Refused(format!(
                 "currentCommunicationPoint {} does not match the FMU time {} (steps must follow each other without gaps)",
                 t, now
             )));
@@ -521,7 +448,7 @@ impl Instance {
         let ratio = (t + h - now) / unit;
         let n = ratio.round().max(0.0);
         if n > MAX_SUBSTEPS as f64 {
-            return Err(Fail::refuse(format!(
+            return Err(Failure::Refused(format!(
                 "communicationStepSize {} is {:e} internal steps of {}; at most {:e} are allowed in one doStep \
                  (a doStep cannot be cancelled, so its length is bounded): split it into steps of at most {} s",
                 h,
@@ -537,7 +464,7 @@ impl Instance {
                 FmuKind::Plant => "the internal step h",
                 FmuKind::Observer => "the observer step dt",
             };
-            return Err(Fail::refuse(format!(
+            return Err(Failure::Refused(format!(
                 "communicationStepSize {} is not a whole multiple of {} = {} (it is {} of them); \
                  use a multiple of it (or set that parameter before initialisation)",
                 h, what, unit, h / unit
@@ -545,14 +472,13 @@ impl Instance {
         }
         if let Some(stop) = self.stop_time {
             if end > stop + self.time_tol(stop) {
-                return Err(Fail::refuse(format!("the step to t = {} would pass stopTime = {}", end, stop)));
+                return Err(Failure::Refused(format!("the step to t = {} would pass stopTime = {}", end, stop)));
             }
         }
         Ok(n as u64)
     }
 
     pub fn do_step(&mut self, t: f64, h: f64) -> R {
-        self.require("fmi2DoStep", &[Mode::StepComplete])?;
         let n = self.substeps(t, h)?;
         let now = self.time();
         if n == 0 {
@@ -583,9 +509,9 @@ impl Instance {
                     Err((done, fail)) => {
                         self.steps += done;
                         return Err(match fail {
-                            StepFail::Refused(m) if done == 0 => Fail::refuse(m),
-                            StepFail::Refused(m) | StepFail::Failed(m) => {
-                                Fail::error(format!("doStep at t = {} failed after {} of {} internal steps: {}", now, done, n, m))
+                            Failure::Refused(m) if done == 0 => Failure::Refused(m),
+                            Failure::Refused(m) | Failure::Failed(m) => {
+                                Failure::Failed(format!("doStep at t = {} failed after {} of {} internal steps: {}", now, done, n, m))
                             }
                         });
                     }
@@ -613,14 +539,14 @@ impl Instance {
                 for k in 0..n {
                     let tk = now + k as f64 * self.params.dt;
                     e.step(&sample).map_err(|f| match f {
-                        StepFail::Refused(m) if k == 0 => Fail::refuse(m),
-                        StepFail::Refused(m) | StepFail::Failed(m) => Fail::error(format!("observer step at t = {} failed: {}", tk, m)),
+                        Failure::Refused(m) if k == 0 => Failure::Refused(m),
+                        Failure::Refused(m) | Failure::Failed(m) => Failure::Failed(format!("observer step at t = {} failed: {}", tk, m)),
                     })?;
                     self.steps += 1;
                     self.samples += 1;
                 }
             }
-            None => return Err(Fail::error("internal: no engine in step-complete state")),
+            None => return Err(Failure::Failed("internal: no engine in step-complete state".into())),
         }
         if self.kind == FmuKind::Plant {
             self.samples += 1;
@@ -632,10 +558,6 @@ impl Instance {
     // ------------------------------------------------------------ FMU state
 
     pub fn snapshot(&mut self) -> R<Snapshot> {
-        self.require(
-            "fmi2GetFMUstate",
-            &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated],
-        )?;
         let mut engine = None;
         match self.engine.as_mut() {
             Some(Engine::Plant(e)) => {
@@ -667,16 +589,12 @@ impl Instance {
 
     /// Restores a snapshot; all-or-nothing.
     pub fn restore(&mut self, s: &Snapshot) -> R {
-        self.require(
-            "fmi2SetFMUstate",
-            &[Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete, Mode::StepFailed, Mode::Terminated, Mode::Error],
-        )?;
-        s.check_fits(self).map_err(Fail::refuse)?;
+        s.check_fits(self).map_err(Failure::Refused)?;
         let mut params = self.params.clone();
         let mut pi = 0;
         for v in &self.layout.variables {
             if let Role::Param(p) = v.role {
-                params.set(p, s.params[pi]).map_err(|e| Fail::refuse(format!("FMU state: parameter `{}`: {}", v.name, e)))?;
+                params.set(p, s.params[pi]).map_err(|e| Failure::Refused(format!("FMU state: parameter `{}`: {}", v.name, e)))?;
                 pi += 1;
             }
         }
@@ -692,7 +610,7 @@ impl Instance {
                     Ok(e) => e,
                     Err(m) => {
                         self.params = old_params;
-                        return Err(Fail::refuse(format!("FMU state: cannot rebuild the engine: {}", m)));
+                        return Err(Failure::Refused(format!("FMU state: cannot rebuild the engine: {}", m)));
                     }
                 }
             };
@@ -706,7 +624,7 @@ impl Instance {
                     self.engine = Some(e);
                 }
                 self.params = old_params;
-                return Err(Fail::refuse(format!("FMU state: {}", m)));
+                return Err(Failure::Refused(format!("FMU state: {}", m)));
             }
             engine = Some(e);
         }
@@ -772,7 +690,7 @@ impl Snapshot {
         if self.params.len() != inst.num_params() || self.io.len() != inst.io_len() || self.perc.len() != inst.constraints() || self.contact.len() != inst.constraints() {
             return Err("the FMU state does not fit this FMU's variables".into());
         }
-        if self.engine.is_some() != matches!(self.mode, Mode::StepComplete | Mode::StepFailed | Mode::Terminated) {
+        if self.engine.is_some() != matches!(self.mode, Mode::StepComplete | Mode::Terminated) {
             return Err("the FMU state is inconsistent (engine data does not match its mode)".into());
         }
         Ok(())

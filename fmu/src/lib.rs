@@ -14,20 +14,24 @@
 //! timing of outputs relative to inputs and the logging categories.
 #![allow(non_snake_case, non_upper_case_globals, clippy::missing_safety_doc, clippy::not_unsafe_ptr_arg_deref)]
 
+pub mod boundary;
 pub mod engine;
 pub mod ffi;
 pub mod instance;
 pub mod log;
 pub mod state;
 
+use boundary::{check, rules, Failure, Mode, Rule, R};
 use ffi::*;
 use impactobs_model_description::layout::VarType;
-use instance::{Fail, Instance, Mode, Snapshot, R};
+use instance::{Instance, Snapshot};
 use log::{Category, Logger};
 use std::ffi::CStr;
 use std::os::raw::c_char;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
+/// # Safety
+/// `p` is NULL or a NUL-terminated string that outlives the call.
 unsafe fn cstr<'a>(p: fmi2String) -> Option<&'a str> {
     if p.is_null() {
         None
@@ -36,21 +40,25 @@ unsafe fn cstr<'a>(p: fmi2String) -> Option<&'a str> {
     }
 }
 
-unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], Fail> {
+/// # Safety
+/// `p` is NULL or points to `n` valid `T` (what the FMI caller promises).
+unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> R<&'a [T]> {
     if n == 0 {
         Ok(&[])
     } else if p.is_null() {
-        Err(Fail::refuse(format!("{} is NULL but its length is {}", what, n)))
+        Err(Failure::Refused(format!("{} is NULL but its length is {}", what, n)))
     } else {
         Ok(std::slice::from_raw_parts(p, n))
     }
 }
 
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Result<&'a mut [T], Fail> {
+/// # Safety
+/// As [`slice`], and nothing else refers to the `n` values during the call.
+unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> R<&'a mut [T]> {
     if n == 0 {
         Ok(&mut [])
     } else if p.is_null() {
-        Err(Fail::refuse(format!("{} is NULL but its length is {}", what, n)))
+        Err(Failure::Refused(format!("{} is NULL but its length is {}", what, n)))
     } else {
         Ok(std::slice::from_raw_parts_mut(p, n))
     }
@@ -66,67 +74,132 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-/// Runs `f` on the instance behind `c`: null check, panic barrier, logging
-/// of failures with their status, and the move to the error state.
-fn call(c: fmi2Component, fname: &'static str, f: impl FnOnce(&mut Instance) -> R) -> fmi2Status {
+/// Runs `f` on the instance behind `c`: null check, panic barrier, the
+/// state check of [`boundary::check`], logging of failures with their
+/// status, and the move to the error state when the computation failed.
+///
+/// # Safety
+/// `c` is NULL or a component from fmi2Instantiate not yet freed, and no
+/// other call on it runs at the same time (FMI 2.0: an importer calls an
+/// instance from one thread at a time).
+unsafe fn call(c: fmi2Component, rule: Rule, f: impl FnOnce(&mut Instance) -> R) -> fmi2Status {
     if c.is_null() {
         return fmi2Error;
     }
     let ptr = c as *mut Instance;
     let result = catch_unwind(AssertUnwindSafe(|| {
-        let inst = unsafe { &mut *ptr };
+        let inst = &mut *ptr;
         if inst.mode == Mode::Fatal {
-            return Err(Fail { status: fmi2Fatal, msg: "the instance had a fatal error; only fmi2FreeInstance is allowed".into(), to_error: false });
+            inst.log.status(fmi2Fatal, &format!("{}: the instance had a fatal error; only fmi2FreeInstance is allowed", rule.name));
+            return fmi2Fatal;
         }
         if inst.debug_calls() {
-            inst.log.log(fmi2OK, Category::Calls, fname);
+            inst.log.log(fmi2OK, Category::Calls, rule.name);
         }
-        f(inst)
-    }));
-    let inst = unsafe { &mut *ptr };
-    match result {
-        Ok(Ok(())) => fmi2OK,
-        Ok(Err(fail)) => {
-            inst.log.status(fail.status, &format!("{}: {}", fname, fail.msg));
-            if fail.to_error {
-                inst.mode = Mode::Error;
+        match check(rule, inst.mode).and_then(|()| f(inst)) {
+            Ok(()) => fmi2OK,
+            Err(fail) => {
+                inst.log.status(fail.status(), &format!("{}: {}", rule.name, fail.message()));
+                if let Failure::Failed(_) = fail {
+                    inst.mode = Mode::Error;
+                }
+                fail.status()
             }
-            fail.status
         }
-        Err(p) => {
-            inst.mode = Mode::Fatal;
-            inst.log.status(fmi2Fatal, &format!("{}: internal error: {}", fname, panic_text(p.as_ref())));
-            fmi2Fatal
-        }
+    }));
+    result.unwrap_or_else(|p| {
+        let inst = &mut *ptr;
+        inst.mode = Mode::Fatal;
+        inst.log.status(fmi2Fatal, &format!("{}: internal error: {}", rule.name, panic_text(p.as_ref())));
+        fmi2Fatal
+    })
+}
+
+/// Exports `$name` under its C name. The unit-test build checks at compile
+/// time that it has the type of the header's typedef `$ty`
+/// (fmi2FunctionTypes.h through fmi-sys; see ffi.rs).
+macro_rules! export {
+    (fn $name:ident: $ty:ident ($($arg:ident: $at:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        #[doc = concat!("`", stringify!($name), "` of FMI 2.0 Co-Simulation (see fmu/README.md).")]
+        ///
+        /// # Safety
+        /// The FMI 2.0 preconditions: pointer arguments are NULL or valid
+        /// for the lengths passed, a component comes from fmi2Instantiate
+        /// and is not yet freed, and one instance is called from one
+        /// thread at a time.
+        #[no_mangle]
+        pub unsafe extern "C" fn $name($($arg: $at),*) $(-> $ret)? $body
+        #[cfg(test)]
+        const _: fmi_sys::fmi2::$ty = Some($name);
+    };
+}
+
+/// An exported function on one instance: `$body` runs on `inst` through
+/// [`call`], after the state check of the function's rule in the table.
+macro_rules! on_instance {
+    (fn $name:ident: $ty:ident (c $(, $arg:ident: $at:ty)* $(,)?) |$inst:pat_param| $body:expr) => {
+        export!(fn $name: $ty(c: fmi2Component $(, $arg: $at)*) -> fmi2Status {
+            // SAFETY: `c` is passed on under the precondition of `export!`,
+            // which is what `call` needs.
+            call(c, rules::$name, |$inst| $body)
+        });
+    };
+}
+
+/// The get and set entry points of one variable type: a C value `$x`
+/// becomes the instance's f64 by `$from_c`, and back by `$to_c`.
+macro_rules! get_set {
+    ($get:ident: $gty:ident, $set:ident: $sty:ident, $c:ty, $vt:expr, to_c |$x:ident| $to_c:expr, from_c |$v:ident| $from_c:expr) => {
+        on_instance!(fn $get: $gty(c, vr: *const fmi2ValueReference, nvr: usize, value: *mut $c) |inst| {
+            // SAFETY: `vr` and `value` hold `nvr` elements (precondition of `export!`).
+            let vrs = unsafe { slice(vr, nvr, "vr")? };
+            let out = unsafe { slice_mut(value, nvr, "value")? };
+            inst.get(vrs, $vt, &mut |i, $x| out[i] = $to_c)
+        });
+        on_instance!(fn $set: $sty(c, vr: *const fmi2ValueReference, nvr: usize, value: *const $c) |inst| {
+            // SAFETY: as for the getter.
+            let vrs = unsafe { slice(vr, nvr, "vr")? };
+            let vals = unsafe { slice(value, nvr, "value")? };
+            inst.set(vrs, $vt, &|i| {
+                let $v = vals[i];
+                $from_c
+            })
+        });
+    };
+    (strings $get:ident: $gty:ident, $set:ident: $sty:ident) => {
+        on_instance!(fn $get: $gty(c, vr: *const fmi2ValueReference, nvr: usize, _value: *mut fmi2String) |_inst| no_strings(vr, nvr));
+        on_instance!(fn $set: $sty(c, vr: *const fmi2ValueReference, nvr: usize, _value: *const fmi2String) |_inst| no_strings(vr, nvr));
+    };
+}
+
+/// The FMU has no String variables: any value reference is refused.
+unsafe fn no_strings(vr: *const fmi2ValueReference, nvr: usize) -> R {
+    match slice(vr, nvr, "vr")?.first() {
+        None => Ok(()),
+        Some(v) => Err(Failure::Refused(format!("value reference {} is not a String variable (this FMU has none)", v))),
     }
 }
 
 // ------------------------------------------------------------------ common
 
-#[no_mangle]
-pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+export!(fn fmi2GetTypesPlatform: fmi2GetTypesPlatformTYPE() -> *const c_char {
     c"default".as_ptr()
-}
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2GetVersion() -> *const c_char {
+export!(fn fmi2GetVersion: fmi2GetVersionTYPE() -> *const c_char {
     c"2.0".as_ptr()
-}
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2SetDebugLogging(c: fmi2Component, loggingOn: fmi2Boolean, nCategories: usize, categories: *const fmi2String) -> fmi2Status {
-    call(c, "fmi2SetDebugLogging", |inst| {
-        let cats = unsafe { slice(categories, nCategories, "categories")? };
-        let mut names = Vec::with_capacity(cats.len());
-        for &p in cats {
-            names.push(unsafe { cstr(p) }.ok_or_else(|| Fail::refuse("a category name is NULL or not UTF-8"))?);
-        }
-        inst.log.set_debug_logging(loggingOn != fmi2False, &names).map_err(Fail::refuse)
-    })
-}
+on_instance!(fn fmi2SetDebugLogging: fmi2SetDebugLoggingTYPE(c, loggingOn: fmi2Boolean, nCategories: usize, categories: *const fmi2String) |inst| {
+    let cats = slice(categories, nCategories, "categories")?;
+    let mut names = Vec::with_capacity(cats.len());
+    for &p in cats {
+        names.push(cstr(p).ok_or_else(|| Failure::Refused("a category name is NULL or not UTF-8".into()))?);
+    }
+    inst.log.set_debug_logging(loggingOn != fmi2False, &names).map_err(Failure::Refused)
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2Instantiate(
+export!(fn fmi2Instantiate: fmi2InstantiateTYPE(
     instanceName: fmi2String,
     fmuType: fmi2Type,
     fmuGUID: fmi2String,
@@ -136,15 +209,15 @@ pub extern "C" fn fmi2Instantiate(
     loggingOn: fmi2Boolean,
 ) -> fmi2Component {
     let r = catch_unwind(AssertUnwindSafe(|| {
-        let callbacks = unsafe { functions.as_ref() }.copied();
-        let name = unsafe { cstr(instanceName) }.unwrap_or("");
+        let callbacks = functions.as_ref().copied();
+        let name = cstr(instanceName).unwrap_or("");
         let err_log = Logger::new(callbacks.as_ref(), name, loggingOn != fmi2False);
-        let Some(guid) = (unsafe { cstr(fmuGUID) }) else {
+        let Some(guid) = cstr(fmuGUID) else {
             err_log.status(fmi2Error, "fmi2Instantiate: fmuGUID is NULL or not UTF-8");
             return std::ptr::null_mut();
         };
         let log = Logger::new(callbacks.as_ref(), name, loggingOn != fmi2False);
-        match Instance::new(name, fmuType, guid, unsafe { cstr(fmuResourceLocation) }, log) {
+        match Instance::new(name, fmuType, guid, cstr(fmuResourceLocation), log) {
             Ok(inst) => Box::into_raw(Box::new(inst)) as fmi2Component,
             Err(e) => {
                 err_log.status(fmi2Error, &format!("fmi2Instantiate: {}", e));
@@ -153,354 +226,200 @@ pub extern "C" fn fmi2Instantiate(
         }
     }));
     r.unwrap_or(std::ptr::null_mut())
-}
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2FreeInstance(c: fmi2Component) {
+export!(fn fmi2FreeInstance: fmi2FreeInstanceTYPE(c: fmi2Component) {
     if c.is_null() {
         return;
     }
-    let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(c as *mut Instance) })));
-}
+    let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(c as *mut Instance))));
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2SetupExperiment(
-    c: fmi2Component,
+on_instance!(fn fmi2SetupExperiment: fmi2SetupExperimentTYPE(
+    c,
     _toleranceDefined: fmi2Boolean,
     _tolerance: fmi2Real,
     startTime: fmi2Real,
     stopTimeDefined: fmi2Boolean,
     stopTime: fmi2Real,
-) -> fmi2Status {
-    call(c, "fmi2SetupExperiment", |inst| inst.setup_experiment(startTime, (stopTimeDefined != fmi2False).then_some(stopTime)))
-}
+) |inst| inst.setup_experiment(startTime, (stopTimeDefined != fmi2False).then_some(stopTime)));
 
-#[no_mangle]
-pub extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
-    call(c, "fmi2EnterInitializationMode", |inst| inst.enter_initialization_mode())
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
-    call(c, "fmi2ExitInitializationMode", |inst| inst.exit_initialization_mode())
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
-    call(c, "fmi2Terminate", |inst| inst.terminate())
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
-    call(c, "fmi2Reset", |inst| inst.reset())
-}
+on_instance!(fn fmi2EnterInitializationMode: fmi2EnterInitializationModeTYPE(c) |inst| inst.enter_initialization_mode());
+on_instance!(fn fmi2ExitInitializationMode: fmi2ExitInitializationModeTYPE(c) |inst| inst.exit_initialization_mode());
+on_instance!(fn fmi2Terminate: fmi2TerminateTYPE(c) |inst| inst.terminate());
+on_instance!(fn fmi2Reset: fmi2ResetTYPE(c) |inst| inst.reset());
 
 // ------------------------------------------------------------ get and set
 
-#[no_mangle]
-pub extern "C" fn fmi2GetReal(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *mut fmi2Real) -> fmi2Status {
-    call(c, "fmi2GetReal", |inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        let out = unsafe { slice_mut(value, nvr, "value")? };
-        inst.get("fmi2GetReal", vrs, VarType::Real, &mut |i, x| out[i] = x)
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2GetInteger(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *mut fmi2Integer) -> fmi2Status {
-    call(c, "fmi2GetInteger", |inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        let out = unsafe { slice_mut(value, nvr, "value")? };
-        inst.get("fmi2GetInteger", vrs, VarType::Integer, &mut |i, x| out[i] = x as fmi2Integer)
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2GetBoolean(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *mut fmi2Boolean) -> fmi2Status {
-    call(c, "fmi2GetBoolean", |inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        let out = unsafe { slice_mut(value, nvr, "value")? };
-        inst.get("fmi2GetBoolean", vrs, VarType::Boolean, &mut |i, x| out[i] = if x != 0.0 { fmi2True } else { fmi2False })
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2GetString(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, _value: *mut fmi2String) -> fmi2Status {
-    call(c, "fmi2GetString", |_inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        match vrs.first() {
-            None => Ok(()),
-            Some(v) => Err(Fail::refuse(format!("value reference {} is not a String variable (this FMU has none)", v))),
-        }
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2SetReal(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *const fmi2Real) -> fmi2Status {
-    call(c, "fmi2SetReal", |inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        let vals = unsafe { slice(value, nvr, "value")? };
-        inst.set("fmi2SetReal", vrs, VarType::Real, &|i| vals[i])
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2SetInteger(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *const fmi2Integer) -> fmi2Status {
-    call(c, "fmi2SetInteger", |inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        let vals = unsafe { slice(value, nvr, "value")? };
-        inst.set("fmi2SetInteger", vrs, VarType::Integer, &|i| vals[i] as f64)
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2SetBoolean(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, value: *const fmi2Boolean) -> fmi2Status {
-    call(c, "fmi2SetBoolean", |inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        let vals = unsafe { slice(value, nvr, "value")? };
-        inst.set("fmi2SetBoolean", vrs, VarType::Boolean, &|i| if vals[i] != fmi2False { 1.0 } else { 0.0 })
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2SetString(c: fmi2Component, vr: *const fmi2ValueReference, nvr: usize, _value: *const fmi2String) -> fmi2Status {
-    call(c, "fmi2SetString", |_inst| {
-        let vrs = unsafe { slice(vr, nvr, "vr")? };
-        match vrs.first() {
-            None => Ok(()),
-            Some(v) => Err(Fail::refuse(format!("value reference {} is not a String variable (this FMU has none)", v))),
-        }
-    })
-}
+get_set!(fmi2GetReal: fmi2GetRealTYPE, fmi2SetReal: fmi2SetRealTYPE, fmi2Real, VarType::Real, to_c |x| x, from_c |v| v);
+get_set!(
+    fmi2GetInteger: fmi2GetIntegerTYPE, fmi2SetInteger: fmi2SetIntegerTYPE, fmi2Integer, VarType::Integer,
+    to_c |x| x as fmi2Integer, from_c |v| v as f64
+);
+get_set!(
+    fmi2GetBoolean: fmi2GetBooleanTYPE, fmi2SetBoolean: fmi2SetBooleanTYPE, fmi2Boolean, VarType::Boolean,
+    to_c |x| if x != 0.0 { fmi2True } else { fmi2False }, from_c |v| if v != fmi2False { 1.0 } else { 0.0 }
+);
+get_set!(strings fmi2GetString: fmi2GetStringTYPE, fmi2SetString: fmi2SetStringTYPE);
 
 // --------------------------------------------------------------- FMU state
 
-fn state_ref<'a>(s: fmi2FMUstate) -> Result<&'a Snapshot, Fail> {
+/// # Safety
+/// `s` is NULL or an FMU state this library handed out and not yet freed.
+unsafe fn state_ref<'a>(s: fmi2FMUstate) -> R<&'a Snapshot> {
     if s.is_null() {
-        return Err(Fail::refuse("FMUstate is NULL"));
+        return Err(Failure::Refused("FMUstate is NULL".into()));
     }
-    Ok(unsafe { &*(s as *const Snapshot) })
+    Ok(&*(s as *const Snapshot))
 }
 
-#[no_mangle]
-pub extern "C" fn fmi2GetFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
-    call(c, "fmi2GetFMUstate", |inst| {
-        if FMUstate.is_null() {
-            return Err(Fail::refuse("FMUstate is NULL"));
-        }
-        let snap = inst.snapshot()?;
-        unsafe {
-            let slot = &mut *FMUstate;
-            if slot.is_null() {
-                *slot = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
-            } else {
-                // A state this instance handed out before: overwrite it in place.
-                *(*slot as *mut Snapshot) = snap;
-            }
-        }
-        Ok(())
-    })
+/// Stores `snap` in `*slot`: a new FMU state if `*slot` is NULL, else in
+/// place of the one this library handed out before.
+///
+/// # Safety
+/// `slot` is NULL or valid; `*slot` is NULL or from this library, not freed.
+unsafe fn store(slot: *mut fmi2FMUstate, snap: Snapshot) -> R {
+    if slot.is_null() {
+        return Err(Failure::Refused("FMUstate is NULL".into()));
+    }
+    let slot = &mut *slot;
+    if slot.is_null() {
+        *slot = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
+    } else {
+        *(*slot as *mut Snapshot) = snap;
+    }
+    Ok(())
 }
 
-#[no_mangle]
-pub extern "C" fn fmi2SetFMUstate(c: fmi2Component, FMUstate: fmi2FMUstate) -> fmi2Status {
-    call(c, "fmi2SetFMUstate", |inst| {
-        let s = state_ref(FMUstate)?;
-        inst.restore(s)
-    })
-}
+on_instance!(fn fmi2GetFMUstate: fmi2GetFMUstateTYPE(c, FMUstate: *mut fmi2FMUstate) |inst| {
+    if FMUstate.is_null() {
+        return Err(Failure::Refused("FMUstate is NULL".into()));
+    }
+    let snap = inst.snapshot()?;
+    store(FMUstate, snap)
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2FreeFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
-    call(c, "fmi2FreeFMUstate", |_inst| {
-        if FMUstate.is_null() {
-            return Err(Fail::refuse("FMUstate is NULL"));
-        }
-        unsafe {
-            let slot = &mut *FMUstate;
-            if !slot.is_null() {
-                drop(Box::from_raw(*slot as *mut Snapshot));
-                *slot = std::ptr::null_mut();
-            }
-        }
-        Ok(())
-    })
-}
+on_instance!(fn fmi2SetFMUstate: fmi2SetFMUstateTYPE(c, FMUstate: fmi2FMUstate) |inst| inst.restore(state_ref(FMUstate)?));
 
-#[no_mangle]
-pub extern "C" fn fmi2SerializedFMUstateSize(c: fmi2Component, FMUstate: fmi2FMUstate, size: *mut usize) -> fmi2Status {
-    call(c, "fmi2SerializedFMUstateSize", |_inst| {
-        let s = state_ref(FMUstate)?;
-        if size.is_null() {
-            return Err(Fail::refuse("size is NULL"));
-        }
-        unsafe { *size = state::serialize(s).len() };
-        Ok(())
-    })
-}
+on_instance!(fn fmi2FreeFMUstate: fmi2FreeFMUstateTYPE(c, FMUstate: *mut fmi2FMUstate) |_inst| {
+    if FMUstate.is_null() {
+        return Err(Failure::Refused("FMUstate is NULL".into()));
+    }
+    let slot = &mut *FMUstate;
+    if !slot.is_null() {
+        drop(Box::from_raw(*slot as *mut Snapshot));
+        *slot = std::ptr::null_mut();
+    }
+    Ok(())
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2SerializeFMUstate(c: fmi2Component, FMUstate: fmi2FMUstate, serializedState: *mut fmi2Byte, size: usize) -> fmi2Status {
-    call(c, "fmi2SerializeFMUstate", |_inst| {
-        let s = state_ref(FMUstate)?;
-        let bytes = state::serialize(s);
-        if size < bytes.len() {
-            return Err(Fail::refuse(format!("buffer of {} bytes is too small; fmi2SerializedFMUstateSize says {}", size, bytes.len())));
-        }
-        let out = unsafe { slice_mut(serializedState as *mut u8, bytes.len(), "serializedState")? };
-        out.copy_from_slice(&bytes);
-        Ok(())
-    })
-}
+on_instance!(fn fmi2SerializedFMUstateSize: fmi2SerializedFMUstateSizeTYPE(c, FMUstate: fmi2FMUstate, size: *mut usize) |_inst| {
+    let s = state_ref(FMUstate)?;
+    if size.is_null() {
+        return Err(Failure::Refused("size is NULL".into()));
+    }
+    *size = state::serialize(s).len();
+    Ok(())
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2DeSerializeFMUstate(c: fmi2Component, serializedState: *const fmi2Byte, size: usize, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
-    call(c, "fmi2DeSerializeFMUstate", |inst| {
-        if FMUstate.is_null() {
-            return Err(Fail::refuse("FMUstate is NULL"));
-        }
-        let bytes = unsafe { slice(serializedState as *const u8, size, "serializedState")? };
-        let snap = state::deserialize(bytes).map_err(Fail::refuse)?;
-        if snap.guid != inst.guid {
-            return Err(Fail::refuse(format!("the serialized state belongs to an FMU with GUID {}, this one is {}", snap.guid, inst.guid)));
-        }
-        unsafe {
-            let slot = &mut *FMUstate;
-            if slot.is_null() {
-                *slot = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
-            } else {
-                *(*slot as *mut Snapshot) = snap;
-            }
-        }
-        Ok(())
-    })
-}
+on_instance!(fn fmi2SerializeFMUstate: fmi2SerializeFMUstateTYPE(c, FMUstate: fmi2FMUstate, serializedState: *mut fmi2Byte, size: usize) |_inst| {
+    let s = state_ref(FMUstate)?;
+    let bytes = state::serialize(s);
+    if size < bytes.len() {
+        return Err(Failure::Refused(format!("buffer of {} bytes is too small; fmi2SerializedFMUstateSize says {}", size, bytes.len())));
+    }
+    let out = slice_mut(serializedState as *mut u8, bytes.len(), "serializedState")?;
+    out.copy_from_slice(&bytes);
+    Ok(())
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2GetDirectionalDerivative(
-    c: fmi2Component,
+on_instance!(fn fmi2DeSerializeFMUstate: fmi2DeSerializeFMUstateTYPE(c, serializedState: *const fmi2Byte, size: usize, FMUstate: *mut fmi2FMUstate) |inst| {
+    if FMUstate.is_null() {
+        return Err(Failure::Refused("FMUstate is NULL".into()));
+    }
+    let bytes = slice(serializedState as *const u8, size, "serializedState")?;
+    let snap = state::deserialize(bytes).map_err(Failure::Refused)?;
+    if snap.guid != inst.guid {
+        return Err(Failure::Refused(format!("the serialized state belongs to an FMU with GUID {}, this one is {}", snap.guid, inst.guid)));
+    }
+    store(FMUstate, snap)
+});
+
+on_instance!(fn fmi2GetDirectionalDerivative: fmi2GetDirectionalDerivativeTYPE(
+    c,
     _vUnknown_ref: *const fmi2ValueReference,
     _nUnknown: usize,
     _vKnown_ref: *const fmi2ValueReference,
     _nKnown: usize,
     _dvKnown: *const fmi2Real,
     _dvUnknown: *mut fmi2Real,
-) -> fmi2Status {
-    call(c, "fmi2GetDirectionalDerivative", |_| {
-        Err(Fail::refuse("not supported: the FMU declares providesDirectionalDerivative=\"false\" (its dynamics are non-smooth)"))
-    })
-}
+) |_| Err(Failure::Refused("not supported: the FMU declares providesDirectionalDerivative=\"false\" (its dynamics are non-smooth)".into())));
 
 // ---------------------------------------------------------- co-simulation
 
-#[no_mangle]
-pub extern "C" fn fmi2SetRealInputDerivatives(
-    c: fmi2Component,
+on_instance!(fn fmi2SetRealInputDerivatives: fmi2SetRealInputDerivativesTYPE(
+    c,
     _vr: *const fmi2ValueReference,
     _nvr: usize,
     _order: *const fmi2Integer,
     _value: *const fmi2Real,
-) -> fmi2Status {
-    call(c, "fmi2SetRealInputDerivatives", |_| {
-        Err(Fail::refuse("not supported: the FMU declares canInterpolateInputs=\"false\"; inputs are held over each step"))
-    })
-}
+) |_| Err(Failure::Refused("not supported: the FMU declares canInterpolateInputs=\"false\"; inputs are held over each step".into())));
 
-#[no_mangle]
-pub extern "C" fn fmi2GetRealOutputDerivatives(
-    c: fmi2Component,
+on_instance!(fn fmi2GetRealOutputDerivatives: fmi2GetRealOutputDerivativesTYPE(
+    c,
     _vr: *const fmi2ValueReference,
     _nvr: usize,
     _order: *const fmi2Integer,
     _value: *mut fmi2Real,
-) -> fmi2Status {
-    call(c, "fmi2GetRealOutputDerivatives", |_| {
-        Err(Fail::refuse("not supported: the FMU declares maxOutputDerivativeOrder=\"0\""))
-    })
-}
+) |_| Err(Failure::Refused("not supported: the FMU declares maxOutputDerivativeOrder=\"0\"".into())));
 
-#[no_mangle]
-pub extern "C" fn fmi2DoStep(
-    c: fmi2Component,
+on_instance!(fn fmi2DoStep: fmi2DoStepTYPE(
+    c,
     currentCommunicationPoint: fmi2Real,
     communicationStepSize: fmi2Real,
     _noSetFMUStatePriorToCurrentPoint: fmi2Boolean,
-) -> fmi2Status {
-    call(c, "fmi2DoStep", |inst| inst.do_step(currentCommunicationPoint, communicationStepSize))
-}
+) |inst| inst.do_step(currentCommunicationPoint, communicationStepSize));
 
-#[no_mangle]
-pub extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
-    call(c, "fmi2CancelStep", |_| {
-        Err(Fail::refuse("not supported: fmi2DoStep runs synchronously (canRunAsynchronuously=\"false\"), so there is no step to cancel"))
-    })
-}
+on_instance!(fn fmi2CancelStep: fmi2CancelStepTYPE(c) |_| Err(Failure::Refused(
+    "not supported: fmi2DoStep runs synchronously (canRunAsynchronuously=\"false\"), so there is no step to cancel".into()
+)));
 
-const STATUS_MODES: [Mode; 4] = [Mode::StepComplete, Mode::StepFailed, Mode::Terminated, Mode::Error];
+on_instance!(fn fmi2GetStatus: fmi2GetStatusTYPE(c, s: fmi2StatusKind, _value: *mut fmi2Status) |_| Err(Failure::Refused(format!(
+    "status kind {} is not available: fmi2DoStep never returns fmi2Pending (it runs synchronously)",
+    s
+))));
 
-fn require_status_mode(inst: &Instance, fname: &str) -> R {
-    if STATUS_MODES.contains(&inst.mode) {
-        Ok(())
-    } else {
-        Err(Fail::refuse(format!("{} is not allowed in state `{}`", fname, inst.mode.name())))
+on_instance!(fn fmi2GetRealStatus: fmi2GetRealStatusTYPE(c, s: fmi2StatusKind, value: *mut fmi2Real) |inst| {
+    if s != fmi2LastSuccessfulTime {
+        return Err(Failure::Refused(format!("status kind {} is not a Real status (only fmi2LastSuccessfulTime is)", s)));
     }
-}
+    if value.is_null() {
+        return Err(Failure::Refused("value is NULL".into()));
+    }
+    *value = inst.last_successful_time();
+    Ok(())
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2GetStatus(c: fmi2Component, s: fmi2StatusKind, _value: *mut fmi2Status) -> fmi2Status {
-    call(c, "fmi2GetStatus", |_| {
-        Err(Fail::refuse(format!(
-            "status kind {} is not available: fmi2DoStep never returns fmi2Pending (it runs synchronously)",
-            s
-        )))
-    })
-}
+on_instance!(fn fmi2GetIntegerStatus: fmi2GetIntegerStatusTYPE(c, s: fmi2StatusKind, _value: *mut fmi2Integer) |_| {
+    Err(Failure::Refused(format!("status kind {} is not available: FMI 2.0 defines no Integer status", s)))
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2GetRealStatus(c: fmi2Component, s: fmi2StatusKind, value: *mut fmi2Real) -> fmi2Status {
-    call(c, "fmi2GetRealStatus", |inst| {
-        require_status_mode(inst, "fmi2GetRealStatus")?;
-        if s != fmi2LastSuccessfulTime {
-            return Err(Fail::refuse(format!("status kind {} is not a Real status (only fmi2LastSuccessfulTime is)", s)));
-        }
-        if value.is_null() {
-            return Err(Fail::refuse("value is NULL"));
-        }
-        unsafe { *value = inst.last_successful_time() };
-        Ok(())
-    })
-}
+on_instance!(fn fmi2GetBooleanStatus: fmi2GetBooleanStatusTYPE(c, s: fmi2StatusKind, value: *mut fmi2Boolean) |_inst| {
+    if s != fmi2Terminated {
+        return Err(Failure::Refused(format!("status kind {} is not a Boolean status (only fmi2Terminated is)", s)));
+    }
+    if value.is_null() {
+        return Err(Failure::Refused("value is NULL".into()));
+    }
+    // The FMU never asks to end the simulation.
+    *value = fmi2False;
+    Ok(())
+});
 
-#[no_mangle]
-pub extern "C" fn fmi2GetIntegerStatus(c: fmi2Component, s: fmi2StatusKind, _value: *mut fmi2Integer) -> fmi2Status {
-    call(c, "fmi2GetIntegerStatus", |_| Err(Fail::refuse(format!("status kind {} is not available: FMI 2.0 defines no Integer status", s))))
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2GetBooleanStatus(c: fmi2Component, s: fmi2StatusKind, value: *mut fmi2Boolean) -> fmi2Status {
-    call(c, "fmi2GetBooleanStatus", |inst| {
-        require_status_mode(inst, "fmi2GetBooleanStatus")?;
-        if s != fmi2Terminated {
-            return Err(Fail::refuse(format!("status kind {} is not a Boolean status (only fmi2Terminated is)", s)));
-        }
-        if value.is_null() {
-            return Err(Fail::refuse("value is NULL"));
-        }
-        // The FMU never asks to end the simulation.
-        unsafe { *value = fmi2False };
-        Ok(())
-    })
-}
-
-#[no_mangle]
-pub extern "C" fn fmi2GetStringStatus(c: fmi2Component, s: fmi2StatusKind, _value: *mut fmi2String) -> fmi2Status {
-    call(c, "fmi2GetStringStatus", |_| {
-        Err(Fail::refuse(format!(
-            "status kind {} is not available: fmi2PendingStatus only exists while a step is pending, and steps never are",
-            s
-        )))
-    })
-}
+on_instance!(fn fmi2GetStringStatus: fmi2GetStringStatusTYPE(c, s: fmi2StatusKind, _value: *mut fmi2String) |_| Err(Failure::Refused(format!(
+    "status kind {} is not available: fmi2PendingStatus only exists while a step is pending, and steps never are",
+    s
+))));
 
 #[cfg(test)]
 mod tests {
@@ -515,7 +434,7 @@ mod tests {
         std::fs::write(dir.join(MODEL_RESOURCE), &text).unwrap();
         let g = std::ffi::CString::new(guid(FmuKind::Plant, &text, None)).unwrap();
         let uri = std::ffi::CString::new(format!("file://{}", dir.display())).unwrap();
-        let c = fmi2Instantiate(c"unit".as_ptr(), fmi2CoSimulation, g.as_ptr(), uri.as_ptr(), std::ptr::null(), fmi2False, fmi2False);
+        let c = unsafe { fmi2Instantiate(c"unit".as_ptr(), fmi2CoSimulation, g.as_ptr(), uri.as_ptr(), std::ptr::null(), fmi2False, fmi2False) };
         let _ = std::fs::remove_dir_all(&dir);
         assert!(!c.is_null());
         c
@@ -524,12 +443,15 @@ mod tests {
     #[test]
     fn a_panic_becomes_fmi2fatal_and_only_free_is_allowed_after_it() {
         let c = plant_instance();
+        // SAFETY: `c` is a live instance until fmi2FreeInstance.
+        unsafe {
         assert_eq!(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
-        assert_eq!(call(c, "test", |_| panic!("injected")), fmi2Fatal);
-        assert_eq!(unsafe { &*(c as *const Instance) }.mode, Mode::Fatal);
+        assert_eq!(call(c, rules::fmi2Reset, |_| panic!("injected")), fmi2Fatal);
+        assert_eq!((*(c as *const Instance)).mode, Mode::Fatal);
         assert_eq!(fmi2EnterInitializationMode(c), fmi2Fatal);
         assert_eq!(fmi2Reset(c), fmi2Fatal);
         fmi2FreeInstance(c);
+        }
     }
 
     #[test]
@@ -537,6 +459,8 @@ mod tests {
         let n = std::ptr::null_mut();
         let mut x = 0.0;
         let mut st: fmi2FMUstate = std::ptr::null_mut();
+        // SAFETY: NULL is a component every function must reject.
+        unsafe {
         assert_eq!(fmi2SetupExperiment(n, 0, 0.0, 0.0, 0, 0.0), fmi2Error);
         assert_eq!(fmi2EnterInitializationMode(n), fmi2Error);
         assert_eq!(fmi2ExitInitializationMode(n), fmi2Error);
@@ -548,5 +472,6 @@ mod tests {
         assert_eq!(fmi2GetRealStatus(n, fmi2LastSuccessfulTime, &mut x), fmi2Error);
         assert_eq!(fmi2SetDebugLogging(n, 1, 0, std::ptr::null()), fmi2Error);
         fmi2FreeInstance(n);
+        }
     }
 }
