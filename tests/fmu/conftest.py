@@ -19,7 +19,7 @@ import pytest
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
-from fmuharness import REPO, THREE_DOF_MODEL, Fmu, impactobs_bin  # noqa: E402
+from fmuharness import OBSERVERS, THREE_DOF_FILE, REPO, Fmu, impactobs_bin  # noqa: E402
 
 
 
@@ -31,6 +31,7 @@ def bundle(out_dir, model_file=None, extra=()):
     cmd += list(extra)
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, f"{' '.join(cmd)} failed:\n{r.stdout}\n{r.stderr}"
+    OBSERVERS.load(out_dir / "impactobs_observer.fmu")
     return {
         "observer": out_dir / "impactobs_observer.fmu",
         "plant": out_dir / "impactobs_plant.fmu",
@@ -46,10 +47,7 @@ def default_fmus(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def three_dof_fmus(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fmu_3dof")
-    model = d / "three-dof.toml"
-    model.write_text(THREE_DOF_MODEL)
-    return bundle(d, model)
+    return bundle(tmp_path_factory.mktemp("fmu_3dof"), THREE_DOF_FILE)
 
 
 @pytest.fixture(scope="session")

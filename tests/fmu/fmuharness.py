@@ -3,11 +3,13 @@ name, log messages recorded per instance, FMI errors as return values when
 asked for. Used by the pytest suite and by scripts/demo_fmpy.py."""
 
 import atexit
+import collections.abc
 import ctypes
 import itertools
 import weakref
 import os
 import pathlib
+import re
 import shutil
 import tempfile
 
@@ -24,46 +26,53 @@ from fmpy import calloc, free
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
-THREE_DOF_MODEL = """\
-# Generated for the FMU tests: 3 DOF chain, 2 stops, 2 inputs, one friction contact.
-name = "three-dof-two-stops"
-
-[system]
-mass        = [[1.2, 0.1, 0.0], [0.1, 0.8, 0.0], [0.0, 0.0, 0.5]]
-damping     = [[0.8, -0.2, 0.0], [-0.2, 0.6, -0.1], [0.0, -0.1, 0.3]]
-stiffness   = [[2000.0, -800.0, 0.0], [-800.0, 1600.0, -500.0], [0.0, -500.0, 900.0]]
-force_input = [[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]
-
-[[constraint]]
-w = [0.0, -1.0, 0.0]
-offset = 0.002
-restitution = 0.5
-
-[[constraint]]
-w = [0.0, 0.0, 1.0]
-offset = 0.003
-restitution = 0.3
-
-[[friction]]
-w = [1.0, 0.0, 0.0]
-mu = 0.05
-normal_force = 5.0
-
-[measurement]
-output = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
-"""
+# The 3-DOF fixture both FMU harnesses use (Python here, Rust in fmu/tests).
+THREE_DOF_FILE = REPO / "core" / "models" / "three-dof-two-stops.toml"
+THREE_DOF_MODEL = THREE_DOF_FILE.read_text()
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
-OBSERVERS = {
-    "simulation": 0,
-    "baumann-leine": 1,
-    "tanwani-reduced": 2,
-    "tanwani-full": 3,
-    "passivity": 4,
-    "extended-passivity": 5,
-    "deadbeat": 6,
-}
+def observer_indices(fmu_path):
+    """The `observer` parameter's value of each observer kind, as the FMU's
+    modelDescription.xml documents it ("0 simulation, 1 baumann-leine, ...")."""
+    md = read_model_description(str(fmu_path))
+    desc = next(v.description for v in md.modelVariables if v.name == "observer")
+    found = {name: int(i) for i, name in re.findall(r"(\d+) ([a-z][a-z-]*)", desc)}
+    if not found:
+        raise ValueError(f"{fmu_path}: the `observer` parameter's description lists no kinds: {desc!r}")
+    return found
+
+
+class ObserverIndices(collections.abc.Mapping):
+    """OBSERVERS[kind]: the value of the `observer` parameter for `kind`,
+    read from the first observer FMU bundled (conftest.bundle); every later
+    one must agree."""
+
+    def __init__(self):
+        self._by_name = None
+
+    def load(self, fmu_path):
+        found = observer_indices(fmu_path)
+        if self._by_name is not None and found != self._by_name:
+            raise AssertionError(f"{fmu_path} numbers the observers {found}, an earlier FMU {self._by_name}")
+        self._by_name = found
+
+    def _table(self):
+        if self._by_name is None:
+            raise RuntimeError("OBSERVERS is read from an observer FMU's modelDescription.xml: bundle one first (conftest.bundle)")
+        return self._by_name
+
+    def __getitem__(self, kind):
+        return self._table()[kind]
+
+    def __iter__(self):
+        return iter(self._table())
+
+    def __len__(self):
+        return len(self._table())
+
+
+OBSERVERS = ObserverIndices()
 
 
 def impactobs_bin():

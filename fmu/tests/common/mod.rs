@@ -47,28 +47,8 @@ pub fn fmus(model: &Model, name: &str) -> Bundle {
     Bundle { dir, observer, plant }
 }
 
-pub const THREE_DOF: &str = r#"
-name = "three-dof-two-stops"
-[system]
-mass        = [[1.2, 0.1, 0.0], [0.1, 0.8, 0.0], [0.0, 0.0, 0.5]]
-damping     = [[0.8, -0.2, 0.0], [-0.2, 0.6, -0.1], [0.0, -0.1, 0.3]]
-stiffness   = [[2000.0, -800.0, 0.0], [-800.0, 1600.0, -500.0], [0.0, -500.0, 900.0]]
-force_input = [[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]]
-[[constraint]]
-w = [0.0, -1.0, 0.0]
-offset = 0.002
-restitution = 0.5
-[[constraint]]
-w = [0.0, 0.0, 1.0]
-offset = 0.003
-restitution = 0.3
-[[friction]]
-w = [1.0, 0.0, 0.0]
-mu = 0.05
-normal_force = 5.0
-[measurement]
-output = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
-"#;
+/// The 3-DOF fixture both FMU harnesses use (Rust here, Python in tests/fmu).
+pub const THREE_DOF: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../core/models/three-dof-two-stops.toml"));
 
 /// Eq. (7.9) with the amplitude modulation of the core's excitation.
 pub fn chapter7_force(t: f64) -> f64 {
