@@ -32,34 +32,36 @@ THREE_DOF_MODEL = THREE_DOF_FILE.read_text()
 
 STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
-def observer_indices(fmu_path):
-    """The `observer` parameter's value of each observer kind, as the FMU's
-    modelDescription.xml documents it ("0 simulation, 1 baumann-leine, ...")."""
-    md = read_model_description(str(fmu_path))
+def observer_indices(md):
+    """The `observer` parameter's value of each observer kind, as an observer
+    FMU's modelDescription.xml documents it ("0 simulation, 1 baumann-leine, ...")."""
     desc = next(v.description for v in md.modelVariables if v.name == "observer")
     found = {name: int(i) for i, name in re.findall(r"(\d+) ([a-z][a-z-]*)", desc)}
     if not found:
-        raise ValueError(f"{fmu_path}: the `observer` parameter's description lists no kinds: {desc!r}")
+        raise ValueError(f"{md.modelName}: the `observer` parameter's description lists no kinds: {desc!r}")
     return found
 
 
 class ObserverIndices(collections.abc.Mapping):
     """OBSERVERS[kind]: the value of the `observer` parameter for `kind`,
-    read from the first observer FMU bundled (conftest.bundle); every later
-    one must agree."""
+    read from the first observer FMU bundled (conftest.bundle) or opened
+    (Fmu); every later one must agree."""
 
     def __init__(self):
         self._by_name = None
 
     def load(self, fmu_path):
-        found = observer_indices(fmu_path)
+        self.load_md(read_model_description(str(fmu_path)))
+
+    def load_md(self, md):
+        found = observer_indices(md)
         if self._by_name is not None and found != self._by_name:
-            raise AssertionError(f"{fmu_path} numbers the observers {found}, an earlier FMU {self._by_name}")
+            raise AssertionError(f"{md.modelName} numbers the observers {found}, an earlier FMU {self._by_name}")
         self._by_name = found
 
     def _table(self):
         if self._by_name is None:
-            raise RuntimeError("OBSERVERS is read from an observer FMU's modelDescription.xml: bundle one first (conftest.bundle)")
+            raise RuntimeError("OBSERVERS is read from an observer FMU's modelDescription.xml: open or bundle one first")
         return self._by_name
 
     def __getitem__(self, kind):
@@ -161,6 +163,8 @@ class Fmu:
         self.md = read_model_description(self.path)
         self.unzip = extracted(self.path)
         self.vars = {v.name: v for v in self.md.modelVariables}
+        if "observer" in self.vars:
+            OBSERVERS.load_md(self.md)
         self.log = LogRecorder(echo=echo)
         self.slave = FMU2Slave(
             guid=self.md.guid,
