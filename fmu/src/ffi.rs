@@ -79,6 +79,18 @@ pub const fmi2PendingStatus: fmi2StatusKind = 1;
 pub const fmi2LastSuccessfulTime: fmi2StatusKind = 2;
 pub const fmi2Terminated: fmi2StatusKind = 3;
 
+pub fn status_name(s: fmi2Status) -> &'static str {
+    match s {
+        fmi2OK => "fmi2OK",
+        fmi2Warning => "fmi2Warning",
+        fmi2Discard => "fmi2Discard",
+        fmi2Error => "fmi2Error",
+        fmi2Fatal => "fmi2Fatal",
+        fmi2Pending => "fmi2Pending",
+        _ => "(invalid status)",
+    }
+}
+
 /// The types and constants written here are the headers': each line fails
 /// to compile (or to evaluate) if one differs.
 #[cfg(test)]
@@ -124,16 +136,4 @@ mod same_as_headers {
         assert!(super::fmi2LastSuccessfulTime == h::fmi2StatusKind_fmi2LastSuccessfulTime);
         assert!(super::fmi2Terminated == h::fmi2StatusKind_fmi2Terminated);
     };
-}
-
-pub fn status_name(s: fmi2Status) -> &'static str {
-    match s {
-        fmi2OK => "fmi2OK",
-        fmi2Warning => "fmi2Warning",
-        fmi2Discard => "fmi2Discard",
-        fmi2Error => "fmi2Error",
-        fmi2Fatal => "fmi2Fatal",
-        fmi2Pending => "fmi2Pending",
-        _ => "(invalid status)",
-    }
 }
