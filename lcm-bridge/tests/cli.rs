@@ -250,6 +250,7 @@ fn replay_resyncs_after_a_damaged_sync_word_and_bit_flips() {
         q0: None,
         u0: None,
         contact_threshold: None,
+        design: Default::default(),
     }
     .build()
     .unwrap();
@@ -338,6 +339,7 @@ fn replay_decimates_and_refuses_a_period_that_does_not_fit() {
             q0: None,
             u0: None,
             contact_threshold: None,
+            design: Default::default(),
         }
         .build()
         .unwrap();
