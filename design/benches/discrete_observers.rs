@@ -44,24 +44,7 @@ fn two_mass_stream(dt: f64, seconds: f64) -> (Model, Stream) {
     (model, s)
 }
 
-const TWO_MASS_FRICTION: &str = r#"
-name = "two-mass-friction"
-[system]
-mass        = [[1.0, 0.0], [0.0, 1.0]]
-damping     = [[1.0, -0.5], [-0.5, 0.5]]
-stiffness   = [[3000.0, -1500.0], [-1500.0, 1500.0]]
-force_input = [[1.0], [0.0]]
-[[constraint]]
-w = [0.0, -1.0]
-offset = 0.0
-restitution = 0.8
-[[friction]]
-w = [1.0, 0.0]
-mu = 0.3
-normal_force = 9.81
-[measurement]
-output = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]
-"#;
+const TWO_MASS_FRICTION: &str = include_str!("../../core/models/two-mass-friction.toml");
 
 fn two_mass_friction_stream(dt: f64, seconds: f64) -> (Model, Stream) {
     let model = Model::from_toml_str(TWO_MASS_FRICTION).unwrap();

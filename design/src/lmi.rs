@@ -425,6 +425,12 @@ impl Conic {
 
     /// Σ coef·x_var ≤ rhs, each as one row of a nonnegative cone.
     pub(crate) fn le(&mut self, rows: &[(Vec<(usize, f64)>, f64)]) {
+        self.linear_rows(rows);
+        self.cones.push(SupportedConeT::NonnegativeConeT(rows.len()));
+    }
+
+    /// Appends rows Σ coef·x_var + s = rhs (the caller adds their cone).
+    fn linear_rows(&mut self, rows: &[(Vec<(usize, f64)>, f64)]) {
         for (terms, rhs) in rows {
             let r = self.b.len();
             for &(v, c) in terms {
@@ -434,7 +440,6 @@ impl Conic {
             }
             self.b.push(*rhs);
         }
-        self.cones.push(SupportedConeT::NonnegativeConeT(rows.len()));
     }
 
     pub(crate) fn solve(self, q: &[f64]) -> Result<SolveResult, DesignError> {
@@ -636,15 +641,7 @@ pub fn to_physical(scaled: &Gains, n: usize, dt: f64) -> Gains {
 impl Conic {
     /// Σ coef·x_var = rhs, each as one row of a zero cone.
     fn eq(&mut self, rows: &[(Vec<(usize, f64)>, f64)]) {
-        for (terms, rhs) in rows {
-            let r = self.b.len();
-            for &(v, c) in terms {
-                self.rows.push(r);
-                self.cols.push(v);
-                self.vals.push(c);
-            }
-            self.b.push(*rhs);
-        }
+        self.linear_rows(rows);
         self.cones.push(SupportedConeT::ZeroConeT(rows.len()));
     }
 }

@@ -28,24 +28,7 @@ use std::f64::consts::PI;
 /// guide (directions independent of the stop's: J = [W_N W_T] has full
 /// column rank only for the first contact, so the second model keeps just
 /// that one).
-const TWO_MASS_FRICTION: &str = r#"
-name = "two-mass-friction"
-[system]
-mass        = [[1.0, 0.0], [0.0, 1.0]]
-damping     = [[1.0, -0.5], [-0.5, 0.5]]
-stiffness   = [[3000.0, -1500.0], [-1500.0, 1500.0]]
-force_input = [[1.0], [0.0]]
-[[constraint]]
-w = [0.0, -1.0]
-offset = 0.0
-restitution = 0.8
-[[friction]]
-w = [1.0, 0.0]
-mu = 0.3
-normal_force = 9.81
-[measurement]
-output = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]
-"#;
+const TWO_MASS_FRICTION: &str = include_str!("../../core/models/two-mass-friction.toml");
 
 fn two_mass_friction(output: Option<DMatrix<f64>>) -> Model {
     let mut m = Model::from_toml_str(TWO_MASS_FRICTION).unwrap();
