@@ -180,6 +180,25 @@ pub struct Design {
 }
 
 impl Design {
+    /// A design that has not decided anything yet (filled in by the phases).
+    pub(crate) fn undetermined(kind: ObserverKind, dt: f64, objective: Objective) -> Design {
+        Design {
+            kind,
+            dt,
+            outcome: Outcome::Undetermined,
+            margin_t: f64::NAN,
+            gains: None,
+            scaled_gains: None,
+            certificate: None,
+            solver_status: Vec::new(),
+            iterations: 0,
+            note: None,
+            objective,
+            gamma: None,
+            l2_certificate: None,
+        }
+    }
+
     /// Gains were produced: for the LMI objectives certified ones, for
     /// Kalman also uncertified ones (see [`Design::certified`]).
     pub fn feasible(&self) -> bool {
@@ -521,21 +540,7 @@ pub fn design(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Re
     } else {
         P_FLOOR_REL
     };
-    let mut out = Design {
-        kind,
-        dt: lcs.dt,
-        outcome: Outcome::Undetermined,
-        margin_t: f64::NAN,
-        gains: None,
-        scaled_gains: None,
-        certificate: None,
-        solver_status: Vec::new(),
-        iterations: 0,
-        note: None,
-        objective: opts.objective,
-        gamma: None,
-        l2_certificate: None,
-    };
+    let mut out = Design::undetermined(kind, lcs.dt, opts.objective);
 
     // Phase 1: largest margin.
     let ts = lay.scalar();

@@ -251,21 +251,7 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
     }
     let data = robust_data(lcs, extended, sigmas);
     let lay = RobustLayout { nx, q: data.sys.gbar.nrows(), m };
-    let mut out = Design {
-        kind,
-        dt: lcs.dt,
-        outcome: Outcome::Undetermined,
-        margin_t: f64::NAN,
-        gains: None,
-        scaled_gains: None,
-        certificate: None,
-        solver_status: Vec::new(),
-        iterations: 0,
-        note: None,
-        objective: Objective::Robust,
-        gamma: None,
-        l2_certificate: None,
-    };
+    let mut out = Design::undetermined(kind, lcs.dt, Objective::Robust);
     let scale = data.bv.amax().max(data.dv.amax()).max(data.kv.amax());
     let mut last_reason = String::new();
     let mut solved_any = false;
