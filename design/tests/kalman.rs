@@ -275,3 +275,58 @@ fn error_covariance_matches_the_riccati_solution_under_the_design_noise() {
         }
     }
 }
+
+/// With friction: Kalman gains designed on the LCS with the model's Coulomb
+/// contacts (`design_for_model`, L2 with a row per friction channel) predict
+/// with the plant's own friction, so on the same-model Paoli–Schatzman
+/// plant (stick and slip, impacts) the error vanishes too, with y = q and
+/// with y = q1.
+#[test]
+fn friction_aware_kalman_gains_converge_exactly_on_a_plant_with_friction() {
+    let dt = 1e-3;
+    let two_mass_friction = Model::from_toml_str(include_str!("../../core/models/two-mass-friction.toml")).unwrap();
+    let cases = [
+        ("two-mass + friction, y = q", two_mass_friction.clone()),
+        ("two-mass + friction, y = q1", q1_only(&two_mass_friction)),
+        ("oscillator, y = q", Model::thesis_oscillator()),
+        ("oscillator, y = q1", q1_only(&Model::thesis_oscillator())),
+    ];
+    for (name, model) in cases {
+        assert!(model.num_friction() > 0);
+        let (xs, samples, impacts) = plant(&model, dt, 3.0);
+        assert!(impacts > 10, "{}: only {} impact steps", name, impacts);
+        let n = model.dof();
+        for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+            let (d, lcs) = design::design_for_model(&model, dt, kind, &kalman_opts()).unwrap();
+            assert_eq!(lcs.friction(), model.num_friction(), "{name} {kind}: designed without the friction channels");
+            let mut cfg = ObserverConfig::new(&model, kind, dt);
+            cfg.gains = d.gains.clone().unwrap_or_else(|| panic!("{name} {kind}: {:?}", d.note));
+            assert_eq!(cfg.gains.l2.nrows(), lcs.channels());
+            cfg.gains.p = DMatrix::zeros(0, 0);
+            cfg.q0_hat = vec![-2e-3; n];
+            cfg.u0_hat = vec![0.3; n];
+            let mut obs = PassivityObserver::new(&model, &cfg).unwrap();
+            assert!(obs.uses_friction(), "{name} {kind}");
+            let contact = vec![false; model.num_constraints()];
+            let (mut e_first, mut e_last) = (0.0f64, 0.0f64);
+            let scale = xs.iter().flat_map(|x| x.iter()).fold(0.0f64, |a, v| a.max(v.abs()));
+            for (k, (y, f)) in samples.iter().enumerate() {
+                obs.step(&Sample { y, f, contact: &contact }).unwrap();
+                let j = k as i64 + obs.estimate_offset() as i64;
+                if j < 1 || j as usize >= xs.len() {
+                    continue;
+                }
+                let e = xs[j as usize].iter().zip(obs.x_hat()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                if k < 5 {
+                    e_first = e_first.max(e);
+                }
+                if k + 200 >= samples.len() {
+                    e_last = e_last.max(e);
+                }
+            }
+            println!("{} {}: initial error {:.2e}, last 0.2 s {:.2e} (scale {:.2e})", name, kind, e_first, e_last, scale);
+            assert!(e_first > 1e-4, "the initial estimate must be wrong");
+            assert!(e_last <= 1e-9 * scale, "{} {}: error {:e} does not vanish", name, kind, e_last);
+        }
+    }
+}
