@@ -21,7 +21,8 @@
 //!   is stored, the estimate stays the initial one (Tanwani reduced takes
 //!   its positions from the sample, as always).
 //! - the discrete observers of chapter 6 state their own offset in their
-//!   module (+1: predictor x̂_{k+1}; −1: one step latency).
+//!   module: +1 for the predictor (6.34), 0 for the extended and deadbeat
+//!   observers.
 //!
 //! # Saved state
 //!
@@ -238,7 +239,8 @@ pub trait Observer: Send {
     /// Current estimate of u (length n).
     fn u_hat(&self) -> &[f64];
     /// Time of the current estimate relative to the last sample's t_k, in
-    /// steps: +1 = x̂_{k+1} (predictor), 0 = x̂_k, -1 = x̂_{k-1} (one-step latency).
+    /// steps: +1 = x̂_{k+1} (the one-step predictor (6.34)), 0 = x̂_k (every
+    /// other observer). No observer lags behind its newest sample.
     fn estimate_offset(&self) -> i32;
     /// Append the complete internal state as self-contained bytes.
     fn save_state(&self, out: &mut Vec<u8>);
