@@ -6,11 +6,12 @@
 //! `impactobs-fmu` crate, renamed to binaries/linux64/<modelIdentifier>.so.
 //! It is taken from `--so PATH`, else $IMPACTOBS_FMU_SO, else looked up
 //! from this executable's directory target/<profile>/: first in
-//! target/fmu/<profile>/, then in target/<profile>/ itself. Build it on its
-//! own, `cargo build --release -p impactobs-fmu --target-dir target/fmu`:
-//! built in one cargo invocation with the CLI, cargo unifies features and
-//! the CLI's `design` feature (clarabel + OpenBLAS) reaches the FMU too. The
-//! library is refused if it needs anything beyond the C runtime.
+//! target/fmu/<profile>/, then in target/<profile>/ itself. `make build`
+//! builds it on its own, `cargo build --release -p impactobs-fmu
+//! --target-dir target/fmu`, only to leave out the debug info the release
+//! profile keeps for profiling; the LMI design lives in impactobs-design,
+//! which the FMU crate does not link, so a workspace build's library also
+//! needs only the C runtime. A library that needs more is refused.
 //!
 //! The FMU binary carries no LMI solver (it must need nothing beyond the C
 //! runtime), so this command designs default gains for each passivity-type

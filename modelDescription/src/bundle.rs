@@ -49,8 +49,8 @@ pub fn check_c_runtime_only(so: &[u8]) -> Result<(), String> {
     } else {
         Err(format!(
             "the FMU library needs {} beyond the C runtime, so the FMU would not load on machines without them. \
-             It was probably built together with the CLI, whose `design` feature then also reaches the FMU \
-             crate (cargo unifies features). Build it on its own: \
+             The FMU crate must not depend on impactobs-design or anything else that links a system library. \
+             Build it on its own: \
              `cargo build --release -p impactobs-fmu --target-dir target/fmu`",
             extra.join(", ")
         ))

@@ -30,8 +30,8 @@ def test_bad_arguments_give_clear_errors(tmp_path):
 
 def test_refuses_a_library_that_needs_more_than_the_c_runtime(tmp_path):
     # Any shared library with extra dependencies will do: the system OpenBLAS
-    # (needs libgfortran), which is exactly what leaks in when the FMU crate
-    # is built in one cargo invocation with the CLI's `design` feature.
+    # (needs libgfortran), which is what would leak in if the FMU crate
+    # linked impactobs-design.
     lib = next(p for p in [pathlib.Path("/usr/lib/x86_64-linux-gnu/libopenblas.so.0"), pathlib.Path("/usr/lib/x86_64-linux-gnu/libgfortran.so.5")] if p.exists())
     r = run("--out", str(tmp_path / "o"), "--so", str(lib))
     assert r.returncode != 0
