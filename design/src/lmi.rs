@@ -322,14 +322,14 @@ pub(crate) fn scaled_system(lcs: &DiscreteLcs, extended: bool) -> ScaledSystem {
 
 /// Decision vector: P (upper triangle, column by column), S (N×q,
 /// column-major), L̄2 (m×q, column-major), one scalar (t or g).
-struct Layout {
-    nx: usize,
-    q: usize,
-    m: usize,
+pub(crate) struct Layout {
+    pub(crate) nx: usize,
+    pub(crate) q: usize,
+    pub(crate) m: usize,
 }
 
 impl Layout {
-    fn n_p(&self) -> usize {
+    pub(crate) fn n_p(&self) -> usize {
         self.nx * (self.nx + 1) / 2
     }
     fn n_s(&self) -> usize {
@@ -338,13 +338,13 @@ impl Layout {
     fn n_l(&self) -> usize {
         self.m * self.q
     }
-    fn scalar(&self) -> usize {
+    pub(crate) fn scalar(&self) -> usize {
         self.n_p() + self.n_s() + self.n_l()
     }
     fn n_vars(&self) -> usize {
         self.scalar() + 1
     }
-    fn unpack(&self, x: &[f64]) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    pub(crate) fn unpack(&self, x: &[f64]) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
         let mut p = DMatrix::zeros(self.nx, self.nx);
         let mut k = 0;
         for j in 0..self.nx {

@@ -37,7 +37,7 @@
 //! only conditioning changes).
 
 use impactobs_core::analysis;
-use crate::lmi::{self as design, scaled_system, state_scaling, to_physical, Conic, Design, DesignError, DesignOptions, Objective, Outcome};
+use crate::lmi::{self as design, scaled_system, Layout, state_scaling, to_physical, Conic, Design, DesignError, DesignOptions, Objective, Outcome};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
 use clarabel::solver::SolverStatus;
@@ -58,20 +58,13 @@ const NU_TRIES: [f64; 3] = [1.0, 1e-3, 1e3];
 /// Number of solves with rescaled ν before giving up on conditioning.
 const MAX_SOLVES: usize = 3;
 
-/// Decision vector: P (upper triangle by columns), S (nx×q), R (m×q),
-/// λ, g.
-struct RobustLayout {
-    nx: usize,
-    q: usize,
-    m: usize,
-}
+/// Decision vector: the passivity LMI's layout (P, S, R in the place of
+/// L̄2) followed by λ and g.
+struct RobustLayout(Layout);
 
 impl RobustLayout {
-    fn n_p(&self) -> usize {
-        self.nx * (self.nx + 1) / 2
-    }
     fn lambda(&self) -> usize {
-        self.n_p() + self.nx * self.q + self.m * self.q
+        self.0.scalar()
     }
     fn g(&self) -> usize {
         self.lambda() + 1
@@ -80,18 +73,7 @@ impl RobustLayout {
         self.g() + 1
     }
     fn unpack(&self, x: &[f64]) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, f64, f64) {
-        let mut p = DMatrix::zeros(self.nx, self.nx);
-        let mut k = 0;
-        for j in 0..self.nx {
-            for i in 0..=j {
-                p[(i, j)] = x[k];
-                p[(j, i)] = x[k];
-                k += 1;
-            }
-        }
-        let s = DMatrix::from_column_slice(self.nx, self.q, &x[k..k + self.nx * self.q]);
-        k += self.nx * self.q;
-        let r = DMatrix::from_column_slice(self.m, self.q, &x[k..k + self.m * self.q]);
+        let (p, s, r) = self.0.unpack(x);
         (p, s, r, x[self.lambda()], x[self.g()])
     }
 }
@@ -146,7 +128,7 @@ fn robust_data(lcs: &DiscreteLcs, extended: bool, sigmas: [f64; 3]) -> RobustDat
 fn robust_lmi(d: &RobustData, lay: &RobustLayout, nu: f64, mu: f64, eta: f64, x: &[f64]) -> DMatrix<f64> {
     let sys = &d.sys;
     let (p, s, r, lambda, g) = lay.unpack(x);
-    let (nx, m) = (lay.nx, lay.m);
+    let (nx, m) = (lay.0.nx, lay.0.m);
     let nv = d.bv.ncols();
     let (bv, dv, kv) = (&d.bv * nu, &d.dv * nu, &d.kv * nu);
     let ax = &p * &sys.a - &s * &sys.gbar;
@@ -250,7 +232,7 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
         )));
     }
     let data = robust_data(lcs, extended, sigmas);
-    let lay = RobustLayout { nx, q: data.sys.gbar.nrows(), m };
+    let lay = RobustLayout(Layout { nx, q: data.sys.gbar.nrows(), m });
     let mut out = Design::undetermined(kind, lcs.dt, Objective::Robust);
     let scale = data.bv.amax().max(data.dv.amax()).max(data.kv.amax());
     let mut last_reason = String::new();
