@@ -106,6 +106,29 @@ fn plant(model: &Model, dt: f64, seconds: f64) -> (Vec<Vec<f64>>, Vec<(Vec<f64>,
     (xs, samples, impacts)
 }
 
+/// Runs `obs` over the samples: the largest state error over the first 5
+/// steps, over the last 200, and the state's scale.
+fn run_errors(obs: &mut PassivityObserver, model: &Model, xs: &[Vec<f64>], samples: &[(Vec<f64>, Vec<f64>)]) -> (f64, f64, f64) {
+    let contact = vec![false; model.num_constraints()];
+    let (mut e_first, mut e_last) = (0.0f64, 0.0f64);
+    let scale = xs.iter().flat_map(|x| x.iter()).fold(0.0f64, |a, v| a.max(v.abs()));
+    for (k, (y, f)) in samples.iter().enumerate() {
+        obs.step(&Sample { y, f, contact: &contact }).unwrap();
+        let j = k as i64 + obs.estimate_offset() as i64;
+        if j < 1 || j as usize >= xs.len() {
+            continue;
+        }
+        let e = xs[j as usize].iter().zip(obs.x_hat()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        if k < 5 {
+            e_first = e_first.max(e);
+        }
+        if k + 200 >= samples.len() {
+            e_last = e_last.max(e);
+        }
+    }
+    (e_first, e_last, scale)
+}
+
 #[test]
 fn kalman_gains_converge_exactly_on_a_same_model_noise_free_plant() {
     let dt = 1e-3;
@@ -132,23 +155,7 @@ fn kalman_gains_converge_exactly_on_a_same_model_noise_free_plant() {
             cfg.u0_hat = vec![0.3; n];
             let mut obs = PassivityObserver::new(&model, &cfg).unwrap();
             assert_eq!(obs.certified(), Some(false));
-            let contact = vec![false; model.num_constraints()];
-            let (mut e_first, mut e_last) = (0.0f64, 0.0f64);
-            let scale = xs.iter().flat_map(|x| x.iter()).fold(0.0f64, |a, v| a.max(v.abs()));
-            for (k, (y, f)) in samples.iter().enumerate() {
-                obs.step(&Sample { y, f, contact: &contact }).unwrap();
-                let j = k as i64 + obs.estimate_offset() as i64;
-                if j < 1 || j as usize >= xs.len() {
-                    continue;
-                }
-                let e = xs[j as usize].iter().zip(obs.x_hat()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                if k < 5 {
-                    e_first = e_first.max(e);
-                }
-                if k + 200 >= samples.len() {
-                    e_last = e_last.max(e);
-                }
-            }
+            let (e_first, e_last, scale) = run_errors(&mut obs, &model, &xs, &samples);
             println!("{} {}: initial error {:.2e}, error over the last 0.2 s {:.2e} (state scale {:.2e}, {} impact steps)", name, kind, e_first, e_last, scale, impacts);
             assert!(e_first > 1e-4, "the initial estimate must be wrong");
             assert!(e_last <= 1e-9 * scale, "{} {}: error {:e} does not vanish", name, kind, e_last);
@@ -307,23 +314,7 @@ fn friction_aware_kalman_gains_converge_exactly_on_a_plant_with_friction() {
             cfg.u0_hat = vec![0.3; n];
             let mut obs = PassivityObserver::new(&model, &cfg).unwrap();
             assert!(obs.uses_friction(), "{name} {kind}");
-            let contact = vec![false; model.num_constraints()];
-            let (mut e_first, mut e_last) = (0.0f64, 0.0f64);
-            let scale = xs.iter().flat_map(|x| x.iter()).fold(0.0f64, |a, v| a.max(v.abs()));
-            for (k, (y, f)) in samples.iter().enumerate() {
-                obs.step(&Sample { y, f, contact: &contact }).unwrap();
-                let j = k as i64 + obs.estimate_offset() as i64;
-                if j < 1 || j as usize >= xs.len() {
-                    continue;
-                }
-                let e = xs[j as usize].iter().zip(obs.x_hat()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                if k < 5 {
-                    e_first = e_first.max(e);
-                }
-                if k + 200 >= samples.len() {
-                    e_last = e_last.max(e);
-                }
-            }
+            let (e_first, e_last, scale) = run_errors(&mut obs, &model, &xs, &samples);
             println!("{} {}: initial error {:.2e}, last 0.2 s {:.2e} (scale {:.2e})", name, kind, e_first, e_last, scale);
             assert!(e_first > 1e-4, "the initial estimate must be wrong");
             assert!(e_last <= 1e-9 * scale, "{} {}: error {:e} does not vanish", name, kind, e_last);
