@@ -18,11 +18,10 @@ setup: .venv/.setup-done
 	touch $@
 
 build: setup
+	# One build for everything, the FMU library included: it links only the
+	# core (the LMI design and OpenBLAS live in impactobs-design), and the
+	# root Cargo.toml strips its debug info (it ships to other machines).
 	$(CARGO) build --release --workspace
-	# The FMU library on its own: in one invocation with the CLI, cargo's
-	# feature unification would link OpenBLAS into it (see fmu/README.md).
-	# No debug info there: the FMU binary ships to other machines.
-	CARGO_PROFILE_RELEASE_DEBUG=0 $(CARGO) build --release -p impactobs-fmu --target-dir $(TARGET)/fmu
 
 # The main job: the virtual chapter-7 experiment as an fmpy co-simulation
 # (plant FMU -> sensor noise -> one observer FMU per kind).

@@ -4,14 +4,12 @@
 //!
 //! Both archives carry the same shared library, libimpactobs_fmu.so of the
 //! `impactobs-fmu` crate, renamed to binaries/linux64/<modelIdentifier>.so.
-//! It is taken from `--so PATH`, else $IMPACTOBS_FMU_SO, else looked up
-//! from this executable's directory target/<profile>/: first in
-//! target/fmu/<profile>/, then in target/<profile>/ itself. `make build`
-//! builds it on its own, `cargo build --release -p impactobs-fmu
-//! --target-dir target/fmu`, only to leave out the debug info the release
-//! profile keeps for profiling; the LMI design lives in impactobs-design,
-//! which the FMU crate does not link, so a workspace build's library also
-//! needs only the C runtime. A library that needs more is refused.
+//! It is taken from `--so PATH`, else $IMPACTOBS_FMU_SO, else from this
+//! executable's directory target/<profile>/, where `cargo build --release
+//! --workspace` puts both (the root Cargo.toml strips the library's debug
+//! info). The LMI design lives in impactobs-design, which the FMU crate does
+//! not link, so the library needs only the C runtime; one that needs more is
+//! refused.
 //!
 //! The FMU binary carries no LMI solver (it must need nothing beyond the C
 //! runtime), so this command designs default gains for each passivity-type
@@ -57,20 +55,12 @@ pub struct Args {
     design: crate::cmd_design::DesignFlags,
 }
 
-/// Where the FMU library is looked for, in order: `<target>/fmu/<profile>/`
-/// (its own build, `cargo build --release -p impactobs-fmu --target-dir
-/// target/fmu`, which keeps the CLI's `design` feature out of it), then the
-/// profile directory of this executable and its deps/.
+/// Where the FMU library is looked for, in order: the profile directory of
+/// this executable (the same `cargo build` built both), then its deps/.
 fn so_candidates() -> Result<Vec<PathBuf>, String> {
     let exe = std::env::current_exe().map_err(|e| format!("cannot locate the impactobs executable: {}", e))?;
     let dir = exe.parent().ok_or("the impactobs executable has no parent directory")?;
-    let mut c = Vec::new();
-    if let (Some(profile), Some(target)) = (dir.file_name(), dir.parent()) {
-        c.push(target.join("fmu").join(profile).join(SO_NAME));
-    }
-    c.push(dir.join(SO_NAME));
-    c.push(dir.join("deps").join(SO_NAME));
-    Ok(c)
+    Ok(vec![dir.join(SO_NAME), dir.join("deps").join(SO_NAME)])
 }
 
 fn default_so() -> Result<PathBuf, String> {
@@ -81,7 +71,7 @@ fn default_so() -> Result<PathBuf, String> {
     candidates.iter().find(|p| p.is_file()).cloned().ok_or_else(|| {
         format!(
             "cannot find {} (looked in {}): build it with \
-             `cargo build --release -p impactobs-fmu --target-dir target/fmu` or pass --so PATH",
+             `cargo build --release --workspace` or pass --so PATH",
             SO_NAME,
             candidates.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
         )

@@ -49,9 +49,8 @@ pub fn check_c_runtime_only(so: &[u8]) -> Result<(), String> {
     } else {
         Err(format!(
             "the FMU library needs {} beyond the C runtime, so the FMU would not load on machines without them. \
-             The FMU crate must not depend on impactobs-design or anything else that links a system library. \
-             Build it on its own: \
-             `cargo build --release -p impactobs-fmu --target-dir target/fmu`",
+             The FMU crate must not depend on impactobs-design or anything else that links a system library; \
+             the library `cargo build --release --workspace` builds from this repository needs only the C runtime",
             extra.join(", ")
         ))
     }

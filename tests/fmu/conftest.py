@@ -1,14 +1,13 @@
 """Shared fixtures for the fmpy-driven FMU tests.
 
 The FMUs are bundled once per session by the `impactobs fmu` CLI; build it
-and the FMU library (on its own, see fmu/README.md) first:
+and the FMU library first (`make build` does):
 
-    cargo build --release -p impactobs
-    cargo build --release -p impactobs-fmu --target-dir target/fmu
+    cargo build --release --workspace
 
 The CLI is found at $IMPACTOBS_BIN, else $CARGO_TARGET_DIR/release/impactobs,
-else <repo>/target/release/impactobs; it finds the library itself
-(target/fmu/release/ next to its own target/release/).
+else <repo>/target/release/impactobs; it finds the library itself (in the
+same target/release/).
 """
 
 import pathlib

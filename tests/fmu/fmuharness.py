@@ -88,8 +88,7 @@ def impactobs_bin():
         p = REPO / "target" / "release" / "impactobs"
     if not p.is_file():
         raise RuntimeError(
-            f"impactobs CLI not found at {p}: run `cargo build --release -p impactobs` and "
-            "`cargo build --release -p impactobs-fmu --target-dir target/fmu`, or set IMPACTOBS_BIN"
+            f"impactobs CLI not found at {p}: run `cargo build --release --workspace`, or set IMPACTOBS_BIN"
         )
     return p
 

@@ -35,7 +35,7 @@ def test_refuses_a_library_that_needs_more_than_the_c_runtime(tmp_path):
     lib = next(p for p in [pathlib.Path("/usr/lib/x86_64-linux-gnu/libopenblas.so.0"), pathlib.Path("/usr/lib/x86_64-linux-gnu/libgfortran.so.5")] if p.exists())
     r = run("--out", str(tmp_path / "o"), "--so", str(lib))
     assert r.returncode != 0
-    assert "beyond the C runtime" in r.stderr and "--target-dir target/fmu" in r.stderr
+    assert "beyond the C runtime" in r.stderr and "cargo build --release --workspace" in r.stderr
     assert not (tmp_path / "o" / "impactobs_observer.fmu").exists()
 
 

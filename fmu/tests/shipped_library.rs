@@ -1,0 +1,43 @@
+//! The library `cargo build --release --workspace` leaves in target/release/
+//! is the one `impactobs fmu` ships: it must need only the C runtime (no
+//! OpenBLAS, although the same build links it into the CLI) and, in the
+//! release profile, carry no debug info.
+
+mod common;
+
+use impactobs_model_description::bundle::{check_c_runtime_only, needed_libraries, C_RUNTIME};
+use object::elf::FileHeader64;
+use object::read::elf::FileHeader;
+use object::Endianness;
+
+fn section_names(so: &[u8]) -> Vec<String> {
+    let header = FileHeader64::<Endianness>::parse(so).expect("64-bit ELF");
+    let endian = header.endian().expect("endianness");
+    let sections = header.sections(endian, so).expect("section table");
+    sections
+        .iter()
+        .map(|s| String::from_utf8_lossy(sections.section_name(endian, s).expect("section name")).into_owned())
+        .collect()
+}
+
+#[test]
+fn workspace_built_library_needs_only_the_c_runtime() {
+    let so = std::fs::read(common::so_path()).expect("read the FMU library");
+    let needed = needed_libraries(&so).expect("DT_NEEDED list");
+    assert!(needed.iter().any(|l| l == "libc.so.6"), "{:?}", needed);
+    let extra: Vec<&String> = needed.iter().filter(|l| !C_RUNTIME.contains(&l.as_str())).collect();
+    assert!(extra.is_empty(), "the FMU library needs {:?} beyond the C runtime (all: {:?})", extra, needed);
+    assert!(check_c_runtime_only(&so).is_ok());
+}
+
+/// The release profile keeps `debug = 1` for profiling; the root Cargo.toml
+/// strips it from this package's library only.
+#[cfg(not(debug_assertions))]
+#[test]
+fn release_library_carries_no_debug_info() {
+    let so = std::fs::read(common::so_path()).expect("read the FMU library");
+    let names = section_names(&so);
+    assert!(names.iter().any(|n| n == ".text"), "{:?}", names);
+    let debug: Vec<&String> = names.iter().filter(|n| n.starts_with(".debug")).collect();
+    assert!(debug.is_empty(), "debug sections in the shipped library: {:?}", debug);
+}
