@@ -8,7 +8,7 @@ use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError, ObserverKind, Sample};
 use impactobs_core::paoli_schatzman::{PaoliSchatzman, StepError};
-use impactobs_model_description::layout::{gain_prefix, gain_shape, GainField};
+use impactobs_model_description::gain_fields::{gain_prefix, gain_shape, GainField};
 use impactobs_model_description::{GainsFile, Parameters};
 
 pub struct PlantEngine {

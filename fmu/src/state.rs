@@ -1,4 +1,5 @@
-//! Serialized FMU state: self-contained little-endian bytes.
+//! The FMU state (fmi2FMUstate): the snapshot type and its serialized
+//! form, self-contained little-endian bytes.
 //!
 //! Layout: magic `IOBSFMU1`, GUID (u32 length + UTF-8), mode (u8),
 //! start time (f64), stop-time flag (u8) + stop time (f64), internal steps
@@ -6,7 +7,24 @@
 //! (u32 count + f64 each), contact flags (u32 count + u8 each), engine
 //! state (u8 flag, u32 length + bytes from the core's save_state).
 
-use crate::instance::{Mode, Snapshot};
+use crate::boundary::Mode;
+
+/// A complete, pointer-free copy of an instance's state (fmi2FMUstate).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    pub guid: String,
+    pub mode: Mode,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    pub steps: u64,
+    pub samples: u64,
+    /// Parameter values in layout order.
+    pub params: Vec<f64>,
+    pub io: Vec<f64>,
+    pub perc: Vec<f64>,
+    pub contact: Vec<bool>,
+    pub engine: Option<Vec<u8>>,
+}
 
 const MAGIC: &[u8; 8] = b"IOBSFMU1";
 

@@ -3,7 +3,7 @@
 //! and read by the FMU at instantiation (they are also the start values of
 //! the gain parameters in modelDescription.xml).
 
-use crate::layout::{gain_shape, GainField};
+use crate::gain_fields::{gain_shape, GainField};
 use impactobs_core::observer::{Gains, ObserverKind};
 use impactobs_core::Model;
 use nalgebra::DMatrix;

@@ -3,6 +3,7 @@
 //! gains file and (feature `bundle`) writing the .fmu archives. The FMU
 //! binary uses the same layout, so both sides agree by construction.
 
+pub mod gain_fields;
 pub mod gains;
 pub mod layout;
 pub mod xml;
@@ -12,7 +13,8 @@ pub mod bundle;
 pub mod defaults;
 
 pub use gains::{GainEntry, GainsFile};
-pub use layout::{Causality, FmuKind, GainField, Layout, Param, Parameters, Role, VarType, Variability, Variable};
+pub use gain_fields::GainField;
+pub use layout::{Causality, FmuKind, Layout, Param, Parameters, Role, VarType, Variability, Variable};
 pub use xml::model_description_xml;
 
 use sha2::{Digest, Sha256};

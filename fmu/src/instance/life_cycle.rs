@@ -7,7 +7,8 @@
 //! [`TIME_RTOL`]·|T| + [`STEP_RTOL`]·u, and then runs N internal steps on
 //! the inputs held (N = 0: a residual step, no-op; N <= [`MAX_SUBSTEPS`]).
 
-use super::{Failure, Instance, Mode, R};
+use super::Instance;
+use crate::boundary::{Failure, Mode, R};
 use crate::engine::{Engine, ObserverEngine, PlantEngine};
 use crate::ffi::{fmi2OK, fmi2Warning};
 use crate::log::Category;

@@ -12,10 +12,7 @@ mod life_cycle;
 mod snapshots;
 mod variables;
 
-pub use crate::boundary::{Failure, Mode, R};
-pub use life_cycle::MAX_SUBSTEPS;
-pub use snapshots::Snapshot;
-
+use crate::boundary::Mode;
 use crate::engine::Engine;
 use crate::ffi::*;
 use crate::log::{Category, Logger};

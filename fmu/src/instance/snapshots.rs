@@ -1,8 +1,10 @@
 //! FMU state (fmi2GetFMUstate / fmi2SetFMUstate): a complete,
 //! pointer-free snapshot of an instance, and its all-or-nothing restore.
 
-use super::{Failure, Instance, Mode, R};
+use super::Instance;
+use crate::boundary::{Failure, Mode, R};
 use crate::engine::Engine;
+use crate::state::Snapshot;
 use impactobs_model_description::layout::Role;
 
 impl Instance {
@@ -89,23 +91,6 @@ impl Instance {
         self.contact.copy_from_slice(&s.contact);
         Ok(())
     }
-}
-
-/// A complete, pointer-free copy of an instance's state (fmi2FMUstate).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Snapshot {
-    pub guid: String,
-    pub mode: Mode,
-    pub start_time: f64,
-    pub stop_time: Option<f64>,
-    pub steps: u64,
-    pub samples: u64,
-    /// Parameter values in layout order.
-    pub params: Vec<f64>,
-    pub io: Vec<f64>,
-    pub perc: Vec<f64>,
-    pub contact: Vec<bool>,
-    pub engine: Option<Vec<u8>>,
 }
 
 impl Snapshot {

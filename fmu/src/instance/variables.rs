@@ -1,7 +1,8 @@
 //! Variables by value reference: get and set (all-or-nothing), and the
 //! outputs before the first step and after each.
 
-use super::{Failure, Instance, Mode, R};
+use super::Instance;
+use crate::boundary::{Failure, Mode, R};
 use crate::engine::Engine;
 use crate::ffi::fmi2ValueReference;
 use impactobs_model_description::layout::{Causality, FmuKind, Parameters, Role, VarType};
