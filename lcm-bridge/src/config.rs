@@ -163,6 +163,22 @@ pub fn load_gains(path: &Path, cfg: &mut ObserverConfig) -> Result<(), String> {
 }
 
 impl ObserverArgs {
+    /// The flags `--model MODEL --observer OBSERVER --dt DT` alone: every
+    /// other setting at its command-line default.
+    pub fn new(model: impl Into<PathBuf>, observer: &str, dt: f64) -> ObserverArgs {
+        ObserverArgs {
+            model: model.into(),
+            observer: observer.to_string(),
+            dt,
+            gains: None,
+            gain: None,
+            q0: None,
+            u0: None,
+            contact_threshold: None,
+            design: DesignArgs::default(),
+        }
+    }
+
     /// The model and the observer configuration these flags describe.
     pub fn build(&self) -> Result<(Model, ObserverConfig), String> {
         let model = Model::from_file(&self.model).map_err(|e| format!("{}: {}", self.model.display(), e))?;
@@ -260,21 +276,29 @@ mod tests {
         assert!(e.contains("cannot read gains"), "{}", e);
     }
 
+    /// `ObserverArgs::new` is what clap makes of the three required flags.
+    #[test]
+    fn new_is_the_command_line_with_only_the_required_flags() {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            obs: ObserverArgs,
+        }
+        let cli = Cli::try_parse_from(["node", "--model", "m.toml", "--observer", "deadbeat", "--dt", "2e-3"]).unwrap();
+        assert_eq!(format!("{:?}", cli.obs), format!("{:?}", ObserverArgs::new("m.toml", "deadbeat", 2e-3)));
+    }
+
     #[test]
     fn flags_build_the_config() {
         let dir = tempfile::tempdir().unwrap();
         let model = dir.path().join("m.toml");
         std::fs::write(&model, impactobs_core::model::TWO_MASS_TOML).unwrap();
         let args = |observer: &str, q0: Option<Vec<f64>>| ObserverArgs {
-            model: model.clone(),
-            observer: observer.into(),
-            dt: 1e-3,
-            gains: None,
             gain: Some(42.0),
             q0,
-            u0: None,
             contact_threshold: Some(1e-4),
-            design: DesignArgs::default(),
+            ..ObserverArgs::new(&model, observer, 1e-3)
         };
         let (m, c) = args("tanwani-full", Some(vec![0.1, 0.2])).build().unwrap();
         assert_eq!(m.dof(), 2);
@@ -296,15 +320,8 @@ mod tests {
         let model = dir.path().join("m.toml");
         std::fs::write(&model, impactobs_core::model::TWO_MASS_TOML).unwrap();
         let args = ObserverArgs {
-            model,
-            observer: "passivity".into(),
-            dt: 1e-3,
-            gains: None,
-            gain: None,
-            q0: None,
-            u0: None,
-            contact_threshold: None,
             design: DesignArgs { objective: "kalman".into(), ..DesignArgs::default() },
+            ..ObserverArgs::new(model, "passivity", 1e-3)
         };
         let (m, c) = args.build().unwrap();
         let lcs = impactobs_core::DiscreteLcs::new(&m, 1e-3);

@@ -109,17 +109,7 @@ fn replay_of_a_log_with_other_channels_and_bad_messages() {
     assert!(events.iter().all(|e| e.channel == "EST"));
     let recs: Vec<common::Rec> =
         events.iter().map(|e| common::Rec::from_estimate(&StateEstimate::decode(&e.data).unwrap())).collect();
-    let args = ObserverArgs {
-        model: model_path.clone(),
-        observer: kind.name().into(),
-        dt,
-        gains: None,
-        gain: None,
-        q0: None,
-        u0: None,
-        contact_threshold: None,
-        design: Default::default(),
-    };
+    let args = ObserverArgs::new(&model_path, kind.name(), dt);
     let (_, cfg) = args.build().unwrap();
     common::assert_matches_reference("replay", &recs, &common::reference(&model, &cfg, &msgs));
     // The dropped counter carried by the estimates grows with the garbage.
@@ -241,19 +231,7 @@ fn replay_resyncs_after_a_damaged_sync_word_and_bit_flips() {
     let input = d.join("in.lcmlog");
     let layout = write_log(&input, "IMPACTOBS_MEASUREMENT", &msgs);
     let kind = ObserverKind::TanwaniFull;
-    let (_, cfg) = ObserverArgs {
-        model: model_path.clone(),
-        observer: kind.name().into(),
-        dt,
-        gains: None,
-        gain: None,
-        q0: None,
-        u0: None,
-        contact_threshold: None,
-        design: Default::default(),
-    }
-    .build()
-    .unwrap();
+    let (_, cfg) = ObserverArgs::new(&model_path, kind.name(), dt).build().unwrap();
 
     // Issue 10 item 17: the sync word of event 1000 damaged; liblcm's
     // reader stopped there with exit status 0.
@@ -330,19 +308,7 @@ fn replay_decimates_and_refuses_a_period_that_does_not_fit() {
             .status()
             .unwrap();
         assert!(st.success());
-        let (_, cfg) = ObserverArgs {
-            model: model_path.clone(),
-            observer: "baumann-leine".into(),
-            dt: 1e-3,
-            gains: None,
-            gain: None,
-            q0: None,
-            u0: None,
-            contact_threshold: None,
-            design: Default::default(),
-        }
-        .build()
-        .unwrap();
+        let (_, cfg) = ObserverArgs::new(&model_path, "baumann-leine", 1e-3).build().unwrap();
         let dec_msgs = common::decimate_explicitly(&msgs, 50, 20, dec);
         let recs: Vec<common::Rec> = estimates(&out).iter().map(common::Rec::from_estimate).collect();
         common::assert_matches_reference("replay at dt = 1 ms", &recs, &common::reference(&model, &cfg, &dec_msgs));

@@ -32,19 +32,6 @@ const EST_1MS: &str = "IMPACTOBS_ESTIMATE_1MS";
 /// The tests share one multicast group and a 2-core machine: one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-fn obs_args(model: &Path, kind: ObserverKind, dt: f64) -> ObserverArgs {
-    ObserverArgs {
-        model: model.to_path_buf(),
-        observer: kind.name().to_string(),
-        dt,
-        gains: None,
-        gain: None,
-        q0: None,
-        u0: None,
-        contact_threshold: None,
-        design: Default::default(),
-    }
-}
 
 fn node_flags(model: &Path, kind: ObserverKind, dt: f64, summary: &Path) -> Vec<String> {
     vec![
@@ -136,7 +123,7 @@ fn udpm_interop_at_20_khz_live_then_replayed() {
     assert!(msgs.iter().filter(|m| m.contact[0]).count() > 10, "the stream should contain impacts");
     let stream = d.join("meas.bin");
     common::write_stream_file(&stream, &msgs);
-    let (_, cfg) = obs_args(&model_path, kind, dt).build().unwrap();
+    let (_, cfg) = ObserverArgs::new(&model_path, kind.name(), dt).build().unwrap();
     let reference = common::reference(&model, &cfg, &msgs);
 
     // A recorder with a large subscription queue logs both channels of the
@@ -280,7 +267,7 @@ fn udpm_interop_at_20_khz_live_then_replayed() {
     let s = common::summary_json(&summary_1ms);
     assert_eq!((s["received"].as_u64(), s["published"].as_u64()), (Some(n as u64), Some(n as u64 / 20)), "{}", s);
     assert_eq!((s["period_us"].as_f64(), s["decimation"].as_u64(), s["gaps"].as_u64()), (Some(50.0), Some(20), Some(0)), "{}", s);
-    let (_, cfg_1ms) = obs_args(&model_path, kind, 1e-3).build().unwrap();
+    let (_, cfg_1ms) = ObserverArgs::new(&model_path, kind.name(), 1e-3).build().unwrap();
     let dec = common::decimate_explicitly(&msgs, 50, 20, impactobs_lcm::node::Decimate::Mean);
     let reference_1ms = common::reference(&model, &cfg_1ms, &dec);
     let live_1ms: Vec<Rec> = estimates_on(&live_log, EST_1MS).iter().map(|(_, e)| Rec::from_estimate(e)).collect();
@@ -415,7 +402,7 @@ fn bad_messages_are_dropped_counted_and_survived() {
     stop(&mut node, libc::SIGINT);
 
     assert_eq!(answers.len(), sent_good.len(), "one estimate per good measurement, none for bad ones");
-    let (_, cfg) = obs_args(&model_path, kind, dt).build().unwrap();
+    let (_, cfg) = ObserverArgs::new(&model_path, kind.name(), dt).build().unwrap();
     let reference = common::reference(&model, &cfg, &sent_good);
     for (k, (e, (t, q, u))) in answers.iter().zip(&reference).enumerate() {
         assert_eq!((e.utime, &e.q, &e.u), (*t, q, u), "good sample {}", k);

@@ -49,328 +49,35 @@
 //!
 //! Per message (after the first) nothing is allocated: measurements are
 //! decoded into reused vectors and estimates encoded into a reused buffer.
+//!
+//! Private children: `period` (period measurement, decimation factor),
+//! `window` (the samples of one step), `summary` (drop reasons, counters,
+//! the summary); this file holds the stepping loop.
+
+mod period;
+mod summary;
+mod window;
+
+pub use period::{decimation_factor, measured_period, Decimate, PERIOD_SAMPLES};
+pub use summary::{DropReason, Stats};
 
 use crate::codec::DecodeError;
 use crate::lcm::{self, Lcm, LcmError, SubscriptionId};
 use crate::types::{Measurement, StateEstimate};
-use hdrhistogram::Histogram;
 use impactobs_core::model::Model;
 use impactobs_core::observer::{Observer, ObserverConfig, Sample};
-use std::fmt::Write as _;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
-
-/// Why a message was dropped.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DropReason {
-    /// Not a measurement_t (first 8 bytes).
-    Fingerprint,
-    /// Shorter than its own fields say.
-    Truncated,
-    /// Negative array length or bytes after the end.
-    Malformed,
-    /// Array sizes differ from the model's (outputs, inputs, constraints).
-    SizeMismatch,
-    /// NaN or infinity in y or f.
-    NonFinite,
-    /// utime not later than the previous measurement's.
-    OutOfOrder,
-    /// The samples of an observer step that failed or left a non-finite
-    /// estimate (the observer was reset).
-    ObserverError,
-}
-
-impl DropReason {
-    pub const ALL: [DropReason; 7] = [
-        DropReason::Fingerprint,
-        DropReason::Truncated,
-        DropReason::Malformed,
-        DropReason::SizeMismatch,
-        DropReason::NonFinite,
-        DropReason::OutOfOrder,
-        DropReason::ObserverError,
-    ];
-
-    /// Name used in logs and in the JSON summary.
-    pub fn name(self) -> &'static str {
-        match self {
-            DropReason::Fingerprint => "fingerprint",
-            DropReason::Truncated => "truncated",
-            DropReason::Malformed => "malformed",
-            DropReason::SizeMismatch => "size_mismatch",
-            DropReason::NonFinite => "non_finite",
-            DropReason::OutOfOrder => "out_of_order",
-            DropReason::ObserverError => "observer_error",
-        }
-    }
-}
-
-/// What one observer step sees of its N samples.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
-pub enum Decimate {
-    /// Mean of y and f over the samples.
-    #[default]
-    Mean,
-    /// y and f of the last sample.
-    Last,
-}
-
-impl Decimate {
-    pub fn name(self) -> &'static str {
-        match self {
-            Decimate::Mean => "mean",
-            Decimate::Last => "last",
-        }
-    }
-}
-
-/// Samples whose utime intervals give the stream's period.
-pub const PERIOD_SAMPLES: usize = 9;
+use summary::RateLimit;
+use window::{copy_measurement, Window};
 
 /// A utime jump back by more than this is a restarted stream (µs).
 const RESTART_BACKSTEP_US: i128 = 1_000_000;
-
-/// At most this many samples per observer step.
-const MAX_DECIMATION: f64 = 1e9;
-
-/// Counters of one node run.
-#[derive(Clone, Debug)]
-pub struct Stats {
-    pub received: u64,
-    pub published: u64,
-    pub dropped: [u64; 7],
-    /// utime gaps seen and samples missing in them (saturating).
-    pub gaps: u64,
-    pub missed: u64,
-    /// Stream restarts (utime jumped back by more than 1 s).
-    pub restarts: u64,
-    /// Observer resets (restarts and observer errors).
-    pub resets: u64,
-    pub publish_errors: u64,
-    /// The stream's period measured from utime (µs; 0 until known).
-    pub period_us: f64,
-    /// Samples per observer step (0 until the period is known).
-    pub decimation: u64,
-    pub decimate: Decimate,
-    /// Observer step wall time (ns).
-    pub step_ns: Histogram<u64>,
-}
-
-impl Stats {
-    fn new(decimate: Decimate) -> Stats {
-        Stats {
-            received: 0,
-            published: 0,
-            dropped: [0; 7],
-            gaps: 0,
-            missed: 0,
-            restarts: 0,
-            resets: 0,
-            publish_errors: 0,
-            period_us: 0.0,
-            decimation: 0,
-            decimate,
-            // 1 ns .. 10 s, 3 significant digits; records never allocate.
-            step_ns: Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("valid histogram bounds"),
-        }
-    }
-
-    pub fn dropped(&self, r: DropReason) -> u64 {
-        self.dropped[r as usize]
-    }
-
-    pub fn dropped_total(&self) -> u64 {
-        self.dropped.iter().fold(0u64, |a, b| a.saturating_add(*b))
-    }
-
-    /// Step-time percentile in ns (0 when nothing was stepped).
-    pub fn step_percentile(&self, q: f64) -> u64 {
-        if self.step_ns.is_empty() {
-            0
-        } else {
-            self.step_ns.value_at_quantile(q)
-        }
-    }
-
-    /// The summary as one JSON object.
-    pub fn to_json(&self) -> serde_json::Value {
-        let dropped: serde_json::Map<String, serde_json::Value> =
-            DropReason::ALL.iter().map(|r| (r.name().to_string(), self.dropped(*r).into())).collect();
-        serde_json::json!({
-            "received": self.received,
-            "published": self.published,
-            "dropped": dropped,
-            "dropped_total": self.dropped_total(),
-            "gaps": self.gaps,
-            "missed_samples": self.missed,
-            "restarts": self.restarts,
-            "resets": self.resets,
-            "publish_errors": self.publish_errors,
-            "period_us": if self.decimation > 0 { serde_json::json!(self.period_us) } else { serde_json::Value::Null },
-            "decimation": self.decimation,
-            "decimate": self.decimate.name(),
-            "step_time_ns": {
-                "count": self.step_ns.len(),
-                "p50": self.step_percentile(0.5),
-                "p90": self.step_percentile(0.9),
-                "p99": self.step_percentile(0.99),
-                "p999": self.step_percentile(0.999),
-                "max": if self.step_ns.is_empty() { 0 } else { self.step_ns.max() },
-            },
-        })
-    }
-
-    /// Human-readable summary (several lines).
-    pub fn summary(&self) -> String {
-        let mut s = String::new();
-        let _ = writeln!(s, "received {}, published {}, dropped {}", self.received, self.published, self.dropped_total());
-        let by: Vec<String> = DropReason::ALL
-            .iter()
-            .filter(|r| self.dropped(**r) > 0)
-            .map(|r| format!("{} {}", r.name(), self.dropped(*r)))
-            .collect();
-        if !by.is_empty() {
-            let _ = writeln!(s, "dropped by reason: {}", by.join(", "));
-        }
-        if self.decimation > 0 {
-            let _ = writeln!(
-                s,
-                "measurement period {} µs (from utime), {} sample(s) per observer step ({})",
-                self.period_us,
-                self.decimation,
-                self.decimate.name()
-            );
-        } else {
-            let _ = writeln!(s, "measurement period unknown (fewer than 2 samples)");
-        }
-        let _ = writeln!(
-            s,
-            "utime gaps {} ({} samples missing), stream restarts {}, observer resets {}, publish errors {}",
-            self.gaps, self.missed, self.restarts, self.resets, self.publish_errors
-        );
-        if !self.step_ns.is_empty() {
-            let _ = writeln!(
-                s,
-                "observer steps {}, step time: p50 {} ns, p90 {} ns, p99 {} ns, p99.9 {} ns, max {} ns",
-                self.step_ns.len(),
-                self.step_percentile(0.5),
-                self.step_percentile(0.9),
-                self.step_percentile(0.99),
-                self.step_percentile(0.999),
-                self.step_ns.max()
-            );
-        }
-        s
-    }
-}
-
-/// At most one line per second per kind; counts what it held back.
-struct RateLimit {
-    last: Option<Instant>,
-    suppressed: u64,
-}
-
-impl RateLimit {
-    const fn new() -> RateLimit {
-        RateLimit { last: None, suppressed: 0 }
-    }
-
-    fn log(&mut self, now: Instant, line: impl FnOnce() -> String) {
-        if self.last.is_some_and(|t| now.duration_since(t).as_secs_f64() < 1.0) {
-            self.suppressed += 1;
-            return;
-        }
-        let more = if self.suppressed > 0 { format!(" ({} more since the last report)", self.suppressed) } else { String::new() };
-        eprintln!("impactobs-lcm: {}{}", line(), more);
-        self.last = Some(now);
-        self.suppressed = 0;
-    }
-}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Discontinuity {
     Gap,
     Restart,
-}
-
-/// The samples of the observer step being gathered.
-struct Window {
-    /// Mean: running sum of y/N and f/N; last: the latest y and f.
-    y: Vec<f64>,
-    f: Vec<f64>,
-    contact: Vec<bool>,
-    count: u64,
-    /// Window number on the stream's grid (slot / N).
-    index: u128,
-    last_slot: u128,
-    last_utime: i64,
-}
-
-impl Window {
-    fn clear(&mut self) {
-        self.y.iter_mut().for_each(|v| *v = 0.0);
-        self.f.iter_mut().for_each(|v| *v = 0.0);
-        self.contact.iter_mut().for_each(|c| *c = false);
-        self.count = 0;
-    }
-}
-
-/// Copy a measurement into one with enough capacity (no allocation).
-fn copy_measurement(dst: &mut Measurement, src: &Measurement) {
-    dst.utime = src.utime;
-    dst.num_outputs = src.num_outputs;
-    dst.num_inputs = src.num_inputs;
-    dst.num_contacts = src.num_contacts;
-    dst.y.clear();
-    dst.y.extend_from_slice(&src.y);
-    dst.f.clear();
-    dst.f.extend_from_slice(&src.f);
-    dst.contact.clear();
-    dst.contact.extend_from_slice(&src.contact);
-}
-
-/// The stream's period (µs) from increasing utimes (module doc).
-pub fn measured_period(utimes: &[i64]) -> Option<f64> {
-    let mut d = [0i128; PERIOD_SAMPLES];
-    let k = utimes.len().saturating_sub(1).min(PERIOD_SAMPLES);
-    if k == 0 {
-        return None;
-    }
-    for i in 0..k {
-        d[i] = utimes[i + 1] as i128 - utimes[i] as i128;
-    }
-    let d = &mut d[..k];
-    d.sort_unstable();
-    let med = d[(k - 1) / 2] as f64;
-    let tol = 1.0 + 0.01 * med;
-    let (sum, n) = d.iter().map(|&x| x as f64).filter(|x| (x - med).abs() <= tol).fold((0.0, 0.0), |(s, n), x| (s + x, n + 1.0));
-    Some(sum / n)
-}
-
-/// Samples per observer step for period `period_us` (µs) and step `dt`
-/// (s), or the refusal naming both.
-pub fn decimation_factor(period_us: f64, dt: f64) -> Result<u64, String> {
-    let ratio = dt * 1e6 / period_us;
-    let n = ratio.round();
-    if (1.0..=MAX_DECIMATION).contains(&n) && (ratio - n).abs() <= (0.01 * n).min(0.25) {
-        return Ok(n as u64);
-    }
-    let hint = if n < 1.0 {
-        format!("--dt must be at least the period ({:e} s)", period_us / 1e6)
-    } else if n > MAX_DECIMATION {
-        format!("--dt may be at most {:e} periods", MAX_DECIMATION)
-    } else {
-        let lo = ratio.floor().max(1.0);
-        format!("--dt must be a whole multiple of it, e.g. {:e} or {:e} s", lo * period_us / 1e6, (lo + 1.0) * period_us / 1e6)
-    };
-    Err(format!(
-        "the measurement period (from utime) is {} µs = {:e} s, and --dt {:e} s is {:.4} periods: {}",
-        period_us,
-        period_us / 1e6,
-        dt,
-        ratio,
-        hint
-    ))
 }
 
 pub struct Node {
