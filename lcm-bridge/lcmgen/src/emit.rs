@@ -17,48 +17,33 @@ fn rust_name(lcm_name: &str) -> String {
         .collect()
 }
 
-fn rust_prim(ty: &str) -> &'static str {
-    match ty {
-        "int8_t" => "i8",
-        "int16_t" => "i16",
-        "int32_t" => "i32",
-        "int64_t" => "i64",
-        "byte" => "u8",
-        "float" => "f32",
-        "double" => "f64",
-        "string" => "String",
-        "boolean" => "bool",
+/// An LCM primitive in the generated Rust: its type, the suffix of its
+/// `codec::put_*`/`Reader::get_*` functions, and its encoded size in bytes
+/// (0 for string: variable).
+struct Prim {
+    rust: &'static str,
+    codec: &'static str,
+    size: usize,
+}
+
+fn prim(ty: &str) -> Prim {
+    let (rust, codec, size) = match ty {
+        "int8_t" => ("i8", "i8", 1),
+        "int16_t" => ("i16", "i16", 2),
+        "int32_t" => ("i32", "i32", 4),
+        "int64_t" => ("i64", "i64", 8),
+        "byte" => ("u8", "u8", 1),
+        "float" => ("f32", "f32", 4),
+        "double" => ("f64", "f64", 8),
+        "string" => ("String", "string", 0),
+        "boolean" => ("bool", "bool", 1),
         _ => unreachable!("checked by the parser"),
-    }
-}
-
-fn codec_suffix(ty: &str) -> &'static str {
-    match ty {
-        "int8_t" => "i8",
-        "int16_t" => "i16",
-        "int32_t" => "i32",
-        "int64_t" => "i64",
-        "byte" => "u8",
-        "float" => "f32",
-        "double" => "f64",
-        "string" => "string",
-        "boolean" => "bool",
-        _ => unreachable!(),
-    }
-}
-
-fn elem_size(ty: &str) -> usize {
-    match ty {
-        "int8_t" | "byte" | "boolean" => 1,
-        "int16_t" => 2,
-        "int32_t" | "float" => 4,
-        "int64_t" | "double" => 8,
-        _ => 0, // string: variable
-    }
+    };
+    Prim { rust, codec, size }
 }
 
 fn rust_type(m: &Member) -> String {
-    let mut t = rust_prim(&m.ty).to_string();
+    let mut t = prim(&m.ty).rust.to_string();
     for _ in &m.dims {
         t = format!("Vec<{}>", t);
     }
@@ -72,98 +57,125 @@ fn dim_expr(d: &Dim) -> String {
     }
 }
 
+/// Writes the loop nest over the first `depth` dimensions of an array
+/// member, the one shape encode, size and decode share: `open` writes what
+/// precedes level `level`'s loop and its header for the array expression,
+/// returning the element expression inside; `body` writes the innermost
+/// statements for its expression. Each level is indented four more spaces.
+fn loop_nest(
+    out: &mut String,
+    indent: usize,
+    (level, depth): (usize, usize),
+    expr: &str,
+    open: &mut dyn FnMut(&mut String, usize, &str, &str) -> String,
+    body: &mut dyn FnMut(&mut String, usize, &str, &str),
+) {
+    let pad = " ".repeat(indent);
+    if level == depth {
+        return body(out, level, expr, &pad);
+    }
+    let inner = open(out, level, expr, &pad);
+    loop_nest(out, indent + 4, (level + 1, depth), &inner, open, body);
+    let _ = writeln!(out, "{}}}", pad);
+}
+
+/// `for vK in x.iter() {`: the element is a reference `vK`.
+fn iterate(out: &mut String, level: usize, expr: &str, pad: &str) -> String {
+    let v = format!("v{}", level);
+    let _ = writeln!(out, "{}for {} in {}.iter() {{", pad, v, expr);
+    v
+}
+
 fn emit_encode(m: &Member, out: &mut String) {
-    fn rec(m: &Member, level: usize, expr: &str, out: &mut String, indent: usize) {
-        let pad = " ".repeat(indent);
-        if level == m.dims.len() {
-            let sfx = codec_suffix(&m.ty);
-            let arg = if m.ty == "string" { expr.to_string() } else { format!("*{}", expr) };
-            let _ = writeln!(out, "{}codec::put_{}(out, {});", pad, sfx, arg);
-            return;
-        }
-        let _ = writeln!(out, "{}codec::check_len(\"{}\", {}.len(), {})?;", pad, m.name, expr, dim_expr(&m.dims[level]));
-        let v = format!("v{}", level);
-        let _ = writeln!(out, "{}for {} in {}.iter() {{", pad, v, expr);
-        rec(m, level + 1, &v, out, indent + 4);
-        let _ = writeln!(out, "{}}}", pad);
-    }
-    if m.dims.is_empty() {
-        let sfx = codec_suffix(&m.ty);
-        let arg = if m.ty == "string" { format!("&self.{}", m.name) } else { format!("self.{}", m.name) };
-        let _ = writeln!(out, "        codec::put_{}(out, {});", sfx, arg);
-    } else {
-        rec(m, 0, &format!("self.{}", m.name), out, 8);
-    }
+    let p = prim(&m.ty);
+    let nested = !m.dims.is_empty();
+    // Inside the loops the element is a reference; a scalar is the field.
+    let arg = |e: &str| match (m.ty == "string", nested) {
+        (true, true) | (false, false) => e.to_string(),
+        (true, false) => format!("&{}", e),
+        (false, true) => format!("*{}", e),
+    };
+    loop_nest(
+        out,
+        8,
+        (0, m.dims.len()),
+        &format!("self.{}", m.name),
+        &mut |out, level, expr, pad| {
+            let _ = writeln!(out, "{}codec::check_len(\"{}\", {}.len(), {})?;", pad, m.name, expr, dim_expr(&m.dims[level]));
+            iterate(out, level, expr, pad)
+        },
+        &mut |out, _, expr, pad| {
+            let _ = writeln!(out, "{}codec::put_{}(out, {});", pad, p.codec, arg(expr));
+        },
+    );
 }
 
 fn emit_size(m: &Member, out: &mut String) {
-    let es = elem_size(&m.ty);
-    if m.dims.is_empty() {
-        if es > 0 {
-            let _ = writeln!(out, "        n += {};", es);
-        } else {
-            let _ = writeln!(out, "        n += 4 + self.{}.len() + 1;", m.name);
-        }
-        return;
-    }
-    // Sizes follow the Vec contents (encode checks them against the dims).
-    fn rec(m: &Member, level: usize, expr: &str, es: usize, out: &mut String, indent: usize) {
-        let pad = " ".repeat(indent);
-        if level + 1 == m.dims.len() {
-            if es > 0 {
-                let _ = writeln!(out, "{}n += {}.len() * {};", pad, expr, es);
-            } else {
-                let _ = writeln!(out, "{}for s in {}.iter() {{ n += 4 + s.len() + 1; }}", pad, expr);
-            }
-            return;
-        }
-        let v = format!("v{}", level);
-        let _ = writeln!(out, "{}for {} in {}.iter() {{", pad, v, expr);
-        rec(m, level + 1, &v, es, out, indent + 4);
-        let _ = writeln!(out, "{}}}", pad);
-    }
-    rec(m, 0, &format!("self.{}", m.name), es, out, 8);
+    let es = prim(&m.ty).size;
+    // Sizes follow the Vec contents (encode checks them against the dims):
+    // the loops stop one level above the elements, whose count is `len()`.
+    let nested = !m.dims.is_empty();
+    loop_nest(
+        out,
+        8,
+        (0, m.dims.len().saturating_sub(1)),
+        &format!("self.{}", m.name),
+        &mut |out, level, expr, pad| iterate(out, level, expr, pad),
+        &mut |out, _, expr, pad| {
+            let _ = match (nested, es > 0) {
+                (false, true) => writeln!(out, "{}n += {};", pad, es),
+                (false, false) => writeln!(out, "{}n += 4 + {}.len() + 1;", pad, expr),
+                (true, true) => writeln!(out, "{}n += {}.len() * {};", pad, expr, es),
+                (true, false) => writeln!(out, "{}for s in {}.iter() {{ n += 4 + s.len() + 1; }}", pad, expr),
+            };
+        },
+    );
 }
 
 fn emit_decode(m: &Member, out: &mut String) {
-    let sfx = codec_suffix(&m.ty);
-    let es = elem_size(&m.ty);
+    let p = prim(&m.ty);
     if m.dims.is_empty() {
         if m.ty == "string" {
             let _ = writeln!(out, "        r.get_string_into(\"{}\", &mut self.{})?;", m.name, m.name);
         } else {
-            let _ = writeln!(out, "        self.{} = r.get_{}(\"{}\")?;", m.name, sfx, m.name);
+            let _ = writeln!(out, "        self.{} = r.get_{}(\"{}\")?;", m.name, p.codec, m.name);
         }
         return;
     }
-    // Innermost element size in bytes (0 if it can be empty), used to
-    // reject lengths the remaining buffer cannot hold before reserving.
-    fn rec(m: &Member, level: usize, target: &str, sfx: &str, es: usize, out: &mut String, indent: usize) {
-        let pad = " ".repeat(indent);
+    // Each level reads its length nK and, before reserving, rejects one the
+    // remaining buffer cannot hold: by its bytes when every deeper
+    // dimension is constant, else by a bound on the row count (rows whose
+    // length comes later may be empty).
+    let bound = |out: &mut String, level: usize, pad: &str| -> String {
         let nv = format!("n{}", level);
         let _ = writeln!(out, "{}let {} = codec::dim(\"{}\", {})?;", pad, nv, m.name, dim_expr(&m.dims[level]));
-        let min_inner: Option<usize> = {
-            // bytes per element of this level if all deeper dims are constant
-            let mut prod = if es > 0 { es } else { 5 };
-            let mut ok = true;
-            for d in &m.dims[level + 1..] {
-                match d {
-                    Dim::Const(k) => prod *= *k,
-                    Dim::Var(_) => ok = false,
-                }
-            }
-            if ok && prod > 0 { Some(prod) } else { None }
-        };
-        match min_inner {
-            Some(b) => {
-                let _ = writeln!(out, "{}r.need(\"{}\", {}.saturating_mul({}))?;", pad, m.name, nv, b);
-            }
-            // rows whose length comes later may be empty: bound their count
-            None => {
-                let _ = writeln!(out, "{}r.rows(\"{}\", {})?;", pad, m.name, nv);
-            }
+        let mut bytes = Some(if p.size > 0 { p.size } else { 5 });
+        for d in &m.dims[level + 1..] {
+            bytes = match d {
+                Dim::Const(k) => bytes.map(|b| b * *k),
+                Dim::Var(_) => None,
+            };
         }
-        if level + 1 == m.dims.len() {
+        let _ = match bytes.filter(|&b| b > 0) {
+            Some(b) => writeln!(out, "{}r.need(\"{}\", {}.saturating_mul({}))?;", pad, m.name, nv, b),
+            None => writeln!(out, "{}r.rows(\"{}\", {})?;", pad, m.name, nv),
+        };
+        nv
+    };
+    loop_nest(
+        out,
+        8,
+        (0, m.dims.len() - 1),
+        &format!("self.{}", m.name),
+        &mut |out, level, target, pad| {
+            let nv = bound(out, level, pad);
+            let _ = writeln!(out, "{}{}.truncate({});", pad, target, nv);
+            let _ = writeln!(out, "{}for i{} in 0..{} {{", pad, level, nv);
+            let _ = writeln!(out, "{}    if i{} == {}.len() {{ {}.push(Vec::new()); }}", pad, level, target, target);
+            format!("{}[i{}]", target, level)
+        },
+        &mut |out, level, target, pad| {
+            let nv = bound(out, level, pad);
             if m.ty == "string" {
                 let _ = writeln!(out, "{}{}.truncate({});", pad, target, nv);
                 let _ = writeln!(out, "{}for i in 0..{} {{", pad, nv);
@@ -173,17 +185,10 @@ fn emit_decode(m: &Member, out: &mut String) {
             } else {
                 let _ = writeln!(out, "{}{}.clear();", pad, target);
                 let _ = writeln!(out, "{}{}.reserve({});", pad, target, nv);
-                let _ = writeln!(out, "{}for _ in 0..{} {{ {}.push(r.get_{}(\"{}\")?); }}", pad, nv, target, sfx, m.name);
+                let _ = writeln!(out, "{}for _ in 0..{} {{ {}.push(r.get_{}(\"{}\")?); }}", pad, nv, target, p.codec, m.name);
             }
-            return;
-        }
-        let _ = writeln!(out, "{}{}.truncate({});", pad, target, nv);
-        let _ = writeln!(out, "{}for i{} in 0..{} {{", pad, level, nv);
-        let _ = writeln!(out, "{}    if i{} == {}.len() {{ {}.push(Vec::new()); }}", pad, level, target, target);
-        rec(m, level + 1, &format!("{}[i{}]", target, level), sfx, es, out, indent + 4);
-        let _ = writeln!(out, "{}}}", pad);
-    }
-    rec(m, 0, &format!("self.{}", m.name), sfx, es, out, 8);
+        },
+    );
 }
 
 /// The Rust code for `files`, to be `include!`d in a module that has the
@@ -213,7 +218,7 @@ pub fn generate(files: &[LcmFile]) -> String {
             let _ = writeln!(o, "    /// The 8-byte fingerprint that prefixes every encoded message.");
             let _ = writeln!(o, "    pub const FINGERPRINT: u64 = 0x{:016x};", fingerprint(s));
             for c in &s.consts {
-                let rt = rust_prim(&c.ty);
+                let rt = prim(&c.ty).rust;
                 let v = if rt.starts_with('f') && !c.value.contains('.') && !c.value.contains('e') {
                     format!("{}.0", c.value)
                 } else {
