@@ -119,6 +119,8 @@ macro_rules! table {
         pub mod rules {
             use super::*;
             $(pub const $f: Rule = Rule { name: stringify!($f), allowed: $allowed };)*
+            /// Every rule (the tests check the table as a whole).
+            #[cfg(test)]
             pub const ALL: &[Rule] = &[$($f),*];
         }
     };

@@ -6,8 +6,10 @@
 //! exported function is checked against its header typedef (lib.rs,
 //! `export!`). Enumerations are plain integers, as the headers' ABI on
 //! Linux (unsigned int) and as bindgen writes them: an out-of-range value
-//! from the importer is a value we can reject, not UB.
-#![allow(non_camel_case_types, non_upper_case_globals, non_snake_case)]
+//! from the importer is a value we can reject, not UB. The items carry the
+//! headers' names and meanings (FMI 2.0.4, section 2.1), so they have no
+//! docs of their own.
+#![allow(non_camel_case_types, non_upper_case_globals, non_snake_case, missing_docs)]
 
 #[cfg_attr(test, allow(dead_code))]
 mod written {

@@ -3,7 +3,7 @@
 //!
 //! One shared library serves both FMUs: `impactobs fmu` copies it into
 //! impactobs_plant.fmu and impactobs_observer.fmu as
-//! binaries/linux64/<modelIdentifier>.so. At fmi2Instantiate the binary
+//! `binaries/linux64/<modelIdentifier>.so`. At fmi2Instantiate the binary
 //! reads resources/model.toml (and gains.json for the observer) and tells
 //! the two apart by the GUID, which is a digest of exactly those resources
 //! and the FMU kind (see impactobs-model-description). No global state:
@@ -12,14 +12,16 @@
 //!
 //! See fmu/README.md for the state machine, the internal step rules, the
 //! timing of outputs relative to inputs and the logging categories.
+
+#![warn(missing_docs)]
 #![allow(non_snake_case, non_upper_case_globals, clippy::missing_safety_doc, clippy::not_unsafe_ptr_arg_deref)]
 
-pub mod boundary;
-pub mod engine;
+mod boundary;
+mod engine;
 pub mod ffi;
-pub mod instance;
-pub mod log;
-pub mod state;
+mod instance;
+mod log;
+mod state;
 
 use boundary::{check, rules, Failure, Mode, Rule, R};
 use ffi::*;
@@ -151,14 +153,15 @@ macro_rules! on_instance {
 /// becomes the instance's f64 by `$from_c`, and back by `$to_c`.
 macro_rules! get_set {
     ($get:ident: $gty:ident, $set:ident: $sty:ident, $c:ty, $vt:expr, to_c |$x:ident| $to_c:expr, from_c |$v:ident| $from_c:expr) => {
+        // SAFETY (the four `unsafe` blocks of getter and setter): `vr` and
+        // `value` are NULL or hold `nvr` elements, the precondition of
+        // `export!`; `slice`/`slice_mut` refuse NULL with a length.
         on_instance!(fn $get: $gty(c, vr: *const fmi2ValueReference, nvr: usize, value: *mut $c) |inst| {
-            // SAFETY: `vr` and `value` hold `nvr` elements (precondition of `export!`).
             let vrs = unsafe { slice(vr, nvr, "vr")? };
             let out = unsafe { slice_mut(value, nvr, "value")? };
             inst.get(vrs, $vt, &mut |i, $x| out[i] = $to_c)
         });
         on_instance!(fn $set: $sty(c, vr: *const fmi2ValueReference, nvr: usize, value: *const $c) |inst| {
-            // SAFETY: as for the getter.
             let vrs = unsafe { slice(vr, nvr, "vr")? };
             let vals = unsafe { slice(value, nvr, "value")? };
             inst.set(vrs, $vt, &|i| {

@@ -5,17 +5,41 @@
 use std::fmt;
 
 #[derive(Clone, Debug, PartialEq, Eq)]
+/// Why a buffer is not a message of the type decoded.
 pub enum DecodeError {
     /// The first 8 bytes are not this type's fingerprint.
-    Fingerprint { expected: u64, found: u64 },
+    Fingerprint {
+        /// This type's fingerprint.
+        expected: u64,
+        /// The message's first 8 bytes.
+        found: u64,
+    },
     /// The buffer ends before the field does.
-    Truncated { field: &'static str, needed: usize, available: usize },
+    Truncated {
+        /// The field being read.
+        field: &'static str,
+        /// Bytes it needs.
+        needed: usize,
+        /// Bytes left.
+        available: usize,
+    },
     /// An array length field is negative.
-    NegativeLength { field: &'static str, value: i64 },
+    NegativeLength {
+        /// The array.
+        field: &'static str,
+        /// The length read.
+        value: i64,
+    },
     /// Bytes left after a complete message.
-    TrailingBytes { extra: usize },
+    TrailingBytes {
+        /// How many.
+        extra: usize,
+    },
     /// A string that is not UTF-8 or lacks its length.
-    BadString { field: &'static str },
+    BadString {
+        /// The string field.
+        field: &'static str,
+    },
 }
 
 impl fmt::Display for DecodeError {
@@ -37,9 +61,17 @@ impl fmt::Display for DecodeError {
 impl std::error::Error for DecodeError {}
 
 #[derive(Clone, Debug, PartialEq, Eq)]
+/// Why a value cannot be encoded.
 pub enum EncodeError {
     /// A vector's length differs from its declared dimension.
-    LengthMismatch { field: &'static str, declared: i64, actual: usize },
+    LengthMismatch {
+        /// The array.
+        field: &'static str,
+        /// The dimension its length field (or the .lcm constant) says.
+        declared: i64,
+        /// The vector's length.
+        actual: usize,
+    },
 }
 
 impl fmt::Display for EncodeError {
@@ -54,6 +86,7 @@ impl fmt::Display for EncodeError {
 
 impl std::error::Error for EncodeError {}
 
+/// A vector's length against its declared dimension (a negative dimension never matches).
 pub fn check_len(field: &'static str, actual: usize, declared: i64) -> Result<(), EncodeError> {
     if declared < 0 || actual as i64 != declared {
         return Err(EncodeError::LengthMismatch { field, declared, actual });
@@ -71,6 +104,7 @@ pub fn dim(field: &'static str, declared: i64) -> Result<usize, DecodeError> {
 
 macro_rules! put {
     ($name:ident, $t:ty) => {
+        #[doc = concat!("Appends a big-endian `", stringify!($t), "`.")]
         #[inline]
         pub fn $name(out: &mut Vec<u8>, v: $t) {
             out.extend_from_slice(&v.to_be_bytes());
@@ -87,10 +121,12 @@ put!(put_f32, f32);
 put!(put_f64, f64);
 
 #[inline]
+/// Appends a boolean (one byte, 0 or 1).
 pub fn put_bool(out: &mut Vec<u8>, v: bool) {
     out.push(v as u8);
 }
 
+/// Appends a string: int32 length including the NUL, the bytes, the NUL.
 pub fn put_string(out: &mut Vec<u8>, s: &str) {
     put_i32(out, (s.len() + 1) as i32);
     out.extend_from_slice(s.as_bytes());
@@ -105,6 +141,7 @@ pub struct Reader<'a> {
 
 macro_rules! get {
     ($name:ident, $t:ty, $n:expr) => {
+        #[doc = concat!("Reads a big-endian `", stringify!($t), "` for `field`.")]
         #[inline]
         pub fn $name(&mut self, field: &'static str) -> Result<$t, DecodeError> {
             let b = self.take(field, $n)?;
@@ -114,15 +151,18 @@ macro_rules! get {
 }
 
 impl<'a> Reader<'a> {
+    /// A cursor at the start of `buf`.
     pub fn new(buf: &'a [u8]) -> Reader<'a> {
         Reader { buf, pos: 0 }
     }
 
+    /// Bytes not read yet.
     pub fn remaining(&self) -> usize {
         self.buf.len() - self.pos
     }
 
     #[inline]
+    /// Refuses to go on unless `n` more bytes are left (before reserving for `field`).
     pub fn need(&self, field: &'static str, n: usize) -> Result<(), DecodeError> {
         if n > self.remaining() {
             return Err(DecodeError::Truncated { field, needed: n, available: self.remaining() });
@@ -147,6 +187,7 @@ impl<'a> Reader<'a> {
         Ok(s)
     }
 
+    /// Reads the 8-byte fingerprint and checks it is `expected`.
     pub fn fingerprint(&mut self, expected: u64) -> Result<(), DecodeError> {
         let found = self.get_u64("fingerprint")?;
         if found != expected {
@@ -165,10 +206,12 @@ impl<'a> Reader<'a> {
     get!(get_f64, f64, 8);
 
     #[inline]
+    /// Reads a boolean (any nonzero byte is true).
     pub fn get_bool(&mut self, field: &'static str) -> Result<bool, DecodeError> {
         Ok(self.get_i8(field)? != 0)
     }
 
+    /// Reads a string into `s`, reusing its capacity.
     pub fn get_string_into(&mut self, field: &'static str, s: &mut String) -> Result<(), DecodeError> {
         let len = self.get_i32(field)?;
         if len < 1 {
@@ -181,6 +224,7 @@ impl<'a> Reader<'a> {
         Ok(())
     }
 
+    /// Ends the message: no bytes may be left.
     pub fn finish(self) -> Result<(), DecodeError> {
         match self.remaining() {
             0 => Ok(()),

@@ -9,6 +9,7 @@ use nalgebra::DMatrix;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Clone, Debug)]
+/// The node's observer flags (shared by `run` and `replay`).
 pub struct ObserverArgs {
     /// Model file (TOML, see DESIGN.md).
     #[arg(long, value_name = "FILE")]
@@ -38,6 +39,7 @@ pub struct ObserverArgs {
     #[arg(long, value_name = "M", allow_hyphen_values = true)]
     pub contact_threshold: Option<f64>,
     #[command(flatten)]
+    /// Gain design when no --gains are given.
     pub design: DesignArgs,
 }
 

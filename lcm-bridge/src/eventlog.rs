@@ -8,13 +8,17 @@ use std::path::Path;
 /// One logged message.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Event {
+    /// Event number as written in the log.
     pub eventnum: i64,
     /// µs since the epoch.
     pub timestamp: i64,
+    /// Channel name.
     pub channel: String,
+    /// The encoded message.
     pub data: Vec<u8>,
 }
 
+/// An LCM log file opened through liblcm's eventlog API.
 pub struct EventLog {
     raw: *mut sys::lcm_eventlog_t,
 }
@@ -36,10 +40,12 @@ impl EventLog {
         Ok(EventLog { raw })
     }
 
+    /// Opens a log for reading.
     pub fn open(path: impl AsRef<Path>) -> std::io::Result<EventLog> {
         Self::open_mode(path.as_ref(), "r")
     }
 
+    /// Creates (or truncates) a log for writing.
     pub fn create(path: impl AsRef<Path>) -> std::io::Result<EventLog> {
         Self::open_mode(path.as_ref(), "w")
     }

@@ -13,12 +13,15 @@ use std::os::fd::RawFd;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
 #[derive(Clone, Debug, PartialEq, Eq)]
+/// What a liblcm call reported.
 pub enum LcmError {
     /// liblcm could not create an instance for the URL.
     Create(String),
     /// Channel name with a NUL byte or longer than liblcm allows.
     BadChannel(String),
+    /// `lcm_publish` failed or the message is too large (on the channel named).
     Publish(String),
+    /// `lcm_subscribe` or `lcm_unsubscribe` failed (on the channel named).
     Subscribe(String),
     /// `lcm_handle` failed (for the file provider: end of the log).
     Handle,
@@ -48,7 +51,9 @@ impl std::error::Error for LcmError {}
 
 /// A received message, valid for the duration of the callback.
 pub struct Message<'a> {
+    /// Channel it arrived on.
     pub channel: &'a str,
+    /// The encoded message.
     pub data: &'a [u8],
     /// Receive time (µs since the epoch) as liblcm reports it.
     pub recv_utime: i64,
@@ -60,6 +65,7 @@ pub struct Publisher {
 }
 
 impl Publisher {
+    /// Publishes `data` on `channel` from inside a callback.
     pub fn publish(&self, channel: &CStr, data: &[u8]) -> Result<(), LcmError> {
         publish_raw(self.raw, channel, data)
     }
@@ -103,6 +109,7 @@ struct SubState {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SubscriptionId(usize);
 
+/// One liblcm instance (`lcm_t`) and its subscriptions.
 pub struct Lcm {
     raw: *mut sys::lcm_t,
     subs: Vec<Option<(*mut sys::lcm_subscription_t, Box<SubState>)>>,
@@ -149,6 +156,7 @@ impl Lcm {
         Ok(Lcm { raw, subs: Vec::new() })
     }
 
+    /// Publishes `data` on `channel`.
     pub fn publish(&self, channel: &CStr, data: &[u8]) -> Result<(), LcmError> {
         publish_raw(self.raw, channel, data)
     }
@@ -192,6 +200,7 @@ impl Lcm {
         Ok(())
     }
 
+    /// Ends a subscription made by `subscribe`.
     pub fn unsubscribe(&mut self, id: SubscriptionId) -> Result<(), LcmError> {
         let Some(slot) = self.subs.get_mut(id.0) else {
             return Err(LcmError::Subscribe(format!("subscription #{}", id.0)));

@@ -5,7 +5,11 @@
 //! ([`node`]) shared by the live node and the offline replay ([`replay`],
 //! over the damage-tolerant log reader and writer of [`logfile`]).
 
-#[allow(non_camel_case_types, non_upper_case_globals, non_snake_case, dead_code)]
+#![warn(missing_docs)]
+
+/// liblcm's C API as bindgen writes it from lcm/lcm.h (the names and
+/// meanings are liblcm's).
+#[allow(non_camel_case_types, non_upper_case_globals, non_snake_case, dead_code, missing_docs)]
 pub mod sys {
     include!(concat!(env!("OUT_DIR"), "/lcm_sys.rs"));
 }

@@ -23,6 +23,7 @@ use crate::sys;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
 
+/// Sync word that starts every event of an LCM log.
 pub const SYNC: u32 = 0xEDA1_DA01;
 const HEADER: usize = 4 + 8 + 8 + 4 + 4;
 const MAX_CHANNEL: usize = sys::LCM_MAX_CHANNEL_NAME_LENGTH as usize;
@@ -34,9 +35,13 @@ const CHUNK: usize = 64 * 1024;
 pub struct EventRef<'a> {
     /// Byte offset of its sync word in the file.
     pub offset: u64,
+    /// Event number from its header.
     pub eventnum: i64,
+    /// µs since the epoch, from its header.
     pub timestamp: i64,
+    /// Channel name bytes.
     pub channel: &'a [u8],
+    /// The encoded message.
     pub data: &'a [u8],
 }
 
@@ -52,6 +57,7 @@ pub enum SkipReason {
 }
 
 impl SkipReason {
+    /// The reason in words, for reports.
     pub fn describe(self) -> &'static str {
         match self {
             SkipReason::NoHeader => "no valid event header (damaged sync word or header)",
@@ -64,16 +70,23 @@ impl SkipReason {
 /// A skipped stretch of the log.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Skipped {
+    /// Byte offset of the stretch in the file.
     pub offset: u64,
+    /// Its length in bytes.
     pub len: u64,
+    /// Why it was skipped.
     pub reason: SkipReason,
 }
 
+/// What the reader yields next.
 pub enum Item<'a> {
+    /// An event.
     Event(EventRef<'a>),
+    /// A stretch of the log that held no readable event.
     Skipped(Skipped),
 }
 
+/// Reads an LCM log event by event, skipping damaged stretches.
 pub struct LogReader<R: Read> {
     r: R,
     buf: Vec<u8>,
@@ -94,6 +107,7 @@ fn be_i64(b: &[u8]) -> i64 {
 }
 
 impl<R: Read> LogReader<R> {
+    /// A reader at the start of `r`.
     pub fn new(r: R) -> LogReader<R> {
         LogReader { r, buf: Vec::new(), pos: 0, base: 0, eof: false, read_error: None }
     }
@@ -234,6 +248,7 @@ pub struct LogWriter {
 }
 
 impl LogWriter {
+    /// A writer at the start of `f` (event numbers from 0).
     pub fn new(f: File) -> std::io::Result<LogWriter> {
         let regular = f.metadata()?.is_file();
         Ok(LogWriter { f, regular, pos: 0, eventnum: 0, buf: Vec::new() })
@@ -244,6 +259,7 @@ impl LogWriter {
         self.pos
     }
 
+    /// Appends one event; refuses an empty or over-long channel and an over-long message.
     pub fn write_event(&mut self, timestamp: i64, channel: &[u8], data: &[u8]) -> std::io::Result<()> {
         if channel.is_empty() || channel.len() > MAX_CHANNEL || data.len() > MAX_DATA {
             return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "channel or data too long for an LCM log"));

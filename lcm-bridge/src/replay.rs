@@ -23,28 +23,40 @@ const PRINTED: usize = 100;
 /// A measurement event the node dropped.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct DroppedEvent {
+    /// Byte offset of the event in the input log.
     pub offset: u64,
+    /// Its event number.
     pub eventnum: i64,
+    /// The drop reason's name ([`crate::node::DropReason::name`]).
     pub reason: &'static str,
 }
 
 #[derive(Clone, Debug, Default)]
+/// What one replay read, dropped and wrote.
 pub struct ReplayReport {
+    /// Size of the input log.
     pub input_bytes: u64,
     /// Events read, and how many of them on the measurement channel.
     pub events: u64,
+    /// Events on the measurement channel.
     pub measurements: u64,
+    /// Damaged stretches skipped.
     pub skipped_regions: u64,
+    /// Bytes in them.
     pub skipped_bytes: u64,
-    /// The first [`LISTED`] skipped stretches.
+    /// The first `LISTED` (1000) skipped stretches.
     pub skipped: Vec<Skipped>,
+    /// Measurement events the node dropped.
     pub dropped_events: u64,
-    /// The first [`LISTED`] measurement events the node dropped.
+    /// The first `LISTED` (1000) measurement events the node dropped.
     pub dropped: Vec<DroppedEvent>,
+    /// Events written to the output log.
     pub written: u64,
+    /// Writes that failed.
     pub write_errors: u64,
     /// Output offset and error of the first failed write.
     pub first_write_error: Option<(u64, String)>,
+    /// The read error that ended the replay, if any.
     pub read_error: Option<String>,
     /// Stopped by a signal before the end of the log.
     pub stopped: bool,
@@ -88,6 +100,7 @@ impl ReplayReport {
         v.join("; ")
     }
 
+    /// The report as one JSON object (the --summary file).
     pub fn to_json(&self) -> serde_json::Value {
         serde_json::json!({
             "input_bytes": self.input_bytes,

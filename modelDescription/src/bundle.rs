@@ -1,5 +1,5 @@
 //! Writing the .fmu archives: modelDescription.xml, the shared library as
-//! binaries/linux64/<modelIdentifier>.so and the resources the binary reads
+//! `binaries/linux64/<modelIdentifier>.so` and the resources the binary reads
 //! at instantiation (model.toml, and gains.json for the observer).
 
 use crate::gains::GainsFile;
@@ -58,9 +58,13 @@ pub fn check_c_runtime_only(so: &[u8]) -> Result<(), String> {
 
 /// The texts an FMU is made of (the binary is added by [`write_fmu`]).
 pub struct FmuTexts {
+    /// resources/model.toml.
     pub model_toml: String,
+    /// resources/gains.json (observer only).
     pub gains_json: Option<String>,
+    /// The GUID over both.
     pub guid: String,
+    /// modelDescription.xml.
     pub model_description: String,
 }
 

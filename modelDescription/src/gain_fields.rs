@@ -9,18 +9,28 @@ use nalgebra::DMatrix;
 /// Gain entries of [`Gains`] as FMU parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GainField {
+    /// Tanwani output gain L (7.4), (7.5).
     L,
+    /// L1: Tanwani full (7.5), passivity (6.34), (6.42).
     L1,
+    /// L2: Tanwani full (7.5), passivity (6.34), (6.42).
     L2,
+    /// L3 of the extended observer (6.42).
     L3,
+    /// L4 of the extended observer (6.42).
     L4,
+    /// L5 of the extended observer (6.42).
     L5,
+    /// L6 of the extended observer (6.42).
     L6,
+    /// Certificate P of (6.40).
     P,
+    /// μ of (6.40).
     Mu,
 }
 
 impl GainField {
+    /// Name in parameter names (`passivity.L1[1,1]`) and gains.json.
     pub fn name(self) -> &'static str {
         match self {
             GainField::L => "L",
@@ -35,6 +45,7 @@ impl GainField {
         }
     }
 
+    /// The matrix of `g` this field is (None for the scalars L and μ).
     pub fn matrix(self, g: &Gains) -> Option<&DMatrix<f64>> {
         match self {
             GainField::L1 => Some(&g.l1),
@@ -48,6 +59,7 @@ impl GainField {
         }
     }
 
+    /// As [`GainField::matrix`], for writing.
     pub fn matrix_mut(self, g: &mut Gains) -> Option<&mut DMatrix<f64>> {
         match self {
             GainField::L1 => Some(&mut g.l1),

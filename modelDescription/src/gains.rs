@@ -10,11 +10,14 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// Version of the gains.json format (its `format` field).
 pub const GAINS_FORMAT: u32 = 1;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// resources/gains.json of an observer FMU: the embedded default gains per kind.
 pub struct GainsFile {
+    /// [`GAINS_FORMAT`].
     pub format: u32,
     /// Observer step the gains were designed for (s).
     pub dt: f64,
@@ -43,22 +46,31 @@ pub struct GainEntry {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Tanwani L.
     pub L: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L1 (rows of the matrix).
     pub L1: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L2 (rows of the matrix).
     pub L2: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L3 (rows of the matrix).
     pub L3: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L4 (rows of the matrix).
     pub L4: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L5 (rows of the matrix).
     pub L5: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L6 (rows of the matrix).
     pub L6: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Certificate P (rows); absent for uncertified gains.
     pub P: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// μ of (6.40).
     pub mu: Option<f64>,
 }
 
@@ -129,6 +141,7 @@ impl GainEntry {
 }
 
 impl GainsFile {
+    /// A file without gains.
     pub fn empty(dt: f64, default_observer: ObserverKind, contact_threshold: f64) -> GainsFile {
         GainsFile {
             format: GAINS_FORMAT,
@@ -139,6 +152,7 @@ impl GainsFile {
         }
     }
 
+    /// Reads and checks a gains.json text (format, dt, kind names).
     pub fn from_json(text: &str) -> Result<GainsFile, String> {
         let g: GainsFile = serde_json::from_str(text).map_err(|e| format!("gains file: {}", e))?;
         if g.format != GAINS_FORMAT {
@@ -155,10 +169,12 @@ impl GainsFile {
         Ok(g)
     }
 
+    /// The gains.json text.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("gains serialise")
     }
 
+    /// The gains of `kind`, if any.
     pub fn entry(&self, kind: ObserverKind) -> Option<&GainEntry> {
         self.observers.get(kind.name())
     }

@@ -17,12 +17,16 @@ pub const DEFAULT_PLANT_H: f64 = 5e-5;
 pub const DEFAULT_OBSERVER_DT: f64 = 1e-3;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Which of the two FMUs.
 pub enum FmuKind {
+    /// The Paoli–Schatzman plant.
     Plant,
+    /// The observer (any kind, by its `observer` parameter).
     Observer,
 }
 
 impl FmuKind {
+    /// Both kinds.
     pub const ALL: [FmuKind; 2] = [FmuKind::Plant, FmuKind::Observer];
 
     /// modelIdentifier, also the shared library's file name without `.so`.
@@ -35,78 +39,126 @@ impl FmuKind {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// FMI 2.0 variable type.
 pub enum VarType {
+    /// `Real`.
     Real,
+    /// `Integer`.
     Integer,
+    /// `Boolean`.
     Boolean,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// FMI 2.0 causality.
 pub enum Causality {
+    /// `input`.
     Input,
+    /// `output`.
     Output,
+    /// `parameter`.
     Parameter,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// FMI 2.0 variability.
 pub enum Variability {
+    /// `fixed`: set before initialization only.
     Fixed,
+    /// `discrete`: changes at communication points.
     Discrete,
+    /// `continuous`.
     Continuous,
 }
 
 /// What a parameter stands for (indices 0-based).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Param {
+    /// Plant: internal step h.
     H,
+    /// Plant: initial position `q0[i]`.
     Q0(usize),
+    /// Plant: initial velocity `u0[i]`.
     U0(usize),
+    /// Mass matrix entry `M[i,j]`.
     Mass(usize, usize),
+    /// Damping matrix entry `D[i,j]`.
     Damping(usize, usize),
+    /// Stiffness matrix entry `K[i,j]`.
     Stiffness(usize, usize),
+    /// Force input matrix entry `B[i,k]`.
     ForceInput(usize, usize),
+    /// Constraint direction entry `w_j[i]` (constraint j, DOF i).
     ConstraintW(usize, usize),
+    /// Constraint offset of constraint j.
     ConstraintOffset(usize),
+    /// Restitution coefficient of constraint j.
     Restitution(usize),
+    /// Friction direction entry (contact j, DOF i).
     FrictionW(usize, usize),
+    /// Friction coefficient of contact j.
     FrictionMu(usize),
+    /// Normal force of friction contact j.
     FrictionNormalForce(usize),
+    /// Output matrix entry `C[k,i]`.
     Output(usize, usize),
+    /// Observer: the selected kind (`ObserverKind` number).
     Observer,
+    /// Observer: step Δt.
     Dt,
+    /// Observer: Tanwani contact threshold.
     ContactThreshold,
+    /// Observer: initial position estimate.
     Q0Hat(usize),
+    /// Observer: initial velocity estimate.
     U0Hat(usize),
+    /// Observer: entry (row, column) of a kind's gain field.
     Gain(ObserverKind, GainField, usize, usize),
 }
 
 /// What a variable stands for (indices 0-based).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Role {
-    /// f[k]: input of both FMUs.
+    /// `f[k]`: input of both FMUs.
     Force(usize),
-    /// y[k]: observer input.
+    /// `y[k]`: observer input.
     Y(usize),
-    /// contact[j]: plant output, observer input.
+    /// `contact[j]`: plant output, observer input.
     Contact(usize),
+    /// `q[i]`: plant output.
     Q(usize),
+    /// `u[i]`: plant output.
     U(usize),
+    /// `gap[j]`: plant output.
     Gap(usize),
+    /// `percussion[j]`: plant output.
     Percussion(usize),
+    /// `q_hat[i]`: observer output.
     QHat(usize),
+    /// `u_hat[i]`: observer output.
     UHat(usize),
+    /// estimate_time: observer output.
     EstimateTime,
+    /// A parameter.
     Param(Param),
 }
 
 #[derive(Clone, Debug)]
+/// One scalar variable of modelDescription.xml.
 pub struct Variable {
+    /// Name (DESIGN.md, "FMUs").
     pub name: String,
+    /// Value reference: its position in the list.
     pub vr: u32,
+    /// Type.
     pub ty: VarType,
+    /// Causality.
     pub causality: Causality,
+    /// Variability.
     pub variability: Variability,
+    /// What it stands for.
     pub role: Role,
+    /// The description attribute.
     pub description: String,
     /// Start value for inputs and parameters (Booleans as 0/1); outputs
     /// have initial = "calculated" and no start value.
@@ -118,14 +170,23 @@ pub struct Variable {
 /// and the XML writer touch them.
 #[derive(Clone, Debug)]
 pub struct Parameters {
+    /// The model (its matrices are parameters).
     pub model: Model,
+    /// Plant step h (s).
     pub h: f64,
+    /// Plant initial positions.
     pub q0: Vec<f64>,
+    /// Plant initial velocities.
     pub u0: Vec<f64>,
+    /// Selected observer kind (`ObserverKind as i64`).
     pub observer: i64,
+    /// Observer step Δt (s).
     pub dt: f64,
+    /// Tanwani contact threshold (m).
     pub contact_threshold: f64,
+    /// Initial position estimate.
     pub q0_hat: Vec<f64>,
+    /// Initial velocity estimate.
     pub u0_hat: Vec<f64>,
     /// Indexed by `ObserverKind as usize`; matrices sized by [`gain_shape`].
     pub gains: Vec<Gains>,
@@ -165,6 +226,7 @@ impl Parameters {
         })
     }
 
+    /// The value of parameter `p`.
     pub fn get(&self, p: Param) -> f64 {
         let m = &self.model;
         match p {
@@ -273,7 +335,9 @@ impl Parameters {
 /// The complete variable list of one FMU.
 #[derive(Clone, Debug)]
 pub struct Layout {
+    /// Which FMU.
     pub kind: FmuKind,
+    /// The variables in value-reference order.
     pub variables: Vec<Variable>,
 }
 
@@ -366,6 +430,7 @@ impl Builder<'_> {
 }
 
 impl Layout {
+    /// The variable list of `kind` for the dimensions and start values of `params`.
     pub fn new(kind: FmuKind, params: &Parameters) -> Layout {
         let m = &params.model;
         let (n, mc, s, p) = (m.dof(), m.num_constraints(), m.num_inputs(), m.num_outputs());
@@ -488,6 +553,7 @@ impl Layout {
         Layout { kind, variables: b.vars }
     }
 
+    /// The variable with value reference `vr`.
     pub fn get(&self, vr: u32) -> Option<&Variable> {
         self.variables.get(vr as usize)
     }

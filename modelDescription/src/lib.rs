@@ -3,6 +3,8 @@
 //! gains file and (feature `bundle`) writing the .fmu archives. The FMU
 //! binary uses the same layout, so both sides agree by construction.
 
+#![warn(missing_docs)]
+
 pub mod gain_fields;
 pub mod gains;
 pub mod layout;
@@ -24,6 +26,7 @@ pub const LAYOUT_VERSION: u32 = 1;
 
 /// Resource file names inside `resources/`.
 pub const MODEL_RESOURCE: &str = "model.toml";
+/// The observer's gains file inside `resources/`.
 pub const GAINS_RESOURCE: &str = "gains.json";
 
 /// The GUID of an FMU: a digest of its kind, the layout version, this

@@ -3,49 +3,70 @@
 //! (Debian `fonts-dejavu-core`), so no font is vendored; without it the
 //! figure is still drawn, only without text.
 
+#![warn(missing_docs)]
+
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// How a series is drawn.
 pub enum Style {
+    /// A solid line.
     Line,
+    /// A dashed line.
     Dashed,
+    /// Markers only.
     Points,
 }
 
 #[derive(Clone, Debug)]
+/// One curve of a panel.
 pub struct Series {
+    /// Legend text.
     pub label: String,
+    /// Abscissae (the shared x axis).
     pub x: Vec<f64>,
+    /// Ordinates, as many as `x`.
     pub y: Vec<f64>,
+    /// How it is drawn.
     pub style: Style,
 }
 
 impl Series {
+    /// A solid-line series.
     pub fn line(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Series {
         Series { label: label.into(), x, y, style: Style::Line }
     }
+    /// A dashed-line series.
     pub fn dashed(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Series {
         Series { label: label.into(), x, y, style: Style::Dashed }
     }
+    /// A series of markers.
     pub fn points(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Series {
         Series { label: label.into(), x, y, style: Style::Points }
     }
 }
 
 #[derive(Clone, Debug, Default)]
+/// One panel of a figure: its series over the shared x axis.
 pub struct Panel {
+    /// Label of the y axis.
     pub y_label: String,
+    /// The curves.
     pub series: Vec<Series>,
+    /// Logarithmic x axis.
     pub log_x: bool,
+    /// Logarithmic y axis.
     pub log_y: bool,
 }
 
 impl Panel {
+    /// An empty panel.
     pub fn new(y_label: impl Into<String>) -> Panel {
         Panel { y_label: y_label.into(), ..Default::default() }
     }
+    /// The panel with `s` added.
     pub fn with(mut self, s: Series) -> Panel {
         self.series.push(s);
         self

@@ -17,7 +17,7 @@ use crate::engine::Engine;
 use crate::ffi::*;
 use crate::log::{Category, Logger};
 use impactobs_core::Model;
-use impactobs_model_description::layout::{FmuKind, Layout, Param, Parameters, Role};
+use impactobs_model_description::layout::{FmuKind, Layout, Parameters, Role};
 use impactobs_model_description::{guid, GainsFile, GAINS_RESOURCE, MODEL_RESOURCE};
 use std::ops::Range;
 use std::path::PathBuf;
@@ -213,12 +213,6 @@ impl Instance {
     }
     pub fn num_params(&self) -> usize {
         self.layout.variables.iter().filter(|v| matches!(v.role, Role::Param(_))).count()
-    }
-    pub fn param_of(&self, vr: usize) -> Option<Param> {
-        match self.layout.variables.get(vr)?.role {
-            Role::Param(p) => Some(p),
-            _ => None,
-        }
     }
     pub fn debug_calls(&self) -> bool {
         self.log.enabled(Category::Calls)

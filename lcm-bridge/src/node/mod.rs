@@ -80,6 +80,7 @@ enum Discontinuity {
     Restart,
 }
 
+/// The node: decodes measurements, steps the observer, encodes estimates (module doc).
 pub struct Node {
     observer: Box<dyn Observer>,
     cfg: ObserverConfig,
@@ -117,6 +118,7 @@ pub struct Node {
 }
 
 impl Node {
+    /// A node for `model` with the observer of `cfg` (passivity-type gains designed if missing).
     pub fn new(model: &Model, cfg: &ObserverConfig, decimate: Decimate) -> Result<Node, String> {
         // The one place the node builds its observer (designing missing
         // passivity-type gains first).
@@ -168,6 +170,7 @@ impl Node {
         self.quiet = quiet;
     }
 
+    /// The counters so far.
     pub fn stats(&self) -> &Stats {
         &self.stats
     }

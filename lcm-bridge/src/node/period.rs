@@ -19,6 +19,7 @@ pub enum Decimate {
 }
 
 impl Decimate {
+    /// Name as on the command line (`--decimate`).
     pub fn name(self) -> &'static str {
         match self {
             Decimate::Mean => "mean",

@@ -28,6 +28,7 @@ pub enum DropReason {
 }
 
 impl DropReason {
+    /// Every reason, in the order of [`Stats::dropped`].
     pub const ALL: [DropReason; 7] = [
         DropReason::Fingerprint,
         DropReason::Truncated,
@@ -55,21 +56,27 @@ impl DropReason {
 /// Counters of one node run.
 #[derive(Clone, Debug)]
 pub struct Stats {
+    /// Messages received.
     pub received: u64,
+    /// Estimates published.
     pub published: u64,
+    /// Dropped messages by [`DropReason`] (index `reason as usize`).
     pub dropped: [u64; 7],
     /// utime gaps seen and samples missing in them (saturating).
     pub gaps: u64,
+    /// Samples missing in the gaps (saturating).
     pub missed: u64,
     /// Stream restarts (utime jumped back by more than 1 s).
     pub restarts: u64,
     /// Observer resets (restarts and observer errors).
     pub resets: u64,
+    /// Estimates whose publishing failed.
     pub publish_errors: u64,
     /// The stream's period measured from utime (µs; 0 until known).
     pub period_us: f64,
     /// Samples per observer step (0 until the period is known).
     pub decimation: u64,
+    /// What one step sees of its samples.
     pub decimate: Decimate,
     /// Observer step wall time (ns).
     pub step_ns: Histogram<u64>,
@@ -94,10 +101,12 @@ impl Stats {
         }
     }
 
+    /// Messages dropped for `r`.
     pub fn dropped(&self, r: DropReason) -> u64 {
         self.dropped[r as usize]
     }
 
+    /// Messages dropped for any reason (saturating).
     pub fn dropped_total(&self) -> u64 {
         self.dropped.iter().fold(0u64, |a, b| a.saturating_add(*b))
     }
