@@ -163,7 +163,7 @@ def test_invalid_parameters(make_fmu, default_fmus):
     o = make_fmu(default_fmus["observer"])
     o.slave.setupExperiment(startTime=0.0)
     refused(o, o.slave.setReal, [o.vr("dt")], [-1e-3], says="must be positive")
-    refused(o, o.slave.setInteger, [o.vr("observer")], [9], says="observer must be one of")
+    refused(o, o.slave.setInteger, [o.vr("observer")], [max(OBSERVERS.values()) + 1], says="observer must be one of")
     refused(o, o.slave.setReal, [o.vr("passivity.mu")], [1.5], says="mu")
     o.slave.enterInitializationMode()
     # Certified gains do not survive a parameter change: refused, with advice.

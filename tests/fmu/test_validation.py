@@ -11,7 +11,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from fmuharness import Fmu, extracted
+from fmuharness import OBSERVERS, Fmu, extracted
 
 FMI2_CS_FUNCTIONS = {
     "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate",
@@ -119,7 +119,7 @@ def test_model_structure_matches_initial_outputs(make_fmu, three_dof_fmus):
     plant.slave.exitInitializationMode()
     assert plant.get(["q[1]", "q[2]", "q[3]", "u[2]"]) == [0.001, -0.004, 0.002, 0.5]
 
-    for kind in range(7):
+    for kind in OBSERVERS.values():
         obs = make_fmu(three_dof_fmus["observer"])
         obs.slave.setupExperiment(startTime=0.25)
         obs.slave.enterInitializationMode()
@@ -200,7 +200,7 @@ def test_output_dependencies_are_declared_and_true(make_fmu, default_fmus):
     plant = make_fmu(default_fmus["plant"])
     obs = make_fmu(default_fmus["observer"])
     plant.init({"h": 5e-5, "u0[1]": 0.1})
-    obs.init({"observer": 3, "dt": 1e-3})  # tanwani-full: reads y and f
+    obs.init({"observer": OBSERVERS["tanwani-full"], "dt": 1e-3})  # reads y and f
     for f, inputs in ((plant, {"f[1]": 5.0}), (obs, {"y[1]": 2e-3, "y[2]": -1e-3, "f[1]": 5.0})):
         f.slave.doStep(0.0, 1e-3)
         outs = [v.valueReference for v in f.md.modelVariables if v.causality == "output" and v.type == "Real"]
