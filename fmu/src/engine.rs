@@ -98,7 +98,7 @@ pub struct ObserverEngine {
 /// Advice when passivity-type gains are not certified.
 fn certify_hint(kind: ObserverKind, p: &Parameters, gains_file: &GainsFile) -> String {
     let prefix = gain_prefix(kind);
-    let names: Vec<String> = gain_shape(kind, &p.model)
+    let names: Vec<String> = gain_shape(kind, &p.model, p.channels(kind))
         .iter()
         .map(|(f, _, _)| match f {
             GainField::Mu => format!("{}.mu", prefix),
@@ -139,7 +139,9 @@ impl ObserverEngine {
             // --objective kalman`): they run uncertified.
             gains.p.resize_mut(0, 0, 0.0);
         } else if kind.is_passivity_type() {
-            let lcs = DiscreteLcs::new(&p.model, p.dt);
+            // The LCS the observer runs on (with the friction channels when
+            // the gains were designed on them), as core's passivity observer.
+            let lcs = DiscreteLcs::for_gains(&p.model, p.dt, &gains);
             let cert = analysis::certify(&lcs, kind, &gains);
             if !cert.holds {
                 return Err(format!(

@@ -6,7 +6,6 @@
 use crate::gains::{GainEntry, GainsFile};
 use impactobs_core::analysis;
 use impactobs_design::{self as design, DesignOptions, Outcome};
-use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
 use impactobs_core::Model;
 
@@ -17,20 +16,24 @@ pub fn measures_all_positions(model: &Model) -> bool {
         && (0..n).all(|i| (0..2 * n).all(|j| model.output[(i, j)] == if i == j { 1.0 } else { 0.0 }))
 }
 
-/// Designs the gains of one passivity-type observer with `opts` and
-/// re-checks a certificate independently. LMI objectives give certified
-/// gains or none; Kalman gains are embedded either way, with P only when
-/// certified (`certified` and `objective` record which).
-pub fn passivity_entry(model: &Model, lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> GainEntry {
+/// Designs the gains of one passivity-type observer with `opts` at `dt`, as
+/// `impactobs design` does (`design_for_model`: the model's friction
+/// contacts as LCS channels where that LMI is feasible, else without
+/// them), and re-checks a certificate independently on the LCS they were
+/// designed on. LMI objectives give certified gains or none; Kalman gains
+/// are embedded either way, with P only when certified (`certified` and
+/// `objective` record which).
+pub fn passivity_entry(model: &Model, dt: f64, kind: ObserverKind, opts: &DesignOptions) -> GainEntry {
     let objective = Some(opts.objective.name().to_string());
     let note = |s: String| GainEntry { certified: false, note: Some(s), objective: objective.clone(), ..Default::default() };
     if kind == ObserverKind::ExtendedPassivity && !model.output_is_position_only() {
         return note("the extended observer needs an output of positions only".into());
     }
-    let d = match design::design(lcs, kind, opts) {
-        Ok(d) => d,
+    let (d, lcs) = match design::design_for_model(model, dt, kind, opts) {
+        Ok(r) => r,
         Err(e) => return note(e.to_string()),
     };
+    let lcs = &lcs;
     let certified = d.certified();
     match (d.outcome, d.gains) {
         (Outcome::Feasible, Some(g)) if certified => {
@@ -64,14 +67,13 @@ pub fn default_gains(model: &Model, dt: f64, default_observer: Option<ObserverKi
 
 /// [`default_gains`] with the passivity-type gains designed by `opts`.
 pub fn default_gains_with(model: &Model, dt: f64, default_observer: Option<ObserverKind>, opts: &DesignOptions) -> GainsFile {
-    let lcs = DiscreteLcs::new(model, dt);
     let mut file = GainsFile::empty(dt, ObserverKind::Simulation, DEFAULT_CONTACT_THRESHOLD);
     for kind in [ObserverKind::TanwaniReduced, ObserverKind::TanwaniFull] {
         let cfg = ObserverConfig::new(model, kind, dt);
         file.observers.insert(kind.name().into(), GainEntry::from_gains(kind, model, &cfg.gains, false));
     }
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
-        file.observers.insert(kind.name().into(), passivity_entry(model, &lcs, kind, opts));
+        file.observers.insert(kind.name().into(), passivity_entry(model, dt, kind, opts));
     }
     let certified = |k: ObserverKind| file.entry(k).map(|e| e.certified).unwrap_or(false);
     // Tanwani (reduced) first where it applies: it had the smallest velocity

@@ -74,12 +74,27 @@ impl GainField {
     }
 }
 
+/// LCS channels the passivity-type gains of `model` were designed on, from
+/// the row count of their L2: m + nf when it says the model's friction
+/// contacts were channels (`DiscreteLcs::with_friction`), else m. The rule
+/// of `DiscreteLcs::for_gains`, which builds the LCS the observer runs and
+/// is certified on.
+pub fn lcs_channels(model: &Model, l2_rows: usize) -> usize {
+    let (m, nf) = (model.num_constraints(), model.num_friction());
+    if nf > 0 && l2_rows == m + nf {
+        m + nf
+    } else {
+        m
+    }
+}
+
 /// The gains an observer kind reads, with their sizes for `model`
 /// (scalars are 1×1): Tanwani L = L·I (7.4); Tanwani full L, L1, L2 (7.5);
-/// passivity L1 (2n×p), L2 (m×p), certificate P (2n×2n) and μ of (6.40);
-/// extended: L̄1 = (L1 L3 L5), L̄2 = (L2 L4 L6) of (6.42)–(6.45).
-pub fn gain_shape(kind: ObserverKind, model: &Model) -> Vec<(GainField, usize, usize)> {
-    let (n, m, p) = (model.dof(), model.num_constraints(), model.num_outputs());
+/// passivity L1 (2n×p), L2 (c×p), certificate P (2n×2n) and μ of (6.40);
+/// extended: L̄1 = (L1 L3 L5), L̄2 = (L2 L4 L6) of (6.42)–(6.45). c is the
+/// number of LCS channels the gains were designed on ([`lcs_channels`]).
+pub fn gain_shape(kind: ObserverKind, model: &Model, channels: usize) -> Vec<(GainField, usize, usize)> {
+    let (n, m, p) = (model.dof(), channels, model.num_outputs());
     use GainField::*;
     match kind {
         ObserverKind::Simulation | ObserverKind::BaumannLeine | ObserverKind::Deadbeat => vec![],

@@ -3,7 +3,7 @@
 //! and read by the FMU at instantiation (they are also the start values of
 //! the gain parameters in modelDescription.xml).
 
-use crate::gain_fields::{gain_shape, GainField};
+use crate::gain_fields::{gain_shape, lcs_channels, GainField};
 use impactobs_core::observer::{Gains, ObserverKind};
 use impactobs_core::Model;
 use nalgebra::DMatrix;
@@ -95,7 +95,7 @@ impl GainEntry {
     /// The entry for `g`, keeping only the fields `kind` uses.
     pub fn from_gains(kind: ObserverKind, model: &Model, g: &Gains, certified: bool) -> GainEntry {
         let mut e = GainEntry { certified, ..Default::default() };
-        for (field, _, _) in gain_shape(kind, model) {
+        for (field, _, _) in gain_shape(kind, model, lcs_channels(model, g.l2.nrows())) {
             match field {
                 GainField::L => e.L = Some(g.l),
                 GainField::Mu => e.mu = Some(g.mu),
@@ -111,9 +111,15 @@ impl GainEntry {
         e
     }
 
-    /// Copies the given fields into `g` (sized by `gain_shape`), checking sizes.
-    pub fn apply_to(&self, kind: ObserverKind, model: &Model, g: &mut Gains) -> Result<(), String> {
-        for (field, r, c) in gain_shape(kind, model) {
+    /// LCS channels of this entry's gains ([`lcs_channels`] of its L2).
+    pub fn channels(&self, model: &Model) -> usize {
+        lcs_channels(model, self.L2.as_ref().map_or(0, |rows| rows.len()))
+    }
+
+    /// Copies the given fields into `g` (sized by `gain_shape` for
+    /// `channels`), checking sizes.
+    pub fn apply_to(&self, kind: ObserverKind, model: &Model, channels: usize, g: &mut Gains) -> Result<(), String> {
+        for (field, r, c) in gain_shape(kind, model, channels) {
             match field {
                 GainField::L => {
                     if let Some(l) = self.L {

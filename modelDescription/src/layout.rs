@@ -4,7 +4,7 @@
 //! construction. Value reference = position in the list (0-based), unique
 //! over all types.
 
-use crate::gain_fields::{gain_prefix, gain_shape, GainField};
+use crate::gain_fields::{gain_prefix, gain_shape, lcs_channels, GainField};
 use crate::gains::GainsFile;
 use impactobs_core::observer::{Gains, ObserverKind};
 use impactobs_core::Model;
@@ -188,7 +188,8 @@ pub struct Parameters {
     pub q0_hat: Vec<f64>,
     /// Initial velocity estimate.
     pub u0_hat: Vec<f64>,
-    /// Indexed by `ObserverKind as usize`; matrices sized by [`gain_shape`].
+    /// Indexed by `ObserverKind as usize`; matrices sized by [`gain_shape`]
+    /// for [`Parameters::channels`].
     pub gains: Vec<Gains>,
 }
 
@@ -199,14 +200,17 @@ impl Parameters {
         let n = model.dof();
         let mut all = Vec::with_capacity(ObserverKind::ALL.len());
         for kind in ObserverKind::ALL {
+            let entry = gains.observers.get(kind.name());
+            // The embedded gains fix the LCS channels (friction or not).
+            let channels = entry.map_or(model.num_constraints(), |e| e.channels(model));
             let mut g = Gains::default();
-            for (field, r, c) in gain_shape(kind, model) {
+            for (field, r, c) in gain_shape(kind, model, channels) {
                 if let Some(mat) = field.matrix_mut(&mut g) {
                     *mat = DMatrix::zeros(r, c);
                 }
             }
-            if let Some(entry) = gains.observers.get(kind.name()) {
-                entry.apply_to(kind, model, &mut g)?;
+            if let Some(entry) = entry {
+                entry.apply_to(kind, model, channels, &mut g)?;
             }
             all.push(g);
         }
@@ -224,6 +228,13 @@ impl Parameters {
             u0_hat: vec![0.0; n],
             gains: all,
         })
+    }
+
+    /// LCS channels of `kind`'s gains: m + nf when the embedded gains were
+    /// designed with the friction contacts as channels, else m (fixed at
+    /// construction, so the layout never changes).
+    pub fn channels(&self, kind: ObserverKind) -> usize {
+        lcs_channels(&self.model, self.gains[kind as usize].l2.nrows())
     }
 
     /// The value of parameter `p`.
@@ -530,7 +541,7 @@ impl Layout {
                 }
                 for kind in ObserverKind::ALL {
                     let prefix = gain_prefix(kind);
-                    for (field, r, c) in gain_shape(kind, m) {
+                    for (field, r, c) in gain_shape(kind, m, params.channels(kind)) {
                         if field.matrix(&params.gains[kind as usize]).is_none() {
                             let what = if field == GainField::Mu { "decay rate mu of the certificate (6.40)" } else { "scalar gain L" };
                             b.param(format!("{}.{}", prefix, field.name()), Param::Gain(kind, field, 0, 0), format!("{}: {}", kind, what));

@@ -56,6 +56,12 @@ def two_mass_fmus(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def friction_fmus(tmp_path_factory):
+    """§6.5 two-mass example with a Coulomb contact on mass 1 (y = q)."""
+    return bundle(tmp_path_factory.mktemp("fmu_friction"), REPO / "core/models/two-mass-friction.toml")
+
+
+@pytest.fixture(scope="session")
 def case2_fmus(tmp_path_factory):
     """§6.5 two-mass example, case II (y = q1 only)."""
     return bundle(tmp_path_factory.mktemp("fmu_case2"), REPO / "core/models/two-mass-case2.toml")
