@@ -167,11 +167,12 @@ fn observer_fmu_equals_the_core_observer_for_every_kind() {
     let mut ran = Vec::new();
     for kind in ObserverKind::ALL {
         // The reference: the core observer with the core's own defaults; the
-        // passivity types get gains designed afresh in-process.
+        // passivity types get gains designed afresh in-process, as
+        // `impactobs design` designs them (the oscillator's friction contact
+        // as an LCS channel where that LMI is feasible).
         let mut cfg = ObserverConfig::new(&model, kind, dt);
         if kind.is_passivity_type() {
-            let lcs = impactobs_core::lcs::DiscreteLcs::new(&model, dt);
-            let d = impactobs_design::design(&lcs, kind, &Default::default()).unwrap();
+            let (d, _) = impactobs_design::design_for_model(&model, dt, kind, &Default::default()).unwrap();
             cfg.gains = d.gains.expect("feasible for the oscillator at 1 ms");
         }
         let Ok(mut reference) = observer::build(&model, &cfg) else {
