@@ -1,5 +1,5 @@
 //! Writing the .fmu archives: modelDescription.xml, the shared library as
-//! binaries/linux64/<modelIdentifier>.so and the resources the binary reads
+//! `binaries/linux64/<modelIdentifier>.so` and the resources the binary reads
 //! at instantiation (model.toml, and gains.json for the observer).
 
 use crate::gains::GainsFile;
@@ -49,9 +49,8 @@ pub fn check_c_runtime_only(so: &[u8]) -> Result<(), String> {
     } else {
         Err(format!(
             "the FMU library needs {} beyond the C runtime, so the FMU would not load on machines without them. \
-             The FMU crate must not depend on impactobs-design or anything else that links a system library. \
-             Build it on its own: \
-             `cargo build --release -p impactobs-fmu --target-dir target/fmu`",
+             The FMU crate must not depend on impactobs-design or anything else that links a system library; \
+             the library `cargo build --release --workspace` builds from this repository needs only the C runtime",
             extra.join(", ")
         ))
     }
@@ -59,9 +58,13 @@ pub fn check_c_runtime_only(so: &[u8]) -> Result<(), String> {
 
 /// The texts an FMU is made of (the binary is added by [`write_fmu`]).
 pub struct FmuTexts {
+    /// resources/model.toml.
     pub model_toml: String,
+    /// resources/gains.json (observer only).
     pub gains_json: Option<String>,
+    /// The GUID over both.
     pub guid: String,
+    /// modelDescription.xml.
     pub model_description: String,
 }
 

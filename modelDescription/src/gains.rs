@@ -3,18 +3,21 @@
 //! and read by the FMU at instantiation (they are also the start values of
 //! the gain parameters in modelDescription.xml).
 
-use crate::layout::{gain_shape, GainField};
+use crate::gain_fields::{gain_shape, lcs_channels, GainField};
 use impactobs_core::observer::{Gains, ObserverKind};
 use impactobs_core::Model;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// Version of the gains.json format (its `format` field).
 pub const GAINS_FORMAT: u32 = 1;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+/// resources/gains.json of an observer FMU: the embedded default gains per kind.
 pub struct GainsFile {
+    /// [`GAINS_FORMAT`].
     pub format: u32,
     /// Observer step the gains were designed for (s).
     pub dt: f64,
@@ -43,22 +46,31 @@ pub struct GainEntry {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Tanwani L.
     pub L: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L1 (rows of the matrix).
     pub L1: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L2 (rows of the matrix).
     pub L2: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L3 (rows of the matrix).
     pub L3: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L4 (rows of the matrix).
     pub L4: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L5 (rows of the matrix).
     pub L5: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// L6 (rows of the matrix).
     pub L6: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Certificate P (rows); absent for uncertified gains.
     pub P: Option<Vec<Vec<f64>>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// μ of (6.40).
     pub mu: Option<f64>,
 }
 
@@ -83,7 +95,7 @@ impl GainEntry {
     /// The entry for `g`, keeping only the fields `kind` uses.
     pub fn from_gains(kind: ObserverKind, model: &Model, g: &Gains, certified: bool) -> GainEntry {
         let mut e = GainEntry { certified, ..Default::default() };
-        for (field, _, _) in gain_shape(kind, model) {
+        for (field, _, _) in gain_shape(kind, model, lcs_channels(model, g.l2.nrows())) {
             match field {
                 GainField::L => e.L = Some(g.l),
                 GainField::Mu => e.mu = Some(g.mu),
@@ -99,9 +111,15 @@ impl GainEntry {
         e
     }
 
-    /// Copies the given fields into `g` (sized by `gain_shape`), checking sizes.
-    pub fn apply_to(&self, kind: ObserverKind, model: &Model, g: &mut Gains) -> Result<(), String> {
-        for (field, r, c) in gain_shape(kind, model) {
+    /// LCS channels of this entry's gains ([`lcs_channels`] of its L2).
+    pub fn channels(&self, model: &Model) -> usize {
+        lcs_channels(model, self.L2.as_ref().map_or(0, |rows| rows.len()))
+    }
+
+    /// Copies the given fields into `g` (sized by `gain_shape` for
+    /// `channels`), checking sizes.
+    pub fn apply_to(&self, kind: ObserverKind, model: &Model, channels: usize, g: &mut Gains) -> Result<(), String> {
+        for (field, r, c) in gain_shape(kind, model, channels) {
             match field {
                 GainField::L => {
                     if let Some(l) = self.L {
@@ -129,6 +147,7 @@ impl GainEntry {
 }
 
 impl GainsFile {
+    /// A file without gains.
     pub fn empty(dt: f64, default_observer: ObserverKind, contact_threshold: f64) -> GainsFile {
         GainsFile {
             format: GAINS_FORMAT,
@@ -139,6 +158,7 @@ impl GainsFile {
         }
     }
 
+    /// Reads and checks a gains.json text (format, dt, kind names).
     pub fn from_json(text: &str) -> Result<GainsFile, String> {
         let g: GainsFile = serde_json::from_str(text).map_err(|e| format!("gains file: {}", e))?;
         if g.format != GAINS_FORMAT {
@@ -155,10 +175,12 @@ impl GainsFile {
         Ok(g)
     }
 
+    /// The gains.json text.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("gains serialise")
     }
 
+    /// The gains of `kind`, if any.
     pub fn entry(&self, kind: ObserverKind) -> Option<&GainEntry> {
         self.observers.get(kind.name())
     }

@@ -4,6 +4,7 @@
 //! construction. Value reference = position in the list (0-based), unique
 //! over all types.
 
+use crate::gain_fields::{gain_prefix, gain_shape, lcs_channels, GainField};
 use crate::gains::GainsFile;
 use impactobs_core::observer::{Gains, ObserverKind};
 use impactobs_core::Model;
@@ -16,12 +17,16 @@ pub const DEFAULT_PLANT_H: f64 = 5e-5;
 pub const DEFAULT_OBSERVER_DT: f64 = 1e-3;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+/// Which of the two FMUs.
 pub enum FmuKind {
+    /// The Paoli–Schatzman plant.
     Plant,
+    /// The observer (any kind, by its `observer` parameter).
     Observer,
 }
 
 impl FmuKind {
+    /// Both kinds.
     pub const ALL: [FmuKind; 2] = [FmuKind::Plant, FmuKind::Observer];
 
     /// modelIdentifier, also the shared library's file name without `.so`.
@@ -34,164 +39,126 @@ impl FmuKind {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// FMI 2.0 variable type.
 pub enum VarType {
+    /// `Real`.
     Real,
+    /// `Integer`.
     Integer,
+    /// `Boolean`.
     Boolean,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// FMI 2.0 causality.
 pub enum Causality {
+    /// `input`.
     Input,
+    /// `output`.
     Output,
+    /// `parameter`.
     Parameter,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// FMI 2.0 variability.
 pub enum Variability {
+    /// `fixed`: set before initialization only.
     Fixed,
+    /// `discrete`: changes at communication points.
     Discrete,
+    /// `continuous`.
     Continuous,
-}
-
-/// Gain entries of [`Gains`] as FMU parameters.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GainField {
-    L,
-    L1,
-    L2,
-    L3,
-    L4,
-    L5,
-    L6,
-    P,
-    Mu,
-}
-
-impl GainField {
-    pub fn name(self) -> &'static str {
-        match self {
-            GainField::L => "L",
-            GainField::L1 => "L1",
-            GainField::L2 => "L2",
-            GainField::L3 => "L3",
-            GainField::L4 => "L4",
-            GainField::L5 => "L5",
-            GainField::L6 => "L6",
-            GainField::P => "P",
-            GainField::Mu => "mu",
-        }
-    }
-
-    pub fn matrix(self, g: &Gains) -> Option<&DMatrix<f64>> {
-        match self {
-            GainField::L1 => Some(&g.l1),
-            GainField::L2 => Some(&g.l2),
-            GainField::L3 => Some(&g.l3),
-            GainField::L4 => Some(&g.l4),
-            GainField::L5 => Some(&g.l5),
-            GainField::L6 => Some(&g.l6),
-            GainField::P => Some(&g.p),
-            GainField::L | GainField::Mu => None,
-        }
-    }
-
-    pub fn matrix_mut(self, g: &mut Gains) -> Option<&mut DMatrix<f64>> {
-        match self {
-            GainField::L1 => Some(&mut g.l1),
-            GainField::L2 => Some(&mut g.l2),
-            GainField::L3 => Some(&mut g.l3),
-            GainField::L4 => Some(&mut g.l4),
-            GainField::L5 => Some(&mut g.l5),
-            GainField::L6 => Some(&mut g.l6),
-            GainField::P => Some(&mut g.p),
-            GainField::L | GainField::Mu => None,
-        }
-    }
-}
-
-/// The gains an observer kind reads, with their sizes for `model`
-/// (scalars are 1×1): Tanwani L = L·I (7.4); Tanwani full L, L1, L2 (7.5);
-/// passivity L1 (2n×p), L2 (m×p), certificate P (2n×2n) and μ of (6.40);
-/// extended: L̄1 = (L1 L3 L5), L̄2 = (L2 L4 L6) of (6.42)–(6.45).
-pub fn gain_shape(kind: ObserverKind, model: &Model) -> Vec<(GainField, usize, usize)> {
-    let (n, m, p) = (model.dof(), model.num_constraints(), model.num_outputs());
-    use GainField::*;
-    match kind {
-        ObserverKind::Simulation | ObserverKind::BaumannLeine | ObserverKind::Deadbeat => vec![],
-        ObserverKind::TanwaniReduced => vec![(L, 1, 1)],
-        ObserverKind::TanwaniFull => vec![(L, 1, 1), (L1, n, n), (L2, n, n)],
-        ObserverKind::Passivity => vec![(L1, 2 * n, p), (L2, m, p), (P, 2 * n, 2 * n), (Mu, 1, 1)],
-        ObserverKind::ExtendedPassivity => vec![
-            (L1, 2 * n, p),
-            (L2, m, p),
-            (L3, 2 * n, p),
-            (L4, m, p),
-            (L5, 2 * n, p),
-            (L6, m, p),
-            (P, 2 * n, 2 * n),
-            (Mu, 1, 1),
-        ],
-    }
-}
-
-/// Prefix of a kind's gain parameters (`passivity.L1[1,1]`).
-pub fn gain_prefix(kind: ObserverKind) -> String {
-    kind.name().replace('-', "_")
 }
 
 /// What a parameter stands for (indices 0-based).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Param {
+    /// Plant: internal step h.
     H,
+    /// Plant: initial position `q0[i]`.
     Q0(usize),
+    /// Plant: initial velocity `u0[i]`.
     U0(usize),
+    /// Mass matrix entry `M[i,j]`.
     Mass(usize, usize),
+    /// Damping matrix entry `D[i,j]`.
     Damping(usize, usize),
+    /// Stiffness matrix entry `K[i,j]`.
     Stiffness(usize, usize),
+    /// Force input matrix entry `B[i,k]`.
     ForceInput(usize, usize),
+    /// Constraint direction entry `w_j[i]` (constraint j, DOF i).
     ConstraintW(usize, usize),
+    /// Constraint offset of constraint j.
     ConstraintOffset(usize),
+    /// Restitution coefficient of constraint j.
     Restitution(usize),
+    /// Friction direction entry (contact j, DOF i).
     FrictionW(usize, usize),
+    /// Friction coefficient of contact j.
     FrictionMu(usize),
+    /// Normal force of friction contact j.
     FrictionNormalForce(usize),
+    /// Output matrix entry `C[k,i]`.
     Output(usize, usize),
+    /// Observer: the selected kind (`ObserverKind` number).
     Observer,
+    /// Observer: step Δt.
     Dt,
+    /// Observer: Tanwani contact threshold.
     ContactThreshold,
+    /// Observer: initial position estimate.
     Q0Hat(usize),
+    /// Observer: initial velocity estimate.
     U0Hat(usize),
+    /// Observer: entry (row, column) of a kind's gain field.
     Gain(ObserverKind, GainField, usize, usize),
 }
 
 /// What a variable stands for (indices 0-based).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Role {
-    /// f[k]: input of both FMUs.
+    /// `f[k]`: input of both FMUs.
     Force(usize),
-    /// y[k]: observer input.
+    /// `y[k]`: observer input.
     Y(usize),
-    /// contact[j]: plant output, observer input.
+    /// `contact[j]`: plant output, observer input.
     Contact(usize),
+    /// `q[i]`: plant output.
     Q(usize),
+    /// `u[i]`: plant output.
     U(usize),
+    /// `gap[j]`: plant output.
     Gap(usize),
+    /// `percussion[j]`: plant output.
     Percussion(usize),
+    /// `q_hat[i]`: observer output.
     QHat(usize),
+    /// `u_hat[i]`: observer output.
     UHat(usize),
+    /// estimate_time: observer output.
     EstimateTime,
+    /// A parameter.
     Param(Param),
 }
 
 #[derive(Clone, Debug)]
+/// One scalar variable of modelDescription.xml.
 pub struct Variable {
+    /// Name (DESIGN.md, "FMUs").
     pub name: String,
+    /// Value reference: its position in the list.
     pub vr: u32,
+    /// Type.
     pub ty: VarType,
+    /// Causality.
     pub causality: Causality,
+    /// Variability.
     pub variability: Variability,
+    /// What it stands for.
     pub role: Role,
+    /// The description attribute.
     pub description: String,
     /// Start value for inputs and parameters (Booleans as 0/1); outputs
     /// have initial = "calculated" and no start value.
@@ -203,16 +170,26 @@ pub struct Variable {
 /// and the XML writer touch them.
 #[derive(Clone, Debug)]
 pub struct Parameters {
+    /// The model (its matrices are parameters).
     pub model: Model,
+    /// Plant step h (s).
     pub h: f64,
+    /// Plant initial positions.
     pub q0: Vec<f64>,
+    /// Plant initial velocities.
     pub u0: Vec<f64>,
+    /// Selected observer kind (`ObserverKind as i64`).
     pub observer: i64,
+    /// Observer step Δt (s).
     pub dt: f64,
+    /// Tanwani contact threshold (m).
     pub contact_threshold: f64,
+    /// Initial position estimate.
     pub q0_hat: Vec<f64>,
+    /// Initial velocity estimate.
     pub u0_hat: Vec<f64>,
-    /// Indexed by `ObserverKind as usize`; matrices sized by [`gain_shape`].
+    /// Indexed by `ObserverKind as usize`; matrices sized by [`gain_shape`]
+    /// for [`Parameters::channels`].
     pub gains: Vec<Gains>,
 }
 
@@ -223,14 +200,17 @@ impl Parameters {
         let n = model.dof();
         let mut all = Vec::with_capacity(ObserverKind::ALL.len());
         for kind in ObserverKind::ALL {
+            let entry = gains.observers.get(kind.name());
+            // The embedded gains fix the LCS channels (friction or not).
+            let channels = entry.map_or(model.num_constraints(), |e| e.channels(model));
             let mut g = Gains::default();
-            for (field, r, c) in gain_shape(kind, model) {
+            for (field, r, c) in gain_shape(kind, model, channels) {
                 if let Some(mat) = field.matrix_mut(&mut g) {
                     *mat = DMatrix::zeros(r, c);
                 }
             }
-            if let Some(entry) = gains.observers.get(kind.name()) {
-                entry.apply_to(kind, model, &mut g)?;
+            if let Some(entry) = entry {
+                entry.apply_to(kind, model, channels, &mut g)?;
             }
             all.push(g);
         }
@@ -250,6 +230,14 @@ impl Parameters {
         })
     }
 
+    /// LCS channels of `kind`'s gains: m + nf when the embedded gains were
+    /// designed with the friction contacts as channels, else m (fixed at
+    /// construction, so the layout never changes).
+    pub fn channels(&self, kind: ObserverKind) -> usize {
+        lcs_channels(&self.model, self.gains[kind as usize].l2.nrows())
+    }
+
+    /// The value of parameter `p`.
     pub fn get(&self, p: Param) -> f64 {
         let m = &self.model;
         match p {
@@ -358,7 +346,9 @@ impl Parameters {
 /// The complete variable list of one FMU.
 #[derive(Clone, Debug)]
 pub struct Layout {
+    /// Which FMU.
     pub kind: FmuKind,
+    /// The variables in value-reference order.
     pub variables: Vec<Variable>,
 }
 
@@ -451,6 +441,7 @@ impl Builder<'_> {
 }
 
 impl Layout {
+    /// The variable list of `kind` for the dimensions and start values of `params`.
     pub fn new(kind: FmuKind, params: &Parameters) -> Layout {
         let m = &params.model;
         let (n, mc, s, p) = (m.dof(), m.num_constraints(), m.num_inputs(), m.num_outputs());
@@ -550,7 +541,7 @@ impl Layout {
                 }
                 for kind in ObserverKind::ALL {
                     let prefix = gain_prefix(kind);
-                    for (field, r, c) in gain_shape(kind, m) {
+                    for (field, r, c) in gain_shape(kind, m, params.channels(kind)) {
                         if field.matrix(&params.gains[kind as usize]).is_none() {
                             let what = if field == GainField::Mu { "decay rate mu of the certificate (6.40)" } else { "scalar gain L" };
                             b.param(format!("{}.{}", prefix, field.name()), Param::Gain(kind, field, 0, 0), format!("{}: {}", kind, what));
@@ -573,6 +564,7 @@ impl Layout {
         Layout { kind, variables: b.vars }
     }
 
+    /// The variable with value reference `vr`.
     pub fn get(&self, vr: u32) -> Option<&Variable> {
         self.variables.get(vr as usize)
     }

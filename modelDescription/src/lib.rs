@@ -3,6 +3,9 @@
 //! gains file and (feature `bundle`) writing the .fmu archives. The FMU
 //! binary uses the same layout, so both sides agree by construction.
 
+#![warn(missing_docs)]
+
+pub mod gain_fields;
 pub mod gains;
 pub mod layout;
 pub mod xml;
@@ -12,7 +15,8 @@ pub mod bundle;
 pub mod defaults;
 
 pub use gains::{GainEntry, GainsFile};
-pub use layout::{Causality, FmuKind, GainField, Layout, Param, Parameters, Role, VarType, Variability, Variable};
+pub use gain_fields::GainField;
+pub use layout::{Causality, FmuKind, Layout, Param, Parameters, Role, VarType, Variability, Variable};
 pub use xml::model_description_xml;
 
 use sha2::{Digest, Sha256};
@@ -22,6 +26,7 @@ pub const LAYOUT_VERSION: u32 = 1;
 
 /// Resource file names inside `resources/`.
 pub const MODEL_RESOURCE: &str = "model.toml";
+/// The observer's gains file inside `resources/`.
 pub const GAINS_RESOURCE: &str = "gains.json";
 
 /// The GUID of an FMU: a digest of its kind, the layout version, this

@@ -1,14 +1,13 @@
 """Shared fixtures for the fmpy-driven FMU tests.
 
 The FMUs are bundled once per session by the `impactobs fmu` CLI; build it
-and the FMU library (on its own, see fmu/README.md) first:
+and the FMU library first (`make build` does):
 
-    cargo build --release -p impactobs
-    cargo build --release -p impactobs-fmu --target-dir target/fmu
+    cargo build --release --workspace
 
 The CLI is found at $IMPACTOBS_BIN, else $CARGO_TARGET_DIR/release/impactobs,
-else <repo>/target/release/impactobs; it finds the library itself
-(target/fmu/release/ next to its own target/release/).
+else <repo>/target/release/impactobs; it finds the library itself (in the
+same target/release/).
 """
 
 import pathlib
@@ -54,6 +53,12 @@ def three_dof_fmus(tmp_path_factory):
 def two_mass_fmus(tmp_path_factory):
     """§6.5 two-mass example, case I (y = q)."""
     return bundle(tmp_path_factory.mktemp("fmu_two_mass"), REPO / "core/models/two-mass.toml")
+
+
+@pytest.fixture(scope="session")
+def friction_fmus(tmp_path_factory):
+    """§6.5 two-mass example with a Coulomb contact on mass 1 (y = q)."""
+    return bundle(tmp_path_factory.mktemp("fmu_friction"), REPO / "core/models/two-mass-friction.toml")
 
 
 @pytest.fixture(scope="session")
