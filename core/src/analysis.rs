@@ -9,7 +9,7 @@
 //! principal minors are tiny (~1e-19) yet clearly signed.
 
 use crate::lcs::DiscreteLcs;
-use crate::observer::{Gains, ObserverKind};
+use crate::gains::{Gains, ObserverKind};
 use nalgebra::{DMatrix, DVector};
 
 /// Largest matrix order for which the P-matrix test enumerates all

@@ -54,7 +54,7 @@
 //! (`design::certify_fixed_gains`).
 
 use crate::lcs::DiscreteLcs;
-use crate::observer::{Gains, ObserverKind};
+use crate::gains::{Gains, ObserverKind};
 use nalgebra::DMatrix;
 
 /// Sensor noise and model-error level of a Kalman (or robust) design.

@@ -151,7 +151,7 @@ impl DiscreteLcs {
     /// channels if L2 has one row per constraint and friction contact
     /// (and the model has friction), else the frictionless (6.14). Use it
     /// to certify given gains ([`crate::analysis::certify`]).
-    pub fn for_gains(model: &Model, dt: f64, gains: &crate::observer::Gains) -> DiscreteLcs {
+    pub fn for_gains(model: &Model, dt: f64, gains: &crate::gains::Gains) -> DiscreteLcs {
         let nf = model.num_friction();
         if nf > 0 && gains.l2.nrows() == model.num_constraints() + nf {
             DiscreteLcs::with_friction(model, dt)

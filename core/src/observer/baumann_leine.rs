@@ -7,8 +7,12 @@
 //! sample k's flags ("contact occurred during (t_{k−1}, t_k]") make the
 //! contact law of that step active.
 
-use super::midpoint::{check_finite_estimate, solve_spd_in_place, MoreauStep};
-use super::*;
+use super::midpoint::{check_finite_estimate, MoreauStep};
+use crate::linalg::solve_spd_in_place;
+use super::api::{check_sample_dims, midpoint_force, model_dims, Observer, ObserverConfig, ObserverError, Sample};
+use super::state::{StateReader, StateWriter};
+use crate::gains::ObserverKind;
+use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
 pub struct BaumannLeineObserver {

@@ -45,8 +45,11 @@
 //! entries give negative principal minors (docs/discrete-friction.md §5,
 //! test `deadbeat_window_with_friction_is_not_a_p_matrix`).
 
-use super::passivity::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
-use super::*;
+use super::discrete::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
+use super::api::{check_sample, Observer, ObserverConfig, ObserverError, Sample};
+use crate::gains::ObserverKind;
+use crate::model::Model;
+use nalgebra::DMatrix;
 use crate::analysis;
 use crate::lcp::LcpSolver;
 use crate::lcs::DiscreteLcs;

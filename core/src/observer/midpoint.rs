@@ -23,6 +23,9 @@
 //! P_T,j = clamp(−γ_free,j / G_jj, −s_j, s_j), which is used directly.
 
 use crate::contact::{ContactSolver, FREE, OPEN, SLIDE_NEG, SLIDE_POS, STICK};
+use super::api::ObserverError;
+use crate::gains::ObserverKind;
+use crate::linalg::{dot, mat_vec_acc};
 use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
@@ -185,73 +188,12 @@ impl ContactImpulses {
 /// End-of-step check of the observers: a non-finite estimate (finite but
 /// huge inputs overflow) is an error of the step that produced it.
 /// `parts`: the estimate and any internal state the next step reads.
-pub(crate) fn check_finite_estimate(kind: super::ObserverKind, parts: &[&[f64]]) -> Result<(), super::ObserverError> {
+pub(crate) fn check_finite_estimate(kind: ObserverKind, parts: &[&[f64]]) -> Result<(), ObserverError> {
     if parts.iter().all(|p| p.iter().all(|x| x.is_finite())) {
         Ok(())
     } else {
-        Err(super::ObserverError::Numerics(format!("{} estimate became non-finite (inputs far too large?)", kind)))
+        Err(ObserverError::Numerics(format!("{} estimate became non-finite (inputs far too large?)", kind)))
     }
-}
-
-#[inline]
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// out += alpha · A x for a column-major n×k matrix `a` (plain loops: the
-/// matrices here are a few entries, where nalgebra's dynamic gemv costs
-/// more in bookkeeping than in arithmetic).
-#[inline]
-pub(crate) fn mat_vec_acc(out: &mut [f64], a: &DMatrix<f64>, x: &[f64], alpha: f64) {
-    let rows = a.nrows();
-    debug_assert_eq!(out.len(), rows);
-    debug_assert_eq!(x.len(), a.ncols());
-    for (j, col) in a.as_slice().chunks_exact(rows.max(1)).enumerate() {
-        let xj = alpha * x[j];
-        if xj != 0.0 {
-            for (o, c) in out.iter_mut().zip(col) {
-                *o += c * xj;
-            }
-        }
-    }
-}
-
-/// Solves the small SPD system S x = r in place (Cholesky on a
-/// preallocated k×k block, no allocation). `s` is overwritten.
-pub(crate) fn solve_spd_in_place(s: &mut DMatrix<f64>, k: usize, r: &mut [f64]) -> Result<(), String> {
-    for j in 0..k {
-        let mut d = s[(j, j)];
-        for l in 0..j {
-            d -= s[(j, l)] * s[(j, l)];
-        }
-        if !(d > 0.0) {
-            return Err("matrix of the position projection is not positive definite".into());
-        }
-        let d = d.sqrt();
-        s[(j, j)] = d;
-        for i in j + 1..k {
-            let mut v = s[(i, j)];
-            for l in 0..j {
-                v -= s[(i, l)] * s[(j, l)];
-            }
-            s[(i, j)] = v / d;
-        }
-    }
-    for i in 0..k {
-        let mut v = r[i];
-        for l in 0..i {
-            v -= s[(i, l)] * r[l];
-        }
-        r[i] = v / s[(i, i)];
-    }
-    for i in (0..k).rev() {
-        let mut v = r[i];
-        for l in i + 1..k {
-            v -= s[(l, i)] * r[l];
-        }
-        r[i] = v / s[(i, i)];
-    }
-    Ok(())
 }
 
 /// Moreau's midpoint step (3.59)–(3.60) of the nominal model (5.3),

@@ -5,7 +5,10 @@
 //! force over the step (t_{k−1}, t_k] is taken at its midpoint as
 //! ½(f_{k−1} + f_k).
 
-use super::*;
+use super::api::{check_sample_dims, midpoint_force, model_dims, Observer, ObserverConfig, ObserverError, Sample};
+use super::state::{StateReader, StateWriter};
+use crate::gains::ObserverKind;
+use crate::model::Model;
 use super::midpoint::check_finite_estimate;
 use crate::moreau::Moreau;
 

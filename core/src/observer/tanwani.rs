@@ -38,8 +38,12 @@
 //! evaluated at measured positions) and c_full = L2 (q − q̂)_M for the full
 //! observer (zero for the reduced one).
 
-use super::midpoint::{check_finite_estimate, mat_vec_acc, ContactImpulses};
-use super::*;
+use super::midpoint::{check_finite_estimate, ContactImpulses};
+use crate::linalg::mat_vec_acc;
+use super::api::{check_sample_dims, midpoint_force, model_dims, Observer, ObserverConfig, ObserverError, Sample};
+use super::state::{StateReader, StateWriter};
+use crate::gains::ObserverKind;
+use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
 /// Checks that `m` is symmetric positive definite (relative tolerance).

@@ -1,0 +1,114 @@
+//! Small dense kernels for the hot paths (a few entries per matrix, where
+//! plain loops beat nalgebra's dynamic-size bookkeeping and nothing may
+//! allocate). A leaf module.
+
+use nalgebra::DMatrix;
+
+/// Dot product of two equally long slices.
+#[inline]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// out += alpha · A x for a column-major n×k matrix `a` (plain loops: the
+/// matrices here are a few entries, where nalgebra's dynamic gemv costs
+/// more in bookkeeping than in arithmetic).
+#[inline]
+pub fn mat_vec_acc(out: &mut [f64], a: &DMatrix<f64>, x: &[f64], alpha: f64) {
+    let rows = a.nrows();
+    debug_assert_eq!(out.len(), rows);
+    debug_assert_eq!(x.len(), a.ncols());
+    for (j, col) in a.as_slice().chunks_exact(rows.max(1)).enumerate() {
+        let xj = alpha * x[j];
+        if xj != 0.0 {
+            for (o, c) in out.iter_mut().zip(col) {
+                *o += c * xj;
+            }
+        }
+    }
+}
+
+/// Solves the small SPD system S x = r in place (Cholesky on a
+/// preallocated k×k block, no allocation). `s` is overwritten.
+pub fn solve_spd_in_place(s: &mut DMatrix<f64>, k: usize, r: &mut [f64]) -> Result<(), String> {
+    for j in 0..k {
+        let mut d = s[(j, j)];
+        for l in 0..j {
+            d -= s[(j, l)] * s[(j, l)];
+        }
+        if !(d > 0.0) {
+            return Err("matrix of the position projection is not positive definite".into());
+        }
+        let d = d.sqrt();
+        s[(j, j)] = d;
+        for i in j + 1..k {
+            let mut v = s[(i, j)];
+            for l in 0..j {
+                v -= s[(i, l)] * s[(j, l)];
+            }
+            s[(i, j)] = v / d;
+        }
+    }
+    for i in 0..k {
+        let mut v = r[i];
+        for l in 0..i {
+            v -= s[(i, l)] * r[l];
+        }
+        r[i] = v / s[(i, i)];
+    }
+    for i in (0..k).rev() {
+        let mut v = r[i];
+        for l in i + 1..k {
+            v -= s[(l, i)] * r[l];
+        }
+        r[i] = v / s[(i, i)];
+    }
+    Ok(())
+}
+
+/// Solves the k×k system `a x = b` (a row-major) in place by Gaussian
+/// elimination with partial pivoting; x overwrites b. Returns false if a
+/// pivot is negligible (the normalised matrix is numerically singular).
+pub fn solve_dense_in_place(a: &mut [f64], b: &mut [f64], k: usize) -> bool {
+    let scale = a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    if scale == 0.0 {
+        return false;
+    }
+    for c in 0..k {
+        let (mut p, mut best) = (c, a[c * k + c].abs());
+        for r in c + 1..k {
+            if a[r * k + c].abs() > best {
+                p = r;
+                best = a[r * k + c].abs();
+            }
+        }
+        if !(best > 1e-12 * scale) {
+            return false;
+        }
+        if p != c {
+            for j in 0..k {
+                a.swap(c * k + j, p * k + j);
+            }
+            b.swap(c, p);
+        }
+        let piv = a[c * k + c];
+        for r in c + 1..k {
+            let f = a[r * k + c] / piv;
+            if f != 0.0 {
+                for j in c..k {
+                    a[r * k + j] -= f * a[c * k + j];
+                }
+                b[r] -= f * b[c];
+            }
+        }
+    }
+    for c in (0..k).rev() {
+        let mut acc = b[c];
+        for j in c + 1..k {
+            acc -= a[c * k + j] * b[j];
+        }
+        b[c] = acc / a[c * k + c];
+    }
+    true
+}
+
