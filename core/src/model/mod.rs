@@ -1,0 +1,17 @@
+//! The mechanical model: linear structure (6.1)/(5.3), affine unilateral
+//! constraints, non-opening Coulomb friction contacts (5.3–5.5) and the
+//! measurement matrix G of (6.14d). Read from the TOML model file of
+//! DESIGN.md and validated once, so that every later stage can trust it.
+
+mod read;
+#[cfg(test)]
+mod tests;
+mod types;
+mod validate;
+mod write;
+
+pub use read::read_text_file;
+pub use types::{
+    num, Constraint, FrictionContact, Model, ModelError, DIRECTION_RANGE, MASS_MAX_CONDITION, MODEL_FILE_MAX_BYTES,
+    THESIS_OSCILLATOR_TOML, TWO_MASS_TOML,
+};

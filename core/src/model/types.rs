@@ -1,0 +1,166 @@
+//! The model's types, its accessors, the embedded example models and the
+//! limits the validation enforces.
+
+use nalgebra::{DMatrix, DVector};
+use std::fmt;
+
+/// One unilateral constraint `g = w·q + offset >= 0` with Newton restitution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Constraint {
+    pub w: DVector<f64>,
+    pub offset: f64,
+    pub restitution: f64,
+}
+
+/// A non-opening Coulomb friction contact with known normal force
+/// (5.5): tangential velocity `gamma_T = w·u`, force bound `mu * normal_force`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrictionContact {
+    pub w: DVector<f64>,
+    pub mu: f64,
+    pub normal_force: f64,
+}
+
+impl FrictionContact {
+    /// Largest friction force magnitude, mu·N.
+    pub fn max_force(&self) -> f64 {
+        self.mu * self.normal_force
+    }
+}
+
+/// A validated model. Dimensions: n degrees of freedom, m constraints,
+/// s force inputs, p outputs, `friction.len()` friction contacts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    pub name: String,
+    /// M (n×n), symmetric positive definite.
+    pub mass: DMatrix<f64>,
+    /// D (n×n).
+    pub damping: DMatrix<f64>,
+    /// K (n×n).
+    pub stiffness: DMatrix<f64>,
+    /// n×s: generalized force = force_input · f.
+    pub force_input: DMatrix<f64>,
+    pub constraints: Vec<Constraint>,
+    pub friction: Vec<FrictionContact>,
+    /// G (p×2n): y = G x with x = (q, u).
+    pub output: DMatrix<f64>,
+}
+
+/// A model file problem, naming the field and, where known, the line.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelError {
+    pub field: String,
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "model field `{}` (line {}): {}", self.field, l, self.message),
+            None => write!(f, "model field `{}`: {}", self.field, self.message),
+        }
+    }
+}
+
+impl std::error::Error for ModelError {}
+
+/// A [`ModelError`] for `field` (at `line` when known).
+pub(crate) fn err(field: impl Into<String>, line: Option<usize>, message: impl Into<String>) -> ModelError {
+    ModelError { field: field.into(), line, message: message.into() }
+}
+
+/// The seed's chapter-7 impact oscillator (eqs. 7.1–7.2), the default model.
+pub const THESIS_OSCILLATOR_TOML: &str = include_str!("../../models/thesis-oscillator.toml");
+/// The two-mass example of §6.5 (case I, y = q).
+pub const TWO_MASS_TOML: &str = include_str!("../../models/two-mass.toml");
+
+
+impl Model {
+    /// The embedded chapter-7 oscillator.
+    pub fn thesis_oscillator() -> Model {
+        Model::from_toml_str(THESIS_OSCILLATOR_TOML).expect("embedded model is valid")
+    }
+
+    /// The §6.5 two-mass example with output matrix `g` (p×4); pass
+    /// `None` for case I (y = q).
+    pub fn two_mass(g: Option<DMatrix<f64>>) -> Model {
+        let mut m = Model::from_toml_str(TWO_MASS_TOML).expect("embedded model is valid");
+        if let Some(g) = g {
+            m.output = g;
+        }
+        m
+    }
+
+    /// Degrees of freedom n.
+    pub fn dof(&self) -> usize {
+        self.mass.nrows()
+    }
+    /// Number of unilateral constraints m.
+    pub fn num_constraints(&self) -> usize {
+        self.constraints.len()
+    }
+    /// Number of force inputs s.
+    pub fn num_inputs(&self) -> usize {
+        self.force_input.ncols()
+    }
+    /// Number of outputs p.
+    pub fn num_outputs(&self) -> usize {
+        self.output.nrows()
+    }
+    /// Number of friction contacts.
+    pub fn num_friction(&self) -> usize {
+        self.friction.len()
+    }
+    /// W (n×m): constraint directions as columns.
+    pub fn w_matrix(&self) -> DMatrix<f64> {
+        let n = self.dof();
+        DMatrix::from_fn(n, self.num_constraints(), |i, j| self.constraints[j].w[i])
+    }
+    /// W_T (n×nf): friction directions as columns.
+    pub fn w_friction(&self) -> DMatrix<f64> {
+        let n = self.dof();
+        DMatrix::from_fn(n, self.num_friction(), |i, j| self.friction[j].w[i])
+    }
+    /// Constraint offsets (m).
+    pub fn offsets(&self) -> DVector<f64> {
+        DVector::from_iterator(self.num_constraints(), self.constraints.iter().map(|c| c.offset))
+    }
+    /// Restitution coefficients ε_i (m).
+    pub fn restitutions(&self) -> DVector<f64> {
+        DVector::from_iterator(self.num_constraints(), self.constraints.iter().map(|c| c.restitution))
+    }
+    /// Gaps g = Wᵀq + offset, written into `out` (length m).
+    pub fn gaps_into(&self, q: &[f64], out: &mut [f64]) {
+        for (j, c) in self.constraints.iter().enumerate() {
+            out[j] = c.offset + c.w.iter().zip(q).map(|(a, b)| a * b).sum::<f64>();
+        }
+    }
+    /// True if the output only reads positions (needed by the extended observer, §6.4).
+    pub fn output_is_position_only(&self) -> bool {
+        let n = self.dof();
+        self.output.columns(n, n).iter().all(|&x| x == 0.0)
+    }
+}
+
+/// Largest accepted condition number of the mass matrix: beyond it the
+/// solves with M in every step lose more than 12 of 16 digits.
+pub const MASS_MAX_CONDITION: f64 = 1e12;
+/// Accepted range of a constraint or friction direction's Euclidean norm.
+pub const DIRECTION_RANGE: (f64, f64) = (1e-100, 1e100);
+/// Largest model file read (16 MiB; the largest model that `design` can
+/// handle is a few kB, and a 1000-DOF dense model is about 40 MB of TOML
+/// per matrix, far beyond what the numerics here are meant for).
+pub const MODEL_FILE_MAX_BYTES: u64 = 16 << 20;
+
+/// A number for a message: plain when moderate, `{:e}` when extreme (no
+/// 300-digit decimals).
+pub fn num(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 || (1e-4..1e15).contains(&a) || !a.is_finite() {
+        format!("{}", x)
+    } else {
+        format!("{:e}", x)
+    }
+}
