@@ -9,16 +9,24 @@ use std::fmt;
 /// the names are used by the CLI, the LCM node and table.json.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ObserverKind {
+    /// Open-loop simulation of the nominal model (no output injection).
     Simulation = 0,
+    /// Baumann & Leine: simulation switched by measured contact flags.
     BaumannLeine = 1,
+    /// Tanwani et al., reduced order (7.4): measured positions, estimated velocities.
     TanwaniReduced = 2,
+    /// Tanwani et al., full order (7.5), (5.26).
     TanwaniFull = 3,
+    /// Passivity-based Luenberger observer (6.34).
     Passivity = 4,
+    /// Extended passivity-based observer (6.42)–(6.45).
     ExtendedPassivity = 5,
+    /// Moving-window deadbeat observer (6.26)–(6.27).
     Deadbeat = 6,
 }
 
 impl ObserverKind {
+    /// Every kind, in the order of their numbers.
     pub const ALL: [ObserverKind; 7] = [
         ObserverKind::Simulation,
         ObserverKind::BaumannLeine,
@@ -29,6 +37,7 @@ impl ObserverKind {
         ObserverKind::Deadbeat,
     ];
 
+    /// The name used by the CLI, the LCM node and table.json.
     pub fn name(self) -> &'static str {
         match self {
             ObserverKind::Simulation => "simulation",
@@ -41,10 +50,12 @@ impl ObserverKind {
         }
     }
 
+    /// The kind with this [`name`](Self::name), if any.
     pub fn from_name(s: &str) -> Option<ObserverKind> {
         ObserverKind::ALL.iter().copied().find(|k| k.name() == s)
     }
 
+    /// The kind with this number (the FMU's `observer` parameter), if any.
     pub fn from_index(i: i64) -> Option<ObserverKind> {
         ObserverKind::ALL.iter().copied().find(|k| *k as i64 == i)
     }
@@ -80,10 +91,16 @@ pub struct Gains {
     /// Tanwani full: L1 (n×n, SPD) and L2 (n×n, SPD) of (5.26).
     /// Passivity (6.34): L1 (2n×p), L2 (m×p); extended (6.42): L1..L6.
     pub l1: DMatrix<f64>,
+    /// See `l1`.
     pub l2: DMatrix<f64>,
+    /// Extended passivity observer (6.42): L3, L5 (2n×p) and L4, L6 (one row
+    /// per constraint, plus one per friction contact for friction gains, ×p).
     pub l3: DMatrix<f64>,
+    /// See `l3`.
     pub l4: DMatrix<f64>,
+    /// See `l3`.
     pub l5: DMatrix<f64>,
+    /// See `l3`.
     pub l6: DMatrix<f64>,
     /// Certificate P of (6.40) for the passivity-type observers (2n×2n).
     pub p: DMatrix<f64>,

@@ -27,7 +27,9 @@ use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
 #[derive(Clone, Debug)]
+/// The discrete LCS (6.14) of a model at step Δt: x⁺ = A x + B w + E v, ζ = C x + D w + F v + c0, 0 <= ζ ⟂ w >= 0, y = G x.
 pub struct DiscreteLcs {
+    /// Step Δt (s).
     pub dt: f64,
     /// (6.9), 2n×2n.
     pub a: DMatrix<f64>,

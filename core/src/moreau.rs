@@ -146,6 +146,7 @@ impl Moreau {
         1 + 2 * self.n + 2 * (self.m + self.nf)
     }
 
+    /// Writes the full internal state (length [`state_len`](Self::state_len)) into `out`.
     pub fn save_state(&self, out: &mut [f64]) -> Result<(), StepError> {
         save_stepper_state(out, self.k, &[&self.q, &self.u], &self.p, &self.pt, &self.solver)
     }

@@ -120,6 +120,7 @@ pub(crate) fn gaps<D: Dim>(d: D, w: &[f64], offset: &[f64], q: &[f64], out: &mut
 /// Accessors shared by both steppers (their fields have the same names).
 macro_rules! stepper_accessors {
     () => {
+        /// Step Δt (s).
         pub fn dt(&self) -> f64 {
             self.dt
         }
@@ -155,9 +156,11 @@ macro_rules! stepper_accessors {
         pub fn step_index(&self) -> u64 {
             self.k
         }
+        /// Sets the time index k (e.g. after restoring a state).
         pub fn set_step_index(&mut self, k: u64) {
             self.k = k;
         }
+        /// Time t = k·Δt of the state (s).
         pub fn time(&self) -> f64 {
             self.k as f64 * self.dt
         }

@@ -83,6 +83,7 @@ pub struct MeniniImmersion {
 }
 
 impl MeniniImmersion {
+    /// The immersion for mass m, stiffness k and damping d.
     pub fn new(m: f64, k: f64, d: f64) -> MeniniImmersion {
         MeniniImmersion { kbar: k / m, dbar: d / m }
     }

@@ -12,9 +12,13 @@ use nalgebra::DMatrix;
 /// observer, (6.44) with B̄ = B − L3 G B, D̄ = D − L4 G B for the extended.
 #[derive(Clone, Debug)]
 pub struct ErrorDynamics {
+    /// Closed-loop state matrix of the error.
     pub a_cl: DMatrix<f64>,
+    /// Input matrix of the error impulse w̃.
     pub b_cl: DMatrix<f64>,
+    /// Output matrix of z̃.
     pub c_cl: DMatrix<f64>,
+    /// Feedthrough of w̃ into z̃.
     pub d_cl: DMatrix<f64>,
 }
 
@@ -316,6 +320,7 @@ pub struct L2Certificate {
     pub rho: f64,
     /// Largest eigenvalue of the dissipation matrix, scaled to unit diagonal.
     pub max_eig: f64,
+    /// Why the certificate does not hold (None when it does).
     pub reason: Option<String>,
 }
 

@@ -65,6 +65,7 @@ pub enum PMatrixTest {
 /// P-matrix test with the smallest relative principal minor seen.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PMatrixReport {
+    /// Outcome of the test.
     pub result: PMatrixTest,
     /// min over principal minors of det / Hadamard bound (in [−1, 1]);
     /// NaN when the sufficient test was used.

@@ -190,9 +190,13 @@ pub fn output_is_position_only(g: &DMatrix<f64>) -> bool {
 /// `impactobs design --json`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observability {
+    /// Numerical rank of the window observability matrix O.
     pub rank: usize,
+    /// Number of states 2n (full rank means rank = states).
     pub states: usize,
+    /// P-matrix test of the window LCP matrix (6.24).
     pub p_matrix: PMatrixTest,
+    /// Condition number of O.
     pub o_condition: f64,
 }
 

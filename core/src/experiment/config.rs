@@ -36,15 +36,19 @@ pub struct PlantConfig {
     pub dt: f64,
     /// Truth steps per observer step (truth step dt / substeps).
     pub substeps: usize,
+    /// True initial positions q(0).
     pub q0: Vec<f64>,
+    /// True initial velocities u(0).
     pub u0: Vec<f64>,
     /// Force on input 1 (the shaker); other inputs are zero.
     pub excitation: Chapter7Excitation,
+    /// Restitution law of the truth.
     pub restitution: RestitutionLaw,
     /// Output noise σ (unit of y).
     pub sigma_y: f64,
     /// Force noise σ (N).
     pub sigma_f: f64,
+    /// Seed of the sensor-noise stream (ChaCha8).
     pub seed: u64,
     /// Contact intervals longer than this (s) are left out of the
     /// restitution estimate (sustained contact, not an impact).

@@ -14,6 +14,7 @@ use rand_distr::{Distribution, Normal};
 /// velocity, measured just before and just after the contact interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ImpactEstimate {
+    /// Index of the constraint that closed.
     pub constraint: usize,
     /// Start of the contact interval (s).
     pub t: f64,
@@ -30,6 +31,7 @@ pub struct ImpactEstimate {
 /// The measured experiment at the observer rate: sample k at t_k = k dt.
 #[derive(Clone, Debug)]
 pub struct Recording {
+    /// Sampling period (s), the observer step.
     pub dt: f64,
     n: usize,
     p: usize,
@@ -45,12 +47,15 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.q.len() / self.n
     }
+    /// True if there are no samples.
     pub fn is_empty(&self) -> bool {
         self.q.is_empty()
     }
+    /// Time t_k of sample k (s).
     pub fn t(&self, k: usize) -> f64 {
         k as f64 * self.dt
     }
@@ -74,6 +79,7 @@ impl Recording {
     pub fn contact(&self, k: usize) -> &[bool] {
         &self.contact[k * self.m..(k + 1) * self.m]
     }
+    /// Sample k as the observers read it.
     pub fn sample(&self, k: usize) -> Sample<'_> {
         Sample { y: self.y(k), f: self.f(k), contact: self.contact(k) }
     }

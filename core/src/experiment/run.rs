@@ -9,6 +9,7 @@ use crate::observer::{build, Observer, ObserverConfig, ObserverError, ObserverKi
 /// estimate of x(t_k) (shifted by the observer's `estimate_offset`).
 #[derive(Clone, Debug)]
 pub struct ObserverRun {
+    /// Which observer ran.
     pub kind: ObserverKind,
     pub(super) n: usize,
     pub(super) q_hat: Vec<f64>,
@@ -17,9 +18,11 @@ pub struct ObserverRun {
 }
 
 impl ObserverRun {
+    /// Number of samples covered (that of the recording).
     pub fn len(&self) -> usize {
         self.valid.len()
     }
+    /// True if the run covers no sample.
     pub fn is_empty(&self) -> bool {
         self.valid.is_empty()
     }
@@ -27,6 +30,7 @@ impl ObserverRun {
     pub fn q_hat(&self, k: usize) -> Option<&[f64]> {
         self.valid[k].then(|| &self.q_hat[k * self.n..(k + 1) * self.n])
     }
+    /// Estimate of u(t_k), if the observer produced one for t_k.
     pub fn u_hat(&self, k: usize) -> Option<&[f64]> {
         self.valid[k].then(|| &self.u_hat[k * self.n..(k + 1) * self.n])
     }

@@ -110,6 +110,7 @@ pub struct TruthStepper {
 }
 
 impl TruthStepper {
+    /// A truth with step `h` and restitution `law` from (q0, u0).
     pub fn new(model: &Model, h: f64, law: RestitutionLaw, q0: &[f64], u0: &[f64]) -> Result<TruthStepper, String> {
         let n = model.dof();
         let m = model.num_constraints();
@@ -186,9 +187,11 @@ impl TruthStepper {
         Ok(())
     }
 
+    /// True positions q at the current step.
     pub fn q(&self) -> &[f64] {
         self.q.as_slice()
     }
+    /// True velocities u at the current step.
     pub fn u(&self) -> &[f64] {
         self.u.as_slice()
     }

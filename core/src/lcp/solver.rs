@@ -27,6 +27,7 @@ impl LcpSolver {
         }
     }
 
+    /// Problem dimension n this solver was built for.
     pub fn dim(&self) -> usize {
         self.n
     }
@@ -38,6 +39,7 @@ impl LcpSolver {
         self.max_pivots
     }
 
+    /// Caps the number of Lemke pivots per solve.
     pub fn set_pivot_limit(&mut self, limit: usize) {
         self.max_pivots = limit.max(1);
     }

@@ -36,6 +36,7 @@ impl fmt::Display for LcpMethod {
 pub struct LcpInfo {
     /// Number of pivots (0 on the fast paths).
     pub pivots: usize,
+    /// Which path produced it.
     pub method: LcpMethod,
 }
 
@@ -43,12 +44,27 @@ pub struct LcpInfo {
 #[derive(Clone, Debug, PartialEq)]
 pub enum LcpError {
     /// An argument does not have the solver's dimension.
-    Dimension { what: &'static str, expected: (usize, usize), found: (usize, usize) },
+    Dimension {
+        /// Which argument: "M", "q", "z" or "w".
+        what: &'static str,
+        /// The shape the solver needs.
+        expected: (usize, usize),
+        /// The shape given.
+        found: (usize, usize),
+    },
     /// An entry of M (row, col) or q (index, 0) is NaN or infinite.
-    NonFinite { what: &'static str, index: (usize, usize) },
+    NonFinite {
+        /// "M" or "q".
+        what: &'static str,
+        /// Position of the entry.
+        index: (usize, usize),
+    },
     /// No solution was found: secondary ray, pivot limit, a provably
     /// infeasible decoupled problem, or a failed verification.
-    NoSolution { reason: String },
+    NoSolution {
+        /// What failed, in words.
+        reason: String,
+    },
 }
 
 impl fmt::Display for LcpError {

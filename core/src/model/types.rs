@@ -7,8 +7,11 @@ use std::fmt;
 /// One unilateral constraint `g = w·q + offset >= 0` with Newton restitution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Constraint {
+    /// Constraint direction w (n).
     pub w: DVector<f64>,
+    /// Offset: the gap at q = 0.
     pub offset: f64,
+    /// Newton restitution coefficient ε in [0, 1].
     pub restitution: f64,
 }
 
@@ -16,8 +19,11 @@ pub struct Constraint {
 /// (5.5): tangential velocity `gamma_T = w·u`, force bound `mu * normal_force`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrictionContact {
+    /// Tangential direction w (n).
     pub w: DVector<f64>,
+    /// Friction coefficient μ >= 0.
     pub mu: f64,
+    /// Known normal force N >= 0.
     pub normal_force: f64,
 }
 
@@ -32,6 +38,7 @@ impl FrictionContact {
 /// s force inputs, p outputs, `friction.len()` friction contacts.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Model {
+    /// Model name (free text).
     pub name: String,
     /// M (n×n), symmetric positive definite.
     pub mass: DMatrix<f64>,
@@ -41,7 +48,9 @@ pub struct Model {
     pub stiffness: DMatrix<f64>,
     /// n×s: generalized force = force_input · f.
     pub force_input: DMatrix<f64>,
+    /// Unilateral constraints (m).
     pub constraints: Vec<Constraint>,
+    /// Friction contacts.
     pub friction: Vec<FrictionContact>,
     /// G (p×2n): y = G x with x = (q, u).
     pub output: DMatrix<f64>,
@@ -50,8 +59,11 @@ pub struct Model {
 /// A model file problem, naming the field and, where known, the line.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelError {
+    /// Dotted field name, e.g. `constraint[2].restitution`.
     pub field: String,
+    /// Line in the model file, where known.
     pub line: Option<usize>,
+    /// What is wrong and what would work.
     pub message: String,
 }
 

@@ -11,19 +11,26 @@ use std::fmt;
 /// f = s (model inputs), contact = m (model constraints).
 #[derive(Clone, Copy, Debug)]
 pub struct Sample<'a> {
+    /// Outputs y_k (p).
     pub y: &'a [f64],
+    /// Force inputs f_k (s).
     pub f: &'a [f64],
+    /// Contact flags χ of the interval the sample closes (m).
     pub contact: &'a [bool],
 }
 
 #[derive(Clone, Debug)]
+/// What [`build`](super::build) needs besides the model.
 pub struct ObserverConfig {
+    /// Which observer.
     pub kind: ObserverKind,
     /// Observer step Δt (s).
     pub dt: f64,
+    /// Gains (unused entries empty).
     pub gains: Gains,
     /// Initial estimate (length n each).
     pub q0_hat: Vec<f64>,
+    /// See `q0_hat`.
     pub u0_hat: Vec<f64>,
     /// Tanwani observers: contact is taken as closed when the gap computed
     /// from measured positions is below this (m), as in §7.5.
@@ -82,6 +89,7 @@ impl ObserverConfig {
 }
 
 #[derive(Clone, Debug, PartialEq)]
+/// Why an observer was not built or a step was refused.
 pub enum ObserverError {
     /// Configuration that cannot work (wrong gain sizes, uncertified gains, ...).
     Config(String),
@@ -106,7 +114,9 @@ impl std::error::Error for ObserverError {}
 
 /// The one observer API the CLI, the FMU and the LCM node use.
 pub trait Observer: Send {
+    /// Which observer this is.
     fn kind(&self) -> ObserverKind;
+    /// Its step Δt (s).
     fn dt(&self) -> f64;
     /// Restart from an initial estimate (length n each).
     fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]);

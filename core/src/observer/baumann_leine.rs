@@ -15,6 +15,7 @@ use crate::gains::ObserverKind;
 use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
+/// The Baumann & Leine observer: the nominal model stepped with contact switched by the measured flags.
 pub struct BaumannLeineObserver {
     dt: f64,
     dims: [u32; 4],
@@ -45,6 +46,7 @@ pub struct BaumannLeineObserver {
 }
 
 impl BaumannLeineObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let n = model.dof();
         let m = model.num_constraints();

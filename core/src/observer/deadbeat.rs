@@ -55,6 +55,7 @@ use crate::lcp::LcpSolver;
 use crate::lcs::DiscreteLcs;
 use nalgebra::DVector;
 
+/// The moving-window deadbeat observer (6.26)–(6.27).
 pub struct DeadbeatObserver {
     dt: f64,
     dof: usize,
@@ -91,6 +92,7 @@ pub struct DeadbeatObserver {
 }
 
 impl DeadbeatObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
             return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));

@@ -74,10 +74,12 @@ impl ContactImpulses {
         })
     }
 
+    /// Number of constraints m.
     pub fn num_constraints(&self) -> usize {
         self.m
     }
 
+    /// Number of friction contacts.
     pub fn num_friction(&self) -> usize {
         self.nf
     }
@@ -200,6 +202,7 @@ pub(crate) fn check_finite_estimate(kind: ObserverKind, parts: &[&[f64]]) -> Res
 /// split so that each observer decides the contact switching itself.
 #[derive(Clone, Debug)]
 pub struct MoreauStep {
+    /// Step Δt (s).
     pub dt: f64,
     /// u_free = Φ_u u_k + Φ_q q_M + Φ_f f: Φ_u = I − Δt M⁻¹D,
     /// Φ_q = −Δt M⁻¹K, Φ_f = Δt M⁻¹B (3.60 without percussions).
@@ -211,6 +214,7 @@ pub struct MoreauStep {
 }
 
 impl MoreauStep {
+    /// Precomputes the step matrices of `model` at step `dt`.
     pub fn new(model: &Model, dt: f64) -> Result<MoreauStep, String> {
         let n = model.dof();
         let minv = model.mass.clone().cholesky().ok_or("mass matrix is not positive definite")?.inverse();

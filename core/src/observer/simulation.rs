@@ -12,6 +12,7 @@ use crate::model::Model;
 use super::midpoint::check_finite_estimate;
 use crate::moreau::Moreau;
 
+/// Open-loop simulation of the nominal model with the measured force.
 pub struct SimulationObserver {
     dt: f64,
     dims: [u32; 4],
@@ -23,6 +24,7 @@ pub struct SimulationObserver {
 }
 
 impl SimulationObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let mut scheme = Moreau::new(model, cfg.dt).map_err(|e| ObserverError::Config(e.to_string()))?;
         scheme.set_state(&cfg.q0_hat, &cfg.u0_hat).map_err(|e| ObserverError::Config(e.to_string()))?;

@@ -17,6 +17,7 @@ pub struct StateWriter<'a> {
 }
 
 impl<'a> StateWriter<'a> {
+    /// Writes the header for an observer of `kind` with model dimensions `dims`.
     pub fn new(out: &'a mut Vec<u8>, kind: ObserverKind, dims: [u32; 4]) -> StateWriter<'a> {
         out.extend_from_slice(STATE_MAGIC);
         out.push(STATE_VERSION);
@@ -27,12 +28,14 @@ impl<'a> StateWriter<'a> {
         }
         StateWriter { out }
     }
+    /// Appends values.
     pub fn f64s(&mut self, xs: &[f64]) -> &mut Self {
         for x in xs {
             self.out.extend_from_slice(&x.to_le_bytes());
         }
         self
     }
+    /// Appends a flag (one byte, 0 or 1).
     pub fn flag(&mut self, b: bool) -> &mut Self {
         self.out.push(b as u8);
         self
@@ -77,6 +80,7 @@ impl<'a> StateReader<'a> {
         }
         Ok(StateReader { bytes, pos: STATE_HEADER_LEN })
     }
+    /// Reads `xs.len()` values, refusing non-finite ones.
     pub fn f64s(&mut self, xs: &mut [f64]) -> Result<&mut Self, ObserverError> {
         let need = 8 * xs.len();
         if self.bytes.len() < self.pos + need {
@@ -93,6 +97,7 @@ impl<'a> StateReader<'a> {
         }
         Ok(self)
     }
+    /// Reads a flag byte (0 or 1).
     pub fn flag(&mut self) -> Result<bool, ObserverError> {
         if self.bytes.len() <= self.pos {
             return Err(ObserverError::Config("cannot load observer state: it is truncated".into()));

@@ -419,6 +419,7 @@ pub struct TanwaniReducedObserver {
 }
 
 impl TanwaniReducedObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let l = cfg.gains.l;
         check_velocity_gain(model, l).map_err(ObserverError::Config)?;
@@ -480,6 +481,7 @@ pub struct TanwaniFullObserver {
 }
 
 impl TanwaniFullObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let g = &cfg.gains;
         check_full_gains(model, g.l, &g.l1, &g.l2).map_err(ObserverError::Config)?;
