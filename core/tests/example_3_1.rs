@@ -99,6 +99,9 @@ fn restitution_zero_does_not_penetrate() {
     }
 }
 
+/// Fig. 3.2: writes the figure and checks that what it plots is the
+/// bouncing ball of Example 3.1 (impact and flight times, rises against
+/// the closed form of free flight; the plastic ball stays down).
 #[test]
 fn figure_3_2() {
     let (a, b) = (run(0.5), run(0.0));
@@ -127,8 +130,37 @@ fn figure_3_2() {
         },
     ];
     save_png(&out, "Example 3.1: Paoli–Schatzman bouncing ball (Δt = 0.01 s)", "t (s)", &panels, 900, 600).unwrap();
-    let size = std::fs::metadata(&out).unwrap().len();
-    assert!(size > 10_000, "figure suspiciously small ({} bytes)", size);
+    // What the figure shows, against the closed form of free flight: the
+    // first impact at t_1 = √(2h/g) (h = 0.75 m); after each impact the
+    // ball leaves with the plotted rebound velocity u⁺ and returns after
+    // 2u⁺/g, rising u⁺²/(2g) in between. Impacts are resolved to the step
+    // (Δt) and the sampled apex to one step's travel.
+    let plotted = |panel: usize, series: usize| (&panels[panel].series[series].x, &panels[panel].series[series].y);
+    let (t_half, q_half) = plotted(0, 0);
+    let (_, u_half) = plotted(1, 0);
+    assert_eq!((t_half, q_half, u_half), (&a.t, &a.q, &a.u), "the ε = 0.5 curves are the simulated trajectory");
+    let t1 = (2.0 * 0.75 / G).sqrt();
+    let imp = impacts(&a);
+    assert!(imp.len() >= 3, "the figure shows several bounces: {:?}", imp);
+    assert!((t_half[imp[0].0] - t1).abs() <= 2.0 * DT, "first impact plotted at {:.3} s, closed form {:.3} s", t_half[imp[0].0], t1);
+    let (mut worst_flight, mut worst_apex) = (0.0f64, 0.0f64);
+    for w in imp.windows(2) {
+        let (end, next) = (w[0].0 + w[0].1 - 1, w[1].0);
+        let up = u_half[end];
+        let flight = t_half[next] - t_half[end];
+        worst_flight = worst_flight.max((flight - 2.0 * up / G).abs());
+        assert!((flight - 2.0 * up / G).abs() <= 2.0 * DT, "flight from {:.3} s: {:.3} s, closed form {:.3} s", t_half[end], flight, 2.0 * up / G);
+        let apex = q_half[end..next].iter().cloned().fold(f64::NEG_INFINITY, f64::max) - q_half[end];
+        let want = up * up / (2.0 * G);
+        worst_apex = worst_apex.max((apex - want).abs());
+        assert!((apex - want).abs() <= up * DT + G * DT * DT, "rise after {:.3} s: {:.4} m, closed form {:.4} m", t_half[end], apex, want);
+    }
+    eprintln!("figure 3.2: first impact {:.3} s (closed form {:.3} s); flights within {:.4} s, rises within {:.2e} m of free flight", t_half[imp[0].0], t1, worst_flight, worst_apex);
+    // The ε = 0 curve lands once, at t_1, and stays on the constraint.
+    let (_, q_plastic) = plotted(0, 1);
+    let land = b.p.iter().position(|&p| p > 0.0).unwrap();
+    assert!((b.t[land] - t1).abs() <= 2.0 * DT, "plastic impact plotted at {:.3} s, closed form {:.3} s", b.t[land], t1);
+    assert!(q_plastic[land..].iter().all(|q| q.abs() <= 1e-15));
     // The committed copy in docs/figures is refreshed only on request
     // (IMPACTOBS_UPDATE_DOCS=1), so a test run leaves the work tree clean.
     if std::env::var_os("IMPACTOBS_UPDATE_DOCS").is_some() {
