@@ -10,7 +10,7 @@ in the manner of Figs. 7.6 and 7.8. Bundle the FMUs first:
     impactobs fmu --out out/fmu
     .venv/bin/python scripts/demo_fmpy.py --fmu-dir out/fmu --out out/demo-fmu
 
-Same experiment parameters as `impactobs compare` (core/src/experiment.rs):
+Same experiment parameters as `impactobs compare` (core/src/experiment/):
 initial state q(0) = (1.88, -4.19) mm, u(0) = (0.26, 0.87) m/s, zero initial
 estimates, excitation (7.9) with phase 17πt + (1 - cos 0.2πt)/(0.2π) and
 amplitude 25 N (1 + 0.3 sin(2πt/40 s)), sensor noise σ_q = 2 µm on every
@@ -70,7 +70,7 @@ SIGMA_F = 5e-2
 
 
 def chapter7_force(t):
-    """(7.9) as in core/src/experiment.rs: a(t) sin φ(t), φ = ∫ω dt."""
+    """(7.9) as in core/src/excitation.rs: a(t) sin φ(t), φ = ∫ω dt."""
     phase = 17.0 * np.pi * t + (1.0 - np.cos(0.2 * np.pi * t)) / (0.2 * np.pi)
     return AMPLITUDE * (1.0 + 0.3 * np.sin(2.0 * np.pi * t / 40.0)) * np.sin(phase)
 
