@@ -132,7 +132,7 @@ pub(super) enum LemkeFailure {
     Inaccurate(Residual),
 }
 
-/// Why a candidate failed verification (in the scaled units of [`verify`]).
+/// Why a candidate failed verification (in the scaled units of [`verify`](super::verify::verify)).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Residual {
     pub(super) min_w: f64,
