@@ -1,5 +1,6 @@
 //! No import cycle among the source files of any crate of the workspace
-//! (issue 12): a newcomer can read the files of a crate bottom-up.
+//! (issue 12): a newcomer can read the files of a crate bottom-up. Also
+//! here, on the same file walk: no source file over 700 lines.
 //!
 //! For every crate target (src/lib.rs, src/main.rs, src/bin/*.rs) the module
 //! tree is followed from its root through `mod x;` declarations, and a file
@@ -546,10 +547,27 @@ fn no_import_cycle_in_any_crate() {
     assert!(found.is_empty(), "import cycles among source files (break each by moving the shared items to a leaf module):\n{}", msg);
 }
 
+/// Every .rs file under `dir`/src.
+fn src_files(dir: &Path) -> Vec<PathBuf> {
+    let mut all = Vec::new();
+    let mut stack = vec![dir.join("src")];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().map(|x| x == "rs").unwrap_or(false) {
+                all.push(p);
+            }
+        }
+    }
+    all.sort();
+    all
+}
+
 #[test]
 fn every_crate_file_is_reached() {
-    // A file the checker never reaches is a file it never checks: every src/**/*.rs must be in some target's module tree
-    // (or be generated-code glue, which there is none of today).
+    // A file the checker never reaches is a file it never checks: every src/**/*.rs must be in some target's module tree.
     let ws = Path::new(env!("CARGO_MANIFEST_DIR"));
     for c in CRATES {
         let dir = ws.join(c);
@@ -557,22 +575,29 @@ fn every_crate_file_is_reached() {
         for root in targets(&dir) {
             reached.extend(load_crate(&root).refs.into_keys());
         }
-        let mut all = Vec::new();
-        let mut stack = vec![dir.join("src")];
-        while let Some(d) = stack.pop() {
-            for e in std::fs::read_dir(&d).unwrap().flatten() {
-                let p = e.path();
-                if p.is_dir() {
-                    stack.push(p);
-                } else if p.extension().map(|x| x == "rs").unwrap_or(false) {
-                    all.push(p);
-                }
-            }
-        }
-        for p in all {
+        for p in src_files(&dir) {
             assert!(reached.contains(&p), "{} is not reached from any crate root of {}", p.display(), c);
         }
     }
+}
+
+/// Largest source file (issue 12): beyond it a file holds more than one thing; split it along its seams.
+const MAX_LINES: usize = 700;
+
+#[test]
+fn no_source_file_over_700_lines() {
+    let ws = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut long = Vec::new();
+    for c in CRATES {
+        let dir = ws.join(c);
+        for p in src_files(&dir) {
+            let lines = std::fs::read_to_string(&p).unwrap().lines().count();
+            if lines > MAX_LINES {
+                long.push(format!("crate {}: {} has {} lines", c, p.strip_prefix(ws).unwrap_or(&p).display(), lines));
+            }
+        }
+    }
+    assert!(long.is_empty(), "source files over {} lines:\n  {}", MAX_LINES, long.join("\n  "));
 }
 
 #[cfg(test)]
