@@ -659,6 +659,48 @@ mod unit {
         assert_eq!(paths, vec!["crate::a", "crate::a::B", "crate::c", "crate::d", "super::f::G"]);
     }
 
+    /// Writes a tiny crate and returns the cycles the checker finds in it.
+    fn cycles_of(name: &str, files: &[(&str, &str)]) -> Vec<String> {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("import_cycles").join(name);
+        let _ = std::fs::remove_dir_all(&dir);
+        for (path, text) in files {
+            let p = dir.join("src").join(path);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            std::fs::write(&p, text).unwrap();
+        }
+        let krate = load_crate(&dir.join("src/lib.rs"));
+        let names = |c: &Vec<PathBuf>| c.iter().map(|p| p.strip_prefix(dir.join("src")).unwrap().display().to_string()).collect::<Vec<_>>().join(" → ");
+        cycles(&file_graph(&krate)).iter().map(names).collect()
+    }
+
+    #[test]
+    fn a_crate_on_disk_with_and_without_a_cycle() {
+        // The shape core had: a parent building its children that import their types back from it.
+        let lib = "pub mod obs;\npub mod kinds;\n";
+        let with = cycles_of(
+            "with",
+            &[
+                ("lib.rs", lib),
+                ("kinds.rs", "pub enum Kind { A }\n"),
+                ("obs/mod.rs", "mod a;\npub use crate::kinds::Kind;\npub struct Sample;\npub fn build() -> a::A { a::A }\n"),
+                ("obs/a.rs", "use super::Sample; // the parent's type\npub struct A;\n#[cfg(test)] mod tests { use super::*; }\n"),
+            ],
+        );
+        assert_eq!(with, vec!["obs/a.rs → obs/mod.rs → obs/a.rs"]);
+        // The same with the shared type in a leaf sibling: no cycle (the parent only builds and re-exports).
+        let without = cycles_of(
+            "without",
+            &[
+                ("lib.rs", lib),
+                ("kinds.rs", "pub enum Kind { A }\n"),
+                ("obs/mod.rs", "mod a;\nmod api;\npub use api::Sample;\npub fn build() -> a::A { a::A }\n"),
+                ("obs/api.rs", "pub struct Sample;\n"),
+                ("obs/a.rs", "use super::api::Sample;\nuse crate::kinds::Kind;\nconst S: &str = \"super::Sample\";\npub struct A;\n"),
+            ],
+        );
+        assert!(without.is_empty(), "{:?}", without);
+    }
+
     #[test]
     fn paths_resolve_through_modules_and_inline_test_modules() {
         // lib.rs: mod a; mod b;  a.rs: use super::b::X; mod tests { use super::*; }
