@@ -2,6 +2,9 @@
 //! plain loops beat nalgebra's dynamic-size bookkeeping and nothing may
 //! allocate). A leaf module.
 
+// `!(x > t)` on purpose: NaN must fail these checks.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use nalgebra::DMatrix;
 
 /// Dot product of two equally long slices.
