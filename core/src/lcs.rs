@@ -27,7 +27,9 @@ use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
 #[derive(Clone, Debug)]
+/// The discrete LCS (6.14) of a model at step Δt: x⁺ = A x + B w + E v, ζ = C x + D w + F v + c0, 0 <= ζ ⟂ w >= 0, y = G x.
 pub struct DiscreteLcs {
+    /// Step Δt (s).
     pub dt: f64,
     /// (6.9), 2n×2n.
     pub a: DMatrix<f64>,
@@ -151,7 +153,7 @@ impl DiscreteLcs {
     /// channels if L2 has one row per constraint and friction contact
     /// (and the model has friction), else the frictionless (6.14). Use it
     /// to certify given gains ([`crate::analysis::certify`]).
-    pub fn for_gains(model: &Model, dt: f64, gains: &crate::observer::Gains) -> DiscreteLcs {
+    pub fn for_gains(model: &Model, dt: f64, gains: &crate::gains::Gains) -> DiscreteLcs {
         let nf = model.num_friction();
         if nf > 0 && gains.l2.nrows() == model.num_constraints() + nf {
             DiscreteLcs::with_friction(model, dt)

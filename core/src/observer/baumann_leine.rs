@@ -7,10 +7,15 @@
 //! sample k's flags ("contact occurred during (t_{k−1}, t_k]") make the
 //! contact law of that step active.
 
-use super::midpoint::{check_finite_estimate, solve_spd_in_place, MoreauStep};
-use super::*;
+use super::midpoint::{check_finite_estimate, MoreauStep};
+use crate::linalg::solve_spd_in_place;
+use super::api::{check_sample_dims, midpoint_force, model_dims, Observer, ObserverConfig, ObserverError, Sample};
+use super::state::{StateReader, StateWriter};
+use crate::gains::ObserverKind;
+use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
 
+/// The Baumann & Leine observer: the nominal model stepped with contact switched by the measured flags.
 pub struct BaumannLeineObserver {
     dt: f64,
     dims: [u32; 4],
@@ -41,6 +46,7 @@ pub struct BaumannLeineObserver {
 }
 
 impl BaumannLeineObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let n = model.dof();
         let m = model.num_constraints();

@@ -45,13 +45,17 @@
 //! entries give negative principal minors (docs/discrete-friction.md §5,
 //! test `deadbeat_window_with_friction_is_not_a_p_matrix`).
 
-use super::passivity::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
-use super::*;
+use super::discrete::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
+use super::api::{check_sample, Observer, ObserverConfig, ObserverError, Sample};
+use crate::gains::ObserverKind;
+use crate::model::Model;
+use nalgebra::DMatrix;
 use crate::analysis;
 use crate::lcp::LcpSolver;
 use crate::lcs::DiscreteLcs;
 use nalgebra::DVector;
 
+/// The moving-window deadbeat observer (6.26)–(6.27).
 pub struct DeadbeatObserver {
     dt: f64,
     dof: usize,
@@ -88,6 +92,7 @@ pub struct DeadbeatObserver {
 }
 
 impl DeadbeatObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
             return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));

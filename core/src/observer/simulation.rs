@@ -5,10 +5,14 @@
 //! force over the step (t_{k−1}, t_k] is taken at its midpoint as
 //! ½(f_{k−1} + f_k).
 
-use super::*;
+use super::api::{check_sample_dims, midpoint_force, model_dims, Observer, ObserverConfig, ObserverError, Sample};
+use super::state::{StateReader, StateWriter};
+use crate::gains::ObserverKind;
+use crate::model::Model;
 use super::midpoint::check_finite_estimate;
 use crate::moreau::Moreau;
 
+/// Open-loop simulation of the nominal model with the measured force.
 pub struct SimulationObserver {
     dt: f64,
     dims: [u32; 4],
@@ -20,6 +24,7 @@ pub struct SimulationObserver {
 }
 
 impl SimulationObserver {
+    /// Builds the observer (allocating); fails on a configuration that cannot work.
     pub fn new(model: &Model, cfg: &ObserverConfig) -> Result<Self, ObserverError> {
         let mut scheme = Moreau::new(model, cfg.dt).map_err(|e| ObserverError::Config(e.to_string()))?;
         scheme.set_state(&cfg.q0_hat, &cfg.u0_hat).map_err(|e| ObserverError::Config(e.to_string()))?;
