@@ -22,7 +22,12 @@
 //! row-major nested arrays, so (6.40) or its extended analogue can be
 //! checked with them directly. `mu` is the decay rate used in the LMI (also
 //! when infeasible). The reason for an undecided or uncertified answer goes
-//! to stderr.
+//! to stderr. A dt outside the model's usable range
+//! (`design::model_dt_range`), a badly scaled model or an LMI block above
+//! `design::MAX_LMI_DIM` is an error naming the range or limit.
+//! `"observability"` is null (with a note on stderr) when the deadbeat
+//! window would be too large to analyse. A design running longer than a
+//! second reports its progress on stderr, one line a second at most.
 
 use impactobs_core::analysis::{self, PMatrixTest};
 use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective, Outcome};
@@ -105,8 +110,9 @@ pub fn run(args: Args) -> Result<(), String> {
     let opts = args.design.options()?;
     // With the model's friction contacts as LCS channels where that works
     // (the observer then predicts with friction), else the seed's (6.14).
-    let (d, lcs) = design::design_for_model(&model, args.dt, kind, &opts).map_err(|e| e.to_string())?;
-    let obs = analysis::observability(&DiscreteLcs::new(&model, args.dt));
+    let progress = progress_on_stderr();
+    let (d, lcs) = design::design_for_model_with_progress(&model, args.dt, kind, &opts, Some(progress)).map_err(|e| e.to_string())?;
+    let obs = observability_if_small(&DiscreteLcs::new(&model, args.dt));
     if let Some(note) = &d.note {
         eprintln!("impactobs design: {}", note);
     }
@@ -148,11 +154,11 @@ pub fn run(args: Args) -> Result<(), String> {
             "certified": certified,
             "certificate": certificate,
             "noise": {"sigma_y": opts.noise.sigma_y, "sigma_f": opts.noise.sigma_f, "model_error": opts.noise.model_error},
-            "observability": {
+            "observability": obs.as_ref().map(|obs| json!({
                 "rank": obs.rank,
                 "states": obs.states,
                 "p_matrix": obs.p_matrix == PMatrixTest::Yes,
-            },
+            })),
             "gains": gains,
             "mu": d.gains.as_ref().map(|g| g.mu).unwrap_or(opts.mu),
             "friction_channels": lcs.friction(),
@@ -163,23 +169,28 @@ pub fn run(args: Args) -> Result<(), String> {
     out += &format!(
         "model {} ({} states, {} outputs, {} constraints{}), dt = {} s\n",
         model.name,
-        obs.states,
+        lcs.states(),
         lcs.g.nrows(),
         lcs.normal,
         if lcs.friction() > 0 { format!(", {} friction channels in the LCS", lcs.friction()) } else { String::new() },
         args.dt
     );
-    out += &format!(
-        "observability: rank O = {} of {} (cond {:.2e}); M̄ − Ō O† M P-matrix: {}\n",
-        obs.rank,
-        obs.states,
-        obs.o_condition,
-        match obs.p_matrix {
-            PMatrixTest::Yes => "yes",
-            PMatrixTest::No => "no",
-            PMatrixTest::Undetermined => "undetermined",
+    match &obs {
+        Some(obs) => {
+            out += &format!(
+                "observability: rank O = {} of {} (cond {:.2e}); M̄ − Ō O† M P-matrix: {}\n",
+                obs.rank,
+                obs.states,
+                obs.o_condition,
+                match obs.p_matrix {
+                    PMatrixTest::Yes => "yes",
+                    PMatrixTest::No => "no",
+                    PMatrixTest::Undetermined => "undetermined",
+                }
+            )
         }
-    );
+        None => out += "observability: not analysed (window too large, see stderr)\n",
+    }
     if opts.objective == Objective::Kalman {
         out += &format!(
             "Kalman gains for sigma_y = {:e}, sigma_f = {:e} N, model error {:e} N per DOF: {} (LMI in P for these gains: t* = {:.3e})\n",
@@ -220,6 +231,50 @@ pub fn run(args: Args) -> Result<(), String> {
         }
     }
     emit(&out)
+}
+
+/// Largest window size (outputs or constraints) × states for which the
+/// deadbeat-window observability analysis (6.16)–(6.24) runs: its
+/// matrices are (p·2n) × (m·2n) and larger, and the P-matrix test of an
+/// (m·2n)-square matrix; beyond this they take GBs and minutes (a 200-DOF
+/// model with 200 constraints: 80000-square).
+const OBSERVABILITY_WINDOW_MAX: usize = 2000;
+
+fn observability_if_small(lcs: &DiscreteLcs) -> Option<analysis::Observability> {
+    let w = lcs.g.nrows().max(lcs.b.ncols()) * lcs.states();
+    if w > OBSERVABILITY_WINDOW_MAX {
+        eprintln!(
+            "impactobs design: observability analysis skipped: its window matrices would have {} rows (limit {}); \
+             \"observability\" is null",
+            w, OBSERVABILITY_WINDOW_MAX
+        );
+        return None;
+    }
+    Some(analysis::observability(lcs))
+}
+
+/// Progress on stderr once the design has run for a second: one line per
+/// second at most, naming the stage, the block and the interior-point
+/// iteration.
+fn progress_on_stderr() -> design::ProgressFn {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let start = std::time::Instant::now();
+    let last = AtomicU64::new(0);
+    std::sync::Arc::new(move |p: &design::Progress| {
+        let secs = start.elapsed().as_secs();
+        if secs >= 1 && last.swap(secs, Ordering::Relaxed) < secs {
+            eprintln!(
+                "impactobs design: {} s: {}, block {}/{} (LMI order {}, {} variables), iteration {}",
+                secs,
+                p.stage,
+                p.block + 1,
+                p.blocks,
+                p.lmi_dim,
+                p.variables,
+                p.iteration
+            );
+        }
+    })
 }
 
 fn emit(text: &str) -> Result<(), String> {

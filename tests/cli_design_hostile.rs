@@ -1,4 +1,4 @@
-//! `impactobs design` on hostile input (issue 10, items 1, 4, 5): a
+//! `impactobs design` on hostile input (issue 10, items 1, 3, 4, 5): a
 //! clear refusal (the CLI's error exit 2, not a panic's 101) naming the usable range, or
 //! a certified answer — at once.
 
@@ -57,4 +57,65 @@ fn badly_scaled_models_are_refused() {
         assert_eq!(out.status.code(), Some(2), "{file}: an error exit, not a panic's 101: {err}");
         assert!(err.contains("badly scaled") || err.contains("outside the range"), "{file}: {err}");
     }
+}
+
+/// TOML of n masses with a stop each and y = q; `coupling` > 0 links
+/// neighbours by springs (a chain), 0 leaves them uncoupled.
+fn n_dof_toml(n: usize, coupling: f64) -> String {
+    let mat = |f: &dyn Fn(usize, usize) -> f64, r: usize, c: usize| {
+        let rows: Vec<String> = (0..r).map(|i| format!("[{}]", (0..c).map(|j| format!("{:?}", f(i, j))).collect::<Vec<_>>().join(", "))).collect();
+        format!("[{}]", rows.join(", "))
+    };
+    let eye = |d: f64| move |i: usize, j: usize| if i == j { d } else { 0.0 };
+    let k = move |i: usize, j: usize| {
+        if i == j {
+            1500.0 + 2.0 * coupling
+        } else if i.abs_diff(j) == 1 {
+            -coupling
+        } else {
+            0.0
+        }
+    };
+    let mut s = format!("name = \"{}-dof\"\n[system]\nmass = {}\ndamping = {}\nstiffness = {}\nforce_input = {}\n", n, mat(&eye(1.0), n, n), mat(&eye(0.5), n, n), mat(&k, n, n), mat(&|i, _| if i == 0 { 1.0 } else { 0.0 }, n, 1));
+    for i in 0..n {
+        let w: Vec<&str> = (0..n).map(|j| if j == i { "-1.0" } else { "0.0" }).collect();
+        s += &format!("[[constraint]]\nw = [{}]\noffset = 0.0\nrestitution = 0.8\n", w.join(", "));
+    }
+    s += &format!("[measurement]\noutput = {}\n", mat(&|i, j| if i == j { 1.0 } else { 0.0 }, n, 2 * n));
+    s
+}
+
+/// Issue 10 item 3: a 50-DOF diagonal model with y = q (main: 1.7 GB and
+/// more, abort) is designed and certified through the exact split.
+#[test]
+fn fifty_dof_diagonal_model_is_designed() {
+    let p = scratch("diag50.toml", &n_dof_toml(50, 0.0));
+    let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["feasible"], true, "{doc}");
+    assert_eq!(doc["certified"], true);
+    assert_eq!(doc["gains"]["L1"].as_array().unwrap().len(), 100);
+}
+
+/// Issue 10 item 3: 200 DOF with 200 constraints. Uncoupled: designed
+/// (the observability window, 80000 rows, is skipped with a note and
+/// null); coupled: refused up front with the size limit, exit 2.
+#[test]
+fn two_hundred_dof_is_answered_or_refused_up_front() {
+    let p = scratch("diag200.toml", &n_dof_toml(200, 0.0));
+    let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["certified"], true, "{doc}");
+    assert!(doc["observability"].is_null() && err.contains("observability analysis skipped"), "{err}");
+
+    let p = scratch("chain200.toml", &n_dof_toml(200, 100.0));
+    let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("too large") && err.contains(&design::MAX_LMI_DIM.to_string()), "{err}");
+    assert!(out.stdout.is_empty());
 }

@@ -1,15 +1,161 @@
-//! Wall time of one LMI gain design: §6.5 case II (y = q1), extended
-//! observer, Δt = 1e-3, default options (phase 1 + small-gain phase 2);
-//! and of the robust (ℓ2) objective on the two-mass model and the
-//! chapter-7 oscillator (frictionless LCS), y = q.
+//! Wall time of LMI gain designs.
+//!
+//! - §6.5 case II (y = q1), extended observer, Δt = 1e-3, default options
+//!   (phase 1 + small-gain phase 2); the robust (ℓ2) objective on the
+//!   two-mass model and the chapter-7 oscillator (frictionless LCS), y = q.
+//! - The n-DOF series (n = 2, 5, 10, 15, 20, 30), y = q, Δt = 1e-3, basic
+//!   observer: `diagonal` (uncoupled masses, a stop on each: the LMI splits
+//!   into n exact 1-DOF blocks), `diagonal_undivided` (the same LMI solved
+//!   whole, as cvxpy sees it) and `chain` (masses coupled by springs and
+//!   dampers, one stop on the last mass: one block of order 4n + 1).
+//!
+//! Criterion measures the undivided and chain LMIs up to n = 10;
+//! `DESIGN_TABLE=1 cargo bench -p impactobs-design --bench design` skips
+//! criterion and prints one timed design per model as the README table
+//! (`DESIGN_ONLY=chain/20,...` selects rows); `DESIGN_EXPORT=DIR` also
+//! writes each model's undivided phase-1 LMI to DIR/<name>.json for
+//! `benches/cvxpy_design.py`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use impactobs_design::{self as design, DesignOptions, Objective};
+use impactobs_core::model::Constraint;
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
-use nalgebra::DMatrix;
+use impactobs_design::{self as design, DesignOptions, Objective};
+use nalgebra::{DMatrix, DVector};
+use std::time::{Duration, Instant};
+
+const SERIES: [usize; 6] = [2, 5, 10, 15, 20, 30];
+
+/// n uncoupled masses (m_i = 1 + 0.1 i, k_i = 1000 + 250 i, d = 0.5), a
+/// stop on each, y = q.
+fn diagonal(n: usize) -> Model {
+    let mut m = Model::two_mass(None);
+    m.name = format!("diagonal-{}", n);
+    m.mass = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 + 0.1 * i as f64 } else { 0.0 });
+    m.stiffness = DMatrix::from_fn(n, n, |i, j| if i == j { 1000.0 + 250.0 * i as f64 } else { 0.0 });
+    m.damping = DMatrix::from_fn(n, n, |i, j| if i == j { 0.5 } else { 0.0 });
+    m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+    let c = m.constraints[0].clone();
+    m.constraints = (0..n).map(|i| Constraint { w: DVector::from_fn(n, |k, _| if k == i { -1.0 } else { 0.0 }), ..c.clone() }).collect();
+    m.output = DMatrix::from_fn(n, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
+    m.validate().expect("valid model");
+    m
+}
+
+/// The §6.5 two-mass oscillator extended to a chain of n unit masses
+/// (springs 1500 N/m, dampers 0.5 N s/m between neighbours and to the
+/// wall), a stop on the last mass, y = q.
+fn chain(n: usize) -> Model {
+    let mut m = Model::two_mass(None);
+    m.name = format!("chain-{}", n);
+    let tri = |k: f64| {
+        DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                if i + 1 == n { k } else { 2.0 * k }
+            } else if i.abs_diff(j) == 1 {
+                -k
+            } else {
+                0.0
+            }
+        })
+    };
+    m.mass = DMatrix::identity(n, n);
+    m.stiffness = tri(1500.0);
+    m.damping = tri(0.5);
+    m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+    let c = m.constraints[0].clone();
+    m.constraints = vec![Constraint { w: DVector::from_fn(n, |k, _| if k + 1 == n { -1.0 } else { 0.0 }), ..c }];
+    m.output = DMatrix::from_fn(n, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
+    m.validate().expect("valid model");
+    m
+}
+
+fn models() -> Vec<(String, Model, bool)> {
+    let mut v = Vec::new();
+    for n in SERIES {
+        v.push((format!("diagonal/{}", n), diagonal(n), true));
+        v.push((format!("diagonal_undivided/{}", n), diagonal(n), false));
+        v.push((format!("chain/{}", n), chain(n), true));
+    }
+    v
+}
+
+fn try_run(lcs: &DiscreteLcs, split: bool) -> Result<design::Design, design::DesignError> {
+    let opts = DesignOptions::default();
+    if split {
+        design::design(lcs, ObserverKind::Passivity, &opts)
+    } else {
+        design::design_passivity(lcs, ObserverKind::Passivity, &opts, None, false, &mut design::Diagnostics::default())
+    }
+}
+
+fn run(lcs: &DiscreteLcs, split: bool) -> design::Design {
+    try_run(lcs, split).expect("design runs")
+}
+
+/// User + system CPU time of this process (Linux /proc, 10 ms ticks):
+/// on a loaded machine the wall time mostly measures the queue.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<f64> = after.split_whitespace().map(|x| x.parse().unwrap_or(0.0)).collect();
+    if f.len() > 13 { (f[11] + f[12]) / 100.0 } else { f64::NAN }
+}
+
+fn table() {
+    let export = std::env::var("DESIGN_EXPORT").ok();
+    println!("| model | LMI order (blocks) | variables | design wall time (CPU) | outcome | iterations |");
+    println!("|---|---|---|---|---|---|");
+    let only = std::env::var("DESIGN_ONLY").ok();
+    for (name, model, split) in models() {
+        if let Some(o) = &only {
+            if !o.split(',').any(|x| x == name) {
+                continue;
+            }
+        }
+        let lcs = DiscreteLcs::new(&model, 1e-3);
+        if let Some(dir) = &export {
+            if !split || name.starts_with("chain") {
+                let json = design::lmi_data_json(&lcs, ObserverKind::Passivity, &DesignOptions::default()).unwrap();
+                let file = format!("{}/{}.json", dir, name.replace('/', "-"));
+                std::fs::write(&file, json).unwrap();
+            }
+        }
+        let (n, m) = (model.dof(), model.num_constraints());
+        let (order, blocks, vars) = if split && name.starts_with("diagonal") {
+            (5, n, n * (2 * 3 + 2 + 1) + n)
+        } else {
+            let nx = 2 * n;
+            (2 * nx + m, 1, nx * (nx + 1) / 2 + nx * n + m * n + 1)
+        };
+        let (t0, c0) = (Instant::now(), cpu_seconds());
+        let d = match try_run(&lcs, split) {
+            Ok(d) => d,
+            Err(e) => {
+                println!("| {} | {} (1) | {} | refused: {} | | |", name, order, vars, e);
+                continue;
+            }
+        };
+        let (dt, cpu) = (t0.elapsed(), cpu_seconds() - c0);
+        println!(
+            "| {} | {} ({}) | {} | {:.3} s (CPU {:.2} s) | {:?} | {} |",
+            name,
+            order,
+            blocks,
+            if blocks > 1 { format!("{} × {}", blocks, vars / blocks) } else { vars.to_string() },
+            dt.as_secs_f64(),
+            cpu,
+            d.outcome,
+            d.iterations
+        );
+    }
+}
 
 fn bench_design(c: &mut Criterion) {
+    if std::env::var("DESIGN_TABLE").is_ok() {
+        table();
+        return;
+    }
     let model = Model::two_mass(Some(DMatrix::from_row_slice(1, 4, &[1.0, 0.0, 0.0, 0.0])));
     let lcs = DiscreteLcs::new(&model, 1e-3);
     let opts = DesignOptions::default();
@@ -36,6 +182,18 @@ fn bench_design(c: &mut Criterion) {
         });
     }
     group.finish();
+    let mut series = c.benchmark_group("design_series");
+    series.sample_size(10).warm_up_time(Duration::from_millis(100)).measurement_time(Duration::from_secs(1));
+    // Criterion runs ≥ 10 designs per entry: the undivided and coupled
+    // LMIs only up to n = 10 (larger ones are in the DESIGN_TABLE run).
+    for (name, model, split) in models() {
+        let n = model.dof();
+        if name.starts_with("diagonal/") || n <= 10 {
+            let lcs = DiscreteLcs::new(&model, 1e-3);
+            series.bench_function(name.as_str(), |b| b.iter(|| run(&lcs, split)));
+        }
+    }
+    series.finish();
 }
 
 criterion_group!(benches, bench_design);

@@ -7,18 +7,62 @@
 //! core alone and needs nothing beyond the C runtime. The CLI, the LCM
 //! node and the FMU bundler design gains here, then build observers with
 //! [`build_observer`].
+//!
+//! Modules: `lmi` (the passivity LMI: options, outcome, the two phases;
+//! `lmi::assembly` the sparse triplets, `lmi::scaled` the scaling of
+//! §6.5, `lmi::groups` the exact split), `fixed` (the certificate of given
+//! gains, the Kalman objective), `robust` (the ℓ2-gain objective),
+//! `limits` (what is refused up front), `error`. [`design`] dispatches on
+//! the objective.
 
+#![warn(missing_docs)]
+
+mod error;
+mod fixed;
 mod limits;
 mod lmi;
 mod robust;
 
-pub use limits::{check_model_dt, model_dt_range, usable_dt_range, EXTENDED_DIRECTION_MIN, SCALED_RATE_MAX};
-pub use lmi::*;
-pub use robust::design_robust;
+pub use error::DesignError;
+pub use fixed::{certify_fixed_gains, certify_fixed_gains_with_progress, FixedGainCertificate};
+pub use limits::{
+    check_model_dt, lmi_memory_estimate, model_dt_range, usable_dt_range, CHANNEL_SCALE_MAX, EXTENDED_DIRECTION_MIN, MAX_LMI_DIM,
+    SCALED_RATE_MAX, SOLVER_TIME_LIMIT,
+};
+pub use lmi::assembly::{Progress, ProgressFn};
+pub use lmi::scaled::{to_physical, P_FLOOR_REL};
+pub use lmi::{
+    design_passivity, lmi_data_json, max_gain_entry, Design, DesignOptions, Diagnostics, NoiseLevels, Objective, Outcome, DEFAULT_MARGIN,
+    DEFAULT_MU, FEASIBLE_TOL, INFEASIBLE_TOL, PHASE1_CAP,
+};
+pub use robust::{design_robust, design_robust_with_progress, ROBUST_MARGINS};
 
 use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError};
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
+
+/// Designs gains for `kind` (passivity or extended-passivity) for `lcs`
+/// with the objective of `opts`. Infeasibility is a result
+/// (`Outcome::Infeasible`), not an error; a step, model or size outside
+/// the limits (`limits`) is refused before any SDP is built.
+pub fn design(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<Design, DesignError> {
+    design_with_progress(lcs, kind, opts, None)
+}
+
+/// [`design`] reporting [`Progress`] to `progress` (the library is quiet
+/// otherwise).
+pub fn design_with_progress(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions, progress: Option<ProgressFn>) -> Result<Design, DesignError> {
+    if kind.is_passivity_type() {
+        // Before anything is scaled by 1/Δt.
+        limits::check_dt(lcs, kind)?;
+    }
+    let progress = progress.as_ref();
+    match opts.objective {
+        Objective::Kalman => fixed::design_kalman(lcs, kind, opts, progress),
+        Objective::Robust => robust::design_robust_with_progress(lcs, kind, opts, progress),
+        Objective::Feasibility | Objective::SmallGains => lmi::design_passivity(lcs, kind, opts, progress, true, &mut Diagnostics::default()),
+    }
+}
 
 /// Designs gains for `model` at `dt` on the LCS with the model's friction
 /// contacts as channels (the plant's own step, docs/discrete-friction.md)
@@ -26,19 +70,29 @@ use impactobs_core::{DiscreteLcs, Model};
 /// the design and the LCS it was made for (`lcs.friction() > 0` means the
 /// observer will predict with friction).
 pub fn design_for_model(model: &Model, dt: f64, kind: ObserverKind, opts: &DesignOptions) -> Result<(Design, DiscreteLcs), DesignError> {
+    design_for_model_with_progress(model, dt, kind, opts, None)
+}
+
+/// [`design_for_model`] reporting [`Progress`].
+pub fn design_for_model_with_progress(
+    model: &Model,
+    dt: f64,
+    kind: ObserverKind,
+    opts: &DesignOptions,
+    progress: Option<ProgressFn>,
+) -> Result<(Design, DiscreteLcs), DesignError> {
     let fric = DiscreteLcs::with_friction(model, dt);
-    let first = design(&fric, kind, opts)?;
+    let first = design_with_progress(&fric, kind, opts, progress.clone())?;
     if first.gains.is_some() || fric.friction() == 0 {
         return Ok((first, fric));
     }
     let plain = DiscreteLcs::new(model, dt);
-    match design(&plain, kind, opts)? {
+    match design_with_progress(&plain, kind, opts, progress)? {
         d if d.gains.is_some() => Ok((d, plain)),
         // Neither: report the friction LCS's answer (the model's own).
         _ => Ok((first, fric)),
     }
 }
-
 /// Builds an observer like [`observer::build`], first designing certified
 /// gains (default options) for a passivity-type observer configured
 /// without any: with the model's friction contacts as LCS channels when

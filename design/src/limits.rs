@@ -2,9 +2,11 @@
 //! scaled problem of §6.5 is representable in f64 and resolvable by the
 //! solver, derived from the model's fastest time scales (issue 10: a
 //! subnormal Δt made 1/Δt infinite and the SVD of the output basis panic;
-//! a huge one overflowed Δt²·M⁻¹K and the solver ran on).
+//! a huge one overflowed Δt²·M⁻¹K and the solver ran on); the scale of
+//! the constraint channel; the order of the largest LMI block (memory)
+//! and the solver's time per SDP.
 
-use crate::lmi::DesignError;
+use crate::error::DesignError;
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::DiscreteLcs;
 use nalgebra::DMatrix;
@@ -76,7 +78,7 @@ fn model_rates(model: &impactobs_core::Model) -> (f64, f64) {
     }
 }
 
-/// The usable Δt range of `model` for `kind`, as [`design`] checks it
+/// The usable Δt range of `model` for `kind`, as `design` checks it
 /// (empty, lo > hi, for a badly scaled model).
 pub fn model_dt_range(model: &impactobs_core::Model, kind: ObserverKind) -> (f64, f64) {
     let (rk, rd) = model_rates(model);
@@ -114,7 +116,7 @@ pub(crate) fn check_dt(lcs: &DiscreteLcs, kind: ObserverKind) -> Result<(), Desi
     dt_verdict(rk, rd, kind, dt)
 }
 
-/// [`design`]'s Δt check from the model itself (also where the discrete
+/// `design`'s Δt check from the model itself (also where the discrete
 /// model at `dt` would overflow): the same refusals, with the range.
 pub fn check_model_dt(model: &impactobs_core::Model, kind: ObserverKind, dt: f64) -> Result<(), DesignError> {
     if !(dt.is_finite() && dt > 0.0) {
@@ -154,3 +156,66 @@ fn dt_verdict(rk: f64, rd: f64, kind: ObserverKind, dt: f64) -> Result<(), Desig
     Ok(())
 }
 
+
+/// Bounds on the constraint channel M⁻¹W after a Jacobi scaling by
+/// WᵀM⁻¹W: the solver cannot resolve B_s entries spread beyond this.
+pub const CHANNEL_SCALE_MAX: f64 = 1e8;
+
+/// Largest order of one independent LMI block that is solved (2·states +
+/// constraints for the passivity LMI; plus the disturbance channels for
+/// the robust one). clarabel keeps a few dense (k(k+1)/2)² matrices per
+/// PSD cone, ≈ 2 GB at k = 125, and an order-81 block (a coupled 20-DOF
+/// chain with two stops) takes about a minute (README, "Design scaling").
+pub const MAX_LMI_DIM: usize = 125;
+
+/// Wall-time bound per SDP solve (s); running into it gives an
+/// undetermined design, never a verdict.
+pub const SOLVER_TIME_LIMIT: f64 = 300.0;
+
+/// Rough peak memory (bytes) of clarabel on one PSD cone of order k.
+pub fn lmi_memory_estimate(k: usize) -> f64 {
+    let d = (k * (k + 1) / 2) as f64;
+    4.0 * 8.0 * d * d
+}
+
+/// Refuses an LMI whose largest independent block (of `blocks`) has an
+/// order above [`MAX_LMI_DIM`], before anything of that size is built.
+pub(crate) fn check_lmi_order(order: usize, blocks: usize) -> Result<(), DesignError> {
+    if order <= MAX_LMI_DIM {
+        return Ok(());
+    }
+    Err(DesignError::Invalid(format!(
+        "the LMI is too large: its largest independent block has order {} ({} block{}), the limit is {} \
+         (about 30 coupled degrees of freedom with one constraint, or 25 with a constraint each); \
+         the SDP would need ~{:.1} GB. Uncoupled parts of a model (no mass, stiffness, damping, \
+         constraint or output entry linking them) are split into independent blocks, each within the \
+         limit; the kalman and robust objectives solve the LMI undivided",
+        order,
+        blocks,
+        if blocks == 1 { "" } else { "s" },
+        MAX_LMI_DIM,
+        lmi_memory_estimate(order) / 1e9
+    )))
+}
+
+/// Refuses a constraint channel the SDP cannot resolve: the largest entry
+/// of B_s·R with R = diag(D_s)^(-1/2) (over the channels with a positive
+/// diagonal: the impacts; friction channels have none) outside
+/// [`CHANNEL_SCALE_MAX`]^±1. R makes the channel blind to the length of
+/// w; what is left is the mass scale, B_s R ~ M^(-1/2).
+pub(crate) fn check_channel(b: &DMatrix<f64>, d: &DMatrix<f64>) -> Result<(), DesignError> {
+    let m = b.ncols();
+    let finite = b.iter().chain(d.iter()).all(|x| x.is_finite());
+    let bmax = (0..m).filter(|&i| d[(i, i)] > 0.0).map(|i| b.column(i).amax() / d[(i, i)].sqrt()).fold(f64::NAN, f64::max);
+    if !finite || (!bmax.is_nan() && !(bmax <= CHANNEL_SCALE_MAX && bmax >= 1.0 / CHANNEL_SCALE_MAX)) {
+        return Err(DesignError::Invalid(format!(
+            "the model is badly scaled for an LMI design: the constraint channel M^-1 W, scaled by \
+             diag(W^T M^-1 W)^-1/2, has largest entry {:.3e}, outside [{:e}, {:e}] (masses far from unit \
+             size); rescale the model's units",
+            bmax,
+            1.0 / CHANNEL_SCALE_MAX,
+            CHANNEL_SCALE_MAX
+        )));
+    }
+    Ok(())
+}

@@ -36,11 +36,14 @@
 //! again with ν rescaled (the LMI in v′ is congruent to the one in v, so
 //! only conditioning changes).
 
+use crate::error::DesignError;
+use crate::limits::{check_channel, check_lmi_order};
+use crate::lmi::assembly::{Conic, Lmi, MatVar, Progress, ProgressFn, Vars};
+use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, ScaledSystem};
+use crate::lmi::{design_passivity, Design, DesignOptions, Diagnostics, Objective, Outcome};
 use impactobs_core::analysis;
-use crate::lmi::{self as design, scaled_system, Layout, state_scaling, to_physical, Conic, Design, DesignError, DesignOptions, Objective, Outcome};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
-use clarabel::solver::SolverStatus;
 use nalgebra::DMatrix;
 
 /// Margins η of the robust LMI tried in turn, in units of
@@ -58,29 +61,32 @@ const NU_TRIES: [f64; 3] = [1.0, 1e-3, 1e3];
 /// Number of solves with rescaled ν before giving up on conditioning.
 const MAX_SOLVES: usize = 3;
 
-/// Decision vector: the passivity LMI's layout (P, S, R in the place of
-/// L̄2) followed by λ and g.
-struct RobustLayout(Layout);
+/// Decision vector: P, S, R (in the place of L̄2), λ and g.
+struct RobustLayout {
+    p: MatVar,
+    s: MatVar,
+    r: MatVar,
+    lambda: usize,
+    g: usize,
+    n_vars: usize,
+}
 
 impl RobustLayout {
-    fn lambda(&self) -> usize {
-        self.0.scalar()
+    fn new(nx: usize, q: usize, m: usize) -> RobustLayout {
+        let mut v = Vars::default();
+        let (p, s, r) = (v.symmetric(nx), v.full(nx, q), v.full(m, q));
+        let (lambda, g) = (v.scalar(), v.scalar());
+        RobustLayout { p, s, r, lambda, g, n_vars: v.count }
     }
-    fn g(&self) -> usize {
-        self.lambda() + 1
-    }
-    fn n_vars(&self) -> usize {
-        self.g() + 1
-    }
+
     fn unpack(&self, x: &[f64]) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, f64, f64) {
-        let (p, s, r) = self.0.unpack(x);
-        (p, s, r, x[self.lambda()], x[self.g()])
+        (self.p.value(x), self.s.value(x), self.r.value(x), x[self.lambda], x[self.g])
     }
 }
 
 /// The scaled problem data: ScaledSystem plus the disturbance columns.
 struct RobustData {
-    sys: design::ScaledSystem,
+    sys: ScaledSystem,
     /// Gain-free part of B_v (scaled state), D_v, and K_v in the
     /// orthonormal output basis; all times ν.
     bv: DMatrix<f64>,
@@ -123,65 +129,70 @@ fn robust_data(lcs: &DiscreteLcs, extended: bool, sigmas: [f64; 3]) -> RobustDat
     RobustData { sys, bv, dv, kv, hth }
 }
 
-/// Ψ + ηΛ of the module docs at the decision vector `x`, with the
-/// disturbance columns times ν.
-fn robust_lmi(d: &RobustData, lay: &RobustLayout, nu: f64, mu: f64, eta: f64, x: &[f64]) -> DMatrix<f64> {
+/// Ψ + ηΛ of the module docs, with the disturbance columns times ν,
+/// blocks (x̃, w̃, v, Schur).
+fn robust_lmi(d: &RobustData, lay: &RobustLayout, nu: f64, mu: f64, eta: f64) -> Lmi {
     let sys = &d.sys;
-    let (p, s, r, lambda, g) = lay.unpack(x);
-    let (nx, m) = (lay.0.nx, lay.0.m);
-    let nv = d.bv.ncols();
+    let (nx, m, nv) = (sys.a.nrows(), sys.b.ncols(), d.bv.ncols());
     let (bv, dv, kv) = (&d.bv * nu, &d.dv * nu, &d.kv * nu);
-    let ax = &p * &sys.a - &s * &sys.gbar;
-    let bx = &p * &sys.b - &s * &sys.j;
-    let vx = &p * &bv - &s * &kv;
-    let cw = &sys.c * lambda - &r * &sys.gbar;
-    let dw = &sys.d * lambda - &r * &sys.j;
-    let dvw = &dv * lambda - &r * &kv;
-    let (ox, ow, ov, os) = (0, nx, nx + m, nx + m + nv);
-    let k = os + nx;
-    let mut f = DMatrix::zeros(k, k);
-    let mut put = |i: usize, j: usize, b: &DMatrix<f64>| {
-        f.view_mut((i, j), (b.nrows(), b.ncols())).copy_from(b);
-        if i != j {
-            f.view_mut((j, i), (b.ncols(), b.nrows())).copy_from(&b.transpose());
-        }
-    };
-    put(ox, ox, &(&d.hth - &p * (1.0 - mu)));
-    put(ow, ox, &(-cw));
-    put(ow, ow, &(-(&dw + dw.transpose())));
-    put(ow, ov, &(-dvw));
-    put(ov, ov, &(DMatrix::identity(nv, nv) * -g));
-    put(os, ox, &ax);
-    put(os, ow, &bx);
-    put(os, ov, &vx);
-    put(os, os, &(-p));
-    // Margin ηΛ, Λ = diag(I, D + Dᵀ, I, I).
     let dd = &sys.d + sys.d.transpose();
-    for i in 0..k {
-        f[(i, i)] += eta;
-    }
-    let lw = f.view((ow, ow), (m, m)) + (&dd - DMatrix::identity(m, m)) * eta;
-    f.view_mut((ow, ow), (m, m)).copy_from(&lw);
+    let mut f = Lmi::new(&[nx, m, nv, nx]);
+    // (x̃, x̃): HᵀH − (1−μ)P + ηI
+    f.add_const(0, 0, &(&d.hth + DMatrix::identity(nx, nx) * eta));
+    f.add_var(0, 0, -(1.0 - mu), None, &lay.p, None);
+    // (w̃, x̃): −(λC − RḠ)
+    f.add_scalar(1, 0, lay.lambda, &(-&sys.c));
+    f.add_var(1, 0, 1.0, None, &lay.r, Some(&sys.gbar));
+    // (w̃, w̃): −(λ(D + Dᵀ) − He(RJ)) + η(D + Dᵀ)
+    f.add_scalar(1, 1, lay.lambda, &(-&dd));
+    f.add_var(1, 1, 2.0, None, &lay.r, Some(&sys.j));
+    f.add_const(1, 1, &(&dd * eta));
+    // (w̃, v): −(λD_v − RK_v)
+    f.add_scalar(1, 2, lay.lambda, &(-&dv));
+    f.add_var(1, 2, 1.0, None, &lay.r, Some(&kv));
+    // (v, v): −g I + ηI
+    f.add_scalar_identity(2, lay.g, -1.0, nv);
+    f.add_const(2, 2, &(DMatrix::identity(nv, nv) * eta));
+    // Schur row: PA − SḠ, PB − SJ, PB_v − SK_v, −P + ηI
+    f.add_var(3, 0, 1.0, None, &lay.p, Some(&sys.a));
+    f.add_var(3, 0, -1.0, None, &lay.s, Some(&sys.gbar));
+    f.add_var(3, 1, 1.0, None, &lay.p, Some(&sys.b));
+    f.add_var(3, 1, -1.0, None, &lay.s, Some(&sys.j));
+    f.add_var(3, 2, 1.0, None, &lay.p, Some(&bv));
+    f.add_var(3, 2, -1.0, None, &lay.s, Some(&kv));
+    f.add_var(3, 3, -1.0, None, &lay.p, None);
+    f.add_const(3, 3, &(DMatrix::identity(nx, nx) * eta));
     f
 }
 
 /// Minimises g for margin `eta`, rescaling ν (from `nu0`) until the
 /// solver's g is of order 1. None if the solver gives no solution.
-fn solve(d: &RobustData, lay: &RobustLayout, mu: f64, eta: f64, nu0: f64, out: &mut Design) -> Result<Option<(Vec<f64>, f64)>, DesignError> {
+fn solve(
+    d: &RobustData,
+    lay: &RobustLayout,
+    mu: f64,
+    eta: f64,
+    nu0: f64,
+    out: &mut Design,
+    progress: Option<&ProgressFn>,
+) -> Result<Option<(Vec<f64>, f64)>, DesignError> {
     let mut nu = nu0;
     let mut solution = None;
     for _ in 0..MAX_SOLVES {
-        let mut c = Conic::new(lay.n_vars());
-        c.nsd(|x| robust_lmi(d, lay, nu, mu, eta, x));
-        let mut q = vec![0.0; lay.n_vars()];
-        q[lay.g()] = 1.0;
-        let r = c.solve(&q)?;
+        let mut c = Conic::new(lay.n_vars);
+        c.nsd(robust_lmi(d, lay, nu, mu, eta));
+        let mut q = vec![0.0; lay.n_vars];
+        q[lay.g] = 1.0;
+        let report = progress.map(|f| {
+            (f, Progress { stage: "robust (l2 gain)", block: 0, blocks: 1, lmi_dim: c.max_order(), variables: c.n_vars(), iteration: 0 })
+        });
+        let r = c.solve(&q, report)?;
         out.solver_status.push(format!("{:?}", r.status));
         out.iterations += r.iterations;
-        if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        if !r.solved() {
             break;
         }
-        let g = r.x[lay.g()];
+        let g = r.x[lay.g];
         let well_scaled = g > 1.0 / GAMMA_RANGE && g < GAMMA_RANGE;
         solution = Some((r.x, nu));
         if well_scaled {
@@ -196,6 +207,16 @@ fn solve(d: &RobustData, lay: &RobustLayout, mu: f64, eta: f64, nu0: f64, out: &
 /// disturbance weighted by `opts.noise` to the velocity error.
 /// Infeasibility is a result, not an error.
 pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<Design, DesignError> {
+    design_robust_with_progress(lcs, kind, opts, None)
+}
+
+/// [`design_robust`] reporting [`Progress`].
+pub fn design_robust_with_progress(
+    lcs: &DiscreteLcs,
+    kind: ObserverKind,
+    opts: &DesignOptions,
+    progress: Option<&ProgressFn>,
+) -> Result<Design, DesignError> {
     let extended = match kind {
         ObserverKind::Passivity => false,
         ObserverKind::ExtendedPassivity => true,
@@ -231,8 +252,11 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
             n
         )));
     }
+    let r = if extended { 3 } else { 1 };
+    check_lmi_order(2 * nx + m + r * p + lcs.e.ncols() + n, 1)?;
     let data = robust_data(lcs, extended, sigmas);
-    let lay = RobustLayout(Layout { nx, q: data.sys.gbar.nrows(), m });
+    check_channel(&data.sys.b, &data.sys.d)?;
+    let lay = RobustLayout::new(nx, data.sys.gbar.nrows(), m);
     let mut out = Design::undetermined(kind, lcs.dt, Objective::Robust);
     let scale = data.bv.amax().max(data.dv.amax()).max(data.kv.amax());
     let mut last_reason = String::new();
@@ -242,7 +266,7 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
         // the next, so try them all before deciding.
         let mut found = None;
         for f in NU_TRIES {
-            found = solve(&data, &lay, opts.mu, eta, f / scale, &mut out)?;
+            found = solve(&data, &lay, opts.mu, eta, f / scale, &mut out, progress)?;
             if found.is_some() {
                 break;
             }
@@ -289,7 +313,8 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
     }
     if !solved_any {
         // Tell infeasible from undecided with the passivity LMI's phase 1.
-        let base = design::design(lcs, kind, &DesignOptions { objective: Objective::Feasibility, ..*opts })?;
+        let feas = DesignOptions { objective: Objective::Feasibility, ..*opts };
+        let base = design_passivity(lcs, kind, &feas, progress, true, &mut Diagnostics::default())?;
         out.margin_t = base.margin_t;
         out.outcome = if base.outcome == Outcome::Infeasible { Outcome::Infeasible } else { Outcome::Undetermined };
         out.note = Some(format!(
@@ -301,4 +326,82 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
     }
     out.note = Some(format!("the solver's gains failed the independent check: {}", last_reason));
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use impactobs_core::Model;
+    use rand::{Rng, SeedableRng};
+
+    /// Ψ + ηΛ of the module docs at the decision vector `x`, with the
+    /// disturbance columns times ν.
+    fn robust_lmi_dense(d: &RobustData, lay: &RobustLayout, nu: f64, mu: f64, eta: f64, x: &[f64]) -> DMatrix<f64> {
+        let sys = &d.sys;
+        let (p, s, r, lambda, g) = lay.unpack(x);
+        let (nx, m) = (lay.p.rows, lay.r.rows);
+        let nv = d.bv.ncols();
+        let (bv, dv, kv) = (&d.bv * nu, &d.dv * nu, &d.kv * nu);
+        let ax = &p * &sys.a - &s * &sys.gbar;
+        let bx = &p * &sys.b - &s * &sys.j;
+        let vx = &p * &bv - &s * &kv;
+        let cw = &sys.c * lambda - &r * &sys.gbar;
+        let dw = &sys.d * lambda - &r * &sys.j;
+        let dvw = &dv * lambda - &r * &kv;
+        let (ox, ow, ov, os) = (0, nx, nx + m, nx + m + nv);
+        let k = os + nx;
+        let mut f = DMatrix::zeros(k, k);
+        let mut put = |i: usize, j: usize, b: &DMatrix<f64>| {
+            f.view_mut((i, j), (b.nrows(), b.ncols())).copy_from(b);
+            if i != j {
+                f.view_mut((j, i), (b.ncols(), b.nrows())).copy_from(&b.transpose());
+            }
+        };
+        put(ox, ox, &(&d.hth - &p * (1.0 - mu)));
+        put(ow, ox, &(-cw));
+        put(ow, ow, &(-(&dw + dw.transpose())));
+        put(ow, ov, &(-dvw));
+        put(ov, ov, &(DMatrix::identity(nv, nv) * -g));
+        put(os, ox, &ax);
+        put(os, ow, &bx);
+        put(os, ov, &vx);
+        put(os, os, &(-p));
+        // Margin ηΛ, Λ = diag(I, D + Dᵀ, I, I).
+        let dd = &sys.d + sys.d.transpose();
+        for i in 0..k {
+            f[(i, i)] += eta;
+        }
+        let lw = f.view((ow, ow), (m, m)) + (&dd - DMatrix::identity(m, m)) * eta;
+        f.view_mut((ow, ow), (m, m)).copy_from(&lw);
+        f
+    }
+
+    /// The sparse robust LMI equals the dense formula at random points,
+    /// for both observers and all three noise channels.
+    #[test]
+    fn sparse_robust_lmi_matches_dense() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let lcs = DiscreteLcs::new(&Model::two_mass(None), 1e-3);
+        for extended in [false, true] {
+            let data = robust_data(&lcs, extended, [1e-4, 0.3, 2.0]);
+            let lay = RobustLayout::new(lcs.states(), data.sys.gbar.nrows(), lcs.b.ncols());
+            let (nu, mu, eta) = (0.7, 1e-3, 1e-4);
+            let lmi = robust_lmi(&data, &lay, nu, mu, eta);
+            for _ in 0..5 {
+                let x: Vec<f64> = (0..lay.n_vars).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                let f = robust_lmi_dense(&data, &lay, nu, mu, eta, &x);
+                let mut want = Vec::new();
+                for j in 0..f.ncols() {
+                    for i in 0..=j {
+                        want.push(if i == j { f[(i, j)] } else { f[(i, j)] * std::f64::consts::SQRT_2 });
+                    }
+                }
+                let got = lmi.svec_at(&x);
+                assert_eq!(want.len(), got.len());
+                for (a, b) in want.iter().zip(&got) {
+                    assert!((a - b).abs() <= 1e-12 * (1.0 + a.abs()), "extended {extended}: {a} vs {b}");
+                }
+            }
+        }
+    }
 }

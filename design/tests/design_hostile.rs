@@ -1,8 +1,9 @@
-//! Hostile input to the LMI design (issue 10, items 1, 4, 5): every
+//! Hostile input to the LMI design (issue 10, items 1, 3, 4, 5): every
 //! case is answered at once, with a refusal naming what is wrong and what
 //! would work, or with a certified result — never a panic or a hang.
 
-use impactobs_design::{self as design, DesignError, DesignOptions};
+use impactobs_design::{self as design, DesignError, DesignOptions, Objective, Outcome};
+use impactobs_core::model::Constraint;
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::{DMatrix, DVector};
@@ -73,4 +74,150 @@ fn badly_scaled_models_are_refused() {
             assert!(msg.contains("badly scaled") || msg.contains("outside the range") || msg.contains("overflows"), "{what}, {kind:?}: {msg}");
         }
     }
+}
+
+/// n uncoupled masses, a stop on each, y = q (the model of issue 10
+/// item 3 and of the README's design-scaling table).
+fn diagonal(n: usize) -> Model {
+    let mut m = Model::two_mass(None);
+    m.mass = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 + 0.01 * i as f64 } else { 0.0 });
+    m.stiffness = DMatrix::from_fn(n, n, |i, j| if i == j { 1500.0 + 10.0 * i as f64 } else { 0.0 });
+    m.damping = DMatrix::from_fn(n, n, |i, j| if i == j { 0.5 } else { 0.0 });
+    m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+    let c = m.constraints[0].clone();
+    m.constraints = (0..n).map(|i| Constraint { w: DVector::from_fn(n, |k, _| if k == i { -1.0 } else { 0.0 }), ..c.clone() }).collect();
+    m.friction.clear();
+    m.output = DMatrix::from_fn(n, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
+    m.validate().expect("diagonal model is valid");
+    m
+}
+
+/// Item 3: the 50-DOF diagonal model with y = q (main allocated 1.7 GB
+/// and more, then aborted) splits into 50 exact blocks and is designed;
+/// the certificate is the independent eigenvalue check of the whole
+/// 100-state system.
+#[test]
+fn fifty_dof_diagonal_model_is_designed() {
+    let lcs = DiscreteLcs::new(&diagonal(50), 1e-3);
+    for kind in KINDS {
+        let d = design::design(&lcs, kind, &DesignOptions::default()).unwrap();
+        assert_eq!(d.outcome, Outcome::Feasible, "{kind:?}: {:?}", d.note);
+        assert!(d.certified(), "{kind:?}");
+    }
+}
+
+/// Item 3: 200 DOF with 200 constraints. Uncoupled it is designed (200
+/// blocks of order 5); coupled (a chain) its single block of order 1000 is
+/// refused before the SDP is built, naming the limit and the split.
+#[test]
+fn two_hundred_dof_two_hundred_constraints_answered_or_refused_up_front() {
+    let model = diagonal(200);
+    let lcs = DiscreteLcs::new(&model, 1e-3);
+    let d = design::design(&lcs, ObserverKind::Passivity, &DesignOptions::default()).unwrap();
+    assert_eq!(d.outcome, Outcome::Feasible, "{:?}", d.note);
+    assert!(d.certified());
+
+    let mut chain = model.clone();
+    for i in 0..199 {
+        chain.stiffness[(i, i + 1)] = -100.0;
+        chain.stiffness[(i + 1, i)] = -100.0;
+        chain.stiffness[(i, i)] += 100.0;
+        chain.stiffness[(i + 1, i + 1)] += 100.0;
+    }
+    chain.validate().unwrap();
+    let lcs = DiscreteLcs::new(&chain, 1e-3);
+    for kind in KINDS {
+        let msg = refusal(&lcs, kind);
+        assert!(msg.contains("too large") && msg.contains("order 1000") && msg.contains(&design::MAX_LMI_DIM.to_string()), "{msg}");
+        assert!(msg.contains("split"), "the refusal says what would work: {msg}");
+    }
+}
+
+/// The size limit: a coupled model whose single block just exceeds
+/// MAX_LMI_DIM is refused, one just inside is not refused for its size;
+/// the Kalman and robust objectives (undivided) refuse the 50-DOF
+/// diagonal model the split designs.
+#[test]
+fn size_limit_is_checked_before_the_sdp_is_built() {
+    let chain = |n: usize| {
+        let mut m = diagonal(n);
+        m.constraints.truncate(1);
+        for i in 0..n - 1 {
+            m.stiffness[(i, i + 1)] = -100.0;
+            m.stiffness[(i + 1, i)] = -100.0;
+        }
+        m.validate().unwrap();
+        m
+    };
+    // Order 2·2n + 1: n = 32 gives 129 > 125.
+    let n = design::MAX_LMI_DIM / 4 + 1;
+    let over = DiscreteLcs::new(&chain(n), 1e-3);
+    let msg = refusal(&over, ObserverKind::Passivity);
+    assert!(msg.contains(&format!("order {} (1 block)", 4 * n + 1)), "{msg}");
+    let lcs = DiscreteLcs::new(&diagonal(50), 1e-3);
+    for objective in [Objective::Kalman, Objective::Robust] {
+        let opts = DesignOptions { objective, ..DesignOptions::default() };
+        match design::design(&lcs, ObserverKind::Passivity, &opts) {
+            Err(DesignError::Invalid(msg)) => assert!(msg.contains("too large") && msg.contains("undivided"), "{objective:?}: {msg}"),
+            other => panic!("{objective:?}: expected the size refusal, got {:?}", other.map(|d| d.outcome)),
+        }
+    }
+}
+
+/// The channel-scale limit: masses (with stiffness and damping, so the
+/// time scales and the Δt range stay those of §6.5) in units 1e±20 give
+/// a constraint channel M⁻¹W(WᵀM⁻¹W)^(-1/2) of size 1e∓10, refused as
+/// badly scaled before any SDP; the unit model and a constraint
+/// direction 10 times longer (the channel is invariant to it) are designed.
+#[test]
+fn constraint_channel_scale_is_checked() {
+    for units in [1e-20, 1e20] {
+        let mut m = Model::two_mass(None);
+        m.mass *= units;
+        m.stiffness *= units;
+        m.damping *= units;
+        m.validate().unwrap();
+        let lcs = DiscreteLcs::new(&m, 1e-3);
+        for kind in KINDS {
+            let msg = refusal(&lcs, kind);
+            assert!(msg.contains("badly scaled") && msg.contains("constraint channel"), "units {units:e}, {kind:?}: {msg}");
+        }
+    }
+    let mut ok = Model::two_mass(None);
+    ok.constraints[0].w *= 10.0;
+    for model in [Model::two_mass(None), ok] {
+        let d = design::design(&DiscreteLcs::new(&model, 1e-3), ObserverKind::Passivity, &DesignOptions::default()).unwrap();
+        assert_eq!(d.outcome, Outcome::Feasible, "{:?}", d.note);
+    }
+}
+
+/// Progress: the callback sees every block of both phases, from
+/// iteration 0 up to the iteration count the design reports.
+#[test]
+fn progress_reports_every_block_and_iteration() {
+    use std::sync::{Arc, Mutex};
+    let seen: Arc<Mutex<Vec<design::Progress>>> = Arc::default();
+    let sink = seen.clone();
+    let f: design::ProgressFn = Arc::new(move |p: &design::Progress| sink.lock().unwrap().push(p.clone()));
+    let lcs = DiscreteLcs::new(&diagonal(3), 1e-3);
+    let d = design::design_with_progress(&lcs, ObserverKind::Passivity, &DesignOptions::default(), Some(f)).unwrap();
+    assert_eq!(d.outcome, Outcome::Feasible);
+    let seen = seen.lock().unwrap();
+    let stages: Vec<&str> = {
+        let mut s: Vec<&str> = seen.iter().map(|p| p.stage).collect();
+        s.dedup();
+        s
+    };
+    assert_eq!(stages, ["phase 1 (margin)", "phase 2 (small gains)"]);
+    let mut last_total = 0;
+    for stage in ["phase 1 (margin)", "phase 2 (small gains)"] {
+        for block in 0..3 {
+            let its: Vec<u32> = seen.iter().filter(|p| p.stage == stage && p.block == block).map(|p| p.iteration).collect();
+            assert_eq!(its.first(), Some(&0), "{stage} block {block}");
+            assert!(its.windows(2).all(|w| w[1] >= w[0]));
+            last_total += its.last().unwrap();
+        }
+    }
+    assert!(seen.iter().all(|p| p.blocks == 3 && p.lmi_dim == 5));
+    assert_eq!(last_total, d.iterations);
 }
