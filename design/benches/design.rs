@@ -123,7 +123,8 @@ fn table() {
         }
         let (n, m) = (model.dof(), model.num_constraints());
         let (order, blocks, vars) = if split && name.starts_with("diagonal") {
-            (5, n, n * (2 * 3 + 2 + 1) + n)
+            // Per block: P (2×2 symmetric), S (2×1), L̄2 (1×1), t or g.
+            (5, n, n * (3 + 2 + 1 + 1))
         } else {
             let nx = 2 * n;
             (2 * nx + m, 1, nx * (nx + 1) / 2 + nx * n + m * n + 1)

@@ -368,8 +368,11 @@ pub fn design_passivity(
     let sys = scaled_system(lcs, extended);
     check_channel(&sys.b, &sys.d)?;
     let groups = groups::groups(&sys);
-    let largest = if split { groups.iter().map(|g| g.lmi_order()).max().unwrap_or(0) } else { 2 * nx + m };
-    check_lmi_order(largest, groups.len())?;
+    if groups.is_empty() {
+        return Err(DesignError::Invalid("the model has no states to design gains for".into()));
+    }
+    let (largest, count) = if split { (groups.iter().map(|g| g.lmi_order()).max().unwrap_or(0), groups.len()) } else { (2 * nx + m, 1) };
+    check_lmi_order(largest, count)?;
     let blocks: Vec<Block> = if split { groups.into_iter().map(|g| groups::block(&sys, g)).collect() } else { vec![groups::whole(&sys)] };
     let delta = sys.p_floor();
     let mut out = Design::undetermined(kind, lcs.dt, opts.objective);
@@ -407,10 +410,6 @@ pub fn design_passivity(
     if sols.len() < nb {
         out.note = Some(format!("the SDP solver stopped without a decision ({:?})", status1));
         return Ok(out);
-    }
-    if nb == 0 {
-        // No states at all: nothing to estimate, nothing to certify.
-        return Err(DesignError::Invalid("the model has no states to design gains for".into()));
     }
     out.margin_t = t_star;
     // Infeasible only if the dual bound, too, is above zero.
