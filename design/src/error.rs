@@ -4,7 +4,7 @@
 use std::fmt;
 
 /// Why a design could not be attempted (infeasibility is an
-/// [`crate::lmi::Outcome`], not an error).
+/// `Outcome` of the design, not an error).
 #[derive(Clone, Debug, PartialEq)]
 pub enum DesignError {
     /// Kind without an LMI, options out of range, output unsuitable, or a

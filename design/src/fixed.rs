@@ -34,8 +34,8 @@ pub struct FixedGainCertificate {
 }
 
 /// Looks for a certificate P of (6.40) (or its analogue for (6.44)) for
-/// *given* gains: the LMI of the module docs with S = P L̄1 and L̄2 fixed,
-/// an LMI in P alone, decided like phase 1 of [`design`] (same scaling,
+/// *given* gains: the LMI of the lmi module docs with S = P L̄1 and L̄2 fixed,
+/// an LMI in P alone, decided like phase 1 of `design` (same scaling,
 /// normalisation P ⪰ δI and tolerances; the fixed gains enter as linear
 /// equalities on the S and L̄2 variables of the shared constraints). A P
 /// found is mapped back to physical coordinates and re-checked with

@@ -207,7 +207,7 @@ pub(crate) fn check_channel(b: &DMatrix<f64>, d: &DMatrix<f64>) -> Result<(), De
     let m = b.ncols();
     let finite = b.iter().chain(d.iter()).all(|x| x.is_finite());
     let bmax = (0..m).filter(|&i| d[(i, i)] > 0.0).map(|i| b.column(i).amax() / d[(i, i)].sqrt()).fold(f64::NAN, f64::max);
-    if !finite || (!bmax.is_nan() && !(bmax <= CHANNEL_SCALE_MAX && bmax >= 1.0 / CHANNEL_SCALE_MAX)) {
+    if !finite || (!bmax.is_nan() && !(1.0 / CHANNEL_SCALE_MAX..=CHANNEL_SCALE_MAX).contains(&bmax)) {
         return Err(DesignError::Invalid(format!(
             "the model is badly scaled for an LMI design: the constraint channel M^-1 W, scaled by \
              diag(W^T M^-1 W)^-1/2, has largest entry {:.3e}, outside [{:e}, {:e}] (masses far from unit \

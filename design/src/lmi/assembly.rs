@@ -142,11 +142,11 @@ impl Lmi {
         let lc = nz_cols(l, x.rows);
         let rr = nz_rows(r, x.cols);
         debug_assert_eq!((lc.len(), rr.len()), (x.rows, x.cols));
-        for a in 0..x.rows {
-            for b in 0..x.cols {
+        for (a, lcol) in lc.iter().enumerate() {
+            for (b, rrow) in rr.iter().enumerate() {
                 let var = x.index(a, b);
-                for &(row, lv) in &lc[a] {
-                    for &(col, rv) in &rr[b] {
+                for &(row, lv) in lcol {
+                    for &(col, rv) in rrow {
                         self.emit(bi, bj, row, col, var, coef * lv * rv);
                     }
                 }

@@ -1,4 +1,4 @@
-//! The scaled system of §6.5 (module docs of [`super`]): x_s = T x with
+//! The scaled system of §6.5 (module docs of the LMI): x_s = T x with
 //! T = diag(I, Δt I), w = σ w̄ with σ = 1/Δt, and the orthonormal output
 //! basis of Ḡ_s; the map of scaled gains back to physical ones.
 
