@@ -172,7 +172,20 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
         ));
     }
     let kd = impactobs_core::kalman::kalman_gains(lcs, kind, &opts.noise, opts.mu).map_err(DesignError::Invalid)?;
-    let fixed = certify_fixed_gains_with_progress(lcs, kind, &kd.gains, opts.mu, progress)?;
+    // Too large a certificate LMI leaves the gains uncertified (with the
+    // reason) instead of refusing gains that exist.
+    let fixed = match check_lmi_order(2 * lcs.states() + lcs.b.ncols(), 1) {
+        Ok(()) => certify_fixed_gains_with_progress(lcs, kind, &kd.gains, opts.mu, progress)?,
+        Err(DesignError::Invalid(why) | DesignError::Solver(why)) => FixedGainCertificate {
+            outcome: Outcome::Undetermined,
+            margin_t: f64::NAN,
+            p: None,
+            certificate: None,
+            solver_status: Vec::new(),
+            iterations: 0,
+            note: Some(why),
+        },
+    };
     let mut gains = kd.gains;
     let certified = fixed.outcome == Outcome::Feasible;
     if let Some(p) = fixed.p {

@@ -189,7 +189,7 @@ pub(crate) fn check_lmi_order(order: usize, blocks: usize) -> Result<(), DesignE
          (about 30 coupled degrees of freedom with one constraint, or 25 with a constraint each); \
          the SDP would need ~{:.1} GB. Uncoupled parts of a model (no mass, stiffness, damping, \
          constraint or output entry linking them) are split into independent blocks, each within the \
-         limit; the kalman and robust objectives solve the LMI undivided",
+         limit; the kalman certificate and the robust objective solve their LMIs undivided",
         order,
         blocks,
         if blocks == 1 { "" } else { "s" },

@@ -134,9 +134,9 @@ fn two_hundred_dof_two_hundred_constraints_answered_or_refused_up_front() {
 }
 
 /// The size limit: a coupled model whose single block just exceeds
-/// MAX_LMI_DIM is refused, one just inside is not refused for its size;
-/// the Kalman and robust objectives (undivided) refuse the 50-DOF
-/// diagonal model the split designs.
+/// MAX_LMI_DIM is refused. On the 50-DOF diagonal model the split
+/// designs, the robust objective (undivided) is refused, and the Kalman
+/// objective returns its gains uncertified, saying why.
 #[test]
 fn size_limit_is_checked_before_the_sdp_is_built() {
     let chain = |n: usize| {
@@ -155,13 +155,16 @@ fn size_limit_is_checked_before_the_sdp_is_built() {
     let msg = refusal(&over, ObserverKind::Passivity);
     assert!(msg.contains(&format!("order {} (1 block)", 4 * n + 1)), "{msg}");
     let lcs = DiscreteLcs::new(&diagonal(50), 1e-3);
-    for objective in [Objective::Kalman, Objective::Robust] {
-        let opts = DesignOptions { objective, ..DesignOptions::default() };
-        match design::design(&lcs, ObserverKind::Passivity, &opts) {
-            Err(DesignError::Invalid(msg)) => assert!(msg.contains("too large") && msg.contains("undivided"), "{objective:?}: {msg}"),
-            other => panic!("{objective:?}: expected the size refusal, got {:?}", other.map(|d| d.outcome)),
-        }
+    let robust = DesignOptions { objective: Objective::Robust, ..DesignOptions::default() };
+    match design::design(&lcs, ObserverKind::Passivity, &robust) {
+        Err(DesignError::Invalid(msg)) => assert!(msg.contains("too large") && msg.contains("undivided"), "{msg}"),
+        other => panic!("robust: expected the size refusal, got {:?}", other.map(|d| d.outcome)),
     }
+    let kalman = DesignOptions { objective: Objective::Kalman, ..DesignOptions::default() };
+    let d = design::design(&lcs, ObserverKind::Passivity, &kalman).unwrap();
+    assert!(d.feasible() && !d.certified(), "{:?}", d.note);
+    assert_eq!(d.gains.as_ref().unwrap().l1.shape(), (100, 50));
+    assert!(d.note.as_ref().unwrap().contains("too large"), "{:?}", d.note);
 }
 
 /// The channel-scale limit: masses (with stiffness and damping, so the
