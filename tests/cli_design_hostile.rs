@@ -62,6 +62,11 @@ fn badly_scaled_models_are_refused() {
 /// TOML of n masses with a stop each and y = q; `coupling` > 0 links
 /// neighbours by springs (a chain), 0 leaves them uncoupled.
 fn n_dof_toml(n: usize, coupling: f64) -> String {
+    n_dof_toml_with_stops(n, coupling, n)
+}
+
+/// As [`n_dof_toml`], with stops on the last `stops` masses only.
+fn n_dof_toml_with_stops(n: usize, coupling: f64, stops: usize) -> String {
     let mat = |f: &dyn Fn(usize, usize) -> f64, r: usize, c: usize| {
         let rows: Vec<String> = (0..r).map(|i| format!("[{}]", (0..c).map(|j| format!("{:?}", f(i, j))).collect::<Vec<_>>().join(", "))).collect();
         format!("[{}]", rows.join(", "))
@@ -77,7 +82,7 @@ fn n_dof_toml(n: usize, coupling: f64) -> String {
         }
     };
     let mut s = format!("name = \"{}-dof\"\n[system]\nmass = {}\ndamping = {}\nstiffness = {}\nforce_input = {}\n", n, mat(&eye(1.0), n, n), mat(&eye(0.5), n, n), mat(&k, n, n), mat(&|i, _| if i == 0 { 1.0 } else { 0.0 }, n, 1));
-    for i in 0..n {
+    for i in n - stops..n {
         let w: Vec<&str> = (0..n).map(|j| if j == i { "-1.0" } else { "0.0" }).collect();
         s += &format!("[[constraint]]\nw = [{}]\noffset = 0.0\nrestitution = 0.8\n", w.join(", "));
     }
@@ -118,4 +123,29 @@ fn two_hundred_dof_is_answered_or_refused_up_front() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("too large") && err.contains(&design::MAX_LMI_DIM.to_string()), "{err}");
     assert!(out.stdout.is_empty());
+}
+
+/// A design that runs longer than a second reports its progress on
+/// stderr (stage, block, iteration), at most one line a second, and
+/// still answers: a coupled 14-DOF chain with one stop (LMI order 57,
+/// several seconds; a few on a fast machine).
+#[test]
+fn long_designs_report_progress_on_stderr() {
+    let p = scratch("chain14.toml", &n_dof_toml_with_stops(14, 1500.0, 1));
+    let t0 = std::time::Instant::now();
+    let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
+    let secs = t0.elapsed().as_secs_f64();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["certified"], true, "{doc}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("impactobs design: ") && l.contains(" s: phase ")).collect();
+    if secs >= 2.0 {
+        assert!(!lines.is_empty(), "{secs:.1} s without progress: {err}");
+        assert!(lines.iter().all(|l| l.contains("block 1/1 (LMI order 57") && l.contains("iteration")), "{err}");
+        // At most one line per second of run time.
+        assert!(lines.len() as f64 <= secs + 1.0, "{} lines in {secs:.1} s", lines.len());
+    }
+    // Nothing before the first second.
+    assert!(lines.iter().all(|l| !l.starts_with("impactobs design: 0 s")), "{err}");
 }
