@@ -38,9 +38,9 @@
 
 use crate::error::DesignError;
 use crate::limits::{check_channel, check_lmi_order};
-use crate::lmi::assembly::{Conic, Lmi, MatVar, Progress, ProgressFn, Vars};
+use crate::lmi::assembly::{Conic, Lmi, Progress, ProgressFn};
 use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, ScaledSystem};
-use crate::lmi::{design_passivity, Design, DesignOptions, Diagnostics, Objective, Outcome};
+use crate::lmi::{design_passivity, Design, DesignOptions, Diagnostics, Layout, Objective, Outcome};
 use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
@@ -61,26 +61,29 @@ const NU_TRIES: [f64; 3] = [1.0, 1e-3, 1e3];
 /// Number of solves with rescaled ν before giving up on conditioning.
 const MAX_SOLVES: usize = 3;
 
-/// Decision vector: P, S, R (in the place of L̄2), λ and g.
-struct RobustLayout {
-    p: MatVar,
-    s: MatVar,
-    r: MatVar,
-    lambda: usize,
-    g: usize,
-    n_vars: usize,
-}
+/// Decision vector: the passivity LMI's layout (P, S, R in the place of
+/// L̄2, λ in the place of its scalar) followed by g.
+struct RobustLayout(Layout);
 
 impl RobustLayout {
     fn new(nx: usize, q: usize, m: usize) -> RobustLayout {
-        let mut v = Vars::default();
-        let (p, s, r) = (v.symmetric(nx), v.full(nx, q), v.full(m, q));
-        let (lambda, g) = (v.scalar(), v.scalar());
-        RobustLayout { p, s, r, lambda, g, n_vars: v.count }
+        RobustLayout(Layout::new(nx, q, m))
+    }
+
+    fn lambda(&self) -> usize {
+        self.0.scalar
+    }
+
+    fn g(&self) -> usize {
+        self.0.n_vars
+    }
+
+    fn n_vars(&self) -> usize {
+        self.0.n_vars + 1
     }
 
     fn unpack(&self, x: &[f64]) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, f64, f64) {
-        (self.p.value(x), self.s.value(x), self.r.value(x), x[self.lambda], x[self.g])
+        (self.0.p.value(x), self.0.s.value(x), self.0.l.value(x), x[self.lambda()], x[self.g()])
     }
 }
 
@@ -139,28 +142,28 @@ fn robust_lmi(d: &RobustData, lay: &RobustLayout, nu: f64, mu: f64, eta: f64) ->
     let mut f = Lmi::new(&[nx, m, nv, nx]);
     // (x̃, x̃): HᵀH − (1−μ)P + ηI
     f.add_const(0, 0, &(&d.hth + DMatrix::identity(nx, nx) * eta));
-    f.add_var(0, 0, -(1.0 - mu), None, &lay.p, None);
+    f.add_var(0, 0, -(1.0 - mu), None, &lay.0.p, None);
     // (w̃, x̃): −(λC − RḠ)
-    f.add_scalar(1, 0, lay.lambda, &(-&sys.c));
-    f.add_var(1, 0, 1.0, None, &lay.r, Some(&sys.gbar));
+    f.add_scalar(1, 0, lay.lambda(), &(-&sys.c));
+    f.add_var(1, 0, 1.0, None, &lay.0.l, Some(&sys.gbar));
     // (w̃, w̃): −(λ(D + Dᵀ) − He(RJ)) + η(D + Dᵀ)
-    f.add_scalar(1, 1, lay.lambda, &(-&dd));
-    f.add_var(1, 1, 2.0, None, &lay.r, Some(&sys.j));
+    f.add_scalar(1, 1, lay.lambda(), &(-&dd));
+    f.add_var(1, 1, 2.0, None, &lay.0.l, Some(&sys.j));
     f.add_const(1, 1, &(&dd * eta));
     // (w̃, v): −(λD_v − RK_v)
-    f.add_scalar(1, 2, lay.lambda, &(-&dv));
-    f.add_var(1, 2, 1.0, None, &lay.r, Some(&kv));
+    f.add_scalar(1, 2, lay.lambda(), &(-&dv));
+    f.add_var(1, 2, 1.0, None, &lay.0.l, Some(&kv));
     // (v, v): −g I + ηI
-    f.add_scalar_identity(2, lay.g, -1.0, nv);
+    f.add_scalar_identity(2, lay.g(), -1.0, nv);
     f.add_const(2, 2, &(DMatrix::identity(nv, nv) * eta));
     // Schur row: PA − SḠ, PB − SJ, PB_v − SK_v, −P + ηI
-    f.add_var(3, 0, 1.0, None, &lay.p, Some(&sys.a));
-    f.add_var(3, 0, -1.0, None, &lay.s, Some(&sys.gbar));
-    f.add_var(3, 1, 1.0, None, &lay.p, Some(&sys.b));
-    f.add_var(3, 1, -1.0, None, &lay.s, Some(&sys.j));
-    f.add_var(3, 2, 1.0, None, &lay.p, Some(&bv));
-    f.add_var(3, 2, -1.0, None, &lay.s, Some(&kv));
-    f.add_var(3, 3, -1.0, None, &lay.p, None);
+    f.add_var(3, 0, 1.0, None, &lay.0.p, Some(&sys.a));
+    f.add_var(3, 0, -1.0, None, &lay.0.s, Some(&sys.gbar));
+    f.add_var(3, 1, 1.0, None, &lay.0.p, Some(&sys.b));
+    f.add_var(3, 1, -1.0, None, &lay.0.s, Some(&sys.j));
+    f.add_var(3, 2, 1.0, None, &lay.0.p, Some(&bv));
+    f.add_var(3, 2, -1.0, None, &lay.0.s, Some(&kv));
+    f.add_var(3, 3, -1.0, None, &lay.0.p, None);
     f.add_const(3, 3, &(DMatrix::identity(nx, nx) * eta));
     f
 }
@@ -179,10 +182,10 @@ fn solve(
     let mut nu = nu0;
     let mut solution = None;
     for _ in 0..MAX_SOLVES {
-        let mut c = Conic::new(lay.n_vars);
+        let mut c = Conic::new(lay.n_vars());
         c.nsd(robust_lmi(d, lay, nu, mu, eta));
-        let mut q = vec![0.0; lay.n_vars];
-        q[lay.g] = 1.0;
+        let mut q = vec![0.0; lay.n_vars()];
+        q[lay.g()] = 1.0;
         let report = progress.map(|f| {
             (f, Progress { stage: "robust (l2 gain)", block: 0, blocks: 1, lmi_dim: c.max_order(), variables: c.n_vars(), iteration: 0 })
         });
@@ -192,7 +195,7 @@ fn solve(
         if !r.solved() {
             break;
         }
-        let g = r.x[lay.g];
+        let g = r.x[lay.g()];
         let well_scaled = g > 1.0 / GAMMA_RANGE && g < GAMMA_RANGE;
         solution = Some((r.x, nu));
         if well_scaled {
@@ -339,7 +342,7 @@ mod tests {
     fn robust_lmi_dense(d: &RobustData, lay: &RobustLayout, nu: f64, mu: f64, eta: f64, x: &[f64]) -> DMatrix<f64> {
         let sys = &d.sys;
         let (p, s, r, lambda, g) = lay.unpack(x);
-        let (nx, m) = (lay.p.rows, lay.r.rows);
+        let (nx, m) = (lay.0.p.rows, lay.0.l.rows);
         let nv = d.bv.ncols();
         let (bv, dv, kv) = (&d.bv * nu, &d.dv * nu, &d.kv * nu);
         let ax = &p * &sys.a - &s * &sys.gbar;
@@ -388,7 +391,7 @@ mod tests {
             let (nu, mu, eta) = (0.7, 1e-3, 1e-4);
             let lmi = robust_lmi(&data, &lay, nu, mu, eta);
             for _ in 0..5 {
-                let x: Vec<f64> = (0..lay.n_vars).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                let x: Vec<f64> = (0..lay.n_vars()).map(|_| rng.gen_range(-1.0..1.0)).collect();
                 let f = robust_lmi_dense(&data, &lay, nu, mu, eta, &x);
                 let mut want = Vec::new();
                 for j in 0..f.ncols() {
