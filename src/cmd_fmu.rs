@@ -23,7 +23,7 @@
 use impactobs_core::observer::{self, ObserverConfig, ObserverKind};
 use impactobs_core::Model;
 use impactobs_model_description::bundle::{bundle, check_c_runtime_only};
-use impactobs_model_description::defaults::default_gains_with;
+use impactobs_design::defaults::default_gains_with;
 use impactobs_model_description::layout::DEFAULT_OBSERVER_DT;
 use impactobs_model_description::{GainsFile, Parameters};
 use std::path::PathBuf;

@@ -154,12 +154,18 @@ impl DiscreteLcs {
     /// (and the model has friction), else the frictionless (6.14). Use it
     /// to certify given gains ([`crate::analysis::certify`]).
     pub fn for_gains(model: &Model, dt: f64, gains: &crate::gains::Gains) -> DiscreteLcs {
-        let nf = model.num_friction();
-        if nf > 0 && gains.l2.nrows() == model.num_constraints() + nf {
+        if DiscreteLcs::gains_use_friction(model, gains.l2.nrows()) {
             DiscreteLcs::with_friction(model, dt)
         } else {
             DiscreteLcs::new(model, dt)
         }
+    }
+
+    /// The rule of [`DiscreteLcs::for_gains`] on the row count of L2 alone
+    /// (the FMU's parameter layout knows only that).
+    pub fn gains_use_friction(model: &Model, l2_rows: usize) -> bool {
+        let nf = model.num_friction();
+        nf > 0 && l2_rows == model.num_constraints() + nf
     }
 
     /// Number of friction channels.

@@ -17,6 +17,7 @@
 
 #![warn(missing_docs)]
 
+pub mod defaults;
 mod error;
 mod fixed;
 mod limits;
@@ -82,17 +83,22 @@ pub fn design_for_model_with_progress(
     progress: Option<ProgressFn>,
 ) -> Result<(Design, DiscreteLcs), DesignError> {
     let fric = DiscreteLcs::with_friction(model, dt);
-    let first = design_with_progress(&fric, kind, opts, progress.clone())?;
-    if first.gains.is_some() || fric.friction() == 0 {
-        return Ok((first, fric));
+    let first = design_with_progress(&fric, kind, opts, progress.clone());
+    if fric.friction() == 0 || first.as_ref().is_ok_and(|d| d.gains.is_some()) {
+        return first.map(|d| (d, fric));
     }
+    // The friction channels add to the LMI order and scale: a refusal there
+    // (size, channel scale) still leaves the frictionless LCS to try.
     let plain = DiscreteLcs::new(model, dt);
-    match design_with_progress(&plain, kind, opts, progress)? {
-        d if d.gains.is_some() => Ok((d, plain)),
-        // Neither: report the friction LCS's answer (the model's own).
-        _ => Ok((first, fric)),
+    match (design_with_progress(&plain, kind, opts, progress), first) {
+        (Ok(d), _) if d.gains.is_some() => Ok((d, plain)),
+        // Neither gave gains: the friction LCS's answer (the model's own).
+        (_, Ok(d)) => Ok((d, fric)),
+        (Ok(d), Err(_)) => Ok((d, plain)),
+        (Err(_), Err(e)) => Err(e),
     }
 }
+
 /// Builds an observer like [`observer::build`], first designing certified
 /// gains (default options) for a passivity-type observer configured
 /// without any: with the model's friction contacts as LCS channels when

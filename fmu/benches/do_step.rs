@@ -10,7 +10,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use impactobs_core::observer::{self, ObserverConfig, ObserverKind, Sample};
 use impactobs_core::Model;
 use impactobs_fmu::ffi::*;
-use impactobs_model_description::defaults::default_gains;
+use impactobs_design::defaults::default_gains;
 use impactobs_model_description::{guid, FmuKind, Layout, Parameters, GAINS_RESOURCE, MODEL_RESOURCE};
 use libloading::{Library, Symbol};
 use std::ffi::CString;

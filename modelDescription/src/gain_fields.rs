@@ -81,7 +81,7 @@ impl GainField {
 /// is certified on.
 pub fn lcs_channels(model: &Model, l2_rows: usize) -> usize {
     let (m, nf) = (model.num_constraints(), model.num_friction());
-    if nf > 0 && l2_rows == m + nf {
+    if impactobs_core::lcs::DiscreteLcs::gains_use_friction(model, l2_rows) {
         m + nf
     } else {
         m

@@ -11,8 +11,6 @@ pub mod layout;
 pub mod xml;
 #[cfg(feature = "bundle")]
 pub mod bundle;
-#[cfg(feature = "design")]
-pub mod defaults;
 
 pub use gains::{GainEntry, GainsFile};
 pub use gain_fields::GainField;

@@ -3,7 +3,7 @@
 
 use impactobs_core::Model;
 use impactobs_model_description::bundle::bundle;
-use impactobs_model_description::defaults::default_gains;
+use impactobs_design::defaults::default_gains;
 use std::path::PathBuf;
 
 /// libimpactobs_fmu.so of this build (cargo puts it in deps/ next to the

@@ -1,11 +1,11 @@
-//! Default gains for an observer FMU (feature `design`): Tanwani gains of
+//! Default gains for an observer FMU, embedded at bundle time: Tanwani gains of
 //! the seed's §7.3 and, for each passivity-type observer whose LMI is
 //! feasible for the model's measurement, gains designed with the core's
 //! SDP and checked with the independent eigenvalue certificate.
 
-use crate::gains::{GainEntry, GainsFile};
+use impactobs_model_description::gains::{GainEntry, GainsFile};
 use impactobs_core::analysis;
-use impactobs_design::{self as design, DesignOptions, Outcome};
+use crate::{self as design, DesignOptions, Outcome};
 use impactobs_core::observer::{ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
 use impactobs_core::Model;
 
