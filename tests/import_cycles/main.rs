@@ -12,13 +12,30 @@
 //! parent that only declares and re-exports nothing does not depend on its
 //! children). Paths into other crates are not followed: each crate is
 //! checked on its own. The source is tokenized first, so comments, string
-//! and char literals never produce edges.
+//! and char literals never produce edges. Not seen: code pulled in by
+//! `include!` (the generated LCM types), and paths whose first segment is
+//! a name brought in by a `use` (`use super::*; sibling::f()`) rather than
+//! a module of the scope; the tree has neither today as a cycle's only link.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Every crate directory of the workspace whose src/ is checked.
 const CRATES: &[&str] = &[".", "core", "design", "fmu", "lcm-bridge", "lcm-bridge/lcmgen", "modelDescription", "plot"];
+
+/// The workspace's `members` (root Cargo.toml) are the crates above: a new
+/// member cannot slip past the checks.
+#[test]
+fn crates_are_the_workspace_members() {
+    let toml = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml")).unwrap();
+    let line = toml.lines().find(|l| l.trim_start().starts_with("members")).expect("a members line");
+    let mut members: Vec<&str> = line.split('"').skip(1).step_by(2).collect();
+    members.push(".");
+    members.sort_unstable();
+    let mut ours = CRATES.to_vec();
+    ours.sort_unstable();
+    assert_eq!(members, ours, "update CRATES in tests/import_cycles/main.rs");
+}
 
 #[derive(Clone, Debug, PartialEq)]
 enum Tok {
@@ -584,13 +601,32 @@ fn every_crate_file_is_reached() {
 /// Largest source file (issue 12): beyond it a file holds more than one thing; split it along its seams.
 const MAX_LINES: usize = 700;
 
+/// Every .rs file of a crate's src/, tests/, benches/ and examples/ (what
+/// the length rule covers; the import rule reads the module trees of src/).
+fn rust_files(dir: &Path) -> Vec<PathBuf> {
+    let mut all = Vec::new();
+    let mut stack: Vec<PathBuf> = ["src", "tests", "benches", "examples"].iter().map(|d| dir.join(d)).filter(|d| d.is_dir()).collect();
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().map(|x| x == "rs").unwrap_or(false) {
+                all.push(p);
+            }
+        }
+    }
+    all.sort();
+    all
+}
+
 #[test]
 fn no_source_file_over_700_lines() {
     let ws = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut long = Vec::new();
     for c in CRATES {
         let dir = ws.join(c);
-        for p in src_files(&dir) {
+        for p in rust_files(&dir) {
             let lines = std::fs::read_to_string(&p).unwrap().lines().count();
             if lines > MAX_LINES {
                 long.push(format!("crate {}: {} has {} lines", c, p.strip_prefix(ws).unwrap_or(&p).display(), lines));
@@ -601,119 +637,4 @@ fn no_source_file_over_700_lines() {
 }
 
 #[cfg(test)]
-mod unit {
-    use super::*;
-
-    fn graph(edges: &[(&'static str, &'static str)]) -> BTreeMap<&'static str, BTreeSet<&'static str>> {
-        let mut g: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
-        for (a, b) in edges {
-            g.entry(a).or_default().insert(b);
-            g.entry(b).or_default();
-        }
-        g
-    }
-
-    #[test]
-    fn synthetic_graph_without_cycle_has_none() {
-        let g = graph(&[("lib", "a"), ("lib", "b"), ("a", "c"), ("b", "c"), ("c", "d")]);
-        assert!(cycles(&g).is_empty());
-    }
-
-    #[test]
-    fn synthetic_graph_cycles_are_named() {
-        // Two separate cycles (a→b→c→a and d⇄e) plus an edge into a cycle that is not part of it.
-        let g = graph(&[("lib", "a"), ("a", "b"), ("b", "c"), ("c", "a"), ("d", "e"), ("e", "d"), ("c", "d")]);
-        let mut cs = cycles(&g);
-        cs.sort();
-        assert_eq!(cs, vec![vec!["a", "b", "c", "a"], vec!["d", "e", "d"]]);
-    }
-
-    fn idents(src: &str) -> Vec<String> {
-        tokenize(src).into_iter().filter_map(|t| if let Tok::Ident(s) = t { Some(s) } else { None }).collect()
-    }
-
-    #[test]
-    fn tokenizer_drops_comments_strings_and_chars() {
-        let src = r####"
-            // use crate::one;
-            /* use crate::two; /* nested use crate::three; */ still comment use crate::four; */
-            let v1 = "use crate::five; \" crate::six";
-            let v2 = r#"crate::seven "quoted" "#;
-            let v3 = b"crate::eight";
-            let v4 = '"'; let v5 = '\''; let v6: &'static str = "x"; let v7 = '\u{7B}';
-            fn keep<'a>(x: &'a str) -> &'a str { x }
-        "####;
-        let ids = idents(src);
-        for gone in ["one", "two", "three", "four", "five", "six", "seven", "eight", "crate", "use"] {
-            assert!(!ids.contains(&gone.to_string()), "{} leaked from a comment or literal: {:?}", gone, ids);
-        }
-        // What follows char literals and lifetimes is still read as code.
-        assert_eq!(&ids[ids.len() - 6..], ["fn", "keep", "x", "str", "str", "x"], "{:?}", ids);
-    }
-
-    #[test]
-    fn use_trees_flatten_into_paths() {
-        let toks = tokenize("use crate::{a::{self, B}, c::*, d as e}; use super::f::G;");
-        let (_, refs) = scan_file(&toks, &vec!["m".to_string()]);
-        let paths: Vec<String> = refs.iter().map(|(_, p)| p.join("::")).collect();
-        assert_eq!(paths, vec!["crate::a", "crate::a::B", "crate::c", "crate::d", "super::f::G"]);
-    }
-
-    /// Writes a tiny crate and returns the cycles the checker finds in it.
-    fn cycles_of(name: &str, files: &[(&str, &str)]) -> Vec<String> {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("import_cycles").join(name);
-        let _ = std::fs::remove_dir_all(&dir);
-        for (path, text) in files {
-            let p = dir.join("src").join(path);
-            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-            std::fs::write(&p, text).unwrap();
-        }
-        let krate = load_crate(&dir.join("src/lib.rs"));
-        let names = |c: &Vec<PathBuf>| c.iter().map(|p| p.strip_prefix(dir.join("src")).unwrap().display().to_string()).collect::<Vec<_>>().join(" → ");
-        cycles(&file_graph(&krate)).iter().map(names).collect()
-    }
-
-    #[test]
-    fn a_crate_on_disk_with_and_without_a_cycle() {
-        // The shape core had: a parent building its children that import their types back from it.
-        let lib = "pub mod obs;\npub mod kinds;\n";
-        let with = cycles_of(
-            "with",
-            &[
-                ("lib.rs", lib),
-                ("kinds.rs", "pub enum Kind { A }\n"),
-                ("obs/mod.rs", "mod a;\npub use crate::kinds::Kind;\npub struct Sample;\npub fn build() -> a::A { a::A }\n"),
-                ("obs/a.rs", "use super::Sample; // the parent's type\npub struct A;\n#[cfg(test)] mod tests { use super::*; }\n"),
-            ],
-        );
-        assert_eq!(with, vec!["obs/a.rs → obs/mod.rs → obs/a.rs"]);
-        // The same with the shared type in a leaf sibling: no cycle (the parent only builds and re-exports).
-        let without = cycles_of(
-            "without",
-            &[
-                ("lib.rs", lib),
-                ("kinds.rs", "pub enum Kind { A }\n"),
-                ("obs/mod.rs", "mod a;\nmod api;\npub use api::Sample;\npub fn build() -> a::A { a::A }\n"),
-                ("obs/api.rs", "pub struct Sample;\n"),
-                ("obs/a.rs", "use super::api::Sample;\nuse crate::kinds::Kind;\nconst S: &str = \"super::Sample\";\npub struct A;\n"),
-            ],
-        );
-        assert!(without.is_empty(), "{:?}", without);
-    }
-
-    #[test]
-    fn paths_resolve_through_modules_and_inline_test_modules() {
-        // lib.rs: mod a; mod b;  a.rs: use super::b::X; mod tests { use super::*; }
-        let mut modules = BTreeMap::new();
-        modules.insert(vec![], PathBuf::from("lib.rs"));
-        modules.insert(vec!["a".to_string()], PathBuf::from("a.rs"));
-        modules.insert(vec!["a".to_string(), "tests".to_string()], PathBuf::from("a.rs"));
-        modules.insert(vec!["b".to_string()], PathBuf::from("b.rs"));
-        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
-        assert_eq!(resolve(&modules, &s(&["a"]), &s(&["super", "b", "X"])), Some(s(&["b"])));
-        // `super` inside the inline test module is a.rs itself, not lib.rs.
-        assert_eq!(resolve(&modules, &s(&["a", "tests"]), &s(&["super"])), Some(s(&["a"])));
-        assert_eq!(resolve(&modules, &s(&[]), &s(&["b", "X", "new"])), Some(s(&["b"])));
-        assert_eq!(resolve(&modules, &s(&["a"]), &s(&["nalgebra", "DMatrix"])), None);
-    }
-}
+mod unit;
