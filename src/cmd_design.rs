@@ -27,7 +27,8 @@
 //! `design::MAX_LMI_DIM` is an error naming the range or limit.
 //! `"observability"` is null (with a note on stderr) when the deadbeat
 //! window would be too large to analyse. A design running longer than a
-//! second reports its progress on stderr, one line a second at most.
+//! second reports its progress on stderr, one line a second at most
+//! (`IMPACTOBS_PROGRESS_INTERVAL_MS` sets another interval).
 
 use impactobs_core::analysis::{self, PMatrixTest};
 use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective, Outcome};
@@ -253,19 +254,21 @@ fn observability_if_small(lcs: &DiscreteLcs) -> Option<analysis::Observability> 
     Some(analysis::observability(lcs))
 }
 
-/// Progress on stderr once the design has run for a second: one line per
-/// second at most, naming the stage, the block and the interior-point
-/// iteration.
+/// Progress on stderr once the design has run for an interval (a second;
+/// `IMPACTOBS_PROGRESS_INTERVAL_MS` sets another): one line per interval at
+/// most, naming the stage, the block and the interior-point iteration.
 fn progress_on_stderr() -> design::ProgressFn {
     use std::sync::atomic::{AtomicU64, Ordering};
+    let interval = std::env::var("IMPACTOBS_PROGRESS_INTERVAL_MS").ok().and_then(|s| s.parse::<u64>().ok()).filter(|&ms| ms > 0).unwrap_or(1000);
     let start = std::time::Instant::now();
     let last = AtomicU64::new(0);
     std::sync::Arc::new(move |p: &design::Progress| {
-        let secs = start.elapsed().as_secs();
-        if secs >= 1 && last.swap(secs, Ordering::Relaxed) < secs {
+        let elapsed = start.elapsed();
+        let ticks = elapsed.as_millis() as u64 / interval;
+        if ticks >= 1 && last.swap(ticks, Ordering::Relaxed) < ticks {
             eprintln!(
-                "impactobs design: {} s: {}, block {}/{} (LMI order {}, {} variables), iteration {}",
-                secs,
+                "impactobs design: {:.1} s: {}, block {}/{} (LMI order {}, {} variables), iteration {}",
+                elapsed.as_secs_f64(),
                 p.stage,
                 p.block + 1,
                 p.blocks,

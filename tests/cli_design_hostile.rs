@@ -125,27 +125,33 @@ fn two_hundred_dof_is_answered_or_refused_up_front() {
     assert!(out.stdout.is_empty());
 }
 
-/// A design that runs longer than a second reports its progress on
-/// stderr (stage, block, iteration), at most one line a second, and
-/// still answers: a coupled 14-DOF chain with one stop (LMI order 57,
-/// several seconds; a few on a fast machine).
+fn progress_lines(err: &str) -> Vec<&str> {
+    err.lines().filter(|l| l.starts_with("impactobs design: ") && l.contains(" s: phase ")).collect()
+}
+
+/// A design that runs longer than the progress interval (a second; here
+/// 5 ms through `IMPACTOBS_PROGRESS_INTERVAL_MS`, so that a small model
+/// shows it) reports its progress on stderr (stage, block, iteration), at
+/// most one line an interval, and still answers: a coupled 5-DOF chain
+/// with one stop (LMI order 21, a few dozen interior-point iterations).
 #[test]
 fn long_designs_report_progress_on_stderr() {
-    let p = scratch("chain14.toml", &n_dof_toml_with_stops(14, 1500.0, 1));
+    let p = scratch("chain5.toml", &n_dof_toml_with_stops(5, 1500.0, 1));
+    let args = ["design", "--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"];
     let t0 = std::time::Instant::now();
-    let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
-    let secs = t0.elapsed().as_secs_f64();
+    let out = Command::new(env!("CARGO_BIN_EXE_impactobs")).args(args).env("IMPACTOBS_PROGRESS_INTERVAL_MS", "5").output().unwrap();
+    let ms = t0.elapsed().as_secs_f64() * 1e3;
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{err}");
     let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(doc["certified"], true, "{doc}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("impactobs design: ") && l.contains(" s: phase ")).collect();
-    if secs >= 2.0 {
-        assert!(!lines.is_empty(), "{secs:.1} s without progress: {err}");
-        assert!(lines.iter().all(|l| l.contains("block 1/1 (LMI order 57") && l.contains("iteration")), "{err}");
-        // At most one line per second of run time.
-        assert!(lines.len() as f64 <= secs + 1.0, "{} lines in {secs:.1} s", lines.len());
-    }
-    // Nothing before the first second.
-    assert!(lines.iter().all(|l| !l.starts_with("impactobs design: 0 s")), "{err}");
+    let lines = progress_lines(&err);
+    assert!(ms < 10.0 || !lines.is_empty(), "{ms:.0} ms without progress: {err}");
+    assert!(lines.iter().all(|l| l.contains("block 1/1 (LMI order 21") && l.contains("iteration")), "{err}");
+    assert!(lines.len() as f64 <= ms / 5.0 + 1.0, "{} lines in {ms:.0} ms", lines.len());
+    // With the default interval a design of a few milliseconds says nothing.
+    let quick = scratch("chain2.toml", &n_dof_toml_with_stops(2, 1500.0, 1));
+    let out = run(&["--model", quick.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
+    assert_eq!(out.status.code(), Some(0));
+    assert!(progress_lines(&String::from_utf8_lossy(&out.stderr)).is_empty());
 }
