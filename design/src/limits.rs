@@ -165,7 +165,7 @@ pub const CHANNEL_SCALE_MAX: f64 = 1e8;
 /// constraints for the passivity LMI; plus the disturbance channels for
 /// the robust one). clarabel keeps a few dense (k(k+1)/2)² matrices per
 /// PSD cone, ≈ 2 GB at k = 125, and an order-81 block (a coupled 20-DOF
-/// chain with two stops) takes about a minute (README, "Design scaling").
+/// chain with one stop) takes about a minute (README, "LMI design, n-DOF series").
 pub const MAX_LMI_DIM: usize = 125;
 
 /// Wall-time bound per SDP solve (s); running into it gives an

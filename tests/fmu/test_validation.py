@@ -119,6 +119,9 @@ def test_model_structure_matches_initial_outputs(make_fmu, three_dof_fmus):
     plant.slave.exitInitializationMode()
     assert plant.get(["q[1]", "q[2]", "q[3]", "u[2]"]) == [0.001, -0.004, 0.002, 0.5]
 
+    # All seven kinds, numbered 0..6: a description the regex half-read
+    # would otherwise shrink this loop silently.
+    assert sorted(OBSERVERS.values()) == list(range(7)), dict(OBSERVERS)
     for kind in OBSERVERS.values():
         obs = make_fmu(three_dof_fmus["observer"])
         obs.slave.setupExperiment(startTime=0.25)

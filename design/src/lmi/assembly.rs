@@ -309,7 +309,7 @@ impl Conic {
             time_limit: SOLVER_TIME_LIMIT,
             // faer's supernodal LDLᵀ, on one thread: on all threads it
             // oversubscribes a shared machine (56 s against 4.3 s for a
-            // 10-DOF chain, README "Design scaling").
+            // 10-DOF chain, README "LMI design, n-DOF series").
             direct_solve_method: "faer".into(),
             max_threads: 1,
             ..DefaultSettings::default()
