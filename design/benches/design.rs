@@ -8,13 +8,17 @@
 //!   into n exact 1-DOF blocks), `diagonal_undivided` (the same LMI solved
 //!   whole, as cvxpy sees it) and `chain` (masses coupled by springs and
 //!   dampers, one stop on the last mass: one block of order 4n + 1).
+//! - `kalman_chain` (n = 2, 5, 10, 15, 20): the chain with the Kalman
+//!   objective, i.e. the Kalman gains and their certificate, an LMI in P
+//!   alone of order 2n + 1 (`design/src/fixed.rs`).
 //!
 //! Criterion measures the undivided and chain LMIs up to n = 10;
 //! `DESIGN_TABLE=1 cargo bench -p impactobs-design --bench design` skips
 //! criterion and prints one timed design per model as the README table
 //! (`DESIGN_ONLY=chain/20,...` selects rows); `DESIGN_EXPORT=DIR` also
 //! writes each model's undivided phase-1 LMI to DIR/<name>.json for
-//! `benches/cvxpy_design.py`.
+//! `benches/cvxpy_design.py`, and `DESIGN_MODELS=DIR` each model as
+//! DIR/<name>.toml (to time `impactobs design` on it).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use impactobs_core::model::Constraint;
@@ -25,6 +29,9 @@ use nalgebra::{DMatrix, DVector};
 use std::time::{Duration, Instant};
 
 const SERIES: [usize; 6] = [2, 5, 10, 15, 20, 30];
+
+/// Chains designed with the Kalman objective.
+const KALMAN_SERIES: [usize; 5] = [2, 5, 10, 15, 20];
 
 /// n uncoupled masses (m_i = 1 + 0.1 i, k_i = 1000 + 250 i, d = 0.5), a
 /// stop on each, y = q.
@@ -77,20 +84,29 @@ fn models() -> Vec<(String, Model, bool)> {
         v.push((format!("diagonal_undivided/{}", n), diagonal(n), false));
         v.push((format!("chain/{}", n), chain(n), true));
     }
+    for n in KALMAN_SERIES {
+        v.push((format!("kalman_chain/{}", n), chain(n), true));
+    }
     v
 }
 
-fn try_run(lcs: &DiscreteLcs, split: bool) -> Result<design::Design, design::DesignError> {
+fn is_kalman(name: &str) -> bool {
+    name.starts_with("kalman")
+}
+
+fn try_run(name: &str, lcs: &DiscreteLcs, split: bool) -> Result<design::Design, design::DesignError> {
     let opts = DesignOptions::default();
-    if split {
+    if is_kalman(name) {
+        design::design(lcs, ObserverKind::Passivity, &DesignOptions { objective: Objective::Kalman, ..opts })
+    } else if split {
         design::design(lcs, ObserverKind::Passivity, &opts)
     } else {
         design::design_passivity(lcs, ObserverKind::Passivity, &opts, None, false, &mut design::Diagnostics::default())
     }
 }
 
-fn run(lcs: &DiscreteLcs, split: bool) -> design::Design {
-    try_run(lcs, split).expect("design runs")
+fn run(name: &str, lcs: &DiscreteLcs, split: bool) -> design::Design {
+    try_run(name, lcs, split).expect("design runs")
 }
 
 /// User + system CPU time of this process (Linux /proc, 10 ms ticks):
@@ -104,6 +120,7 @@ fn cpu_seconds() -> f64 {
 
 fn table() {
     let export = std::env::var("DESIGN_EXPORT").ok();
+    let models_dir = std::env::var("DESIGN_MODELS").ok();
     println!("| model | LMI order (blocks) | variables | design wall time (CPU) | outcome | iterations |");
     println!("|---|---|---|---|---|---|");
     let only = std::env::var("DESIGN_ONLY").ok();
@@ -114,15 +131,22 @@ fn table() {
             }
         }
         let lcs = DiscreteLcs::new(&model, 1e-3);
+        if let Some(dir) = &models_dir {
+            std::fs::write(format!("{}/{}.toml", dir, name.replace('/', "-")), model.to_toml_string()).unwrap();
+        }
         if let Some(dir) = &export {
-            if !split || name.starts_with("chain") {
+            if (!split || name.starts_with("chain")) && !is_kalman(&name) {
                 let json = design::lmi_data_json(&lcs, ObserverKind::Passivity, &DesignOptions::default()).unwrap();
                 let file = format!("{}/{}.json", dir, name.replace('/', "-"));
                 std::fs::write(&file, json).unwrap();
             }
         }
         let (n, m) = (model.dof(), model.num_constraints());
-        let (order, blocks, vars) = if split && name.starts_with("diagonal") {
+        let (order, blocks, vars) = if is_kalman(&name) {
+            // The certificate LMI: P (nx×nx symmetric) and t.
+            let nx = 2 * n;
+            (nx + m, 1, nx * (nx + 1) / 2 + 1)
+        } else if split && name.starts_with("diagonal") {
             // Per block: P (2×2 symmetric), S (2×1), L̄2 (1×1), t or g.
             (5, n, n * (3 + 2 + 1 + 1))
         } else {
@@ -130,7 +154,7 @@ fn table() {
             (2 * nx + m, 1, nx * (nx + 1) / 2 + nx * n + m * n + 1)
         };
         let (t0, c0) = (Instant::now(), cpu_seconds());
-        let d = match try_run(&lcs, split) {
+        let d = match try_run(&name, &lcs, split) {
             Ok(d) => d,
             Err(e) => {
                 println!("| {} | {} (1) | {} | refused: {} | | |", name, order, vars, e);
@@ -139,7 +163,7 @@ fn table() {
         };
         let (dt, cpu) = (t0.elapsed(), cpu_seconds() - c0);
         println!(
-            "| {} | {} ({}) | {} | {:.3} s (CPU {:.2} s) | {:?} | {} |",
+            "| {} | {} ({}) | {} | {:.3} s (CPU {:.2} s) | {:?}{} | {} |",
             name,
             order,
             blocks,
@@ -147,6 +171,7 @@ fn table() {
             dt.as_secs_f64(),
             cpu,
             d.outcome,
+            if is_kalman(&name) { format!(", certified {}, t* = {:.3e}", d.certified(), d.margin_t) } else { String::new() },
             d.iterations
         );
     }
@@ -191,7 +216,7 @@ fn bench_design(c: &mut Criterion) {
         let n = model.dof();
         if name.starts_with("diagonal/") || n <= 10 {
             let lcs = DiscreteLcs::new(&model, 1e-3);
-            series.bench_function(name.as_str(), |b| b.iter(|| run(&lcs, split)));
+            series.bench_function(name.as_str(), |b| b.iter(|| run(&name, &lcs, split)));
         }
     }
     series.finish();
