@@ -1,14 +1,18 @@
-//! Fixed gains: the certificate P of (6.40) for given gains (an LMI in P
-//! alone), and the Kalman objective built on it. Solved undivided (the
-//! Kalman gains of a block-diagonal model are block diagonal too, but the
-//! size limit bounds the undivided LMI anyway).
+//! Fixed gains: the certificate P of (6.40) for given gains, and the
+//! Kalman objective built on it. With the gains fixed, (6.40) itself is
+//! linear in P, of order N + m: no dilation (S = P L̄1, the third block
+//! row of Φ in the lmi module docs) is needed, and clarabel's cost, the
+//! dense PSD block of side k(k+1)/2 for an LMI of order k, drops from
+//! (2N + m)⁶ to about (N + m)⁶. Solved undivided (the Kalman gains of a
+//! block-diagonal model are block diagonal too, but the size limit bounds
+//! the undivided LMI anyway).
 
 use crate::error::DesignError;
 use crate::limits::{check_channel, check_lmi_order};
-use crate::lmi::assembly::{Progress, ProgressFn};
-use crate::lmi::groups::single;
-use crate::lmi::scaled::{scaled_system, state_scaling, to_physical};
-use crate::lmi::{base_constraints, Design, DesignOptions, Layout, Objective, Outcome, FEASIBLE_TOL, INFEASIBLE_TOL, PHASE1_CAP};
+use crate::lmi::assembly::{Conic, Lmi, MatVar, Progress, ProgressFn, SolveResult, Vars};
+use crate::lmi::groups::{single, Block};
+use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, ScaledSystem};
+use crate::lmi::{Design, DesignOptions, Objective, Outcome, FEASIBLE_TOL, INFEASIBLE_TOL, PHASE1_CAP};
 use impactobs_core::analysis::{self, Certificate};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
@@ -33,13 +37,31 @@ pub struct FixedGainCertificate {
     pub note: Option<String>,
 }
 
+impl FixedGainCertificate {
+    fn undetermined(note: Option<String>) -> FixedGainCertificate {
+        FixedGainCertificate {
+            outcome: Outcome::Undetermined,
+            margin_t: f64::NAN,
+            p: None,
+            certificate: None,
+            solver_status: Vec::new(),
+            iterations: 0,
+            note,
+        }
+    }
+}
+
+/// Order N + m of the certificate LMI (N states, m channels).
+fn certificate_order(lcs: &DiscreteLcs) -> usize {
+    lcs.states() + lcs.b.ncols()
+}
+
 /// Looks for a certificate P of (6.40) (or its analogue for (6.44)) for
-/// *given* gains: the LMI of the lmi module docs with S = P L̄1 and L̄2 fixed,
-/// an LMI in P alone, decided like phase 1 of `design` (same scaling,
-/// normalisation P ⪰ δI and tolerances; the fixed gains enter as linear
-/// equalities on the S and L̄2 variables of the shared constraints). A P
-/// found is mapped back to physical coordinates and re-checked with
-/// [`analysis::certify`]; only then is the outcome `Feasible`.
+/// *given* gains: the LMI [`fixed_gain_lmi`] in P alone, decided like
+/// phase 1 of `design` (same scaling, normalisation P ⪰ δI and
+/// tolerances). A P found is mapped back to physical coordinates and
+/// re-checked with [`analysis::certify`]; only then is the outcome
+/// `Feasible`.
 pub fn certify_fixed_gains(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, mu: f64) -> Result<FixedGainCertificate, DesignError> {
     certify_fixed_gains_with_progress(lcs, kind, gains, mu, None)
 }
@@ -52,27 +74,94 @@ pub fn certify_fixed_gains_with_progress(
     mu: f64,
     progress: Option<&ProgressFn>,
 ) -> Result<FixedGainCertificate, DesignError> {
-    let extended = match kind {
-        ObserverKind::Passivity => false,
-        ObserverKind::ExtendedPassivity => true,
-        other => return Err(DesignError::Invalid(format!("{} has no passivity certificate", other.name()))),
-    };
-    if !(mu.is_finite() && mu > 0.0 && mu < 1.0) {
-        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", mu)));
+    let fixed = FixedProblem::new(lcs, kind, gains, mu)?;
+    let mut v = Vars::default();
+    let p = v.symmetric(lcs.states());
+    let t = v.scalar();
+    let mut c = Conic::new(v.count);
+    c.nsd(fixed_gain_lmi(&fixed.blk, &fixed.l1s, &fixed.l2s, mu, fixed.delta, &p, t));
+    c.nsd(p_floor(&p, fixed.delta));
+    c.le(&[(vec![(t, -1.0)], PHASE1_CAP)]); // t ≥ −cap
+    let mut q = vec![0.0; v.count];
+    q[t] = 1.0;
+    let report = progress.map(|f| {
+        (f, Progress { stage: "certificate of the fixed gains", block: 0, blocks: 1, lmi_dim: certificate_order(lcs), variables: v.count, iteration: 0 })
+    });
+    let r = c.solve(&q, report)?;
+    Ok(fixed.decide(&r, &p, t))
+}
+
+/// The fixed-gain problem in the scaled coordinates of §6.5.
+pub(crate) struct FixedProblem<'a> {
+    lcs: &'a DiscreteLcs,
+    kind: ObserverKind,
+    gains: &'a Gains,
+    mu: f64,
+    pub(crate) blk: Block,
+    /// L̄1 and L̄2 scaled and in the orthonormal output basis of `blk`.
+    pub(crate) l1s: DMatrix<f64>,
+    pub(crate) l2s: DMatrix<f64>,
+    /// δ of P ⪰ δI.
+    pub(crate) delta: f64,
+}
+
+impl<'a> FixedProblem<'a> {
+    /// Checks the inputs and the size limit, and scales the gains.
+    pub(crate) fn new(lcs: &'a DiscreteLcs, kind: ObserverKind, gains: &'a Gains, mu: f64) -> Result<FixedProblem<'a>, DesignError> {
+        let extended = match kind {
+            ObserverKind::Passivity => false,
+            ObserverKind::ExtendedPassivity => true,
+            other => return Err(DesignError::Invalid(format!("{} has no passivity certificate", other.name()))),
+        };
+        if !(mu.is_finite() && mu > 0.0 && mu < 1.0) {
+            return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", mu)));
+        }
+        analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
+        check_lmi_order(certificate_order(lcs), 1)?;
+        let sys = scaled_system(lcs, extended);
+        check_channel(&sys.b, &sys.d)?;
+        let (l1s, l2s) = scaled_gains(lcs, &sys, gains, extended)?;
+        let delta = sys.p_floor();
+        Ok(FixedProblem { lcs, kind, gains, mu, blk: single(&sys), l1s, l2s, delta })
     }
-    analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
-    let nx = lcs.states();
-    let n = nx / 2;
-    let m = lcs.b.ncols();
-    check_lmi_order(2 * nx + m, 1)?;
-    let sys = scaled_system(lcs, extended);
-    check_channel(&sys.b, &sys.d)?;
-    let blk = single(&sys);
-    let lay = Layout::new(nx, sys.gbar.nrows(), m);
-    let delta = sys.p_floor();
-    // Physical → scaled gains (inverse of `to_physical`), then into the
-    // orthonormal output basis: L̄' = L̄ · basis⁻¹.
-    let (t, _) = state_scaling(n, lcs.dt);
+
+    /// The verdict on a solve whose P and t are `p` and `t` (the same
+    /// rules as phase 1 of `design`), with the independent re-check.
+    pub(crate) fn decide(&self, r: &SolveResult, p: &MatVar, t: usize) -> FixedGainCertificate {
+        let mut out = FixedGainCertificate::undetermined(None);
+        out.solver_status.push(format!("{:?}", r.status));
+        out.iterations = r.iterations;
+        if !r.solved() {
+            out.note = Some(format!("the SDP solver stopped without a decision ({:?})", r.status));
+            return out;
+        }
+        out.margin_t = r.x[t];
+        if r.primal.min(r.dual) > INFEASIBLE_TOL {
+            out.outcome = Outcome::Infeasible;
+            out.note = Some(format!("no P ⪰ δI (the normalisation of §6.5) satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
+            return out;
+        }
+        if out.margin_t >= -FEASIBLE_TOL || r.primal > -FEASIBLE_TOL {
+            out.note = Some(format!("undecided: the LMI in P is at best marginally feasible (t* = {:e})", out.margin_t));
+            return out;
+        }
+        let scaled = Gains { p: p.value(&r.x), mu: self.mu, ..Gains::default() };
+        let p_phys = to_physical(&scaled, self.lcs.states() / 2, self.lcs.dt).p;
+        let cert = analysis::certify(self.lcs, self.kind, &Gains { p: p_phys.clone(), mu: self.mu, ..self.gains.clone() });
+        if cert.holds {
+            out.outcome = Outcome::Feasible;
+            out.p = Some(p_phys);
+        } else {
+            out.note = Some(format!("the solver's P failed the independent check: {}", cert.reason.clone().unwrap_or_default()));
+        }
+        out.certificate = Some(cert);
+        out
+    }
+}
+
+/// Physical → scaled gains (inverse of `to_physical`) in the orthonormal
+/// output basis, L̄' = L̄ · basis⁻¹: the L̄1, L̄2 of the lmi module docs.
+fn scaled_gains(lcs: &DiscreteLcs, sys: &ScaledSystem, gains: &Gains, extended: bool) -> Result<(DMatrix<f64>, DMatrix<f64>), DesignError> {
     let (l1bar, l2bar) = if extended {
         let cat = |a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>| {
             let mut out = DMatrix::zeros(a.nrows(), a.ncols() + b.ncols() + c.ncols());
@@ -86,73 +175,49 @@ pub fn certify_fixed_gains_with_progress(
         (gains.l1.clone(), gains.l2.clone())
     };
     let binv = sys.basis.clone().try_inverse().ok_or_else(|| DesignError::Invalid("output basis is singular".into()))?;
-    let l1s = &t * l1bar * &binv;
-    let l2s = l2bar * &binv;
+    let (t, _) = state_scaling(lcs.states() / 2, lcs.dt);
+    Ok((&t * l1bar * &binv, l2bar * &binv))
+}
 
-    let mut out = FixedGainCertificate {
-        outcome: Outcome::Undetermined,
-        margin_t: f64::NAN,
-        p: None,
-        certificate: None,
-        solver_status: Vec::new(),
-        iterations: 0,
-        note: None,
-    };
-    let ts = lay.scalar;
-    let mut c = base_constraints(&blk, &lay, mu, delta, None);
-    c.le(&[(vec![(ts, -1.0)], PHASE1_CAP)]);
-    // S_ij − Σ_k P_ik L'_kj = 0 and L̄2 = L̄2'.
-    let mut eqs = Vec::new();
-    for j in 0..lay.s.cols {
-        for i in 0..nx {
-            let mut terms = vec![(lay.s.index(i, j), 1.0)];
-            for k in 0..nx {
-                let v = l1s[(k, j)];
-                if v != 0.0 {
-                    terms.push((lay.p.index(i, k), -v));
-                }
-            }
-            eqs.push((terms, 0.0));
-        }
-        for i in 0..m {
-            eqs.push((vec![(lay.l.index(i, j), 1.0)], l2s[(i, j)]));
-        }
-    }
-    c.eq(&eqs);
-    let mut q = vec![0.0; lay.n_vars];
-    q[ts] = 1.0;
-    let report = progress.map(|f| {
-        (f, Progress { stage: "certificate of the fixed gains", block: 0, blocks: 1, lmi_dim: 2 * nx + m, variables: lay.n_vars, iteration: 0 })
-    });
-    let r = c.solve(&q, report)?;
-    out.solver_status.push(format!("{:?}", r.status));
-    out.iterations = r.iterations;
-    if !r.solved() {
-        out.note = Some(format!("the SDP solver stopped without a decision ({:?})", r.status));
-        return Ok(out);
-    }
-    out.margin_t = r.x[ts];
-    if r.primal.min(r.dual) > INFEASIBLE_TOL {
-        out.outcome = Outcome::Infeasible;
-        out.note = Some(format!("no P ⪰ δI (the normalisation of §6.5) satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
-        return Ok(out);
-    }
-    if out.margin_t >= -FEASIBLE_TOL || r.primal > -FEASIBLE_TOL {
-        out.note = Some(format!("undecided: the LMI in P is at best marginally feasible (t* = {:e})", out.margin_t));
-        return Ok(out);
-    }
-    let ps = lay.p.value(&r.x);
-    let scaled = Gains { p: ps, mu, ..Gains::default() };
-    let p_phys = to_physical(&scaled, n, lcs.dt).p;
-    let cert = analysis::certify(lcs, kind, &Gains { p: p_phys.clone(), mu, ..gains.clone() });
-    if cert.holds {
-        out.outcome = Outcome::Feasible;
-        out.p = Some(p_phys);
-    } else {
-        out.note = Some(format!("the solver's P failed the independent check: {}", cert.reason.clone().unwrap_or_default()));
-    }
-    out.certificate = Some(cert);
-    Ok(out)
+/// (6.40) with the gains fixed, in the scaled coordinates, minus tΛ':
+/// ```text
+/// Ψ(P) − tΛ' = [ A_clᵀ P A_cl − (1−μ)P − tδI    A_clᵀ P B_cl − C̄ᵀ                ]
+///              [ B_clᵀ P A_cl − C̄               B_clᵀ P B_cl − (D̄ + D̄ᵀ) − t(D + Dᵀ) ]
+/// ```
+/// A_cl = A − L̄1Ḡ, B_cl = B − L̄1J, C̄ = C − L̄2Ḡ, D̄ = D − L̄2J: the
+/// Schur complement of Φ(P, P L̄1, L̄2) in its (3,3) block −P, so for
+/// P ≻ 0 and t = 0 the two LMIs hold together. For t ≠ 0 they differ
+/// (Λ' lacks Φ's third δI), but with the same sign of the optimal t*:
+/// (P + tδI)⁻¹ ⪰ P⁻¹ for t < 0 and ⪯ for t > 0 give t*_Ψ ≤ t*_Φ < 0 or
+/// t*_Ψ ≥ t*_Φ > 0 (the unit test checks this against the dilated form).
+pub(crate) fn fixed_gain_lmi(blk: &Block, l1s: &DMatrix<f64>, l2s: &DMatrix<f64>, mu: f64, delta: f64, p: &MatVar, t: usize) -> Lmi {
+    let nx = blk.a.nrows();
+    let m = blk.b.ncols();
+    let a_cl = &blk.a - l1s * &blk.gbar;
+    let b_cl = &blk.b - l1s * &blk.j;
+    let c_bar = &blk.c - l2s * &blk.gbar;
+    let d_bar = &blk.d - l2s * &blk.j;
+    let (a_clt, b_clt) = (a_cl.transpose(), b_cl.transpose());
+    let mut f = Lmi::new(&[nx, m]);
+    f.add_var(0, 0, 1.0, Some(&a_clt), p, Some(&a_cl));
+    f.add_var(0, 0, -(1.0 - mu), None, p, None);
+    f.add_var(1, 0, 1.0, Some(&b_clt), p, Some(&a_cl));
+    f.add_const(1, 0, &(-c_bar));
+    f.add_var(1, 1, 1.0, Some(&b_clt), p, Some(&b_cl));
+    f.add_const(1, 1, &(-(&d_bar + d_bar.transpose())));
+    // −tΛ', Λ' = diag(δI, D + Dᵀ)
+    f.add_scalar_identity(0, t, -delta, nx);
+    f.add_scalar(1, 1, t, &(-(&blk.d + blk.d.transpose())));
+    f
+}
+
+/// δI − P ⪯ 0.
+fn p_floor(p: &MatVar, delta: f64) -> Lmi {
+    let nx = p.rows;
+    let mut floor = Lmi::new(&[nx]);
+    floor.add_const(0, 0, &(DMatrix::<f64>::identity(nx, nx) * delta));
+    floor.add_var(0, 0, -1.0, None, p, None);
+    floor
 }
 
 /// [`Objective::Kalman`]: the gains of [`impactobs_core::kalman::kalman_gains`], with
@@ -174,17 +239,9 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
     let kd = impactobs_core::kalman::kalman_gains(lcs, kind, &opts.noise, opts.mu).map_err(DesignError::Invalid)?;
     // Too large a certificate LMI leaves the gains uncertified (with the
     // reason) instead of refusing gains that exist.
-    let fixed = match check_lmi_order(2 * lcs.states() + lcs.b.ncols(), 1) {
+    let fixed = match check_lmi_order(certificate_order(lcs), 1) {
         Ok(()) => certify_fixed_gains_with_progress(lcs, kind, &kd.gains, opts.mu, progress)?,
-        Err(DesignError::Invalid(why) | DesignError::Solver(why)) => FixedGainCertificate {
-            outcome: Outcome::Undetermined,
-            margin_t: f64::NAN,
-            p: None,
-            certificate: None,
-            solver_status: Vec::new(),
-            iterations: 0,
-            note: Some(why),
-        },
+        Err(DesignError::Invalid(why) | DesignError::Solver(why)) => FixedGainCertificate::undetermined(Some(why)),
     };
     let mut gains = kd.gains;
     let certified = fixed.outcome == Outcome::Feasible;

@@ -280,7 +280,9 @@ impl Conic {
         self.cones.push(SupportedConeT::NonnegativeConeT(rows.len()));
     }
 
-    /// Σ coef·x_var = rhs, each as one row of a zero cone.
+    /// Σ coef·x_var = rhs, each as one row of a zero cone (today only
+    /// the dilated fixed-gain LMI of fixed.rs's test uses it).
+    #[cfg(test)]
     pub(crate) fn eq(&mut self, rows: &[(Vec<(usize, f64)>, f64)]) {
         self.linear_rows(rows);
         self.cones.push(SupportedConeT::ZeroConeT(rows.len()));
