@@ -75,39 +75,27 @@ pub fn certify_fixed_gains_with_progress(
     progress: Option<&ProgressFn>,
 ) -> Result<FixedGainCertificate, DesignError> {
     let fixed = FixedProblem::new(lcs, kind, gains, mu)?;
-    let mut v = Vars::default();
-    let p = v.symmetric(lcs.states());
-    let t = v.scalar();
-    let mut c = Conic::new(v.count);
-    c.nsd(fixed_gain_lmi(&fixed.blk, &fixed.l1s, &fixed.l2s, mu, fixed.delta, &p, t));
-    c.nsd(p_floor(&p, fixed.delta));
-    c.le(&[(vec![(t, -1.0)], PHASE1_CAP)]); // t ≥ −cap
-    let mut q = vec![0.0; v.count];
-    q[t] = 1.0;
-    let report = progress.map(|f| {
-        (f, Progress { stage: "certificate of the fixed gains", block: 0, blocks: 1, lmi_dim: certificate_order(lcs), variables: v.count, iteration: 0 })
-    });
-    let r = c.solve(&q, report)?;
+    let (r, p, t) = fixed.solve(progress)?;
     Ok(fixed.decide(&r, &p, t))
 }
 
 /// The fixed-gain problem in the scaled coordinates of §6.5.
-pub(crate) struct FixedProblem<'a> {
+struct FixedProblem<'a> {
     lcs: &'a DiscreteLcs,
     kind: ObserverKind,
     gains: &'a Gains,
     mu: f64,
-    pub(crate) blk: Block,
+    blk: Block,
     /// L̄1 and L̄2 scaled and in the orthonormal output basis of `blk`.
-    pub(crate) l1s: DMatrix<f64>,
-    pub(crate) l2s: DMatrix<f64>,
+    l1s: DMatrix<f64>,
+    l2s: DMatrix<f64>,
     /// δ of P ⪰ δI.
-    pub(crate) delta: f64,
+    delta: f64,
 }
 
 impl<'a> FixedProblem<'a> {
     /// Checks the inputs and the size limit, and scales the gains.
-    pub(crate) fn new(lcs: &'a DiscreteLcs, kind: ObserverKind, gains: &'a Gains, mu: f64) -> Result<FixedProblem<'a>, DesignError> {
+    fn new(lcs: &'a DiscreteLcs, kind: ObserverKind, gains: &'a Gains, mu: f64) -> Result<FixedProblem<'a>, DesignError> {
         let extended = match kind {
             ObserverKind::Passivity => false,
             ObserverKind::ExtendedPassivity => true,
@@ -125,9 +113,26 @@ impl<'a> FixedProblem<'a> {
         Ok(FixedProblem { lcs, kind, gains, mu, blk: single(&sys), l1s, l2s, delta })
     }
 
+    /// Phase 1 on [`fixed_gain_lmi`]: min t subject to Ψ(P) − tΛ' ⪯ 0,
+    /// P ⪰ δI, t ≥ −cap. Returns the solve and where P and t are.
+    fn solve(&self, progress: Option<&ProgressFn>) -> Result<(SolveResult, MatVar, usize), DesignError> {
+        let mut v = Vars::default();
+        let p = v.symmetric(self.lcs.states());
+        let t = v.scalar();
+        let mut c = Conic::new(v.count);
+        c.nsd(fixed_gain_lmi(&self.blk, &self.l1s, &self.l2s, self.mu, self.delta, &p, t));
+        c.nsd(p_floor(&p, self.delta));
+        c.le(&[(vec![(t, -1.0)], PHASE1_CAP)]);
+        let mut q = vec![0.0; v.count];
+        q[t] = 1.0;
+        let stage = "certificate of the fixed gains";
+        let report = progress.map(|f| (f, Progress { stage, block: 0, blocks: 1, lmi_dim: certificate_order(self.lcs), variables: v.count, iteration: 0 }));
+        Ok((c.solve(&q, report)?, p, t))
+    }
+
     /// The verdict on a solve whose P and t are `p` and `t` (the same
     /// rules as phase 1 of `design`), with the independent re-check.
-    pub(crate) fn decide(&self, r: &SolveResult, p: &MatVar, t: usize) -> FixedGainCertificate {
+    fn decide(&self, r: &SolveResult, p: &MatVar, t: usize) -> FixedGainCertificate {
         let mut out = FixedGainCertificate::undetermined(None);
         out.solver_status.push(format!("{:?}", r.status));
         out.iterations = r.iterations;
@@ -190,7 +195,7 @@ fn scaled_gains(lcs: &DiscreteLcs, sys: &ScaledSystem, gains: &Gains, extended: 
 /// (Λ' lacks Φ's third δI), but with the same sign of the optimal t*:
 /// (P + tδI)⁻¹ ⪰ P⁻¹ for t < 0 and ⪯ for t > 0 give t*_Ψ ≤ t*_Φ < 0 or
 /// t*_Ψ ≥ t*_Φ > 0 (the unit test checks this against the dilated form).
-pub(crate) fn fixed_gain_lmi(blk: &Block, l1s: &DMatrix<f64>, l2s: &DMatrix<f64>, mu: f64, delta: f64, p: &MatVar, t: usize) -> Lmi {
+fn fixed_gain_lmi(blk: &Block, l1s: &DMatrix<f64>, l2s: &DMatrix<f64>, mu: f64, delta: f64, p: &MatVar, t: usize) -> Lmi {
     let nx = blk.a.nrows();
     let m = blk.b.ncols();
     let a_cl = &blk.a - l1s * &blk.gbar;
@@ -281,4 +286,206 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
         gamma: None,
         l2_certificate: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lmi::{base_constraints, Layout};
+    use impactobs_core::kalman::{kalman_gains, NoiseLevels};
+    use impactobs_core::model::Constraint;
+    use impactobs_core::Model;
+    use nalgebra::DVector;
+    use rand::{Rng, SeedableRng};
+
+    /// The dilated form the certificate used before: Φ(P, S, L̄2) − tΛ of
+    /// order 2N + m (lmi::base_constraints) with S = P L̄1 and L̄2 pinned
+    /// by equality rows, phase 1 as in `FixedProblem::solve`.
+    fn solve_dilated(f: &FixedProblem) -> (SolveResult, Layout) {
+        let (nx, q, m) = (f.blk.a.nrows(), f.blk.gbar.nrows(), f.blk.b.ncols());
+        let lay = Layout::new(nx, q, m);
+        let mut c = base_constraints(&f.blk, &lay, f.mu, f.delta, None);
+        c.le(&[(vec![(lay.scalar, -1.0)], PHASE1_CAP)]);
+        let mut eqs = Vec::new();
+        for j in 0..q {
+            for i in 0..nx {
+                let mut terms = vec![(lay.s.index(i, j), 1.0)];
+                terms.extend((0..nx).filter(|&k| f.l1s[(k, j)] != 0.0).map(|k| (lay.p.index(i, k), -f.l1s[(k, j)])));
+                eqs.push((terms, 0.0));
+            }
+            for i in 0..m {
+                eqs.push((vec![(lay.l.index(i, j), 1.0)], f.l2s[(i, j)]));
+            }
+        }
+        c.eq(&eqs);
+        let mut cost = vec![0.0; lay.n_vars];
+        cost[lay.scalar] = 1.0;
+        (c.solve(&cost, None).unwrap(), lay)
+    }
+
+    /// Largest eigenvalue of the matrix with svec `v` over its largest |entry|.
+    fn rel_max_eig(v: &[f64]) -> f64 {
+        let k = ((((8 * v.len() + 1) as f64).sqrt() - 1.0) / 2.0).round() as usize;
+        assert_eq!(k * (k + 1) / 2, v.len());
+        let mut h = DMatrix::zeros(k, k);
+        let mut i = 0;
+        for c in 0..k {
+            for r in 0..=c {
+                let x = if r == c { v[i] } else { v[i] * std::f64::consts::FRAC_1_SQRT_2 };
+                h[(r, c)] = x;
+                h[(c, r)] = x;
+                i += 1;
+            }
+        }
+        h.symmetric_eigenvalues().max() / h.amax().max(f64::MIN_POSITIVE)
+    }
+
+    fn positions_only(model: &Model, k: usize) -> Model {
+        let mut m = model.clone();
+        let n = m.dof();
+        m.output = DMatrix::from_fn(k, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
+        m
+    }
+
+    /// A random n-DOF model: SPD mass, stiffness (~10³) and damping, one or
+    /// two stops in random directions, y = the first k positions.
+    fn random_model(rng: &mut impl Rng, n: usize) -> Model {
+        let spd = |rng: &mut dyn rand::RngCore, scale: f64, base: f64| {
+            let r = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+            (&r * r.transpose() + DMatrix::identity(n, n) * base) * scale
+        };
+        let mut m = Model::two_mass(None);
+        m.name = format!("random-{n}");
+        m.mass = spd(rng, 0.5, 1.0);
+        m.stiffness = spd(rng, 800.0, 1.0);
+        m.damping = spd(rng, 0.3, 0.2);
+        m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+        let c = m.constraints[0].clone();
+        let stops = rng.gen_range(1..=n.min(2));
+        m.constraints = (0..stops).map(|_| Constraint { w: DVector::from_fn(n, |_, _| rng.gen_range(-1.0..1.0)), ..c.clone() }).collect();
+        let k = rng.gen_range(1..=n);
+        m = positions_only(&m, k);
+        m.validate().expect("random model is valid");
+        m
+    }
+
+    /// The certificate LMI of order N + m against the dilated one of order
+    /// 2N + m (a second implementation: other assembly, other variables)
+    /// on the §6.5 and chapter-7 models and random 1–3 DOF models, both
+    /// observers, with Kalman gains, designed gains scaled by 0 … 3 and
+    /// random gains. Checked: t* has the same sign and the order proved at
+    /// `fixed_gain_lmi` (|t*_Ψ| ≥ |t*_Φ|), each solver point is feasible in
+    /// the other LMI where the proof says so, and the two decide alike (a
+    /// verdict of one is never contradicted by the other; the order of the
+    /// margins only lets Ψ decide where Φ is undetermined).
+    #[test]
+    fn certificate_of_order_n_plus_m_agrees_with_the_dilated_lmi() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let dt = 1e-3;
+        let mut models = vec![
+            Model::two_mass(None),
+            positions_only(&Model::two_mass(None), 1),
+            Model::thesis_oscillator(),
+            positions_only(&Model::thesis_oscillator(), 1),
+        ];
+        for n in [1, 2, 2, 3, 3] {
+            models.push(random_model(&mut rng, n));
+        }
+        let (mut signs, mut verdicts) = ([0usize; 2], [0usize; 3]);
+        for model in &models {
+            let lcs = DiscreteLcs::new(model, dt);
+            for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+                let mut sets = Vec::new();
+                let noise = NoiseLevels { sigma_y: 2e-6 * 10f64.powf(rng.gen_range(-1.0..1.0)), ..NoiseLevels::default() };
+                sets.push(("kalman", kalman_gains(&lcs, kind, &noise, 1e-5).unwrap().gains));
+                let opts = DesignOptions { objective: Objective::Feasibility, ..DesignOptions::default() };
+                let d = crate::design(&lcs, kind, &opts).unwrap();
+                if let Some(g) = d.gains.clone().filter(|_| d.feasible()) {
+                    for s in [1.0, 0.0, rng.gen_range(0.2..3.0)] {
+                        let scale = |l: &DMatrix<f64>| l * s;
+                        sets.push(("designed", Gains { l1: scale(&g.l1), l2: scale(&g.l2), l3: scale(&g.l3), l4: scale(&g.l4), l5: scale(&g.l5), l6: scale(&g.l6), ..Gains::default() }));
+                    }
+                    let mut r = sets[1].1.clone();
+                    for l in [&mut r.l1, &mut r.l2, &mut r.l3, &mut r.l4, &mut r.l5, &mut r.l6] {
+                        l.iter_mut().for_each(|x| *x *= rng.gen_range(0.5..1.5));
+                    }
+                    sets.push(("perturbed", r));
+                }
+                for (what, gains) in sets {
+                    let label = format!("{} {} {what}", model.name, kind.name());
+                    let f = FixedProblem::new(&lcs, kind, &gains, 1e-5).unwrap();
+                    let (rn, p, t) = f.solve(None).unwrap();
+                    let (ro, lay) = solve_dilated(&f);
+                    assert!(rn.solved() && ro.solved(), "{label}: {:?} {:?}", rn.status, ro.status);
+                    let (tn, to) = (rn.x[t], ro.x[lay.scalar]);
+                    let tol = 1e-6 * (1.0 + to.abs());
+                    if to < -tol {
+                        assert!(tn <= to + tol, "{label}: t*_Ψ = {tn:e} > t*_Φ = {to:e}");
+                        signs[0] += 1;
+                    } else if to > tol {
+                        assert!(tn >= to - tol, "{label}: t*_Ψ = {tn:e} < t*_Φ = {to:e}");
+                        signs[1] += 1;
+                    }
+                    // Φ's point is feasible for Ψ (t < 0), Ψ's for Φ (t > 0), with S = P L̄1.
+                    let psi = fixed_gain_lmi(&f.blk, &f.l1s, &f.l2s, f.mu, f.delta, &p, t);
+                    let phi = crate::lmi::design_lmi(&f.blk, &lay, f.mu, f.delta, None);
+                    if to < 0.0 {
+                        let po = lay.p.value(&ro.x);
+                        let mut x = vec![0.0; t + 1];
+                        for j in 0..p.rows {
+                            for i in 0..=j {
+                                x[p.index(i, j)] = po[(i, j)];
+                            }
+                        }
+                        x[t] = to;
+                        let e = rel_max_eig(&psi.svec_at(&x));
+                        assert!(e <= 1e-7, "{label}: Φ's P violates Ψ by {e:e}");
+                    }
+                    if tn > 0.0 {
+                        let pn = p.value(&rn.x);
+                        let mut x = vec![0.0; lay.n_vars];
+                        let (s, l) = (&pn * &f.l1s, &f.l2s);
+                        for j in 0..pn.ncols() {
+                            for i in 0..=j {
+                                x[lay.p.index(i, j)] = pn[(i, j)];
+                            }
+                        }
+                        for j in 0..s.ncols() {
+                            for i in 0..s.nrows() {
+                                x[lay.s.index(i, j)] = s[(i, j)];
+                            }
+                            for i in 0..l.nrows() {
+                                x[lay.l.index(i, j)] = l[(i, j)];
+                            }
+                        }
+                        x[lay.scalar] = tn;
+                        let e = rel_max_eig(&phi.svec_at(&x));
+                        assert!(e <= 1e-7, "{label}: Ψ's P violates Φ by {e:e}");
+                    }
+                    let (new, old) = (f.decide(&rn, &p, t), f.decide(&ro, &lay.p, lay.scalar));
+                    match old.outcome {
+                        Outcome::Undetermined => assert!(
+                            match new.outcome {
+                                Outcome::Feasible => to < 0.0,
+                                Outcome::Infeasible => to > 0.0,
+                                Outcome::Undetermined => true,
+                            },
+                            "{label}: t*_Ψ = {tn:e}, t*_Φ = {to:e}; {:?} vs {:?}",
+                            new.note,
+                            old.note
+                        ),
+                        o => assert_eq!(new.outcome, o, "{label}: t*_Ψ = {tn:e}, t*_Φ = {to:e}; {:?} vs {:?}", new.note, old.note),
+                    }
+                    if new.outcome == Outcome::Feasible {
+                        assert!(new.certificate.as_ref().is_some_and(|c| c.holds) && new.p.is_some(), "{label}");
+                    }
+                    verdicts[match new.outcome { Outcome::Feasible => 0, Outcome::Infeasible => 1, Outcome::Undetermined => 2 }] += 1;
+                    println!("{label}: t*_Ψ = {tn:.4e}, t*_Φ = {to:.4e}, {:?} / {:?}", new.outcome, old.outcome);
+                }
+            }
+        }
+        println!("t* < 0: {}, t* > 0: {}; feasible / infeasible / undetermined: {verdicts:?}", signs[0], signs[1]);
+        assert!(signs[0] >= 5 && signs[1] >= 5, "both signs must be exercised: {signs:?}");
+        assert!(verdicts[0] >= 5 && verdicts[1] >= 5, "{verdicts:?}");
+    }
 }
