@@ -8,7 +8,7 @@
 //!   into n exact 1-DOF blocks), `diagonal_undivided` (the same LMI solved
 //!   whole, as cvxpy sees it) and `chain` (masses coupled by springs and
 //!   dampers, one stop on the last mass: one block of order 4n + 1).
-//! - `kalman_chain` (n = 2, 5, 10, 15, 20): the chain with the Kalman
+//! - `kalman_chain` (n = 2, 5, 10, 15, 20, 30): the chain with the Kalman
 //!   objective, i.e. the Kalman gains and their certificate, an LMI in P
 //!   alone of order 2n + 1 (`design/src/fixed.rs`).
 //!
@@ -31,7 +31,7 @@ use std::time::{Duration, Instant};
 const SERIES: [usize; 6] = [2, 5, 10, 15, 20, 30];
 
 /// Chains designed with the Kalman objective.
-const KALMAN_SERIES: [usize; 5] = [2, 5, 10, 15, 20];
+const KALMAN_SERIES: [usize; 6] = [2, 5, 10, 15, 20, 30];
 
 /// n uncoupled masses (m_i = 1 + 0.1 i, k_i = 1000 + 250 i, d = 0.5), a
 /// stop on each, y = q.

@@ -8,7 +8,7 @@
 //! the undivided LMI anyway).
 
 use crate::error::DesignError;
-use crate::limits::{check_channel, check_lmi_order};
+use crate::limits::{check_channel, check_lmi_order, lmi_memory_estimate, MAX_LMI_DIM};
 use crate::lmi::assembly::{Conic, Lmi, MatVar, Progress, ProgressFn, SolveResult, Vars};
 use crate::lmi::groups::{single, Block};
 use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, ScaledSystem};
@@ -54,6 +54,37 @@ impl FixedGainCertificate {
 /// Order N + m of the certificate LMI (N states, m channels).
 fn certificate_order(lcs: &DiscreteLcs) -> usize {
     lcs.states() + lcs.b.ncols()
+}
+
+/// Peak memory (bytes) of the certificate solve: the gains fill A_cl, so
+/// every entry of P enters every entry of Ψ and clarabel's KKT matrix is
+/// dense over the d = k(k+1)/2 rows of Ψ and the v = N(N+1)/2 entries of
+/// P; measured 1.66 GB for a coupled 40-DOF chain (k = 81, d + v = 6561),
+/// 0.55 GB at 30 DOF, ≈ 39·(d + v)² bytes.
+fn certificate_memory(lcs: &DiscreteLcs) -> f64 {
+    let (k, n) = (certificate_order(lcs) as f64, lcs.states() as f64);
+    let dv = k * (k + 1.0) / 2.0 + n * (n + 1.0) / 2.0;
+    40.0 * dv * dv
+}
+
+/// The order limit of `design` and, since this LMI is dense where the
+/// design LMI is sparse, its memory budget ([`lmi_memory_estimate`] at
+/// [`MAX_LMI_DIM`], ≈ 2 GB: about 41 coupled DOF with one stop, whose
+/// solve takes about two minutes).
+fn check_certificate_size(lcs: &DiscreteLcs) -> Result<(), DesignError> {
+    check_lmi_order(certificate_order(lcs), 1)?;
+    let (need, budget) = (certificate_memory(lcs), lmi_memory_estimate(MAX_LMI_DIM));
+    if need <= budget {
+        return Ok(());
+    }
+    Err(DesignError::Invalid(format!(
+        "the certificate LMI of the fixed gains is too large: order {} with {} state entries of P, all coupled by the gains, \
+         would need ~{:.1} GB, the limit is {:.1} GB (about 41 coupled degrees of freedom with one constraint)",
+        certificate_order(lcs),
+        lcs.states() * (lcs.states() + 1) / 2,
+        need / 1e9,
+        budget / 1e9
+    )))
 }
 
 /// Looks for a certificate P of (6.40) (or its analogue for (6.44)) for
@@ -105,7 +136,7 @@ impl<'a> FixedProblem<'a> {
             return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", mu)));
         }
         analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
-        check_lmi_order(certificate_order(lcs), 1)?;
+        check_certificate_size(lcs)?;
         let sys = scaled_system(lcs, extended);
         check_channel(&sys.b, &sys.d)?;
         let (l1s, l2s) = scaled_gains(lcs, &sys, gains, extended)?;
@@ -202,18 +233,41 @@ fn fixed_gain_lmi(blk: &Block, l1s: &DMatrix<f64>, l2s: &DMatrix<f64>, mu: f64, 
     let b_cl = &blk.b - l1s * &blk.j;
     let c_bar = &blk.c - l2s * &blk.gbar;
     let d_bar = &blk.d - l2s * &blk.j;
-    let (a_clt, b_clt) = (a_cl.transpose(), b_cl.transpose());
     let mut f = Lmi::new(&[nx, m]);
-    f.add_var(0, 0, 1.0, Some(&a_clt), p, Some(&a_cl));
+    add_congruence(&mut f, 0, &a_cl, p);
     f.add_var(0, 0, -(1.0 - mu), None, p, None);
-    f.add_var(1, 0, 1.0, Some(&b_clt), p, Some(&a_cl));
+    f.add_var(1, 0, 1.0, Some(&b_cl.transpose()), p, Some(&a_cl));
     f.add_const(1, 0, &(-c_bar));
-    f.add_var(1, 1, 1.0, Some(&b_clt), p, Some(&b_cl));
+    add_congruence(&mut f, 1, &b_cl, p);
     f.add_const(1, 1, &(-(&d_bar + d_bar.transpose())));
     // −tΛ', Λ' = diag(δI, D + Dᵀ)
     f.add_scalar_identity(0, t, -delta, nx);
     f.add_scalar(1, 1, t, &(-(&blk.d + blk.d.transpose())));
     f
+}
+
+/// Adds Lᵀ P L to the diagonal block `b`, one upper triangle per entry of
+/// P: with a dense L (Kalman gains fill A_cl) `Lmi::add_var` would write
+/// each of the k²N²/4 distinct coefficients four times (both orders of
+/// the symmetric P_ij and of the block's entries).
+fn add_congruence(f: &mut Lmi, b: usize, l: &DMatrix<f64>, p: &MatVar) {
+    let k = l.ncols();
+    let mut t = DMatrix::zeros(k, k);
+    for j in 0..p.rows {
+        for i in 0..=j {
+            // ∂(LᵀPL)/∂P_ij = l_iᵀ l_j + l_jᵀ l_i (l_i row i of L), halved
+            // on the diagonal; as an upper triangle with the strict part
+            // doubled, since a diagonal-block term counts by its symmetric part.
+            let w = if i == j { 1.0 } else { 2.0 };
+            for c in 0..k {
+                for r in 0..=c {
+                    let v = l[(i, r)] * l[(j, c)] + l[(j, r)] * l[(i, c)];
+                    t[(r, c)] = if r == c { 0.5 * w * v } else { w * v };
+                }
+            }
+            f.add_scalar(b, b, p.index(i, j), &t);
+        }
+    }
 }
 
 /// δI − P ⪯ 0.
@@ -244,7 +298,7 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
     let kd = impactobs_core::kalman::kalman_gains(lcs, kind, &opts.noise, opts.mu).map_err(DesignError::Invalid)?;
     // Too large a certificate LMI leaves the gains uncertified (with the
     // reason) instead of refusing gains that exist.
-    let fixed = match check_lmi_order(certificate_order(lcs), 1) {
+    let fixed = match check_certificate_size(lcs) {
         Ok(()) => certify_fixed_gains_with_progress(lcs, kind, &kd.gains, opts.mu, progress)?,
         Err(DesignError::Invalid(why) | DesignError::Solver(why)) => FixedGainCertificate::undetermined(Some(why)),
     };
@@ -323,8 +377,8 @@ mod tests {
         (c.solve(&cost, None).unwrap(), lay)
     }
 
-    /// Largest eigenvalue of the matrix with svec `v` over its largest |entry|.
-    fn rel_max_eig(v: &[f64]) -> f64 {
+    /// The symmetric matrix with clarabel's svec `v`.
+    fn unsvec(v: &[f64]) -> DMatrix<f64> {
         let k = ((((8 * v.len() + 1) as f64).sqrt() - 1.0) / 2.0).round() as usize;
         assert_eq!(k * (k + 1) / 2, v.len());
         let mut h = DMatrix::zeros(k, k);
@@ -337,7 +391,52 @@ mod tests {
                 i += 1;
             }
         }
+        h
+    }
+
+    /// Largest eigenvalue of the matrix with svec `v` over its largest |entry|.
+    fn rel_max_eig(v: &[f64]) -> f64 {
+        let h = unsvec(v);
         h.symmetric_eigenvalues().max() / h.amax().max(f64::MIN_POSITIVE)
+    }
+
+    /// Ψ(P_s) at t = 0, assembled sparsely in the scaled coordinates, is
+    /// the core's (6.40) matrix (`analysis::passivity_matrix` of
+    /// `analysis::error_dynamics`, physical coordinates, L1..L6) for
+    /// P = σ T P_s T, after the congruence of the lmi module docs:
+    /// H = σ·diag(T, σ⁻¹I) Ψ diag(T, σ⁻¹I) (σ = 1/Δt: xᵀPx = σ x_sᵀP_s x_s,
+    /// z_s = z and wᵀz = σ w̄ᵀz). Random P_s and gains.
+    #[test]
+    fn fixed_gain_lmi_is_the_passivity_matrix_of_the_core() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let dt = 1e-3;
+        for model in [Model::two_mass(None), positions_only(&Model::thesis_oscillator(), 1), random_model(&mut rng, 3)] {
+            let lcs = DiscreteLcs::new(&model, dt);
+            let (nx, p_out, m) = (lcs.states(), lcs.g.nrows(), lcs.b.ncols());
+            for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+                let mut rand_mat = |r: usize, c: usize, s: f64| DMatrix::from_fn(r, c, |_, _| s * rng.gen_range(-1.0..1.0));
+                let mut g = Gains { l1: rand_mat(nx, p_out, 50.0), l2: rand_mat(m, p_out, 2.0), ..Gains::default() };
+                if kind == ObserverKind::ExtendedPassivity {
+                    (g.l3, g.l4, g.l5, g.l6) = (rand_mat(nx, p_out, 50.0), rand_mat(m, p_out, 2.0), rand_mat(nx, p_out, 5.0), rand_mat(m, p_out, 0.5));
+                }
+                let f = FixedProblem::new(&lcs, kind, &g, 1e-3).unwrap();
+                let mut v = Vars::default();
+                let pv = v.symmetric(nx);
+                let t = v.scalar();
+                let x: Vec<f64> = (0..v.count).map(|i| if i == t { 0.0 } else { rng.gen_range(-1.0..1.0) }).collect();
+                let psi = unsvec(&fixed_gain_lmi(&f.blk, &f.l1s, &f.l2s, f.mu, f.delta, &pv, t).svec_at(&x));
+                let ps = pv.value(&x);
+                let p_phys = to_physical(&Gains { p: ps, mu: f.mu, ..Gains::default() }, nx / 2, dt).p;
+                let h = analysis::passivity_matrix(&analysis::error_dynamics(&lcs, kind, &g).unwrap(), &p_phys, f.mu);
+                let (tm, _) = state_scaling(nx / 2, dt);
+                let mut c = DMatrix::zeros(nx + m, nx + m);
+                c.view_mut((0, 0), (nx, nx)).copy_from(&tm);
+                c.view_mut((nx, nx), (m, m)).fill_diagonal(dt);
+                let want = &c * &psi * &c / dt;
+                let err = (&want - &h).amax() / h.amax();
+                assert!(err < 1e-9, "{} {kind}: relative difference {err:e}", model.name);
+            }
+        }
     }
 
     fn positions_only(model: &Model, k: usize) -> Model {

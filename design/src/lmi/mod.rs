@@ -8,7 +8,7 @@
 //! Then A_s = T A T⁻¹, B_s = σ T B = (M⁻¹W; M⁻¹W) + O(Δt), C_s = C T⁻¹,
 //! D_s = σ D = WᵀM⁻¹W, G_s = G T⁻¹ are all O(1). The matrices of (6.40)
 //! are related by the diagonal congruence
-//! H = σ⁻¹·diag(T, σ⁻¹I) H_s diag(T, σ⁻¹I), so gains map back to the
+//! H = σ·diag(T, σ⁻¹I) H_s diag(T, σ⁻¹I), so gains map back to the
 //! physical coordinates of (6.34)/(6.45) (x = (q, u), w = P_k) as
 //! P = σ T P_s T, L1,3,5 = T⁻¹ L_s, L2,4,6 = L_s, μ unchanged. (Reading
 //! the seed's "w by Δt w̄" as w = Δt w̄ instead changes only the factor σ
