@@ -498,7 +498,7 @@ mod tests {
                 let noise = NoiseLevels { sigma_y: 2e-6 * 10f64.powf(rng.gen_range(-1.0..1.0)), ..NoiseLevels::default() };
                 sets.push(("kalman", kalman_gains(&lcs, kind, &noise, 1e-5).unwrap().gains));
                 let opts = DesignOptions { objective: Objective::Feasibility, ..DesignOptions::default() };
-                let d = crate::design(&lcs, kind, &opts).unwrap();
+                let d = crate::lmi::design_passivity(&lcs, kind, &opts, None, true, &mut crate::lmi::Diagnostics::default()).unwrap();
                 if let Some(g) = d.gains.clone().filter(|_| d.feasible()) {
                     for s in [1.0, 0.0, rng.gen_range(0.2..3.0)] {
                         let scale = |l: &DMatrix<f64>| l * s;
