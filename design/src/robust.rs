@@ -39,11 +39,11 @@
 use crate::error::DesignError;
 use crate::limits::{check_channel, check_lmi_order};
 use crate::lmi::assembly::{Conic, Lmi, Progress, ProgressFn};
-use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, ScaledSystem};
+use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, unstack_gains, ScaledSystem};
 use crate::lmi::{design_passivity, Design, DesignOptions, Diagnostics, Layout, Objective, Outcome};
 use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
-use impactobs_core::observer::{Gains, ObserverKind};
+use impactobs_core::observer::ObserverKind;
 use nalgebra::DMatrix;
 
 /// Margins η of the robust LMI tried in turn, in units of
@@ -287,15 +287,7 @@ pub fn design_robust_with_progress(
         let basis = &data.sys.basis;
         let l1bar = chol.solve(&s) * basis;
         let l2bar = (r / lambda) * basis;
-        let mut scaled = Gains { p: ps / lambda, mu: opts.mu, ..Gains::default() };
-        if extended {
-            let split = |l: &DMatrix<f64>| [l.columns(0, p).into_owned(), l.columns(p, p).into_owned(), l.columns(2 * p, p).into_owned()];
-            [scaled.l1, scaled.l3, scaled.l5] = split(&l1bar);
-            [scaled.l2, scaled.l4, scaled.l6] = split(&l2bar);
-        } else {
-            scaled.l1 = l1bar;
-            scaled.l2 = l2bar;
-        }
+        let scaled = unstack_gains(l1bar, l2bar, p, extended, ps / lambda, opts.mu);
         let gains = to_physical(&scaled, n, lcs.dt);
         let gamma = g.max(0.0).sqrt() / nu / lcs.dt;
         let rho = lcs.dt / lambda;

@@ -566,8 +566,13 @@ fn no_import_cycle_in_any_crate() {
 
 /// Every .rs file under `dir`/src.
 fn src_files(dir: &Path) -> Vec<PathBuf> {
+    rust_files_under(&["src"], dir)
+}
+
+/// Every .rs file under the `subdirs` of `dir` that exist, sorted.
+fn rust_files_under(subdirs: &[&str], dir: &Path) -> Vec<PathBuf> {
     let mut all = Vec::new();
-    let mut stack = vec![dir.join("src")];
+    let mut stack: Vec<PathBuf> = subdirs.iter().map(|d| dir.join(d)).filter(|d| d.is_dir()).collect();
     while let Some(d) = stack.pop() {
         for e in std::fs::read_dir(&d).unwrap().flatten() {
             let p = e.path();
@@ -604,20 +609,7 @@ const MAX_LINES: usize = 700;
 /// Every .rs file of a crate's src/, tests/, benches/ and examples/ (what
 /// the length rule covers; the import rule reads the module trees of src/).
 fn rust_files(dir: &Path) -> Vec<PathBuf> {
-    let mut all = Vec::new();
-    let mut stack: Vec<PathBuf> = ["src", "tests", "benches", "examples"].iter().map(|d| dir.join(d)).filter(|d| d.is_dir()).collect();
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().map(|x| x == "rs").unwrap_or(false) {
-                all.push(p);
-            }
-        }
-    }
-    all.sort();
-    all
+    rust_files_under(&["src", "tests", "benches", "examples"], dir)
 }
 
 #[test]

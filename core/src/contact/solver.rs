@@ -129,12 +129,23 @@ impl ContactSolver {
     /// channels take part (m); `c`: friction bounds (nf). Allocates nothing;
     /// on error `lam_out` is unchanged.
     pub(crate) fn solve_channels(&mut self, v0: &[f64], active: &[bool], c: &[f64], lam_out: &mut [f64]) -> Result<(), StepError> {
-        let (m, nc) = (self.m, self.nc);
+        let nc = self.nc;
         if nc == 0 {
             return Ok(());
         }
         self.v0.copy_from_slice(&v0[..nc]);
-        if nc == 1 && m == 1 {
+        self.solve_from_v0(active, c)?;
+        lam_out[..nc].copy_from_slice(&self.lam[..nc]);
+        Ok(())
+    }
+
+    /// The contact impulses λ for the free channel velocities in `v0`
+    /// (into `lam`, guess updated): one frictionless constraint in closed
+    /// form, λ = max(0, −v/G); otherwise the active set from the guess,
+    /// then Lemke.
+    #[inline]
+    fn solve_from_v0(&mut self, active: &[bool], c: &[f64]) -> Result<(), StepError> {
+        if self.nc == 1 && self.m == 1 {
             let v = self.v0[0];
             let lam = if active[0] && v < 0.0 { -v * self.g_inv_diag[0] } else { 0.0 };
             self.guess[0] = if lam > 0.0 { CLOSED } else { OPEN };
@@ -142,7 +153,6 @@ impl ContactSolver {
         } else if !self.active_set(active, c) {
             self.lemke(active, c)?;
         }
-        lam_out[..nc].copy_from_slice(&self.lam[..nc]);
         Ok(())
     }
 
@@ -212,15 +222,7 @@ impl ContactSolver {
             }
             self.v0[cc] = if cc < m { s + b[cc] } else { s };
         }
-        if nc == 1 && m == 1 {
-            // One frictionless constraint: P = max(0, −r_free / G).
-            let v = self.v0[0];
-            let lam = if active[0] && v < 0.0 { -v * self.g_inv_diag[0] } else { 0.0 };
-            self.guess[0] = if lam > 0.0 { CLOSED } else { OPEN };
-            self.lam[0] = lam;
-        } else if !self.active_set(active, c) {
-            self.lemke(active, c)?;
-        }
+        self.solve_from_v0(active, c)?;
         // Only now write u, so that a failed solve leaves it untouched.
         u.copy_from_slice(u_free);
         let minv_j = &self.minv_j[..n * nc];

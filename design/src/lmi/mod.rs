@@ -64,7 +64,7 @@ use impactobs_core::analysis::{self, Certificate};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
 use nalgebra::DMatrix;
-use scaled::{scaled_system, to_physical};
+use scaled::{scaled_system, to_physical, unstack_gains};
 
 /// Per-step decay rate μ of (6.40) used by default. Small on purpose: a μ
 /// that is large per step makes the feasible cases of §6.5 infeasible as
@@ -491,15 +491,7 @@ pub fn design_passivity(
             last_reason = "the solver's P is not positive definite".into();
             continue;
         }
-        let mut scaled = Gains { p: ps, mu: opts.mu, ..Gains::default() };
-        if extended {
-            let split = |l: &DMatrix<f64>| [l.columns(0, p).into_owned(), l.columns(p, p).into_owned(), l.columns(2 * p, p).into_owned()];
-            [scaled.l1, scaled.l3, scaled.l5] = split(&l1bar);
-            [scaled.l2, scaled.l4, scaled.l6] = split(&l2bar);
-        } else {
-            scaled.l1 = l1bar;
-            scaled.l2 = l2bar;
-        }
+        let scaled = unstack_gains(l1bar, l2bar, p, extended, ps, opts.mu);
         let gains = to_physical(&scaled, n, lcs.dt);
         let cert = analysis::certify(lcs, kind, &gains);
         if cert.holds {

@@ -113,6 +113,23 @@ pub(crate) fn scaled_system(lcs: &DiscreteLcs, extended: bool) -> ScaledSystem {
     ScaledSystem { a, b, c, d, gbar: &basis * &gbar, j: &basis * &j, gbar_out: gbar, j_out: j, basis }
 }
 
+/// Scaled gains from the stacked L̄1 (N×q) and L̄2 (c×q) in the original
+/// outputs: the basic observer's L1, L2, or for the extended one the
+/// blocks of p columns L̄1 = (L1 L3 L5), L̄2 = (L2 L4 L6) of (6.42)–(6.45).
+pub(crate) fn unstack_gains(l1bar: DMatrix<f64>, l2bar: DMatrix<f64>, p_outputs: usize, extended: bool, p: DMatrix<f64>, mu: f64) -> Gains {
+    let mut g = Gains { p, mu, ..Gains::default() };
+    if extended {
+        let q = p_outputs;
+        let split = |l: &DMatrix<f64>| [l.columns(0, q).into_owned(), l.columns(q, q).into_owned(), l.columns(2 * q, q).into_owned()];
+        [g.l1, g.l3, g.l5] = split(&l1bar);
+        [g.l2, g.l4, g.l6] = split(&l2bar);
+    } else {
+        g.l1 = l1bar;
+        g.l2 = l2bar;
+    }
+    g
+}
+
 /// Scaled → physical coordinates (module docs): P = σ T P_s T with
 /// σ = 1/Δt, L1,3,5 = T⁻¹ L_s, L2,4,6 unchanged.
 pub fn to_physical(scaled: &Gains, n: usize, dt: f64) -> Gains {
