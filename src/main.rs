@@ -9,6 +9,7 @@ mod cmd_design;
 mod cmd_fmu;
 mod cmd_lcp;
 mod cmd_simulate;
+mod csv_pipeline;
 
 #[derive(Parser)]
 #[command(name = "impactobs", version, about = "State observers for mechanical systems with impacts")]
@@ -32,6 +33,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Before anything else: the pool's spinning threads would take a core.
+    impactobs_design::blas::single_threaded_blas();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(a) => cmd_simulate::run(a),
@@ -48,3 +51,4 @@ fn main() -> ExitCode {
         }
     }
 }
+

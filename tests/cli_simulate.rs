@@ -159,3 +159,42 @@ fn bad_model_files_fail_cleanly() {
         assert_clean_failure(&r, needle);
     }
 }
+
+/// OpenBLAS (linked for `design`) starts a pool whose threads spin on
+/// `sched_yield` for ~0.1 s at every process start; the CLI stops it first
+/// thing. Seen from /proc while a run writes its file: the only thread
+/// named like the process is the main thread (the CSV formatters are
+/// named `csv-format`).
+#[cfg(target_os = "linux")]
+#[test]
+fn no_blas_pool_thread_spins_beside_a_run() {
+    let dir = tmp("threads");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("long.csv");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_impactobs"))
+        .args(["simulate", "--dt", "1e-4", "--steps", "20000000", "--every", "1000", "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let tmp_file = dir.join(format!(".long.csv.tmp-{pid}"));
+    let started = std::time::Instant::now();
+    // The temporary file exists from just after start-up to the end.
+    while !tmp_file.exists() {
+        assert!(started.elapsed().as_secs() < 60, "the run did not start writing");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it was seen");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
+    let names: Vec<String> = tasks
+        .filter_map(|t| std::fs::read_to_string(t.unwrap().path().join("comm")).ok())
+        .map(|n| n.trim().to_string())
+        .collect();
+    let _ = child.kill();
+    let _ = child.wait();
+    let main_name = "impactobs";
+    assert_eq!(names.iter().filter(|n| *n == main_name).count(), 1, "threads of the run: {names:?}");
+    assert!(names.iter().all(|n| n == main_name || n == "csv-format"), "threads of the run: {names:?}");
+}

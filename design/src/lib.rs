@@ -17,6 +17,7 @@
 
 #![warn(missing_docs)]
 
+pub mod blas;
 pub mod defaults;
 mod error;
 mod fixed;

@@ -206,6 +206,8 @@ fn lcm_channel_ok(name: &str) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
+    // A spinning BLAS pool would compete with the node for a core.
+    impactobs_design::blas::single_threaded_blas();
     let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
     let res = if args.get(1).is_some_and(|a| a == "replay") {
         let rest = std::iter::once(args[0].clone()).chain(args[2..].iter().cloned());
