@@ -7,8 +7,8 @@
 //! Paoli–Schatzman, t_k + H/2 for Moreau. Without `--model` the embedded
 //! chapter-7 oscillator is used.
 //!
-//! Output: CSV (shortest round-trip text of every double, one large write
-//! buffer) or, for `--out X.npy`, a numpy v1.0 array of little-endian f8
+//! Output: CSV (shortest round-trip text of every double, formatted on the
+//! spare cores by [`crate::csv_pipeline`]) or, for `--out X.npy`, a numpy v1.0 array of little-endian f8
 //! in C order, shape (rows, columns), with the CSV's header line written
 //! to `X.npy.columns`. `--every N` keeps rows k = 0, N, 2N, ….
 //! Files are written to a temporary file beside `--out` and renamed into
@@ -21,6 +21,7 @@ use impactobs_core::moreau::Moreau;
 use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::model::num;
 use impactobs_core::Model;
+use crate::csv_pipeline::{default_formatters, CsvPipeline, CHUNK_ROWS};
 use impactobs_plot::{save_png, Panel, Series, Style};
 use nalgebra::DMatrix;
 use std::io::Write as _;
@@ -311,11 +312,8 @@ pub fn run(a: Args) -> Result<(), String> {
 /// The trajectory file being written: a temporary file beside the target,
 /// renamed over it by [`Output::finish`]; dropped unfinished, it is removed.
 ///
-/// CSV rows are collected in chunks of [`CHUNK_ROWS`] doubles and turned
-/// into text by [`FORMATTERS`] threads while the stepper goes on; a writer
-/// thread writes the chunks in order. Buffers are recycled, so a run
-/// allocates a handful of chunks whatever its length. `.npy` rows are
-/// plain bytes and written from the stepping thread.
+/// CSV text is made by [`CsvPipeline`] on the cores the stepping leaves
+/// free; `.npy` rows are plain bytes, written from the stepping thread.
 struct Output {
     /// None when writing straight to a device or FIFO.
     tmp: Option<PathBuf>,
@@ -329,140 +327,9 @@ struct Output {
 
 enum Sink {
     Npy { file: std::fs::File, buf: Vec<u8> },
-    Csv(CsvPipeline),
-}
-
-/// Rows per CSV chunk (about 1 MB of text for 7 columns).
-const CHUNK_ROWS: usize = 8192;
-/// Threads that format CSV chunks.
-const FORMATTERS: usize = 2;
-
-struct CsvPipeline {
-    chunk: Vec<f64>,
-    sent: usize,
-    to_formatters: Vec<std::sync::mpsc::SyncSender<Vec<f64>>>,
-    recycled: std::sync::mpsc::Receiver<Vec<f64>>,
-    threads: Vec<std::thread::JoinHandle<()>>,
-    writer: Option<std::thread::JoinHandle<Result<std::fs::File, std::io::Error>>>,
-}
-
-impl CsvPipeline {
-    fn start(mut file: std::fs::File, header: &str, columns: usize) -> Result<CsvPipeline, std::io::Error> {
-        use std::sync::mpsc::{channel, sync_channel};
-        file.write_all(header.as_bytes())?;
-        let (recycle_tx, recycled) = channel::<Vec<f64>>();
-        let mut to_formatters = Vec::new();
-        let mut from_formatters = Vec::new();
-        let mut byte_returns = Vec::new();
-        let mut threads = Vec::new();
-        for _ in 0..FORMATTERS {
-            let (tx, rx) = sync_channel::<Vec<f64>>(2);
-            let (text_tx, text_rx) = sync_channel::<Vec<u8>>(2);
-            let (back_tx, back_rx) = channel::<Vec<u8>>();
-            let recycle_tx = recycle_tx.clone();
-            threads.push(std::thread::spawn(move || {
-                let mut fmt = zmij::Buffer::new();
-                for values in rx {
-                    let mut text = back_rx.try_recv().unwrap_or_else(|_| Vec::with_capacity(values.len() * 25));
-                    text.clear();
-                    for row in values.chunks_exact(columns) {
-                        // 25 bytes per number: 24 at most from zmij, and a separator.
-                        text.reserve(25 * columns);
-                        for (i, &x) in row.iter().enumerate() {
-                            let sep = if i + 1 == columns { b'\n' } else { b',' };
-                            put_number(&mut text, fmt.format(x).as_bytes(), sep);
-                        }
-                    }
-                    let _ = recycle_tx.send(values);
-                    if text_tx.send(text).is_err() {
-                        return;
-                    }
-                }
-            }));
-            to_formatters.push(tx);
-            from_formatters.push(text_rx);
-            byte_returns.push(back_tx);
-        }
-        // Chunk k is formatted by thread k mod FORMATTERS; written in order.
-        let writer = std::thread::spawn(move || {
-            let mut k = 0;
-            while let Ok(text) = from_formatters[k % FORMATTERS].recv() {
-                file.write_all(&text)?;
-                let _ = byte_returns[k % FORMATTERS].send(text);
-                k += 1;
-            }
-            Ok(file)
-        });
-        Ok(CsvPipeline {
-            chunk: Vec::with_capacity(CHUNK_ROWS * columns),
-            sent: 0,
-            to_formatters,
-            recycled,
-            threads,
-            writer: Some(writer),
-        })
-    }
-
-    /// Hands the current chunk to its formatter; false if the pipeline has
-    /// stopped (a write failed).
-    fn send(&mut self) -> bool {
-        if self.chunk.is_empty() {
-            return true;
-        }
-        let cap = self.chunk.capacity();
-        let next = self.recycled.try_recv().unwrap_or_else(|_| Vec::with_capacity(cap));
-        let full = std::mem::replace(&mut self.chunk, next);
-        self.chunk.clear();
-        let ok = self.to_formatters[self.sent % FORMATTERS].send(full).is_ok();
-        self.sent += 1;
-        ok
-    }
-
-    /// Stops the threads and returns the file, or the first write error.
-    fn join(&mut self) -> Result<std::fs::File, std::io::Error> {
-        self.to_formatters.clear();
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
-        match self.writer.take().map(|w| w.join()) {
-            Some(Ok(r)) => r,
-            _ => Err(std::io::Error::other("the CSV writer thread stopped")),
-        }
-    }
-}
-
-/// Appends `s` (at most 24 bytes, one formatted double) and `sep` to
-/// `text`, which has room for 25 more bytes. Overlapping fixed-size
-/// copies instead of a memcpy call per number: the call was a sixth of
-/// the CSV time.
-#[inline(always)]
-fn put_number(text: &mut Vec<u8>, s: &[u8], sep: u8) {
-    let n = s.len();
-    assert!(n <= 24 && text.capacity() - text.len() >= 25);
-    let len = text.len();
-    // SAFETY: capacity for n + 1 bytes checked above; every byte in
-    // len..len+n+1 is written before set_len.
-    unsafe {
-        let dst = text.as_mut_ptr().add(len);
-        if n >= 8 {
-            let word = |a: usize| u64::from_ne_bytes(s[a..a + 8].try_into().unwrap());
-            if n > 16 {
-                std::ptr::write_unaligned(dst.add(8) as *mut u64, word(8));
-            }
-            std::ptr::write_unaligned(dst as *mut u64, word(0));
-            std::ptr::write_unaligned(dst.add(n - 8) as *mut u64, word(n - 8));
-        } else if n >= 4 {
-            let word = |a: usize| u32::from_ne_bytes(s[a..a + 4].try_into().unwrap());
-            std::ptr::write_unaligned(dst as *mut u32, word(0));
-            std::ptr::write_unaligned(dst.add(n - 4) as *mut u32, word(n - 4));
-        } else if n > 0 {
-            *dst = s[0];
-            *dst.add(n / 2) = s[n / 2];
-            *dst.add(n - 1) = s[n - 1];
-        }
-        *dst.add(n) = sep;
-        text.set_len(len + n + 1);
-    }
+    Csv(CsvPipeline<std::fs::File>),
+    /// After `finish`, or being dropped.
+    Closed,
 }
 
 impl Output {
@@ -495,7 +362,7 @@ impl Output {
             buf.extend_from_slice(&npy_header(rows, columns));
             Sink::Npy { file, buf }
         } else {
-            match CsvPipeline::start(file, header, columns) {
+            match CsvPipeline::start(file, header, columns, CHUNK_ROWS, default_formatters()) {
                 Ok(p) => Sink::Csv(p),
                 Err(e) => {
                     if let Some(tmp) = &tmp {
@@ -522,13 +389,8 @@ impl Output {
                     buf.clear();
                 }
             }
-            Sink::Csv(p) => {
-                p.chunk.extend_from_slice(row);
-                if p.chunk.len() >= CHUNK_ROWS * self.columns && !p.send() {
-                    let e = p.join().err().map(|e| e.to_string()).unwrap_or_else(|| "writer stopped".into());
-                    return Err(format!("cannot write {}: {}", self.target.display(), e));
-                }
-            }
+            Sink::Csv(p) => p.row(row).map_err(|e| format!("cannot write {}: {}", self.target.display(), e))?,
+            Sink::Closed => return Err(format!("cannot write {}: already closed", self.target.display())),
         }
         Ok(())
     }
@@ -536,12 +398,10 @@ impl Output {
     /// Writes the rest and renames the temporaries into place.
     fn finish(mut self) -> Result<(), String> {
         let cannot = |e: std::io::Error| format!("cannot write {}: {}", self.target.display(), e);
-        match &mut self.sink {
-            Sink::Npy { file, buf } => file.write_all(buf).map_err(cannot)?,
-            Sink::Csv(p) => {
-                p.send();
-                p.join().map_err(cannot)?;
-            }
+        match std::mem::replace(&mut self.sink, Sink::Closed) {
+            Sink::Npy { mut file, buf } => file.write_all(&buf).map_err(cannot)?,
+            Sink::Csv(p) => drop(p.finish().map_err(cannot)?),
+            Sink::Closed => return Err(cannot(std::io::Error::other("already closed"))),
         }
         if let Some((tmp, path)) = &self.columns_file {
             std::fs::rename(tmp, path).map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
@@ -556,11 +416,8 @@ impl Output {
 
 impl Drop for Output {
     fn drop(&mut self) {
-        if let Sink::Csv(p) = &mut self.sink {
-            if p.writer.is_some() {
-                let _ = p.join();
-            }
-        }
+        // Stops the CSV threads before their file is removed.
+        self.sink = Sink::Closed;
         if !self.finished {
             if let Some(tmp) = &self.tmp {
                 let _ = std::fs::remove_file(tmp);

@@ -30,7 +30,9 @@ fn read_csv(path: &PathBuf) -> (String, Vec<Vec<f64>>) {
 }
 
 const DT: f64 = 1e-3;
-const STEPS: usize = 3000;
+/// Several of the CLI's 8192-row CSV chunks, so that chunks formatted on
+/// different threads must come out in order.
+const STEPS: usize = 30_000;
 const X0: [f64; 4] = [1.88e-3, -4.19e-3, 0.26, 0.87];
 
 /// Rows t_k, q, u, g, p of the library run that the CLI call below makes.
@@ -75,7 +77,7 @@ fn bits(rows: &[Vec<f64>]) -> Vec<Vec<u64>> {
 
 fn cli_args<'a>(scheme: &'a str, out: &'a str) -> Vec<&'a str> {
     vec![
-        "--scheme", scheme, "--dt", "1e-3", "--steps", "3000", "--x0", "1.88e-3,-4.19e-3,0.26,0.87", "--force-sine", "20,8.5",
+        "--scheme", scheme, "--dt", "1e-3", "--steps", "30000", "--x0", "1.88e-3,-4.19e-3,0.26,0.87", "--force-sine", "20,8.5",
         "--force-const", "0.5", "--out", out,
     ]
 }
