@@ -5,9 +5,15 @@
 //! can be chosen. IMPACTOBS_BIN=path times another build of the CLI (e.g.
 //! an older one, for a before/after; it runs the cases it supports).
 //!
+//! Before each timed run the output is removed and `sync` waits for the
+//! previous file's writeback, so that every run writes a new file on an
+//! idle disk. `csv_overwrite` keeps the previous file: replacing it costs
+//! ext4 a flush of the new file's blocks in `rename` (auto_da_alloc, which
+//! spares a zero-length file after a crash), 0.08 s for 127 MB here.
+//!
 //! cargo bench -p impactobs --bench simulate_output
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
@@ -20,7 +26,13 @@ fn bench(c: &mut Criterion) {
     std::fs::create_dir_all(&dir).unwrap();
     let mut g = c.benchmark_group("simulate_1e6_steps");
     g.sample_size(10).measurement_time(Duration::from_secs(20)).warm_up_time(Duration::from_secs(2));
-    for (name, file, extra) in [("csv", "run.csv", &[][..]), ("npy", "run.npy", &[][..]), ("csv_every_10", "every.csv", &["--every", "10"][..])] {
+    let cases = [
+        ("csv", "run.csv", &[][..], true),
+        ("npy", "run.npy", &[][..], true),
+        ("csv_every_10", "every.csv", &["--every", "10"][..], true),
+        ("csv_overwrite", "over.csv", &[][..], false),
+    ];
+    for (name, file, extra, fresh) in cases {
         let out = dir.join(file);
         let run = || {
             let o = Command::new(&bin)
@@ -37,7 +49,13 @@ fn bench(c: &mut Criterion) {
             eprintln!("{}: `{}` not supported by {}, skipped", name, extra.join(" "), bin.display());
             continue;
         }
-        g.bench_function(name, |b| b.iter(|| assert!(run())));
+        let setup = || {
+            if fresh {
+                let _ = std::fs::remove_file(&out);
+                let _ = Command::new("sync").status();
+            }
+        };
+        g.bench_function(name, |b| b.iter_batched(setup, |_| assert!(run()), BatchSize::PerIteration));
     }
     g.finish();
 }
