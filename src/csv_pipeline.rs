@@ -33,6 +33,9 @@ pub struct CsvPipeline<W: Write + Send + 'static> {
     chunk_rows: usize,
     chunk: Vec<f64>,
     sent: u64,
+    /// Chunks the queue may hold: by the threads actually started, so that
+    /// nothing is queued when none are.
+    queue_len: usize,
     fmt: zmij::Buffer,
     shared: Arc<Shared<W>>,
     threads: Vec<JoinHandle<()>>,
@@ -41,11 +44,12 @@ pub struct CsvPipeline<W: Write + Send + 'static> {
 
 struct Shared<W> {
     columns: usize,
-    queue_len: usize,
     work: Mutex<Work>,
     work_ready: Condvar,
     out: Mutex<Out<W>>,
     written: Condvar,
+    /// Text buffers to reuse (apart from `out`, which is held while writing).
+    spare_text: Mutex<Vec<Vec<u8>>>,
 }
 
 struct Work {
@@ -61,7 +65,6 @@ struct Out<W> {
     next: u64,
     pending: BTreeMap<u64, Vec<u8>>,
     error: Option<io::Error>,
-    spare: Vec<Vec<u8>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -83,11 +86,11 @@ impl<W: Write + Send + 'static> CsvPipeline<W> {
         sink.write_all(header.as_bytes())?;
         let shared = Arc::new(Shared {
             columns,
-            queue_len: QUEUE_PER_FORMATTER * formatters,
             work: Mutex::new(Work { queue: VecDeque::new(), closed: false, spare: Vec::new() }),
             work_ready: Condvar::new(),
-            out: Mutex::new(Out { sink: Some(sink), next: 0, pending: BTreeMap::new(), error: None, spare: Vec::new() }),
+            out: Mutex::new(Out { sink: Some(sink), next: 0, pending: BTreeMap::new(), error: None }),
             written: Condvar::new(),
+            spare_text: Mutex::new(Vec::new()),
         });
         let mut threads = Vec::with_capacity(formatters);
         for _ in 0..formatters {
@@ -104,6 +107,7 @@ impl<W: Write + Send + 'static> CsvPipeline<W> {
             chunk_rows,
             chunk: Vec::with_capacity(chunk_rows * columns),
             sent: 0,
+            queue_len: QUEUE_PER_FORMATTER * threads.len(),
             fmt: zmij::Buffer::new(),
             shared,
             threads,
@@ -131,7 +135,7 @@ impl<W: Write + Send + 'static> CsvPipeline<W> {
         self.sent += 1;
         {
             let mut work = lock(&self.shared.work);
-            if work.queue.len() < self.shared.queue_len {
+            if work.queue.len() < self.queue_len {
                 let next = work.spare.pop().unwrap_or_else(|| Vec::with_capacity(self.chunk.capacity()));
                 work.queue.push_back((seq, std::mem::replace(&mut self.chunk, next)));
                 drop(work);
@@ -252,7 +256,7 @@ impl<W: Write> Shared<W> {
 
     /// The CSV lines of `values` (whole rows of `columns`).
     fn format(&self, fmt: &mut zmij::Buffer, values: &[f64]) -> Vec<u8> {
-        let mut text = lock(&self.out).spare.pop().unwrap_or_else(|| Vec::with_capacity(values.len() * 25));
+        let mut text = lock(&self.spare_text).pop().unwrap_or_else(|| Vec::with_capacity(values.len() * 25));
         text.clear();
         for row in values.chunks_exact(self.columns) {
             // 25 bytes per number: 24 at most from zmij, and a separator.
@@ -272,7 +276,7 @@ impl<W: Write> Shared<W> {
         let mut out = lock(&self.out);
         let out = &mut *out;
         if out.error.is_some() || out.sink.is_none() {
-            out.spare.push(text);
+            lock(&self.spare_text).push(text);
         } else if seq != out.next {
             out.pending.insert(seq, text);
         } else {
@@ -280,7 +284,7 @@ impl<W: Write> Shared<W> {
             loop {
                 let r = out.sink.as_mut().map_or(Ok(()), |s| s.write_all(&text));
                 text.clear();
-                out.spare.push(text);
+                lock(&self.spare_text).push(text);
                 out.next += 1;
                 if let Err(e) = r {
                     out.error = Some(e);

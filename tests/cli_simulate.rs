@@ -172,7 +172,7 @@ fn no_blas_pool_thread_spins_beside_a_run() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("long.csv");
     let mut child = Command::new(env!("CARGO_BIN_EXE_impactobs"))
-        .args(["simulate", "--dt", "1e-4", "--steps", "20000000", "--every", "1000", "--out"])
+        .args(["simulate", "--dt", "1e-4", "--steps", "200000000", "--every", "100000", "--out"])
         .arg(&out)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
@@ -187,14 +187,25 @@ fn no_blas_pool_thread_spins_beside_a_run() {
         assert!(child.try_wait().unwrap().is_none(), "the run ended before it was seen");
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
-    let names: Vec<String> = tasks
-        .filter_map(|t| std::fs::read_to_string(t.unwrap().path().join("comm")).ok())
-        .map(|n| n.trim().to_string())
-        .collect();
+    // A formatter thread names itself just after it starts: poll until
+    // the names settle (a pool thread would keep the process's name).
+    let main_name = "impactobs";
+    let settled = |names: &[String]| {
+        names.iter().filter(|n| *n == main_name).count() == 1 && names.iter().all(|n| n == main_name || n == "csv-format")
+    };
+    let mut names = Vec::new();
+    for _ in 0..100 {
+        names = std::fs::read_dir(format!("/proc/{pid}/task"))
+            .unwrap()
+            .filter_map(|t| std::fs::read_to_string(t.unwrap().path().join("comm")).ok())
+            .map(|n| n.trim().to_string())
+            .collect();
+        if settled(&names) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
     let _ = child.kill();
     let _ = child.wait();
-    let main_name = "impactobs";
-    assert_eq!(names.iter().filter(|n| *n == main_name).count(), 1, "threads of the run: {names:?}");
-    assert!(names.iter().all(|n| n == main_name || n == "csv-format"), "threads of the run: {names:?}");
+    assert!(settled(&names), "threads of the run after 1 s: {names:?}");
 }
