@@ -4,6 +4,7 @@
 
 use impactobs_design as design;
 use impactobs_core::observer::ObserverKind;
+use impactobs_core::model::MassLine;
 use impactobs_core::Model;
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -59,42 +60,12 @@ fn badly_scaled_models_are_refused() {
     }
 }
 
-/// TOML of n masses with a stop each and y = q; `coupling` > 0 links
-/// neighbours by springs (a chain), 0 leaves them uncoupled.
-fn n_dof_toml(n: usize, coupling: f64) -> String {
-    n_dof_toml_with_stops(n, coupling, n)
-}
-
-/// As [`n_dof_toml`], with stops on the last `stops` masses only.
-fn n_dof_toml_with_stops(n: usize, coupling: f64, stops: usize) -> String {
-    let mat = |f: &dyn Fn(usize, usize) -> f64, r: usize, c: usize| {
-        let rows: Vec<String> = (0..r).map(|i| format!("[{}]", (0..c).map(|j| format!("{:?}", f(i, j))).collect::<Vec<_>>().join(", "))).collect();
-        format!("[{}]", rows.join(", "))
-    };
-    let eye = |d: f64| move |i: usize, j: usize| if i == j { d } else { 0.0 };
-    let k = move |i: usize, j: usize| {
-        if i == j {
-            1500.0 + 2.0 * coupling
-        } else if i.abs_diff(j) == 1 {
-            -coupling
-        } else {
-            0.0
-        }
-    };
-    let mut s = format!("name = \"{}-dof\"\n[system]\nmass = {}\ndamping = {}\nstiffness = {}\nforce_input = {}\n", n, mat(&eye(1.0), n, n), mat(&eye(0.5), n, n), mat(&k, n, n), mat(&|i, _| if i == 0 { 1.0 } else { 0.0 }, n, 1));
-    for i in n - stops..n {
-        let w: Vec<&str> = (0..n).map(|j| if j == i { "-1.0" } else { "0.0" }).collect();
-        s += &format!("[[constraint]]\nw = [{}]\noffset = 0.0\nrestitution = 0.8\n", w.join(", "));
-    }
-    s += &format!("[measurement]\noutput = {}\n", mat(&|i, j| if i == j { 1.0 } else { 0.0 }, n, 2 * n));
-    s
-}
 
 /// Issue 10 item 3: a 50-DOF diagonal model with y = q (main: 1.7 GB and
 /// more, abort) is designed and certified through the exact split.
 #[test]
 fn fifty_dof_diagonal_model_is_designed() {
-    let p = scratch("diag50.toml", &n_dof_toml(50, 0.0));
+    let p = scratch("diag50.toml", &Model::uncoupled(50).to_toml_string());
     let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{err}");
@@ -109,7 +80,7 @@ fn fifty_dof_diagonal_model_is_designed() {
 /// null); coupled: refused up front with the size limit, exit 2.
 #[test]
 fn two_hundred_dof_is_answered_or_refused_up_front() {
-    let p = scratch("diag200.toml", &n_dof_toml(200, 0.0));
+    let p = scratch("diag200.toml", &Model::uncoupled(200).to_toml_string());
     let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{err}");
@@ -117,7 +88,7 @@ fn two_hundred_dof_is_answered_or_refused_up_front() {
     assert_eq!(doc["certified"], true, "{doc}");
     assert!(doc["observability"].is_null() && err.contains("observability analysis skipped"), "{err}");
 
-    let p = scratch("chain200.toml", &n_dof_toml(200, 100.0));
+    let p = scratch("chain200.toml", &MassLine { link_stiffness: 100.0, ..MassLine::uncoupled(200) }.model("coupled-200").to_toml_string());
     let out = run(&["--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
@@ -136,7 +107,7 @@ fn progress_lines(err: &str) -> Vec<&str> {
 /// with one stop (LMI order 21, a few dozen interior-point iterations).
 #[test]
 fn long_designs_report_progress_on_stderr() {
-    let p = scratch("chain5.toml", &n_dof_toml_with_stops(5, 1500.0, 1));
+    let p = scratch("chain5.toml", &Model::chain(5).to_toml_string());
     let args = ["design", "--model", p.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"];
     let t0 = std::time::Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_impactobs")).args(args).env("IMPACTOBS_PROGRESS_INTERVAL_MS", "5").output().unwrap();
@@ -150,7 +121,7 @@ fn long_designs_report_progress_on_stderr() {
     assert!(lines.iter().all(|l| l.contains("block 1/1 (LMI order 21") && l.contains("iteration")), "{err}");
     assert!(lines.len() as f64 <= ms / 5.0 + 1.0, "{} lines in {ms:.0} ms", lines.len());
     // With the default interval a design of a few milliseconds says nothing.
-    let quick = scratch("chain2.toml", &n_dof_toml_with_stops(2, 1500.0, 1));
+    let quick = scratch("chain2.toml", &Model::chain(2).to_toml_string());
     let out = run(&["--model", quick.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-3", "--json"]);
     assert_eq!(out.status.code(), Some(0));
     assert!(progress_lines(&String::from_utf8_lossy(&out.stderr)).is_empty());

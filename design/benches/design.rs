@@ -21,11 +21,10 @@
 //! DIR/<name>.toml (to time `impactobs design` on it).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use impactobs_core::model::Constraint;
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use impactobs_design::{self as design, DesignOptions, Objective};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use std::time::{Duration, Instant};
 
 const SERIES: [usize; 6] = [2, 5, 10, 15, 20, 30];
@@ -33,59 +32,17 @@ const SERIES: [usize; 6] = [2, 5, 10, 15, 20, 30];
 /// Chains designed with the Kalman objective.
 const KALMAN_SERIES: [usize; 6] = [2, 5, 10, 15, 20, 30];
 
-/// n uncoupled masses (m_i = 1 + 0.1 i, k_i = 1000 + 250 i, d = 0.5), a
-/// stop on each, y = q.
-fn diagonal(n: usize) -> Model {
-    let mut m = Model::two_mass(None);
-    m.name = format!("diagonal-{}", n);
-    m.mass = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 + 0.1 * i as f64 } else { 0.0 });
-    m.stiffness = DMatrix::from_fn(n, n, |i, j| if i == j { 1000.0 + 250.0 * i as f64 } else { 0.0 });
-    m.damping = DMatrix::from_fn(n, n, |i, j| if i == j { 0.5 } else { 0.0 });
-    m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
-    let c = m.constraints[0].clone();
-    m.constraints = (0..n).map(|i| Constraint { w: DVector::from_fn(n, |k, _| if k == i { -1.0 } else { 0.0 }), ..c.clone() }).collect();
-    m.output = DMatrix::from_fn(n, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
-    m.validate().expect("valid model");
-    m
-}
 
-/// The §6.5 two-mass oscillator extended to a chain of n unit masses
-/// (springs 1500 N/m, dampers 0.5 N s/m between neighbours and to the
-/// wall), a stop on the last mass, y = q.
-fn chain(n: usize) -> Model {
-    let mut m = Model::two_mass(None);
-    m.name = format!("chain-{}", n);
-    let tri = |k: f64| {
-        DMatrix::from_fn(n, n, |i, j| {
-            if i == j {
-                if i + 1 == n { k } else { 2.0 * k }
-            } else if i.abs_diff(j) == 1 {
-                -k
-            } else {
-                0.0
-            }
-        })
-    };
-    m.mass = DMatrix::identity(n, n);
-    m.stiffness = tri(1500.0);
-    m.damping = tri(0.5);
-    m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
-    let c = m.constraints[0].clone();
-    m.constraints = vec![Constraint { w: DVector::from_fn(n, |k, _| if k + 1 == n { -1.0 } else { 0.0 }), ..c }];
-    m.output = DMatrix::from_fn(n, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
-    m.validate().expect("valid model");
-    m
-}
 
 fn models() -> Vec<(String, Model, bool)> {
     let mut v = Vec::new();
     for n in SERIES {
-        v.push((format!("diagonal/{}", n), diagonal(n), true));
-        v.push((format!("diagonal_undivided/{}", n), diagonal(n), false));
-        v.push((format!("chain/{}", n), chain(n), true));
+        v.push((format!("diagonal/{}", n), Model::uncoupled(n), true));
+        v.push((format!("diagonal_undivided/{}", n), Model::uncoupled(n), false));
+        v.push((format!("chain/{}", n), Model::chain(n), true));
     }
     for n in KALMAN_SERIES {
-        v.push((format!("kalman_chain/{}", n), chain(n), true));
+        v.push((format!("kalman_chain/{}", n), Model::chain(n), true));
     }
     v
 }

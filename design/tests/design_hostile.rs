@@ -3,7 +3,7 @@
 //! would work, or with a certified result — never a panic or a hang.
 
 use impactobs_design::{self as design, DesignError, DesignOptions, Objective, Outcome};
-use impactobs_core::model::Constraint;
+use impactobs_core::model::MassLine;
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::{DMatrix, DVector};
@@ -76,21 +76,6 @@ fn badly_scaled_models_are_refused() {
     }
 }
 
-/// n uncoupled masses, a stop on each, y = q (the model of issue 10
-/// item 3 and of the README's design-scaling table).
-fn diagonal(n: usize) -> Model {
-    let mut m = Model::two_mass(None);
-    m.mass = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 + 0.01 * i as f64 } else { 0.0 });
-    m.stiffness = DMatrix::from_fn(n, n, |i, j| if i == j { 1500.0 + 10.0 * i as f64 } else { 0.0 });
-    m.damping = DMatrix::from_fn(n, n, |i, j| if i == j { 0.5 } else { 0.0 });
-    m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
-    let c = m.constraints[0].clone();
-    m.constraints = (0..n).map(|i| Constraint { w: DVector::from_fn(n, |k, _| if k == i { -1.0 } else { 0.0 }), ..c.clone() }).collect();
-    m.friction.clear();
-    m.output = DMatrix::from_fn(n, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
-    m.validate().expect("diagonal model is valid");
-    m
-}
 
 /// Item 3: the 50-DOF diagonal model with y = q (main allocated 1.7 GB
 /// and more, then aborted) splits into 50 exact blocks and is designed;
@@ -98,7 +83,7 @@ fn diagonal(n: usize) -> Model {
 /// 100-state system.
 #[test]
 fn fifty_dof_diagonal_model_is_designed() {
-    let lcs = DiscreteLcs::new(&diagonal(50), 1e-3);
+    let lcs = DiscreteLcs::new(&Model::uncoupled(50), 1e-3);
     for kind in KINDS {
         let d = design::design(&lcs, kind, &DesignOptions::default()).unwrap();
         assert_eq!(d.outcome, Outcome::Feasible, "{kind:?}: {:?}", d.note);
@@ -111,20 +96,13 @@ fn fifty_dof_diagonal_model_is_designed() {
 /// refused before the SDP is built, naming the limit and the split.
 #[test]
 fn two_hundred_dof_two_hundred_constraints_answered_or_refused_up_front() {
-    let model = diagonal(200);
+    let model = Model::uncoupled(200);
     let lcs = DiscreteLcs::new(&model, 1e-3);
     let d = design::design(&lcs, ObserverKind::Passivity, &DesignOptions::default()).unwrap();
     assert_eq!(d.outcome, Outcome::Feasible, "{:?}", d.note);
     assert!(d.certified());
 
-    let mut chain = model.clone();
-    for i in 0..199 {
-        chain.stiffness[(i, i + 1)] = -100.0;
-        chain.stiffness[(i + 1, i)] = -100.0;
-        chain.stiffness[(i, i)] += 100.0;
-        chain.stiffness[(i + 1, i + 1)] += 100.0;
-    }
-    chain.validate().unwrap();
+    let chain = MassLine { link_stiffness: 100.0, ..MassLine::uncoupled(200) }.model("coupled-200");
     let lcs = DiscreteLcs::new(&chain, 1e-3);
     for kind in KINDS {
         let msg = refusal(&lcs, kind);
@@ -139,22 +117,13 @@ fn two_hundred_dof_two_hundred_constraints_answered_or_refused_up_front() {
 /// objective returns its gains uncertified, saying why.
 #[test]
 fn size_limit_is_checked_before_the_sdp_is_built() {
-    let chain = |n: usize| {
-        let mut m = diagonal(n);
-        m.constraints.truncate(1);
-        for i in 0..n - 1 {
-            m.stiffness[(i, i + 1)] = -100.0;
-            m.stiffness[(i + 1, i)] = -100.0;
-        }
-        m.validate().unwrap();
-        m
-    };
+    let chain = |n: usize| MassLine { link_stiffness: 100.0, stops: vec![0], ..MassLine::uncoupled(n) }.model("coupled");
     // Order 2·2n + 1: n = 32 gives 129 > 125.
     let n = design::MAX_LMI_DIM / 4 + 1;
     let over = DiscreteLcs::new(&chain(n), 1e-3);
     let msg = refusal(&over, ObserverKind::Passivity);
     assert!(msg.contains(&format!("order {} (1 block)", 4 * n + 1)), "{msg}");
-    let lcs = DiscreteLcs::new(&diagonal(50), 1e-3);
+    let lcs = DiscreteLcs::new(&Model::uncoupled(50), 1e-3);
     let robust = DesignOptions { objective: Objective::Robust, ..DesignOptions::default() };
     match design::design(&lcs, ObserverKind::Passivity, &robust) {
         Err(DesignError::Invalid(msg)) => assert!(msg.contains("too large") && msg.contains("undivided"), "{msg}"),
@@ -202,7 +171,7 @@ fn progress_reports_every_block_and_iteration() {
     let seen: Arc<Mutex<Vec<design::Progress>>> = Arc::default();
     let sink = seen.clone();
     let f: design::ProgressFn = Arc::new(move |p: &design::Progress| sink.lock().unwrap().push(p.clone()));
-    let lcs = DiscreteLcs::new(&diagonal(3), 1e-3);
+    let lcs = DiscreteLcs::new(&Model::uncoupled(3), 1e-3);
     let d = design::design_with_progress(&lcs, ObserverKind::Passivity, &DesignOptions::default(), Some(f)).unwrap();
     assert_eq!(d.outcome, Outcome::Feasible);
     let seen = seen.lock().unwrap();

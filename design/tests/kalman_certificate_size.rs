@@ -3,29 +3,11 @@
 //! memory is bounded separately (design/src/fixed.rs). Beyond the bound
 //! the gains come back uncertified, saying why, before any SDP is built.
 
-use impactobs_core::model::Constraint;
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use impactobs_design::{self as design, DesignOptions, Objective};
-use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
 
-/// The chain of the design benchmark: n unit masses, springs 1500 N/m and
-/// dampers 0.5 N s/m between neighbours and to the wall, a stop on the
-/// last mass, y = q.
-fn chain(n: usize) -> Model {
-    let mut m = Model::two_mass(None);
-    let tri = |k: f64| DMatrix::from_fn(n, n, |i, j| if i == j { if i + 1 == n { k } else { 2.0 * k } } else if i.abs_diff(j) == 1 { -k } else { 0.0 });
-    m.mass = DMatrix::identity(n, n);
-    m.stiffness = tri(1500.0);
-    m.damping = tri(0.5);
-    m.force_input = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
-    let c = m.constraints[0].clone();
-    m.constraints = vec![Constraint { w: DVector::from_fn(n, |k, _| if k + 1 == n { -1.0 } else { 0.0 }), ..c }];
-    m.output = DMatrix::from_fn(n, 2 * n, |i, j| if i == j { 1.0 } else { 0.0 });
-    m.validate().expect("valid model");
-    m
-}
 
 /// A 42-DOF chain: certificate order 85 is within MAX_LMI_DIM, but its
 /// dense KKT system would need more than the design LMI's budget. The
@@ -33,7 +15,7 @@ fn chain(n: usize) -> Model {
 /// `certify_fixed_gains` refuses the same size with the same message.
 #[test]
 fn kalman_certificate_beyond_the_memory_budget_is_skipped_up_front() {
-    let lcs = DiscreteLcs::new(&chain(42), 1e-3);
+    let lcs = DiscreteLcs::new(&Model::chain(42), 1e-3);
     assert!(lcs.states() + lcs.b.ncols() <= design::MAX_LMI_DIM);
     let opts = DesignOptions { objective: Objective::Kalman, ..DesignOptions::default() };
     let t0 = Instant::now();

@@ -3,6 +3,7 @@
 //! measurement matrix G of (6.14d). Read from the TOML model file of
 //! DESIGN.md and validated once, so that every later stage can trust it.
 
+mod chain;
 mod read;
 #[cfg(test)]
 mod tests;
@@ -10,6 +11,7 @@ mod types;
 mod validate;
 mod write;
 
+pub use chain::MassLine;
 pub use read::read_text_file;
 pub use types::{
     num, Constraint, FrictionContact, Model, ModelError, DIRECTION_RANGE, MASS_MAX_CONDITION, MODEL_FILE_MAX_BYTES,
