@@ -4,7 +4,7 @@
 //! performance measures; the CLI, FMU and LCM crates are adapters over it.
 //! The LMI gain synthesis lives in `impactobs-design`.
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod gains;
 mod linalg;

@@ -15,7 +15,7 @@
 //! `limits` (what is refused up front), `error`. [`design`] dispatches on
 //! the objective.
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod blas;
 pub mod defaults;

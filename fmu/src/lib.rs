@@ -13,7 +13,7 @@
 //! See fmu/README.md for the state machine, the internal step rules, the
 //! timing of outputs relative to inputs and the logging categories.
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 #![allow(non_snake_case, non_upper_case_globals, clippy::missing_safety_doc, clippy::not_unsafe_ptr_arg_deref)]
 
 mod boundary;

@@ -5,7 +5,7 @@
 //! ([`node`]) shared by the live node and the offline replay ([`replay`],
 //! over the damage-tolerant log reader and writer of [`logfile`]).
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 /// liblcm's C API as bindgen writes it from lcm/lcm.h (the names and
 /// meanings are liblcm's).

@@ -3,7 +3,7 @@
 //! gains file and (feature `bundle`) writing the .fmu archives. The FMU
 //! binary uses the same layout, so both sides agree by construction.
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod gain_fields;
 pub mod gains;

@@ -3,7 +3,7 @@
 //! (Debian `fonts-dejavu-core`), so no font is vendored; without it the
 //! figure is still drawn, only without text.
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 use plotters::prelude::*;
 use std::path::Path;

@@ -13,7 +13,7 @@
 //! constants. Nested struct members and enums are rejected with a clear
 //! message.
 
-#![warn(missing_docs)]
+#![deny(missing_docs)]
 
 pub mod emit;
 pub mod fingerprint;
