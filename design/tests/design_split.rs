@@ -73,8 +73,11 @@ fn split_design_matches_undivided() {
         assert_eq!((da.blocks, db.blocks), (2, 1), "{kind:?}: the two copies are two groups");
         assert_eq!(a.outcome, Outcome::Feasible, "{kind:?} split: {:?}", a.note);
         assert_eq!(b.outcome, Outcome::Feasible, "{kind:?} undivided: {:?}", b.note);
-        // t* is capped at −PHASE1_CAP in both when the margin is large;
-        // agreement to the solver's tolerance either way.
+        // Here t* is at the cap −PHASE1_CAP in both, so this only checks
+        // that neither run stopped short; the phase-2 optimum below is the
+        // real comparison. (Below the cap, with μ → 1, the solves are only
+        // AlmostSolved: at μ = 0.9997 t* is −0.00630 split / −0.00642
+        // undivided, agreeing to the solver's reduced accuracy.)
         assert!((a.margin_t - b.margin_t).abs() <= 1e-6 * b.margin_t.abs().max(1e-3), "{kind:?}: t* {} vs {}", a.margin_t, b.margin_t);
         let (ga, gb) = (da.phase2_objective, db.phase2_objective);
         assert!(gb > 0.0 && (ga - gb).abs() <= 1e-4 * gb, "{kind:?}: phase-2 optimum {ga} vs {gb}");
