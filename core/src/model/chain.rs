@@ -1,7 +1,7 @@
 //! n-degree-of-freedom spring–mass lines: the models that the design
 //! scaling tests, benchmarks and the README's n-DOF table are run on.
 
-use super::{Constraint, Model};
+use super::types::{Constraint, Model};
 use nalgebra::{DMatrix, DVector};
 
 /// n masses on a line. Mass i is tied to the wall by a spring and a
