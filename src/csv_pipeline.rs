@@ -29,8 +29,8 @@ const MAX_FORMATTERS: usize = 3;
 
 /// Writes rows of `columns` doubles as CSV lines to a `W`.
 pub struct CsvPipeline<W: Write + Send + 'static> {
-    columns: usize,
-    chunk_rows: usize,
+    /// Values in a full chunk (rows × columns).
+    chunk_len: usize,
     chunk: Vec<f64>,
     sent: u64,
     /// Chunks the queue may hold: by the threads actually started, so that
@@ -103,8 +103,7 @@ impl<W: Write + Send + 'static> CsvPipeline<W> {
             }
         }
         Ok(CsvPipeline {
-            columns,
-            chunk_rows,
+            chunk_len: chunk_rows * columns,
             chunk: Vec::with_capacity(chunk_rows * columns),
             sent: 0,
             queue_len: QUEUE_PER_FORMATTER * threads.len(),
@@ -118,9 +117,9 @@ impl<W: Write + Send + 'static> CsvPipeline<W> {
     /// Appends one row; an error is the first write error of the sink.
     #[inline]
     pub fn row(&mut self, row: &[f64]) -> io::Result<()> {
-        debug_assert_eq!(row.len(), self.columns);
+        debug_assert_eq!(row.len(), self.shared.columns);
         self.chunk.extend_from_slice(row);
-        if self.chunk.len() >= self.chunk_rows * self.columns {
+        if self.chunk.len() >= self.chunk_len {
             self.send()?;
         }
         Ok(())
@@ -162,9 +161,7 @@ impl<W: Write + Send + 'static> CsvPipeline<W> {
         loop {
             let job = lock(&self.shared.work).queue.pop_front();
             let Some((seq, values)) = job else { break };
-            let text = self.shared.format(&mut self.fmt, &values);
-            self.shared.recycle(values);
-            self.shared.deliver(seq, text);
+            self.shared.process(&mut self.fmt, seq, values);
         }
         self.close(false);
         let mut out = lock(&self.shared.out);
@@ -243,15 +240,17 @@ impl<W: Write> Shared<W> {
                     work = self.work_ready.wait(work).unwrap_or_else(|e| e.into_inner());
                 }
             };
-            let text = self.format(&mut fmt, &values);
-            self.recycle(values);
-            self.deliver(seq, text);
+            self.process(&mut fmt, seq, values);
         }
     }
 
-    fn recycle(&self, mut values: Vec<f64>) {
+    /// Formats a queued chunk, returns its buffer for reuse and delivers
+    /// the text.
+    fn process(&self, fmt: &mut zmij::Buffer, seq: u64, mut values: Vec<f64>) {
+        let text = self.format(fmt, &values);
         values.clear();
         lock(&self.work).spare.push(values);
+        self.deliver(seq, text);
     }
 
     /// The CSV lines of `values` (whole rows of `columns`).
