@@ -1,7 +1,7 @@
 //! Fallback for small failed problems: every complementary basis in turn.
 
 use super::types::{LcpSolver, VERIFY_TOL};
-use super::verify::{scales, verify};
+use super::verify::{verify, Scale};
 use crate::linalg::solve_dense_in_place;
 use nalgebra::{Dim, Matrix, RawStorage, RawStorageMut, U1};
 
@@ -15,6 +15,7 @@ impl LcpSolver {
         q: &Matrix<f64, RQ, U1, SQ>,
         z: &mut Matrix<f64, RZ, U1, SZ>,
         w: &mut Matrix<f64, RW, U1, SW>,
+        scale: &Scale,
     ) -> bool
     where
         R: Dim,
@@ -28,7 +29,7 @@ impl LcpSolver {
         SW: RawStorageMut<f64, RW, U1>,
     {
         let n = self.n;
-        let (alpha, _) = scales(m, q);
+        let (alpha, _) = scale.alpha_beta();
         for mask in 1u32..(1u32 << n) {
             // Gather M_αα (normalised by α) and −q_α, indices in `basis`.
             let mut k = 0;
@@ -59,7 +60,7 @@ impl LcpSolver {
             for a in 0..k {
                 z[self.basis[a]] = self.sub_rhs[a].max(0.0);
             }
-            match verify(m, q, z, w, &mut self.xb) {
+            match verify(m, q, z, w, scale, &mut self.xb) {
                 Ok(()) => return true,
                 Err(r) => self.out_of_range_seen |= r.out_of_range,
             }

@@ -3,13 +3,13 @@
 //! from its final basis.
 
 use super::types::{LcpSolver, LemkeFailure, Residual, PIVOT_TOL, TIE_TOL};
-use super::verify::{scales, verify};
+use super::verify::{verify, Scale};
 use nalgebra::{Dim, Matrix, RawStorage, RawStorageMut, U1};
 
 impl LcpSolver {
     /// Runs Lemke's method on the normalised problem (M/α, q/β); on
     /// success the tableau holds a complementary basis (z0 nonbasic).
-    pub(super) fn lemke<R, C, S, RQ, SQ>(&mut self, m: &Matrix<f64, R, C, S>, q: &Matrix<f64, RQ, U1, SQ>) -> Result<usize, LemkeFailure>
+    pub(super) fn lemke<R, C, S, RQ, SQ>(&mut self, m: &Matrix<f64, R, C, S>, q: &Matrix<f64, RQ, U1, SQ>, scale: &Scale) -> Result<usize, LemkeFailure>
     where
         R: Dim,
         C: Dim,
@@ -19,7 +19,7 @@ impl LcpSolver {
     {
         let n = self.n;
         let st = self.stride;
-        let (alpha, beta) = scales(m, q);
+        let (alpha, beta) = scale.alpha_beta();
         let z0 = 2 * n;
         let rhs = 2 * n + 1;
         for i in 0..n {
@@ -158,6 +158,7 @@ impl LcpSolver {
         q: &Matrix<f64, RQ, U1, SQ>,
         z: &mut Matrix<f64, RZ, U1, SZ>,
         w: &mut Matrix<f64, RW, U1, SW>,
+        scale: &Scale,
     ) -> Result<(), Residual>
     where
         R: Dim,
@@ -173,7 +174,7 @@ impl LcpSolver {
         let n = self.n;
         let st = self.stride;
         let rhs = 2 * n + 1;
-        let (alpha, beta) = scales(m, q);
+        let (alpha, beta) = scale.alpha_beta();
         // Basic values in original units: w_k = β·w'_k, z_k = (β/α)·z'_k.
         for i in 0..n {
             let unit = if self.basis[i] < n { beta } else { beta / alpha };
@@ -212,6 +213,6 @@ impl LcpSolver {
                 z[v - n] = self.xb[k].max(0.0);
             }
         }
-        verify(m, q, z, w, &mut self.xb)
+        verify(m, q, z, w, scale, &mut self.xb)
     }
 }

@@ -2,6 +2,7 @@
 //! diagonal M), then Lemke with the enumeration fallback.
 
 use super::types::{LcpError, LcpInfo, LcpMethod, LcpSolver, LemkeFailure, Residual, ENUMERATION_MAX_DIM};
+use super::verify::Scale;
 use nalgebra::{DMatrix, DVector, Dim, Matrix, RawStorage, RawStorageMut, U1};
 
 impl LcpSolver {
@@ -82,11 +83,14 @@ impl LcpSolver {
         if n == 1 && self.fast_paths {
             return scalar(m[(0, 0)], q[0], &mut z[0], &mut w[0]);
         }
+        let mut scale = Scale { m_max: 0.0, q_max: 0.0 };
         for j in 0..n {
             for i in 0..n {
-                if !m[(i, j)].is_finite() {
+                let mij = m[(i, j)];
+                if !mij.is_finite() {
                     return Err(LcpError::NonFinite { what: "M", index: (i, j) });
                 }
+                scale.m_max = scale.m_max.max(mij.abs());
             }
         }
         let mut q_min = f64::INFINITY;
@@ -96,6 +100,7 @@ impl LcpSolver {
                 return Err(LcpError::NonFinite { what: "q", index: (i, 0) });
             }
             q_min = q_min.min(qi);
+            scale.q_max = scale.q_max.max(qi.abs());
         }
 
         // Fast paths, all exact.
@@ -131,8 +136,8 @@ impl LcpSolver {
             return Ok(LcpInfo { pivots: 0, method: LcpMethod::Diagonal });
         }
 
-        let failure = match self.lemke(m, q) {
-            Ok(p) => match self.extract_and_verify(m, q, z, w) {
+        let failure = match self.lemke(m, q, &scale) {
+            Ok(p) => match self.extract_and_verify(m, q, z, w, &scale) {
                 Ok(()) => return Ok(LcpInfo { pivots: p, method: LcpMethod::Lemke }),
                 Err(r) => LemkeFailure::Inaccurate(r),
             },
@@ -141,7 +146,7 @@ impl LcpSolver {
         let pivots = self.last_pivots;
         let enumerated = n <= ENUMERATION_MAX_DIM;
         self.out_of_range_seen = matches!(failure, LemkeFailure::Inaccurate(Residual { out_of_range: true, .. }));
-        if enumerated && self.enumerate(m, q, z, w) {
+        if enumerated && self.enumerate(m, q, z, w, &scale) {
             return Ok(LcpInfo { pivots, method: LcpMethod::Enumeration });
         }
         // Only now, on the way out with no solution, build the message.

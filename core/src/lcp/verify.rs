@@ -18,6 +18,7 @@ pub(super) fn verify<R, C, S, RQ, SQ, RZ, SZ, RW, SW>(
     q: &Matrix<f64, RQ, U1, SQ>,
     z: &Matrix<f64, RZ, U1, SZ>,
     w: &mut Matrix<f64, RW, U1, SW>,
+    scale: &Scale,
     zh: &mut [f64],
 ) -> Result<(), Residual>
 where
@@ -32,17 +33,8 @@ where
     SW: RawStorageMut<f64, RW, U1>,
 {
     let n = m.nrows();
-    let mut m_max = 0.0f64;
-    let mut q_max = 0.0f64;
-    let mut finite = true;
-    for j in 0..n {
-        for i in 0..n {
-            m_max = m_max.max(m[(i, j)].abs());
-        }
-        q_max = q_max.max(q[j].abs());
-        finite &= z[j].is_finite() && z[j] >= 0.0;
-    }
-    if !finite {
+    let Scale { m_max, q_max } = *scale;
+    if !(0..n).all(|j| z[j].is_finite() && z[j] >= 0.0) {
         return Err(Residual { min_w: f64::NAN, max_zw: f64::NAN, tol: f64::NAN, out_of_range: true });
     }
     let ea = pow2_exponent(m_max);
@@ -108,24 +100,18 @@ fn times_pow2(mut x: f64, mut e: i32) -> f64 {
     x * 2f64.powi(e)
 }
 
-/// Normalisation (α, β): largest |M_ij| and |q_i|, so the tableau has
-/// entries of order one (z scales by β/α, w by β).
-pub(super) fn scales<R, C, S, RQ, SQ>(m: &Matrix<f64, R, C, S>, q: &Matrix<f64, RQ, U1, SQ>) -> (f64, f64)
-where
-    R: Dim,
-    C: Dim,
-    S: RawStorage<f64, R, C>,
-    RQ: Dim,
-    SQ: RawStorage<f64, RQ, U1>,
-{
-    let n = m.nrows();
-    let mut a = 0.0f64;
-    let mut b = 0.0f64;
-    for j in 0..n {
-        for i in 0..n {
-            a = a.max(m[(i, j)].abs());
-        }
-        b = b.max(q[j].abs());
+/// Largest |M_ij| and |q_i| of one problem, found once per solve (with
+/// the finiteness check) and used by Lemke, the enumeration and [`verify`].
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Scale {
+    pub m_max: f64,
+    pub q_max: f64,
+}
+
+impl Scale {
+    /// Normalisation (α, β) of the tableau, so that its entries are of
+    /// order one (z scales by β/α, w by β); 1 for an all-zero M or q.
+    pub fn alpha_beta(&self) -> (f64, f64) {
+        (if self.m_max > 0.0 { self.m_max } else { 1.0 }, if self.q_max > 0.0 { self.q_max } else { 1.0 })
     }
-    (if a > 0.0 { a } else { 1.0 }, if b > 0.0 { b } else { 1.0 })
 }
