@@ -5,19 +5,20 @@
 //! (0.1 s here) before it sleeps — at every start of every program that
 //! links this crate, whether or not it designs anything. That costs a core
 //! for 0.1 s: half the run time of a 1e6-step `simulate` on two cores.
-//! The LMIs solved here are too small for threaded BLAS to pay (measured:
-//! the same design times with one thread), so programs call
-//! [`single_threaded_blas`] first thing in `main`.
+//! Threads do not pay here anyway: the PSD blocks are small (order ≤
+//! MAX_LMI_DIM) and OpenBLAS's threads mostly wait for each other (a
+//! coupled 8-DOF design on a loaded machine: 29.5 s wall for 1.3 s of CPU,
+//! 7.1 s on one thread; idle, the same times either way). So programs call
+//! [`single_threaded_blas`] first thing in `main`, and every SDP solve
+//! calls it too (a no-op after the first call).
 
-/// Stops the OpenBLAS pool and keeps BLAS on the calling thread, unless
-/// the user chose a thread count (`OPENBLAS_NUM_THREADS`). Returns whether
-/// a pool was stopped. The entry points are looked up at run time, so a
+/// Stops the OpenBLAS pool and keeps BLAS on the calling thread; the work
+/// is done once per process. Returns whether a pool was stopped by this
+/// or an earlier call. The entry points are looked up at run time, so a
 /// BLAS without them (another build, another vendor) is left alone.
 pub fn single_threaded_blas() -> bool {
-    if std::env::var_os("OPENBLAS_NUM_THREADS").is_some() {
-        return false;
-    }
-    imp::stop_pool()
+    static STOPPED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *STOPPED.get_or_init(imp::stop_pool)
 }
 
 #[cfg(target_os = "linux")]

@@ -302,7 +302,7 @@ impl Conic {
 
     /// Minimises qᵀx; `report` receives progress.
     pub(crate) fn solve(self, q: &[f64], report: Report) -> Result<SolveResult, DesignError> {
-        single_threaded_blas();
+        crate::blas::single_threaded_blas();
         let a = CscMatrix::new_from_triplets(self.b.len(), self.nv, self.rows, self.cols, self.vals);
         let p = CscMatrix::<f64>::zeros((self.nv, self.nv));
         let settings = DefaultSettings::<f64> {
@@ -330,21 +330,6 @@ impl Conic {
         let sol = &solver.solution;
         Ok(SolveResult { status: sol.status, x: sol.x.clone(), iterations: sol.iterations, primal: sol.obj_val, dual: sol.obj_val_dual })
     }
-}
-
-extern "C" {
-    fn openblas_set_num_threads(n: std::os::raw::c_int);
-}
-
-/// OpenBLAS's own threads (clarabel's PSD-cone eigen/Cholesky calls)
-/// spend most of their time waiting for each other on a loaded machine:
-/// a coupled 8-DOF design took 29.5 s wall for 1.3 s of CPU, 7.1 s with
-/// one thread. The PSD blocks here are small (order ≤ MAX_LMI_DIM).
-fn single_threaded_blas() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    // SAFETY: a plain setter of the system OpenBLAS linked through
-    // openblas-src, called before this crate's first BLAS use.
-    ONCE.call_once(|| unsafe { openblas_set_num_threads(1) });
 }
 
 #[cfg(test)]
