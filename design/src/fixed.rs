@@ -9,7 +9,7 @@
 
 use crate::error::DesignError;
 use crate::limits::{check_channel, check_lmi_order, lmi_memory_estimate, MAX_LMI_DIM};
-use crate::lmi::assembly::{Conic, Lmi, MatVar, Progress, ProgressFn, SolveResult, Vars};
+use crate::lmi::assembly::{Conic, Lmi, MatVar, ProgressFn, SolveResult, Stage, Vars};
 use crate::lmi::groups::{single, Block};
 use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, ScaledSystem};
 use crate::lmi::{Design, DesignOptions, Objective, Outcome, FEASIBLE_TOL, INFEASIBLE_TOL, PHASE1_CAP};
@@ -157,7 +157,7 @@ impl<'a> FixedProblem<'a> {
         let mut q = vec![0.0; v.count];
         q[t] = 1.0;
         let stage = "certificate of the fixed gains";
-        let report = progress.map(|f| (f, Progress { stage, block: 0, blocks: 1, lmi_dim: certificate_order(self.lcs), variables: v.count, iteration: 0 }));
+        let report = progress.map(|f| (f, Stage { name: stage, block: 0, blocks: 1 }));
         Ok((c.solve(&q, report)?, p, t))
     }
 

@@ -38,7 +38,7 @@
 
 use crate::error::DesignError;
 use crate::limits::{check_channel, check_lmi_order};
-use crate::lmi::assembly::{Conic, Lmi, Progress, ProgressFn};
+use crate::lmi::assembly::{Conic, Lmi, ProgressFn, Stage};
 use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, unstack_gains, ScaledSystem};
 use crate::lmi::{design_passivity, Design, DesignOptions, Diagnostics, Layout, Objective, Outcome};
 use impactobs_core::analysis;
@@ -186,9 +186,7 @@ fn solve(
         c.nsd(robust_lmi(d, lay, nu, mu, eta));
         let mut q = vec![0.0; lay.n_vars()];
         q[lay.g()] = 1.0;
-        let report = progress.map(|f| {
-            (f, Progress { stage: "robust (l2 gain)", block: 0, blocks: 1, lmi_dim: c.max_order(), variables: c.n_vars(), iteration: 0 })
-        });
+        let report = progress.map(|f| (f, Stage { name: "robust (l2 gain)", block: 0, blocks: 1 }));
         let r = c.solve(&q, report)?;
         out.solver_status.push(format!("{:?}", r.status));
         out.iterations += r.iterations;
@@ -213,7 +211,7 @@ pub fn design_robust(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
     design_robust_with_progress(lcs, kind, opts, None)
 }
 
-/// [`design_robust`] reporting [`Progress`].
+/// [`design_robust`] reporting [`Progress`](crate::Progress).
 pub fn design_robust_with_progress(
     lcs: &DiscreteLcs,
     kind: ObserverKind,

@@ -213,8 +213,16 @@ pub struct Progress {
 /// Receives [`Progress`]; called from the solving thread.
 pub type ProgressFn = Arc<dyn Fn(&Progress) + Send + Sync>;
 
-/// Where a solve reports: the callback and the fixed part of its reports.
-pub(crate) type Report<'a> = Option<(&'a ProgressFn, Progress)>;
+/// Which solve of a design this is, for its progress reports.
+pub(crate) struct Stage {
+    pub(crate) name: &'static str,
+    pub(crate) block: usize,
+    pub(crate) blocks: usize,
+}
+
+/// Where a solve reports: the callback and the stage; the LMI order and
+/// the number of variables come from the program itself.
+pub(crate) type Report<'a> = Option<(&'a ProgressFn, Stage)>;
 
 /// The solver's answer to one conic program.
 pub(crate) struct SolveResult {
@@ -247,14 +255,6 @@ pub(crate) struct Conic {
 impl Conic {
     pub(crate) fn new(nv: usize) -> Conic {
         Conic { nv, rows: Vec::new(), cols: Vec::new(), vals: Vec::new(), b: Vec::new(), cones: Vec::new(), max_order: 0 }
-    }
-
-    pub(crate) fn n_vars(&self) -> usize {
-        self.nv
-    }
-
-    pub(crate) fn max_order(&self) -> usize {
-        self.max_order
     }
 
     /// F(x) ⪯ 0: s = −svec(F(x)) ∈ PSD, i.e. b = −svec(F₀), A = svec(Fᵢ).
@@ -318,7 +318,8 @@ impl Conic {
         };
         let mut solver =
             DefaultSolver::new(&p, q, &a, &self.b, &self.cones, settings).map_err(|e| DesignError::Solver(format!("{:?}", e)))?;
-        if let Some((f, base)) = report {
+        if let Some((f, st)) = report {
+            let base = Progress { stage: st.name, block: st.block, blocks: st.blocks, lmi_dim: self.max_order, variables: self.nv, iteration: 0 };
             f(&base);
             let f = f.clone();
             solver.set_termination_callback(move |info: &DefaultInfo<f64>| {

@@ -58,7 +58,7 @@ pub(crate) mod scaled;
 
 use crate::error::DesignError;
 use crate::limits::{check_channel, check_lmi_order};
-use assembly::{Conic, Lmi, MatVar, ProgressFn, Report, Vars};
+use assembly::{Conic, Lmi, MatVar, ProgressFn, Report, Stage, Vars};
 use groups::Block;
 use impactobs_core::analysis::{self, Certificate};
 use impactobs_core::lcs::DiscreteLcs;
@@ -379,9 +379,7 @@ pub fn design_passivity(
     let nb = blocks.len();
     diag.blocks = nb;
     let layouts: Vec<Layout> = blocks.iter().map(|b| Layout::new(b.a.nrows(), b.gbar.nrows(), b.b.ncols())).collect();
-    let report = |stage: &'static str, i: usize, blk: &Block, lay: &Layout| -> Report {
-        progress.map(|f| (f, assembly::Progress { stage, block: i, blocks: nb, lmi_dim: 2 * blk.a.nrows() + blk.b.ncols(), variables: lay.n_vars, iteration: 0 }))
-    };
+    let report = |name: &'static str, block: usize| -> Report { progress.map(|f| (f, Stage { name, block, blocks: nb })) };
 
     // Phase 1: largest margin per block; t* = max over blocks.
     let mut sols = Vec::with_capacity(nb);
@@ -392,7 +390,7 @@ pub fn design_passivity(
         c1.le(&[(vec![(lay.scalar, -1.0)], PHASE1_CAP)]); // t ≥ −cap
         let mut q1 = vec![0.0; lay.n_vars];
         q1[lay.scalar] = 1.0;
-        let r1 = c1.solve(&q1, report("phase 1 (margin)", i, blk, lay))?;
+        let r1 = c1.solve(&q1, report("phase 1 (margin)", i))?;
         out.iterations += r1.iterations;
         if !r1.solved() {
             status1 = r1.status;
@@ -436,7 +434,7 @@ pub fn design_passivity(
             c2.le(&bounds);
             let mut q2 = vec![0.0; lay.n_vars];
             q2[gi] = 1.0;
-            let r2 = c2.solve(&q2, report("phase 2 (small gains)", i, blk, lay))?;
+            let r2 = c2.solve(&q2, report("phase 2 (small gains)", i))?;
             out.iterations += r2.iterations;
             if !r2.solved() {
                 status2 = r2.status;
