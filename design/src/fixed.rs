@@ -12,7 +12,7 @@ use crate::limits::{check_channel, check_lmi_order, lmi_memory_estimate, MAX_LMI
 use crate::lmi::assembly::{Conic, Lmi, MatVar, ProgressFn, SolveResult, Stage, Vars};
 use crate::lmi::groups::{single, Block};
 use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, ScaledSystem};
-use crate::lmi::{Design, DesignOptions, Objective, Outcome, FEASIBLE_TOL, INFEASIBLE_TOL, PHASE1_CAP};
+use crate::lmi::{check_mu, p_floor, phase1_verdict, Design, DesignOptions, Objective, Outcome, Phase1, PHASE1_CAP};
 use impactobs_core::analysis::{self, Certificate};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
@@ -132,9 +132,7 @@ impl<'a> FixedProblem<'a> {
             ObserverKind::ExtendedPassivity => true,
             other => return Err(DesignError::Invalid(format!("{} has no passivity certificate", other.name()))),
         };
-        if !(mu.is_finite() && mu > 0.0 && mu < 1.0) {
-            return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", mu)));
-        }
+        check_mu(mu)?;
         analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
         check_certificate_size(lcs)?;
         let sys = scaled_system(lcs, extended);
@@ -172,14 +170,17 @@ impl<'a> FixedProblem<'a> {
             return out;
         }
         out.margin_t = r.x[t];
-        if r.primal.min(r.dual) > INFEASIBLE_TOL {
-            out.outcome = Outcome::Infeasible;
-            out.note = Some(format!("no P ⪰ δI (the normalisation of §6.5) satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
-            return out;
-        }
-        if out.margin_t >= -FEASIBLE_TOL || r.primal > -FEASIBLE_TOL {
-            out.note = Some(format!("undecided: the LMI in P is at best marginally feasible (t* = {:e})", out.margin_t));
-            return out;
+        match phase1_verdict(out.margin_t, r.primal, r.dual) {
+            Phase1::Infeasible => {
+                out.outcome = Outcome::Infeasible;
+                out.note = Some(format!("no P ⪰ δI (the normalisation of §6.5) satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
+                return out;
+            }
+            Phase1::Marginal => {
+                out.note = Some(format!("undecided: the LMI in P is at best marginally feasible (t* = {:e})", out.margin_t));
+                return out;
+            }
+            Phase1::StrictlyFeasible => {}
         }
         let scaled = Gains { p: p.value(&r.x), mu: self.mu, ..Gains::default() };
         let p_phys = to_physical(&scaled, self.lcs.states() / 2, self.lcs.dt).p;
@@ -270,15 +271,6 @@ fn add_congruence(f: &mut Lmi, b: usize, l: &DMatrix<f64>, p: &MatVar) {
     }
 }
 
-/// δI − P ⪯ 0.
-fn p_floor(p: &MatVar, delta: f64) -> Lmi {
-    let nx = p.rows;
-    let mut floor = Lmi::new(&[nx]);
-    floor.add_const(0, 0, &(DMatrix::<f64>::identity(nx, nx) * delta));
-    floor.add_var(0, 0, -1.0, None, p, None);
-    floor
-}
-
 /// [`Objective::Kalman`]: the gains of [`impactobs_core::kalman::kalman_gains`], with
 /// the certificate of [`certify_fixed_gains`] when it holds. Outcome
 /// `Feasible` whenever the gains exist; `Design::certified` says whether
@@ -287,9 +279,7 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
     if !kind.is_passivity_type() {
         return Err(DesignError::Invalid(format!("{} has no Kalman design (only passivity, extended-passivity)", kind.name())));
     }
-    if !(opts.mu.is_finite() && opts.mu > 0.0 && opts.mu < 1.0) {
-        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", opts.mu)));
-    }
+    check_mu(opts.mu)?;
     if kind == ObserverKind::ExtendedPassivity && !analysis::output_is_position_only(&lcs.g) {
         return Err(DesignError::Invalid(
             "the extended observer needs a position-only output (velocity columns of G must be 0)".into(),

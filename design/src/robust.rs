@@ -40,7 +40,7 @@ use crate::error::DesignError;
 use crate::limits::{check_channel, check_lmi_order};
 use crate::lmi::assembly::{Conic, Lmi, ProgressFn, Stage};
 use crate::lmi::scaled::{scaled_system, state_scaling, to_physical, unstack_gains, ScaledSystem};
-use crate::lmi::{design_passivity, Design, DesignOptions, Diagnostics, Layout, Objective, Outcome};
+use crate::lmi::{check_mu, design_passivity, lmi_kind, Design, DesignOptions, Diagnostics, Layout, Objective, Outcome};
 use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::ObserverKind;
@@ -218,14 +218,8 @@ pub fn design_robust_with_progress(
     opts: &DesignOptions,
     progress: Option<&ProgressFn>,
 ) -> Result<Design, DesignError> {
-    let extended = match kind {
-        ObserverKind::Passivity => false,
-        ObserverKind::ExtendedPassivity => true,
-        other => return Err(DesignError::Invalid(format!("{} has no LMI design (only passivity, extended-passivity)", other.name()))),
-    };
-    if !(opts.mu.is_finite() && opts.mu > 0.0 && opts.mu < 1.0) {
-        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", opts.mu)));
-    }
+    let extended = lmi_kind(lcs, kind)?;
+    check_mu(opts.mu)?;
     let nl = opts.noise;
     let sigmas = [nl.sigma_y, nl.sigma_f, nl.model_error];
     if sigmas.iter().any(|x| !(x.is_finite() && *x >= 0.0)) || sigmas.iter().all(|&x| x == 0.0) {
@@ -233,11 +227,6 @@ pub fn design_robust_with_progress(
             "the robust objective needs noise levels >= 0, not all zero (sigma_y = {}, sigma_f = {}, model_error = {})",
             nl.sigma_y, nl.sigma_f, nl.model_error
         )));
-    }
-    if extended && !analysis::output_is_position_only(&lcs.g) {
-        return Err(DesignError::Invalid(
-            "the extended observer needs a position-only output (velocity columns of G must be 0)".into(),
-        ));
     }
     let nx = lcs.states();
     let n = nx / 2;

@@ -152,10 +152,10 @@ fn block_in_basis(sys: &ScaledSystem, g: Group, basis: DMatrix<f64>) -> Block {
 /// The whole system as one block, in the block-diagonal basis of its
 /// groups (rows outside every group keep the identity): the undivided
 /// LMI that the split must reproduce.
-pub(crate) fn whole(sys: &ScaledSystem) -> Block {
+pub(crate) fn whole(sys: &ScaledSystem, groups: &[Group]) -> Block {
     let q = sys.gbar_out.nrows();
     let mut basis = DMatrix::identity(q, q);
-    for g in groups(sys) {
+    for g in groups {
         let bg = output_basis(&sub(&sys.gbar_out, &g.rows, &g.states));
         for (a, &i) in g.rows.iter().enumerate() {
             for (b, &j) in g.rows.iter().enumerate() {

@@ -236,11 +236,39 @@ pub fn max_gain_entry(g: &Gains) -> f64 {
 }
 
 
-/// Options of the two LMI objectives, checked once.
-pub(crate) fn check_options(mu: f64, margin: f64) -> Result<(), DesignError> {
+/// The decay rate μ of (6.40) lies in (0, 1).
+pub(crate) fn check_mu(mu: f64) -> Result<(), DesignError> {
     if !(mu.is_finite() && mu > 0.0 && mu < 1.0) {
         return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", mu)));
     }
+    Ok(())
+}
+
+/// Phase 1's answer (module docs, **Decision**).
+pub(crate) enum Phase1 {
+    /// The dual bound, too, is above INFEASIBLE_TOL.
+    Infeasible,
+    /// Neither: at best marginally feasible.
+    Marginal,
+    /// t* < −FEASIBLE_TOL (and so the primal objective).
+    StrictlyFeasible,
+}
+
+/// The decision on phase 1's margin t and the solver's primal and dual
+/// objectives, for the design LMI and the fixed-gain certificate alike.
+pub(crate) fn phase1_verdict(t: f64, primal: f64, dual: f64) -> Phase1 {
+    if primal.min(dual) > INFEASIBLE_TOL {
+        Phase1::Infeasible
+    } else if t >= -FEASIBLE_TOL || primal > -FEASIBLE_TOL {
+        Phase1::Marginal
+    } else {
+        Phase1::StrictlyFeasible
+    }
+}
+
+/// Options of the two LMI objectives, checked once.
+pub(crate) fn check_options(mu: f64, margin: f64) -> Result<(), DesignError> {
+    check_mu(mu)?;
     if !(margin.is_finite() && margin >= 0.0) {
         return Err(DesignError::Invalid(format!("margin = {} must be >= 0", margin)));
     }
@@ -322,14 +350,19 @@ pub(crate) fn design_lmi(blk: &Block, lay: &Layout, mu: f64, delta: f64, t_fixed
 
 /// The shared constraints: Φ − tΛ ⪯ 0 and P ⪰ δI.
 pub(crate) fn base_constraints(blk: &Block, lay: &Layout, mu: f64, delta: f64, t_fixed: Option<f64>) -> Conic {
-    let nx = blk.a.nrows();
     let mut c = Conic::new(lay.n_vars);
     c.nsd(design_lmi(blk, lay, mu, delta, t_fixed));
+    c.nsd(p_floor(&lay.p, delta));
+    c
+}
+
+/// δI − P ⪯ 0, the normalisation of P (module docs).
+pub(crate) fn p_floor(p: &MatVar, delta: f64) -> Lmi {
+    let nx = p.rows;
     let mut floor = Lmi::new(&[nx]);
     floor.add_const(0, 0, &(DMatrix::<f64>::identity(nx, nx) * delta));
-    floor.add_var(0, 0, -1.0, None, &lay.p, None);
-    c.nsd(floor);
-    c
+    floor.add_var(0, 0, -1.0, None, p, None);
+    floor
 }
 
 /// Optimal values the public result does not carry (tests, benchmark).
@@ -373,7 +406,7 @@ pub fn design_passivity(
     }
     let (largest, count) = if split { (groups.iter().map(|g| g.lmi_order()).max().unwrap_or(0), groups.len()) } else { (2 * nx + m, 1) };
     check_lmi_order(largest, count)?;
-    let blocks: Vec<Block> = if split { groups.into_iter().map(|g| groups::block(&sys, g)).collect() } else { vec![groups::whole(&sys)] };
+    let blocks: Vec<Block> = if split { groups.into_iter().map(|g| groups::block(&sys, g)).collect() } else { vec![groups::whole(&sys, &groups)] };
     let delta = sys.p_floor();
     let mut out = Design::undetermined(kind, lcs.dt, opts.objective);
     let nb = blocks.len();
@@ -410,14 +443,16 @@ pub fn design_passivity(
         return Ok(out);
     }
     out.margin_t = t_star;
-    // Infeasible only if the dual bound, too, is above zero.
-    if primal.min(dual) > INFEASIBLE_TOL {
-        out.outcome = Outcome::Infeasible;
-        return Ok(out);
-    }
-    if t_star >= -FEASIBLE_TOL || primal > -FEASIBLE_TOL {
-        out.note = Some(format!("undecided: the LMI is at best marginally feasible (phase-1 margin t* = {:e})", t_star));
-        return Ok(out);
+    match phase1_verdict(t_star, primal, dual) {
+        Phase1::Infeasible => {
+            out.outcome = Outcome::Infeasible;
+            return Ok(out);
+        }
+        Phase1::Marginal => {
+            out.note = Some(format!("undecided: the LMI is at best marginally feasible (phase-1 margin t* = {:e})", t_star));
+            return Ok(out);
+        }
+        Phase1::StrictlyFeasible => {}
     }
 
     // Phase 2: small gains at the fixed margin t2 > t* ≥ t*_g.
@@ -513,7 +548,7 @@ pub fn design_passivity(
 pub fn lmi_data_json(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<String, DesignError> {
     let extended = lmi_kind(lcs, kind)?;
     let sys = scaled_system(lcs, extended);
-    let blk = groups::whole(&sys);
+    let blk = groups::whole(&sys, &groups::groups(&sys));
     let mat = |x: &DMatrix<f64>| {
         let rows: Vec<String> = (0..x.nrows())
             .map(|i| format!("[{}]", x.row(i).iter().map(|v| format!("{:e}", v)).collect::<Vec<_>>().join(",")))
