@@ -3,8 +3,7 @@
 //! OpenBLAS, although the same build links it into the CLI) and, in the
 //! release profile, carry no debug info.
 
-
-use impactobs_model_description::bundle::{check_c_runtime_only, needed_libraries, C_RUNTIME};
+use impactobs_model_description::bundle::{check_c_runtime_only, needed_libraries};
 use object::elf::FileHeader64;
 use object::read::elf::FileHeader;
 use object::Endianness;
@@ -34,9 +33,9 @@ fn workspace_built_library_needs_only_the_c_runtime() {
     let so = std::fs::read(shipped_library()).expect("read the FMU library");
     let needed = needed_libraries(&so).expect("DT_NEEDED list");
     assert!(needed.iter().any(|l| l == "libc.so.6"), "{:?}", needed);
-    let extra: Vec<&String> = needed.iter().filter(|l| !C_RUNTIME.contains(&l.as_str())).collect();
-    assert!(extra.is_empty(), "the FMU library needs {:?} beyond the C runtime (all: {:?})", extra, needed);
-    assert!(check_c_runtime_only(&so).is_ok());
+    if let Err(e) = check_c_runtime_only(&so) {
+        panic!("{e} (all: {needed:?})");
+    }
     // Not even dropped objects of the SDP solver: the FMU's dependency graph
     // holds no impactobs-design (its default gains are designed by the CLI),
     // so no clarabel code unit reaches the link.

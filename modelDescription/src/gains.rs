@@ -116,10 +116,10 @@ impl GainEntry {
         lcs_channels(model, self.L2.as_ref().map_or(0, |rows| rows.len()))
     }
 
-    /// Copies the given fields into `g` (sized by `gain_shape` for
-    /// `channels`), checking sizes.
-    pub fn apply_to(&self, kind: ObserverKind, model: &Model, channels: usize, g: &mut Gains) -> Result<(), String> {
-        for (field, r, c) in gain_shape(kind, model, channels) {
+    /// Copies the given fields into `g` (sized by `gain_shape` for this
+    /// entry's [`channels`](GainEntry::channels)), checking sizes.
+    pub fn apply_to(&self, kind: ObserverKind, model: &Model, g: &mut Gains) -> Result<(), String> {
+        for (field, r, c) in gain_shape(kind, model, self.channels(model)) {
             match field {
                 GainField::L => {
                     if let Some(l) = self.L {

@@ -210,7 +210,7 @@ impl Parameters {
                 }
             }
             if let Some(entry) = entry {
-                entry.apply_to(kind, model, channels, &mut g)?;
+                entry.apply_to(kind, model, &mut g)?;
             }
             all.push(g);
         }
