@@ -188,4 +188,17 @@ fn assert_figure_has_curves(path: &std::path::Path, width: u32, height: u32) {
     assert!(background < (width * height) as usize * 95 / 100, "the figure is almost blank ({} of {} pixels one colour)", background, width * height);
     let drawn = by_count[1..].iter().filter(|&&c| c >= width as usize / 2).count();
     assert!(drawn >= 3, "only {} colours cover half a figure width (colour counts {:?})", drawn, &by_count[..by_count.len().min(8)]);
+    // Grid, axes and text are grey, so the greys above pass without any
+    // series. The second and third series are drawn in the plot crate's
+    // red and green: count pixels of those hues (anti-aliased edges too).
+    let hue = |px: &[u8], main: usize| {
+        let (r, g, b) = (px[0] as i32, px[1] as i32, px[2] as i32);
+        let c = [r, g, b];
+        (0..3).filter(|&i| i != main).all(|i| c[main] - c[i] > 60)
+    };
+    let pixels: Vec<&[u8]> = buf[..info.buffer_size()].chunks_exact(channels).collect();
+    let red = pixels.iter().filter(|px| hue(px, 0)).count();
+    let green = pixels.iter().filter(|px| hue(px, 1)).count();
+    assert!(red >= width as usize / 2, "the ε = 0 curves (red) are missing: {red} red pixels");
+    assert!(green >= 50, "the step markers (green) are missing: {green} green pixels");
 }
