@@ -136,7 +136,6 @@ pub fn run_plant_with_progress(
     let mut in_contact = vec![false; m];
     let mut start_step = vec![0usize; m];
     let mut gamma_pre = vec![0.0; m];
-    let mut gamma = vec![0.0; m];
     let max_steps = (cfg.max_impact_duration / h).round() as usize;
     let report_every = (samples / 200).max(1);
 
@@ -163,8 +162,8 @@ pub fn run_plant_with_progress(
         for _ in 0..cfg.substeps {
             let t_mid = (fine as f64 + 0.5) * h;
             force(t_mid, &mut f_mid);
-            truth.normal_velocities(&mut gamma);
             truth.step(&f_mid).map_err(|e| format!("truth simulation at t = {:.6} s: {}", fine as f64 * h, e))?;
+            let gamma = truth.pre_step_normal_velocities();
             for i in 0..m {
                 let a = truth.active()[i];
                 flags[i] |= a;

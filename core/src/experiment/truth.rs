@@ -200,8 +200,9 @@ impl TruthStepper {
     pub fn active(&self) -> &[bool] {
         &self.active
     }
-    /// Normal contact velocities of the current state.
-    pub fn normal_velocities(&self, out: &mut [f64]) {
-        self.scheme.contact.normal_velocities(&self.u, out);
+    /// Normal contact velocities Wᵀu of the state before the last step
+    /// (computed by that step for its restitution law).
+    pub fn pre_step_normal_velocities(&self) -> &[f64] {
+        &self.gamma
     }
 }
