@@ -2,7 +2,8 @@
 //! passivity (6.40) and L2 certificates.
 
 use super::rank::{p_matrix_test, PMatrixTest, MINOR_RTOL};
-use super::window::{back_propagation, output_is_position_only};
+use super::window::back_propagation;
+use crate::model::output_is_position_only;
 use crate::gains::{Gains, ObserverKind};
 use crate::lcs::DiscreteLcs;
 use nalgebra::DMatrix;

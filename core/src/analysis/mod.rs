@@ -20,4 +20,5 @@ pub use rank::{
     numerical_rank, p_matrix_test, pseudo_inverse, rank_tolerance, singular_values, PMatrixReport, PMatrixTest,
     MINOR_RTOL, P_MATRIX_EXACT_MAX,
 };
-pub use window::{back_propagation, extended_output, observability, output_is_position_only, DeadbeatWindow, Observability};
+pub use crate::model::output_is_position_only;
+pub use window::{back_propagation, extended_output, observability, DeadbeatWindow, Observability};

@@ -179,13 +179,6 @@ pub fn extended_output(lcs: &DiscreteLcs) -> DMatrix<f64> {
     gbar
 }
 
-/// True if G reads positions only (velocity columns zero): the extended
-/// observer's back-propagation needs this (§6.4, "An extended version").
-pub fn output_is_position_only(g: &DMatrix<f64>) -> bool {
-    let n = g.ncols() / 2;
-    g.columns(n, g.ncols() - n).iter().all(|&x| x == 0.0)
-}
-
 /// Observability summary for reports (the `observability` object of
 /// `impactobs design --json`).
 #[derive(Clone, Debug, PartialEq)]

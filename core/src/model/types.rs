@@ -151,9 +151,16 @@ impl Model {
     }
     /// True if the output only reads positions (needed by the extended observer, §6.4).
     pub fn output_is_position_only(&self) -> bool {
-        let n = self.dof();
-        self.output.columns(n, n).iter().all(|&x| x == 0.0)
+        output_is_position_only(&self.output)
     }
+}
+
+/// True if G (p × 2n) reads positions only (velocity columns zero): the
+/// extended observer's back-propagation needs this (§6.4, "An extended
+/// version").
+pub fn output_is_position_only(g: &DMatrix<f64>) -> bool {
+    let n = g.ncols() / 2;
+    g.columns(n, g.ncols() - n).iter().all(|&x| x == 0.0)
 }
 
 /// Largest accepted condition number of the mass matrix: beyond it the
