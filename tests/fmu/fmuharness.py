@@ -6,6 +6,7 @@ import atexit
 import collections.abc
 import ctypes
 import itertools
+import math
 import weakref
 import os
 import pathlib
@@ -320,3 +321,24 @@ def estimate_errors(truth, est, dt, n):
             eu = math.sqrt(sum((e[n + i] - x[n + i]) ** 2 for i in range(n)))
             rows.append((e[-1], eq, eu))
     return rows
+
+
+def two_mass_force(t):
+    """§6.5: F(t) = a sin(ωt), a = 10 N, ω = 5.25·2π rad/s."""
+    return [10.0 * math.sin(5.25 * 2.0 * math.pi * t)]
+
+
+def assert_converges_exactly(truth, est, dt, n, after=2.5):
+    """A noise-free loop of the same model on a shared grid: the estimate
+    starts off (error > 10 % of the largest |q|) and from `after` seconds on
+    equals the plant state to 1e-9 of the largest |q| and |u|."""
+    import numpy as np
+
+    err = np.array(estimate_errors(truth, est, dt, n))
+    x = np.array(truth)
+    qmax = np.linalg.norm(x[:, :n], axis=1).max()
+    umax = np.linalg.norm(x[:, n:], axis=1).max()
+    assert err[0, 1] > 0.1 * qmax, (err[0, 1], qmax)
+    late = err[err[:, 0] >= after]
+    assert late[:, 1].max() < 1e-9 * qmax, (late[:, 1].max(), qmax)
+    assert late[:, 2].max() < 1e-9 * umax, (late[:, 2].max(), umax)

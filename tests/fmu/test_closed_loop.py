@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from fmuharness import OBSERVERS, closed_loop, estimate_errors
+from fmuharness import OBSERVERS, closed_loop, estimate_errors, two_mass_force
 
 
 def chapter7_force(t):
@@ -22,11 +22,6 @@ def chapter7_force(t):
     a = 1.0 * (1.0 + 0.3 * math.sin(2.0 * math.pi * t / 40.0))
     w = 17.0 * math.pi + math.sin(0.2 * math.pi * t)
     return [a * math.sin(w * t)]
-
-
-def two_mass_force(t):
-    """§6.5: F(t) = a sin(ωt), a = 10 N, ω = 5.25·2π rad/s."""
-    return [10.0 * math.sin(5.25 * 2.0 * math.pi * t)]
 
 
 SEED_X0 = {"q0[1]": 1.88e-3, "q0[2]": -4.19e-3, "u0[1]": 0.26, "u0[2]": 0.87}

@@ -10,7 +10,7 @@ import zipfile
 
 import pytest
 
-from fmuharness import OBSERVERS, REPO, closed_loop, estimate_errors, impactobs_bin
+from fmuharness import OBSERVERS, REPO, assert_converges_exactly, closed_loop, impactobs_bin, two_mass_force
 
 MODEL = REPO / "core/models/two-mass-friction.toml"
 
@@ -45,32 +45,17 @@ def test_embedded_gains_are_the_friction_aware_design(friction_fmus, make_fmu, k
     assert f"{prefix}.L2[3,1]" not in obs.vars
 
 
-def force(t):
-    """§6.5: F(t) = a sin(ωt), a = 10 N, ω = 5.25·2π rad/s."""
-    import math
-
-    return [10.0 * math.sin(5.25 * 2.0 * math.pi * t)]
-
-
 @pytest.mark.parametrize("kind", ["passivity", "extended-passivity"])
 def test_friction_observers_converge_exactly_in_closed_loop(friction_fmus, make_fmu, kind):
     """Plant and observer on the same 1 ms Paoli–Schatzman grid, noise-free:
     with the friction channels in the observer's LCS the error dynamics are
     exact, so the estimate reaches the plant state to round-off."""
-    import numpy as np
-
     dt = 1e-3
     plant = make_fmu(friction_fmus["plant"], name="plant")
     obs = make_fmu(friction_fmus["observer"], name=kind, logging_on=True)
     plant.init({"h": dt, "q0[1]": 0.01})
     obs.init({"observer": OBSERVERS[kind], "dt": dt})
     assert not obs.log.errors(), obs.log.errors()
-    truth, (est,) = closed_loop(plant, [obs], 3.0, dt, 1, force)
-    err = np.array(estimate_errors(truth, est, dt, 2))
-    x = np.array(truth)
-    qmax, umax = np.linalg.norm(x[:, :2], axis=1).max(), np.linalg.norm(x[:, 2:], axis=1).max()
-    assert err[0, 1] > 0.1 * qmax
-    late = err[err[:, 0] >= 2.5]
-    assert late[:, 1].max() < 1e-9 * qmax, (late[:, 1].max(), qmax)
-    assert late[:, 2].max() < 1e-9 * umax, (late[:, 2].max(), umax)
+    truth, (est,) = closed_loop(plant, [obs], 3.0, dt, 1, two_mass_force)
+    assert_converges_exactly(truth, est, dt, 2)
     assert any("gains certified" in m for _, _, m in obs.log.messages), obs.log.messages

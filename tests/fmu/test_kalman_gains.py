@@ -6,17 +6,10 @@ on a same-model plant (shared Δt, no friction, no noise) they still drive a
 wrong initial estimate to the exact state."""
 
 import json
-import math
 import zipfile
 
-import numpy as np
-
 from conftest import bundle
-from fmuharness import OBSERVERS, REPO, closed_loop, estimate_errors
-
-
-def two_mass_force(t):
-    return [10.0 * math.sin(5.25 * 2.0 * math.pi * t)]
+from fmuharness import OBSERVERS, REPO, assert_converges_exactly, closed_loop, two_mass_force
 
 
 def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
@@ -35,10 +28,4 @@ def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
     obs.init({"observer": OBSERVERS["passivity"], "dt": dt})
     assert any("gains UNCERTIFIED" in m for _, _, m in obs.log.messages), obs.log.messages
     truth, (est,) = closed_loop(plant, [obs], 3.0, dt, 1, two_mass_force)
-    err = np.array(estimate_errors(truth, est, dt, 2))
-    x = np.array(truth)
-    qmax = np.linalg.norm(x[:, :2], axis=1).max()
-    umax = np.linalg.norm(x[:, 2:], axis=1).max()
-    assert err[0, 1] > 0.1 * qmax
-    late = err[err[:, 0] >= 2.5]
-    assert late[:, 1].max() < 1e-9 * qmax and late[:, 2].max() < 1e-9 * umax, (late[:, 1].max(), late[:, 2].max())
+    assert_converges_exactly(truth, est, dt, 2)
