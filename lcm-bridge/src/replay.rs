@@ -36,7 +36,7 @@ pub struct DroppedEvent {
 pub struct ReplayReport {
     /// Size of the input log.
     pub input_bytes: u64,
-    /// Events read, and how many of them on the measurement channel.
+    /// Events read.
     pub events: u64,
     /// Events on the measurement channel.
     pub measurements: u64,

@@ -1,12 +1,6 @@
 //! The stream's sampling period, measured from utime, and the decimation
-//! factor N = Δt / period (one observer step per N samples).
-//!
-//! The node measures the stream's sampling period P from the utime of the
-//! first [`PERIOD_SAMPLES`] samples (it holds them until then): the lower
-//! median of their intervals, refined as the mean of the intervals within
-//! 1 µs + 1 % of it (so a few gaps or a fractional period stamped in whole
-//! µs do not disturb it). Δt must be a whole multiple N·P (within 1 % of
-//! N, at most a quarter period); otherwise the node refuses, naming both.
+//! factor N = Δt / period (one observer step per N samples); the rules are
+//! in the parent module's "Period and decimation".
 
 /// What one observer step sees of its N samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
