@@ -61,6 +61,23 @@ fn two_copies() -> Model {
     uncoupled(&a, &b)
 }
 
+/// States (q, u) = indices 0..4, 4..8: copy A holds q0, q1, u0, u1;
+/// outputs 0, 1 and constraint 0 are A's. Every gain entry between the
+/// copies is exactly zero.
+fn assert_uncoupled(g: &impactobs_core::observer::Gains, kind: ObserverKind) {
+    let state_copy = |i: usize| (i % 4) / 2;
+    for (l, row_copy) in [(&g.l1, true), (&g.l3, true), (&g.l5, true), (&g.l2, false), (&g.l4, false), (&g.l6, false)] {
+        for i in 0..l.nrows() {
+            for j in 0..l.ncols() {
+                let copy = if row_copy { state_copy(i) } else { i };
+                if copy != j / 2 {
+                    assert_eq!(l[(i, j)], 0.0, "{kind:?}: gain ({i}, {j}) couples the copies");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn split_design_matches_undivided() {
     let lcs = DiscreteLcs::new(&two_copies(), 1e-3);
@@ -84,31 +101,12 @@ fn split_design_matches_undivided() {
         assert!(a.certificate.as_ref().unwrap().holds && b.certificate.as_ref().unwrap().holds);
         // The split gains are block diagonal: no gain from one copy's
         // outputs to the other copy's states.
-        // States (q, u) = indices 0..4, 4..8: copy A holds q0, q1, u0, u1;
-        // outputs 0, 1 and constraint 0 are A's.
-        let g = a.gains.unwrap();
-        let state_copy = |i: usize| (i % 4) / 2;
-        for l in [&g.l1, &g.l3, &g.l5] {
-            for i in 0..l.nrows() {
-                for j in 0..l.ncols() {
-                    if state_copy(i) != j / 2 {
-                        assert_eq!(l[(i, j)], 0.0, "{kind:?}: gain ({i}, {j}) couples the copies");
-                    }
-                }
-            }
-        }
-        for l in [&g.l2, &g.l4, &g.l6] {
-            for i in 0..l.nrows() {
-                for j in 0..l.ncols() {
-                    if i != j / 2 {
-                        assert_eq!(l[(i, j)], 0.0, "{kind:?}: gain ({i}, {j}) couples the copies");
-                    }
-                }
-            }
-        }
-        // The public entry point takes the split.
+        assert_uncoupled(&a.gains.unwrap(), kind);
+        // The public entry point takes the split: its gains are exactly
+        // block diagonal too (the undivided solve's are not, to rounding).
         let c = design::design(&lcs, kind, &opts).unwrap();
         assert_eq!(c.outcome, Outcome::Feasible);
+        assert_uncoupled(&c.gains.unwrap(), kind);
         assert_eq!(c.margin_t, a.margin_t);
     }
 }
