@@ -55,26 +55,49 @@ pub fn relative_mean_error_norm<T: AsRef<[f64]>, E: AsRef<[f64]>>(truth: &[T], e
 /// [j − n + 1, j]; the first n − 1 entries (incomplete windows) average
 /// over the samples available so far. `n` must be at least 1.
 pub fn moving_window_mean(error_norms: &[f64], n: usize) -> Vec<f64> {
-    assert!(n >= 1, "window length must be at least 1");
-    let mut out = Vec::with_capacity(error_norms.len());
-    let mut sum = 0.0;
-    // Kahan-compensated running sum, so long runs do not drift.
-    let mut comp = 0.0;
-    let add = |sum: &mut f64, comp: &mut f64, x: f64| {
-        let y = x - *comp;
-        let t = *sum + y;
-        *comp = (t - *sum) - y;
-        *sum = t;
-    };
-    for (j, &e) in error_norms.iter().enumerate() {
-        add(&mut sum, &mut comp, e);
-        if j >= n {
-            add(&mut sum, &mut comp, -error_norms[j - n]);
-        }
-        let count = (j + 1).min(n);
-        out.push(sum / count as f64);
+    let mut w = MovingWindowMean::new(n);
+    error_norms.iter().map(|&e| w.push(e)).collect()
+}
+
+/// (7.8) one sample at a time: [`moving_window_mean`] without the whole
+/// sequence in memory (the window's n values only).
+#[derive(Clone, Debug)]
+pub struct MovingWindowMean {
+    ring: Vec<f64>,
+    pos: usize,
+    count: usize,
+    sum: f64,
+    // Kahan compensation, so long runs do not drift.
+    comp: f64,
+}
+
+impl MovingWindowMean {
+    /// A window of `n` >= 1 samples (panics on 0: a programming error).
+    pub fn new(n: usize) -> MovingWindowMean {
+        assert!(n >= 1, "window length must be at least 1");
+        MovingWindowMean { ring: vec![0.0; n], pos: 0, count: 0, sum: 0.0, comp: 0.0 }
     }
-    out
+
+    fn add(&mut self, x: f64) {
+        let y = x - self.comp;
+        let t = self.sum + y;
+        self.comp = (t - self.sum) - y;
+        self.sum = t;
+    }
+
+    /// Adds e_j and returns the mean over the trailing window ending at j.
+    pub fn push(&mut self, e: f64) -> f64 {
+        let n = self.ring.len();
+        self.add(e);
+        if self.count >= n {
+            let old = self.ring[self.pos];
+            self.add(-old);
+        }
+        self.ring[self.pos] = e;
+        self.pos = (self.pos + 1) % n;
+        self.count += 1;
+        self.sum / self.count.min(n) as f64
+    }
 }
 
 /// Error norms ‖x_k − x̂_k‖ for each sample (input of (7.8)).
@@ -110,6 +133,54 @@ impl ErrorSummary {
             e_u: mean_error_norm(u, u_hat),
             e_q_rel: relative_mean_error_norm(q, q_hat),
             e_u_rel: relative_mean_error_norm(u, u_hat),
+        }
+    }
+}
+
+/// Start of the after-transient window (s): the observers start from a
+/// zero estimate and the initial kick of §7.5 sets (7.7)'s denominator, so
+/// `compare` also reports (7.6)–(7.7) over t >= this, with that window's
+/// own maximum.
+pub const TRANSIENT_END: f64 = 1.0;
+
+/// (7.6)–(7.7) accumulated one sample at a time (no trajectory kept): the
+/// same sums, in the same order, as [`ErrorSummary::new`] over the samples
+/// added.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RunningError {
+    sum_q: f64,
+    sum_u: f64,
+    max_q: f64,
+    max_u: f64,
+    count: u64,
+}
+
+impl RunningError {
+    /// Adds one sample: truth (q, u) and estimate (q̂, û).
+    #[inline]
+    pub fn add(&mut self, q: &[f64], q_hat: &[f64], u: &[f64], u_hat: &[f64]) {
+        self.sum_q += error_norm(q, q_hat);
+        self.sum_u += error_norm(u, u_hat);
+        self.max_q = self.max_q.max(norm(q));
+        self.max_u = self.max_u.max(norm(u));
+        self.count += 1;
+    }
+
+    /// Number of samples added.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// (7.6) and (7.7) over the samples added (means 0 and relative values
+    /// NaN when there are none, as [`ErrorSummary::new`]).
+    pub fn summary(&self) -> ErrorSummary {
+        let mean = |s: f64| if self.count == 0 { 0.0 } else { s / self.count as f64 };
+        let rel = |s: f64, m: f64| if m > 0.0 { mean(s) / m } else { f64::NAN };
+        ErrorSummary {
+            e_q: mean(self.sum_q),
+            e_u: mean(self.sum_u),
+            e_q_rel: rel(self.sum_q, self.max_q),
+            e_u_rel: rel(self.sum_u, self.max_u),
         }
     }
 }

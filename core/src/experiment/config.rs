@@ -55,6 +55,8 @@ pub struct PlantConfig {
     pub max_impact_duration: f64,
     /// Unmodelled spring-internal mode of the truth (None: off).
     pub spring_mode: Option<SpringMode>,
+    /// Factor on the truth's restitution law (1: the law as it is).
+    pub restitution_scale: f64,
 }
 
 impl PlantConfig {
@@ -73,6 +75,7 @@ impl PlantConfig {
             seed,
             max_impact_duration: 2e-3,
             spring_mode: None,
+            restitution_scale: 1.0,
         }
     }
 
@@ -83,17 +86,24 @@ impl PlantConfig {
     /// draws (seed mixed with the stride), so the original stream — and
     /// every number computed from it — is unchanged.
     pub fn resampled(&self, dt: f64) -> Result<PlantConfig, String> {
-        let h = self.dt / self.substeps as f64;
-        let steps = (dt / h).round();
-        if !(dt.is_finite() && dt > 0.0 && steps >= 1.0 && (steps * h - dt).abs() <= 1e-9 * dt) {
-            return Err(format!("a sampling period of {} s is not a whole number of truth steps ({} s)", dt, h));
-        }
+        let steps = self.stride(dt)? as f64;
         Ok(PlantConfig {
             dt,
             substeps: steps as usize,
-            seed: self.seed ^ (0x9e37_79b9_7f4a_7c15u64.wrapping_mul(steps as u64)),
+            seed: stream_seed(self.seed, steps as usize, self.substeps),
             ..self.clone()
         })
+    }
+
+    /// Truth steps per sample of a stream sampled every `dt` (s), if `dt`
+    /// is a whole number of truth steps.
+    pub fn stride(&self, dt: f64) -> Result<usize, String> {
+        let h = self.dt / self.substeps as f64;
+        let steps = (dt / h).round();
+        if !(dt.is_finite() && dt > 0.0 && steps >= 1.0 && steps < 1e12 && (steps * h - dt).abs() <= 1e-9 * dt) {
+            return Err(format!("a sampling period of {:e} s is not a whole number of truth steps ({:e} s)", dt, h));
+        }
+        Ok(steps as usize)
     }
 
     /// The same plant without model error or noise: nominal restitution,
@@ -106,5 +116,17 @@ impl PlantConfig {
             sigma_f: 0.0,
             ..PlantConfig::chapter7(duration, 0)
         }
+    }
+}
+
+/// Seed of the sensor noise of a stream sampled every `stride` truth steps:
+/// the configuration's own seed for its own rate (`base_stride`), a mix of
+/// seed and stride for any other, so that each stream has its own draws and
+/// adding a stream changes none of the others.
+pub fn stream_seed(seed: u64, stride: usize, base_stride: usize) -> u64 {
+    if stride == base_stride {
+        seed
+    } else {
+        seed ^ 0x9e37_79b9_7f4a_7c15u64.wrapping_mul(stride as u64)
     }
 }

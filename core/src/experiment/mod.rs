@@ -38,15 +38,21 @@
 
 mod config;
 mod recording;
+mod evaluate;
 mod run;
+mod stream;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_stream;
 mod truth;
 
 pub use config::{
-    chapter7_force, PlantConfig, CHAPTER7_DT, CHAPTER7_FORCE_AMPLITUDE, CHAPTER7_Q0, CHAPTER7_SIGMA_F, CHAPTER7_SIGMA_Q,
+    chapter7_force, stream_seed, PlantConfig, CHAPTER7_DT, CHAPTER7_FORCE_AMPLITUDE, CHAPTER7_Q0, CHAPTER7_SIGMA_F, CHAPTER7_SIGMA_Q,
     CHAPTER7_SUBSTEPS, CHAPTER7_U0,
 };
-pub use recording::{run_plant, run_plant_with_progress, ImpactEstimate, Recording};
+pub use evaluate::{Evaluated, StreamingRun};
+pub use recording::{run_plant, run_plant_with_progress, Recording};
+pub use stream::{run_streams, stream_samples, ImpactEstimate, PlantSink, StreamSample};
 pub use run::{run_built_observer, run_observer, ObserverRun};
 pub use truth::{restitution_chapter7, RestitutionLaw, SpringMode, TruthStepper};

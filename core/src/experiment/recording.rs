@@ -1,32 +1,10 @@
 //! Simulating and measuring the true plant: the 1 kHz [`Recording`] the
 //! observers see, with the impacts of the 20 kHz contact signal.
 
-use super::config::{PlantConfig, chapter7_force};
-use super::truth::TruthStepper;
+use super::config::PlantConfig;
+use super::stream::{run_streams, stream_samples, ImpactEstimate, PlantSink, StreamSample};
 use crate::model::Model;
 use crate::observer::Sample;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
-
-/// One impact seen in the 20 kHz contact signal, with the restitution
-/// estimated the way §7.2 does: post- over negative pre-impact normal
-/// velocity, measured just before and just after the contact interval.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ImpactEstimate {
-    /// Index of the constraint that closed.
-    pub constraint: usize,
-    /// Start of the contact interval (s).
-    pub t: f64,
-    /// Pre-impact normal velocity γ⁻ (< 0).
-    pub gamma_pre: f64,
-    /// Normal velocity after the contact interval.
-    pub gamma_post: f64,
-    /// −γ⁺/γ⁻.
-    pub restitution: f64,
-    /// Duration of the contact interval (s).
-    pub duration: f64,
-}
 
 /// The measured experiment at the observer rate: sample k at t_k = k dt.
 #[derive(Clone, Debug)]
@@ -85,29 +63,41 @@ impl Recording {
     }
 }
 
-/// Simulates and measures the true plant. `progress` gets the fraction done.
+/// Collects one stream into a [`Recording`].
+struct Collect<'a> {
+    rec: Recording,
+    progress: &'a mut dyn FnMut(f64),
+}
+
+impl PlantSink for Collect<'_> {
+    fn sample(&mut self, s: &StreamSample) -> Result<(), String> {
+        let rec = &mut self.rec;
+        rec.q.extend_from_slice(s.q);
+        rec.u.extend_from_slice(s.u);
+        rec.y.extend_from_slice(s.sample.y);
+        rec.f.extend_from_slice(s.sample.f);
+        rec.contact.extend_from_slice(s.sample.contact);
+        Ok(())
+    }
+    fn impact(&mut self, impact: &ImpactEstimate) {
+        self.rec.impacts.push(*impact);
+    }
+    fn progress(&mut self, fraction: f64) {
+        (self.progress)(fraction)
+    }
+}
+
+/// Simulates and measures the true plant at `cfg.dt` and keeps the whole
+/// recording (use [`run_streams`] for long runs). `progress` gets the
+/// fraction done.
 pub fn run_plant_with_progress(
     model: &Model,
     cfg: &PlantConfig,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Recording, String> {
     let (n, m, s, p) = (model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
-    if !(cfg.dt > 0.0 && cfg.dt.is_finite()) || cfg.substeps == 0 {
-        return Err("the observer step must be positive and the truth needs at least one step per sample".into());
-    }
-    if !(cfg.duration >= 0.0 && cfg.duration.is_finite()) {
-        return Err(format!("duration must be a non-negative number of seconds, got {}", cfg.duration));
-    }
-    if !(cfg.sigma_y >= 0.0 && cfg.sigma_f >= 0.0) {
-        return Err("noise levels must be >= 0".into());
-    }
-    let h = cfg.dt / cfg.substeps as f64;
-    let mut truth = match cfg.spring_mode {
-        None => TruthStepper::new(model, h, cfg.restitution, &cfg.q0, &cfg.u0)?,
-        Some(mode) => TruthStepper::with_spring_mode(model, h, cfg.restitution, &cfg.q0, &cfg.u0, mode)?,
-    };
-    let samples = (cfg.duration / cfg.dt).round() as usize + 1;
-    let mut rec = Recording {
+    let samples = if cfg.dt > 0.0 && cfg.duration >= 0.0 && cfg.duration.is_finite() { stream_samples(cfg, cfg.dt) } else { 0 };
+    let rec = Recording {
         dt: cfg.dt,
         n,
         p,
@@ -120,83 +110,9 @@ pub fn run_plant_with_progress(
         contact: Vec::with_capacity(samples * m),
         impacts: Vec::new(),
     };
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let noise_y = Normal::new(0.0, cfg.sigma_y).map_err(|e| e.to_string())?;
-    let noise_f = Normal::new(0.0, cfg.sigma_f).map_err(|e| e.to_string())?;
-    let g = &model.output;
-    let force = |t: f64, out: &mut [f64]| {
-        out.fill(0.0);
-        out[0] = chapter7_force(&cfg.excitation, t);
-    };
-    let mut f_mid = vec![0.0; s];
-    let mut f_now = vec![0.0; s];
-    let mut x = vec![0.0; 2 * n];
-    let mut flags = vec![false; m];
-    // Contact-interval tracking for the restitution estimate.
-    let mut in_contact = vec![false; m];
-    let mut start_step = vec![0usize; m];
-    let mut gamma_pre = vec![0.0; m];
-    let max_steps = (cfg.max_impact_duration / h).round() as usize;
-    let report_every = (samples / 200).max(1);
-
-    let mut record = |rec: &mut Recording, truth: &TruthStepper, k: usize, flags: &[bool], rng: &mut ChaCha8Rng, f_now: &mut [f64]| {
-        rec.q.extend_from_slice(truth.q());
-        rec.u.extend_from_slice(truth.u());
-        x[..n].copy_from_slice(truth.q());
-        x[n..].copy_from_slice(truth.u());
-        for i in 0..p {
-            let yi: f64 = (0..2 * n).map(|j| g[(i, j)] * x[j]).sum();
-            rec.y.push(yi + if cfg.sigma_y > 0.0 { noise_y.sample(rng) } else { 0.0 });
-        }
-        force(k as f64 * cfg.dt, f_now);
-        for fj in f_now.iter() {
-            rec.f.push(fj + if cfg.sigma_f > 0.0 { noise_f.sample(rng) } else { 0.0 });
-        }
-        rec.contact.extend_from_slice(flags);
-    };
-
-    record(&mut rec, &truth, 0, &flags, &mut rng, &mut f_now);
-    let mut fine = 0usize;
-    for k in 1..samples {
-        flags.fill(false);
-        for _ in 0..cfg.substeps {
-            let t_mid = (fine as f64 + 0.5) * h;
-            force(t_mid, &mut f_mid);
-            truth.step(&f_mid).map_err(|e| format!("truth simulation at t = {:.6} s: {}", fine as f64 * h, e))?;
-            let gamma = truth.pre_step_normal_velocities();
-            for i in 0..m {
-                let a = truth.active()[i];
-                flags[i] |= a;
-                if a && !in_contact[i] {
-                    in_contact[i] = true;
-                    start_step[i] = fine;
-                    gamma_pre[i] = gamma[i];
-                } else if !a && in_contact[i] {
-                    // The interval ended with the previous step: the state
-                    // before this step is the post-impact state.
-                    in_contact[i] = false;
-                    let steps = fine - start_step[i];
-                    if gamma_pre[i] < -1e-3 && steps <= max_steps {
-                        rec.impacts.push(ImpactEstimate {
-                            constraint: i,
-                            t: start_step[i] as f64 * h,
-                            gamma_pre: gamma_pre[i],
-                            gamma_post: gamma[i],
-                            restitution: -gamma[i] / gamma_pre[i],
-                            duration: steps as f64 * h,
-                        });
-                    }
-                }
-            }
-            fine += 1;
-        }
-        record(&mut rec, &truth, k, &flags, &mut rng, &mut f_now);
-        if k % report_every == 0 {
-            progress(k as f64 / samples as f64);
-        }
-    }
-    progress(1.0);
-    Ok(rec)
+    let mut sink = Collect { rec, progress };
+    run_streams(model, model, cfg, &[cfg.dt], &mut sink)?;
+    Ok(sink.rec)
 }
 
 /// [`run_plant_with_progress`] without progress reports.

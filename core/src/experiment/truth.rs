@@ -94,6 +94,7 @@ pub struct TruthStepper {
     scheme: MoreauStep,
     law: RestitutionLaw,
     eps: Vec<f64>,
+    eps_scale: f64,
     q: DVector<f64>,
     u: DVector<f64>,
     q_m: DVector<f64>,
@@ -120,6 +121,7 @@ impl TruthStepper {
         Ok(TruthStepper {
             scheme: MoreauStep::new(model, h)?,
             law,
+            eps_scale: 1.0,
             eps: model.constraints.iter().map(|c| c.restitution).collect(),
             q: DVector::from_column_slice(q0),
             u: DVector::from_column_slice(u0),
@@ -150,6 +152,16 @@ impl TruthStepper {
         Ok(t)
     }
 
+    /// The same truth with its restitution law multiplied by `scale` >= 0
+    /// (capped at 1): a truth whose restitution differs from the model's.
+    pub fn with_restitution_scale(mut self, scale: f64) -> Result<TruthStepper, String> {
+        if !(scale.is_finite() && scale >= 0.0) {
+            return Err(format!("the restitution scale must be a finite number >= 0, not {}", scale));
+        }
+        self.eps_scale = scale;
+        Ok(self)
+    }
+
     /// One step with the force f at the step's midpoint; contact set
     /// g_i(q_M) <= 0 as in (3.61).
     pub fn step(&mut self, f: &[f64]) -> Result<(), String> {
@@ -160,8 +172,8 @@ impl TruthStepper {
             self.active[i] = self.gaps[i] <= 0.0;
             let g = self.gamma[i];
             self.r[i] = match self.law {
-                RestitutionLaw::Nominal => self.eps[i] * g,
-                RestitutionLaw::Chapter7 => restitution_chapter7(g) * g.min(0.0),
+                RestitutionLaw::Nominal => (self.eps_scale * self.eps[i]).min(1.0) * g,
+                RestitutionLaw::Chapter7 => (self.eps_scale * restitution_chapter7(g)).min(1.0) * g.min(0.0),
             };
         }
         self.scheme.free_velocity(&self.q_m, &self.u, f, &mut self.u_free);
