@@ -116,37 +116,51 @@ fn default_experiment_reproduces_the_ordering_of_table_7_2() {
     }
 }
 
-/// Every (observer, objective) of the chapter-6 observers is either a row
-/// (with "objective", "certified" and "dt") or skipped with a reason.
+/// Every (observer, objective) of the chapter-6 observers at every Δt that
+/// runs them is either a row (with "objective", "certified" and "dt") or in
+/// "not_run" with a reason (refused or diverged).
 fn discrete_rows_or_reasons(t: &Value) {
     let rows = t["rows"].as_array().unwrap();
-    let skipped = t["skipped"].as_array().unwrap();
-    let mut jobs: Vec<(&str, Value)> = vec![("deadbeat", Value::Null)];
-    for kind in ["passivity", "extended-passivity"] {
-        for obj in ["small-gains", "feasibility", "kalman", "robust"] {
-            jobs.push((kind, Value::from(obj)));
-        }
-    }
-    for (kind, obj) in jobs {
-        let ran: Vec<&Value> = rows.iter().filter(|r| r["observer"] == kind && r["objective"] == obj).collect();
-        let sk: Vec<&Value> = skipped.iter().filter(|r| r["observer"] == kind && r["objective"] == obj).collect();
-        assert_eq!(ran.len() + sk.len(), 1, "{} {} must be run or skipped, once", kind, obj);
-        for s in sk {
-            assert!(!s["reason"].as_str().unwrap().is_empty());
-        }
-        for r in ran {
-            if kind != "deadbeat" {
-                assert!(r["certified"].is_boolean(), "{} {}: certified is {:?}", kind, obj, r["certified"]);
+    let not_run = t["not_run"].as_array().expect("table.json has \"not_run\"");
+    let mut dts: Vec<f64> = rows.iter().chain(not_run).filter(|r| r["observer"] == "deadbeat" || r["objective"].is_string()).map(|r| num(r, "dt")).collect();
+    dts.dedup();
+    assert!(!dts.is_empty());
+    for dt in dts {
+        let mut jobs: Vec<(&str, Value)> = vec![("deadbeat", Value::Null)];
+        for kind in ["passivity", "extended-passivity"] {
+            for obj in ["small-gains", "feasibility", "kalman", "robust"] {
+                jobs.push((kind, Value::from(obj)));
             }
-            assert!(num(r, "dt") > 0.0);
+        }
+        for (kind, obj) in jobs {
+            let at = |r: &&Value| r["observer"] == kind && r["objective"] == obj && num(r, "dt") == dt;
+            let ran: Vec<&Value> = rows.iter().filter(at).collect();
+            let sk: Vec<&Value> = not_run.iter().filter(at).collect();
+            assert_eq!(ran.len() + sk.len(), 1, "{} {} at {} must be run or not run, once", kind, obj, dt);
+            for s in sk {
+                assert!(!s["reason"].as_str().unwrap().is_empty());
+            }
+            for r in ran {
+                if kind != "deadbeat" {
+                    assert!(r["certified"].is_boolean(), "{} {}: certified is {:?}", kind, obj, r["certified"]);
+                }
+                for key in ["e_u_rel", "e_q_rel", "e_u_rel_after_transient", "e_q_rel_after_transient"] {
+                    assert!(num(r, key).is_finite(), "{} {} at {}: {} not finite", kind, obj, dt, key);
+                }
+            }
         }
     }
 }
 
+/// The row of `name` at Δt `dt` (the first design for the passivity type).
+fn row_at<'a>(t: &'a Value, name: &str, dt: f64) -> &'a Value {
+    t["rows"].as_array().unwrap().iter().find(|r| r["observer"] == name && num(r, "dt") == dt).unwrap_or_else(|| panic!("no row {} at {}", name, dt))
+}
+
 /// y = q1 only (core/models/thesis-oscillator-q1.toml): the chapter-6 rows
 /// run (the Tanwani observers cannot), the Kalman rows are labelled
-/// uncertified, `--dt6` runs them on a finer sampling of the same truth and
-/// leaves every 1 ms row unchanged.
+/// uncertified, `--dt6` runs them on a finer sampling of the same truth,
+/// with the chapter-5 rows at that Δt too, and leaves every 1 ms row unchanged.
 #[test]
 fn q1_model_runs_the_chapter6_rows_at_the_requested_dt() {
     let q1 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("core/models/thesis-oscillator-q1.toml");
@@ -157,7 +171,7 @@ fn q1_model_runs_the_chapter6_rows_at_the_requested_dt() {
         let out = run(&args);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(stdout.contains("Chapter-6 observers") && stdout.contains("UNCERTIFIED"), "{}", stdout);
+        assert!(stdout.contains("every observer at this step") && stdout.contains("UNCERTIFIED"), "{}", stdout);
     }
     let (ta, tb) = (table(&a), table(&b));
     for t in [&ta, &tb] {
@@ -168,17 +182,20 @@ fn q1_model_runs_the_chapter6_rows_at_the_requested_dt() {
             assert_eq!(r["certified"], false, "(6.40) cannot certify Kalman gains with y = q1");
             assert!(num(r, "e_u_rel") < 0.1, "{}: e_u^rel {}", r["observer"], num(r, "e_u_rel"));
         }
-        let skipped = t["skipped"].as_array().unwrap();
-        assert!(skipped.iter().any(|s| s["observer"] == "tanwani-reduced"));
+        let not_run = t["not_run"].as_array().unwrap();
+        assert!(not_run.iter().any(|s| s["observer"] == "tanwani-reduced"));
     }
     assert_eq!(num(&tb["experiment"], "dt6"), 2e-4);
     for r in tb["rows"].as_array().unwrap() {
         let chapter6 = ["passivity", "extended-passivity", "deadbeat"].contains(&r["observer"].as_str().unwrap());
-        assert_eq!(num(r, "dt"), if chapter6 { 2e-4 } else { 1e-3 }, "{}", r["observer"]);
+        if chapter6 {
+            assert_eq!(num(r, "dt"), 2e-4, "{}", r["observer"]);
+        }
     }
-    // The 1 ms stream is untouched by the finer one.
+    // The 1 ms stream is untouched by the finer one; the chapter-5 rows run at both.
     for name in ["baumann-leine", "simulation"] {
-        assert_eq!(row(&ta, name), row(&tb, name));
+        assert_eq!(row_at(&ta, name, 1e-3), row_at(&tb, name, 1e-3));
+        assert_ne!(row_at(&tb, name, 2e-4)["e_u_rel"], row_at(&tb, name, 1e-3)["e_u_rel"]);
     }
 }
 
@@ -191,9 +208,10 @@ fn kalman_rows_at_a_finer_dt_beat_the_open_loop_simulation_with_y_q() {
     let out = run(&["--dt6", "2e-4", "--out", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let t = table(&dir);
-    let sim = num(row(&t, "simulation"), "e_u_rel");
+    // The open-loop row at the same Δt.
+    let sim = num(row_at(&t, "simulation", 2e-4), "e_u_rel");
     for r in t["rows"].as_array().unwrap().iter().filter(|r| r["objective"] == "kalman") {
-        println!("{} kalman: e_u^rel {:.3} % (simulation {:.3} %)", r["observer"], 100.0 * num(r, "e_u_rel"), 100.0 * sim);
+        println!("{} kalman: e_u^rel {:.3} % (simulation at 0.2 ms {:.3} %)", r["observer"], 100.0 * num(r, "e_u_rel"), 100.0 * sim);
         assert!(num(r, "e_u_rel") < sim, "{}: {} vs simulation {}", r["observer"], num(r, "e_u_rel"), sim);
     }
 }
@@ -218,6 +236,14 @@ fn bad_arguments_give_a_message_not_a_panic() {
         vec!["--duration", "nan"],
         vec!["--model", "/nonexistent/model.toml"],
         vec!["--seed", "x"],
+        // Issue 22 item 9: no one-sample experiment; the after-transient window needs t >= 1 s.
+        vec!["--duration", "1e-9"],
+        vec!["--duration", "1.5"],
+        vec!["--duration", "1e6"],
+        vec!["--dt", "3e-4"],
+        vec!["--dt", "1e-3", "--dt6", "1e-4"],
+        vec!["--truth-mass-scale", "0"],
+        vec!["--truth-model", "/nonexistent/truth.toml"],
     ] {
         let mut all = args.clone();
         all.extend(["--out", dir.to_str().unwrap()]);
@@ -225,6 +251,9 @@ fn bad_arguments_give_a_message_not_a_panic() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{:?} should fail", args);
         assert!(!err.contains("panicked") && !err.is_empty(), "{:?}: {}", args, err);
+        if args[1] == "1e-9" || args[1] == "1.5" {
+            assert!(err.contains("at least") || err.contains("[2,"), "{:?}: the message names the limit: {}", args, err);
+        }
     }
 }
 
@@ -280,10 +309,10 @@ fn spring_mode_raises_the_tanwani_errors_but_does_not_split_them() {
 /// Issue 9's must-shows on the default 100 s experiment: with the model's
 /// friction in the LCS and a model-error level for what is left (0.03 N),
 /// the Kalman-gain chapter-6 observers at Δt = 0.1 ms beat the open-loop
-/// simulation of the same run, and reach the goals (0.3 % with y = q,
+/// simulation of the same run at the same Δt, and reach the goals (0.3 % with y = q,
 /// 0.5 % with y = q1 only), both without a contact signal.
 #[test]
-fn friction_aware_kalman_rows_beat_open_loop_with_y_q_and_y_q1() {
+fn friction_aware_kalman_rows_beat_open_loop_at_the_same_dt_with_y_q_and_y_q1() {
     let q1 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("core/models/thesis-oscillator-q1.toml");
     for (name, model, goal) in [("y = q", None, 0.003), ("y = q1", Some(q1), 0.005)] {
         let dir = out_dir(&format!("compare-friction-kalman-{}", goal));
@@ -294,7 +323,8 @@ fn friction_aware_kalman_rows_beat_open_loop_with_y_q_and_y_q1() {
         let out = run(&args);
         assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
         let t = table(&dir);
-        let sim = num(row(&t, "simulation"), "e_u_rel");
+        // The open-loop row at the same Δt (0.165 % in issue 17's table, not 1 ms's 0.91 %).
+        let sim = num(row_at(&t, "simulation", 1e-4), "e_u_rel");
         let kalman: Vec<&Value> = t["rows"].as_array().unwrap().iter().filter(|r| r["objective"] == "kalman").collect();
         assert_eq!(kalman.len(), 2, "{name}: basic and extended Kalman rows");
         for r in kalman {
@@ -303,4 +333,195 @@ fn friction_aware_kalman_rows_beat_open_loop_with_y_q_and_y_q1() {
             assert!(e < sim && e < goal, "{name}: {} e_u^rel {} vs simulation {} and goal {}", r["observer"], e, sim, goal);
         }
     }
+}
+
+/// Issue 17, deliverable 1: every observer runs at every Δt the table
+/// reports, and the printed table groups rows by Δt, each group with its
+/// own open-loop row. `--dt LIST` runs everything at each Δt; `--dt6` the
+/// chapter-5 observers at 1 ms and at Δt6.
+#[test]
+fn every_dt_has_every_observer_and_the_table_groups_rows_by_dt() {
+    let (a, b) = (out_dir("compare-dt-list"), out_dir("compare-dt6-groups"));
+    let chapter5 = ["baumann-leine", "tanwani-reduced", "tanwani-full", "simulation"];
+    for (d, extra) in [(&a, ["--dt", "1e-3,5e-4"]), (&b, ["--dt6", "5e-4"])] {
+        let mut args = vec!["--duration", "3", "--out", d.to_str().unwrap()];
+        args.extend(extra);
+        let out = run(&args);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{:?}: {}", extra, String::from_utf8_lossy(&out.stderr));
+        let t = table(d);
+        for dt in [1e-3, 5e-4] {
+            for name in chapter5 {
+                let r = row_at(&t, name, dt);
+                assert!(num(r, "e_u_rel").is_finite());
+            }
+            // The group's header, then its own open-loop row before the next group.
+            let head = format!("Δt = {:e} s: every observer at this step", dt);
+            let group = stdout.split(&head).nth(1).unwrap_or_else(|| panic!("no group {}: {}", head, stdout));
+            let group = group.split("Δt = ").next().unwrap();
+            assert!(group.contains("Simulation") && group.contains("Baumann & Leine"), "{}", group);
+            if extra[0] == "--dt" || dt == 5e-4 {
+                assert!(group.contains("Passivity") || group.contains("not run: passivity"), "{}", group);
+            }
+        }
+        discrete_rows_or_reasons(&t);
+        assert_eq!(t["experiment"]["dts"], serde_json::json!([1e-3, 5e-4]));
+    }
+    // The 1 ms rows do not depend on what else runs.
+    assert_eq!(row_at(&table(&a), "simulation", 1e-3), row_at(&table(&b), "simulation", 1e-3));
+}
+
+/// Reads a dumped CSV: header names and rows.
+fn csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {}", path.display(), e));
+    let mut lines = text.lines();
+    let head = lines.next().unwrap().split(',').map(str::to_string).collect();
+    (head, lines.map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect())
+}
+
+/// (7.6)–(7.7) recomputed from dumped truth and estimates, on the 1 ms
+/// grid, for t in [from, ∞): (e_q, e_u, e_q_rel, e_u_rel).
+fn recompute(truth: &[Vec<f64>], est: &[Vec<f64>], dt: f64, n: usize, from: f64) -> [f64; 4] {
+    let (mut sq, mut su, mut mq, mut mu, mut count) = (0.0, 0.0, 0.0f64, 0.0f64, 0.0);
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for e in est {
+        let k = (e[0] / dt).round() as usize;
+        let on_grid = ((e[0] / 1e-3).round() - e[0] / 1e-3).abs() < 1e-6;
+        if !on_grid || e[0] < from - 1e-9 {
+            continue;
+        }
+        let x = &truth[k];
+        assert!((x[0] - e[0]).abs() < 1e-9, "truth row {} is at t = {}", k, x[0]);
+        let dq: Vec<f64> = (0..n).map(|i| x[1 + i] - e[1 + i]).collect();
+        let du: Vec<f64> = (0..n).map(|i| x[1 + n + i] - e[1 + n + i]).collect();
+        sq += norm(&dq);
+        su += norm(&du);
+        mq = mq.max(norm(&x[1..1 + n]));
+        mu = mu.max(norm(&x[1 + n..1 + 2 * n]));
+        count += 1.0;
+    }
+    [sq / count, su / count, sq / count / mq, su / count / mu]
+}
+
+/// Issue 17, deliverable 1: (7.7) over the whole run as the seed defines it
+/// and after the transient (t >= 1 s, its own maximum), each equal to an
+/// independent computation from the dumped truth and estimates.
+#[test]
+fn whole_run_and_after_transient_metrics_equal_a_recomputation_from_the_dump() {
+    let (dir, dump) = (out_dir("compare-dump"), out_dir("compare-dump-files"));
+    let out = run(&["--duration", "3", "--dt6", "5e-4", "--out", dir.to_str().unwrap(), "--dump", dump.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = table(&dir);
+    let files = t["experiment"]["dump"]["files"].as_array().unwrap();
+    assert!(files.len() >= 4, "{:?}", files);
+    for dt in [1e-3f64, 5e-4] {
+        let (th, truth) = csv(&dump.join(format!("truth_dt{:e}.csv", dt)));
+        assert_eq!(th, ["t", "q1", "q2", "u1", "u2"]);
+        let (mh, meas) = csv(&dump.join(format!("measurements_dt{:e}.csv", dt)));
+        assert_eq!(mh, ["t", "y1", "y2", "f1", "contact1"]);
+        assert_eq!(meas.len(), truth.len());
+        assert_eq!(truth.len(), (3.0 / dt).round() as usize + 1);
+        let mut checked = 0;
+        for r in t["rows"].as_array().unwrap().iter().filter(|r| num(r, "dt") == dt) {
+            let obj = r["objective"].as_str().map(|o| format!("_{}", o)).unwrap_or_default();
+            let (eh, est) = csv(&dump.join(format!("estimates_{}{}_dt{:e}.csv", r["observer"].as_str().unwrap(), obj, dt)));
+            assert_eq!(eh, ["t", "q_hat1", "q_hat2", "u_hat1", "u_hat2"]);
+            let whole = recompute(&truth, &est, dt, 2, 0.0);
+            let after = recompute(&truth, &est, dt, 2, 1.0);
+            let keys = ["e_q", "e_u", "e_q_rel", "e_u_rel"];
+            for (i, key) in keys.iter().enumerate() {
+                for (mine, key) in [(whole[i], key.to_string()), (after[i], format!("{}_after_transient", key))] {
+                    let theirs = num(r, &key);
+                    assert!((mine - theirs).abs() <= 1e-12 * theirs.abs().max(1e-300), "{} {} at {}: {} vs recomputed {}", r["observer"], key, dt, theirs, mine);
+                }
+            }
+            checked += 1;
+        }
+        assert!(checked >= 4, "{} rows checked at {}", checked, dt);
+    }
+}
+
+const ORACLE_MODEL: &str = include_str!("../core/models/thesis-oscillator.toml");
+
+/// Issue 17, deliverable 1: a truth that differs from the observers' model.
+/// `--truth-model` with stiffer springs (and the `--truth-*-scale` flags)
+/// changes the dumped truth and raises the open-loop error, while the
+/// observers keep the nominal model: the open-loop simulation, which reads
+/// only the (identically drawn) force samples, gives the same estimates.
+#[test]
+fn a_truth_model_changes_the_truth_while_the_observers_keep_the_nominal_model() {
+    let base = out_dir("compare-truth-base");
+    std::fs::create_dir_all(&base).unwrap();
+    let same = base.join("same.toml");
+    std::fs::write(&same, ORACLE_MODEL).unwrap();
+    let stiff = base.join("stiff.toml");
+    let text = ORACLE_MODEL.replace("[[6148.0, -953.0], [-953.0, 1957.0]]", "[[6332.44, -981.59], [-981.59, 2015.71]]");
+    assert_ne!(text, ORACLE_MODEL);
+    std::fs::write(&stiff, text).unwrap();
+    let go = |name: &str, extra: &[&str]| {
+        let (d, dump) = (base.join(name), base.join(format!("{}-dump", name)));
+        let mut args = vec!["--duration", "3", "--out", d.to_str().unwrap(), "--dump", dump.to_str().unwrap()];
+        args.extend(extra);
+        let out = run(&args);
+        assert!(out.status.success(), "{}: {}", name, String::from_utf8_lossy(&out.stderr));
+        (table(&d), dump)
+    };
+    let (t0, d0) = go("nominal", &[]);
+    let (ts, _) = go("same", &["--truth-model", same.to_str().unwrap()]);
+    let (tk, dk) = go("stiff", &["--truth-model", stiff.to_str().unwrap()]);
+    let (tm, dm) = go("mass", &["--truth-mass-scale", "1.03", "--truth-stiffness-scale", "0.97"]);
+    // The same model as truth file: the same experiment.
+    assert_eq!(t0["rows"], ts["rows"]);
+    assert_eq!(t0["experiment"]["truth"]["differs_from_observers_model"], false);
+    for (t, d, what) in [(&tk, &dk, "stiff"), (&tm, &dm, "mass")] {
+        assert_eq!(t["experiment"]["truth"]["differs_from_observers_model"], true, "{what}");
+        let read = |dir: &Path, f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
+        assert_ne!(read(d, "truth_dt1e-3.csv"), read(&d0, "truth_dt1e-3.csv"), "{what}: the truth differs");
+        assert_eq!(read(d, "estimates_simulation_dt1e-3.csv"), read(&d0, "estimates_simulation_dt1e-3.csv"), "{what}: the observers keep the nominal model");
+        let (e, e0) = (num(row(t, "simulation"), "e_u_rel_after_transient"), num(row(&t0, "simulation"), "e_u_rel_after_transient"));
+        assert!(e > 1.5 * e0, "{what}: open-loop e_u^rel after the transient {} vs {} with the nominal truth", e, e0);
+    }
+    assert_eq!(num(&tm["experiment"]["truth"], "mass_scale"), 1.03);
+}
+
+/// Issue 17 deliverable 1 / DESIGN.md: a design that diverges goes to
+/// "not_run" with the reason (the run's time), never silently dropped or
+/// reported with non-finite numbers. y = q1 + q2 at 0.1 ms made the
+/// passivity Kalman designs diverge on main c97a6fa (estimate non-finite
+/// at 0.67 s); whether they still do depends on the observers' guard, so
+/// the contract is checked for every job.
+#[test]
+fn diverged_or_refused_runs_are_listed_in_not_run_with_the_reason() {
+    let base = out_dir("compare-sum-output");
+    std::fs::create_dir_all(&base).unwrap();
+    let m = base.join("sum.toml");
+    std::fs::write(&m, ORACLE_MODEL.replace("output = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]", "output = [[1.0, 1.0, 0.0, 0.0]]")).unwrap();
+    let d = base.join("out");
+    let out = run(&["--model", m.to_str().unwrap(), "--duration", "2", "--dt", "1e-4", "--out", d.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = table(&d);
+    discrete_rows_or_reasons(&t);
+    for r in t["not_run"].as_array().unwrap() {
+        let why = r["reason"].as_str().unwrap();
+        if why.starts_with("diverged") {
+            assert!(why.contains("t = "), "{}", why);
+        }
+    }
+    assert!(t.get("skipped").is_none(), "one list, \"not_run\"");
+}
+
+/// Issue 22 item 15: progress on stderr also when it is not a terminal
+/// (here a pipe): a line at the start, then one every --progress-every s.
+#[test]
+fn progress_lines_on_stderr_when_it_is_not_a_terminal() {
+    let d = out_dir("compare-progress");
+    let out = run(&["--duration", "3", "--out", d.to_str().unwrap()]);
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.lines().any(|l| l.starts_with("impactobs compare: building")), "{}", err);
+    let out = run(&["--duration", "20", "--dt6", "2e-4", "--progress-every", "0.02", "--out", d.to_str().unwrap()]);
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("% (") && l.contains("s simulated")).collect();
+    assert!(lines.len() >= 3, "progress lines: {}", err);
 }
