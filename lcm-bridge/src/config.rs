@@ -3,10 +3,15 @@
 //! gain), initial estimate and contact threshold.
 
 use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective};
-use impactobs_core::model::Model;
+use crate::numfmt::num;
+use impactobs_core::model::{read_text_file, Model};
 use impactobs_core::observer::{ObserverConfig, ObserverKind};
 use nalgebra::DMatrix;
 use std::path::{Path, PathBuf};
+
+/// Largest `--gains` file read (a design JSON is a few kB; the file is
+/// refused up front when larger or not a regular file, e.g. `/dev/zero`).
+pub const GAINS_FILE_MAX_BYTES: u64 = 16 << 20;
 
 #[derive(clap::Args, Clone, Debug)]
 /// The node's observer flags (shared by `run` and `replay`).
@@ -88,7 +93,7 @@ fn design_gains(a: &DesignArgs, model: &Model, cfg: &mut ObserverConfig) -> Resu
             "no {} gains ({}) for this model at dt = {}: LMI {:?}{}",
             cfg.kind,
             objective.name(),
-            cfg.dt,
+            num(cfg.dt),
             d.outcome,
             d.note.map(|n| format!(" ({})", n)).unwrap_or_default()
         )),
@@ -119,7 +124,7 @@ fn matrix(v: &serde_json::Value, key: &str) -> Result<DMatrix<f64>, String> {
 /// Read the JSON of `impactobs design --json` into `cfg.gains`, checking
 /// that it is for this observer and Δt and that the LMI was feasible.
 pub fn load_gains(path: &Path, cfg: &mut ObserverConfig) -> Result<(), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read gains {}: {}", path.display(), e))?;
+    let text = read_text_file(path, GAINS_FILE_MAX_BYTES, "gains")?;
     let v: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| format!("gains {}: not valid JSON: {}", path.display(), e))?;
     let ctx = |m: String| format!("gains {}: {}", path.display(), m);
@@ -130,7 +135,7 @@ pub fn load_gains(path: &Path, cfg: &mut ObserverConfig) -> Result<(), String> {
     }
     if let Some(dt) = v.get("dt").and_then(|d| d.as_f64()) {
         if (dt - cfg.dt).abs() > 1e-12 * cfg.dt.abs().max(dt.abs()) {
-            return Err(ctx(format!("designed for dt = {}, the node runs dt = {}", dt, cfg.dt)));
+            return Err(ctx(format!("designed for dt = {}, the node runs dt = {}", num(dt), num(cfg.dt))));
         }
     }
     if v.get("feasible").and_then(|f| f.as_bool()) == Some(false) {
@@ -189,7 +194,7 @@ impl ObserverArgs {
             format!("unknown observer `{}` (one of: {})", self.observer, names.join(", "))
         })?;
         if !(self.dt > 0.0 && self.dt.is_finite()) {
-            return Err(format!("--dt must be a positive number, got {}", self.dt));
+            return Err(format!("--dt must be a positive number, got {}", num(self.dt)));
         }
         let n = model.dof();
         let mut cfg = ObserverConfig::new(&model, kind, self.dt);
@@ -200,7 +205,7 @@ impl ObserverArgs {
         }
         if let Some(l) = self.gain {
             if !l.is_finite() {
-                return Err(format!("--gain must be finite, got {}", l));
+                return Err(format!("--gain must be finite, got {}", num(l)));
             }
             cfg.gains.l = l;
             if kind == ObserverKind::TanwaniFull {

@@ -39,4 +39,6 @@ pub mod logfile;
 pub use types::{Measurement, StateEstimate};
 pub mod config;
 pub mod node;
+pub mod numfmt;
+pub mod outfile;
 pub mod replay;

@@ -4,8 +4,10 @@ use clap::{Args, Parser};
 use impactobs_lcm::config::ObserverArgs;
 use impactobs_lcm::lcm::{Lcm, LcmError};
 use impactobs_lcm::node::{self, Decimate, Node, Stats};
+use impactobs_lcm::numfmt::num;
+use impactobs_lcm::outfile;
 use impactobs_lcm::replay::{self, ReplayReport};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -99,12 +101,30 @@ fn stop_flag() -> Result<Arc<AtomicBool>, String> {
     Ok(stop)
 }
 
+/// The one output-file policy (`outfile`): no output is an input or
+/// another output; checked before anything is built or written.
+fn check_files(c: &Common, replay: Option<(&Path, &Path)>) -> Result<(), String> {
+    let mut inputs: Vec<(&str, &Path)> = vec![("--model", c.obs.model.as_path())];
+    if let Some(g) = &c.obs.gains {
+        inputs.push(("--gains", g.as_path()));
+    }
+    let mut outputs: Vec<(&str, &Path)> = Vec::new();
+    if let Some((input, output)) = replay {
+        inputs.push(("--input", input));
+        outputs.push(("--output", output));
+    }
+    if let Some(s) = &c.summary {
+        outputs.push(("--summary", s.as_path()));
+    }
+    outfile::check_distinct(&inputs, &outputs)
+}
+
 fn make_node(c: &Common) -> Result<(Arc<Mutex<Node>>, String), String> {
     // Checked before the observer (and any gain design) is built.
     if c.obs.dt > 0.0 && c.obs.dt < 1e-6 {
         return Err(format!(
-            "--dt {:e} s is shorter than 1 µs, the resolution of utime: no measurement stream has that period (the seed's rig: 5e-5 s)",
-            c.obs.dt
+            "--dt {} s is shorter than 1 µs, the resolution of utime: no measurement stream has that period (the seed's rig: 5e-5 s)",
+            num(c.obs.dt)
         ));
     }
     let (model, cfg) = c.obs.build()?;
@@ -117,7 +137,7 @@ fn make_node(c: &Common) -> Result<(Arc<Mutex<Node>>, String), String> {
     } else {
         ", gains certified".to_string()
     };
-    let what = format!("{} observer, dt {:e} s, model `{}`{}", cfg.kind.name(), cfg.dt, model.name, gains);
+    let what = format!("{} observer, dt {} s, model `{}`{}", cfg.kind.name(), num(cfg.dt), model.name, gains);
     Ok((Arc::new(Mutex::new(node)), what))
 }
 
@@ -132,8 +152,8 @@ fn finish(c: &Common, node: &Arc<Mutex<Node>>, replay: Option<&ReplayReport>) ->
         if let Some(r) = replay {
             j["replay"] = r.to_json();
         }
-        let text = serde_json::to_string_pretty(&j).unwrap();
-        std::fs::write(path, text + "\n").map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
+        let text = serde_json::to_string_pretty(&j).unwrap() + "\n";
+        outfile::write_whole(path, text.as_bytes())?;
     }
     Ok(())
 }
@@ -145,6 +165,7 @@ fn fatal(node: &Arc<Mutex<Node>>) -> Option<String> {
 /// Ok(true): complete; Ok(false): finished with losses (exit status 1).
 fn run_live(a: LiveArgs) -> Result<bool, String> {
     let c = &a.common;
+    check_files(c, None)?;
     let (node, what) = make_node(c)?;
     let stop = stop_flag()?;
     let mut lcm = Lcm::new(&a.lcm_url).map_err(|e| e.to_string())?;
@@ -164,6 +185,18 @@ fn run_live(a: LiveArgs) -> Result<bool, String> {
         }
     }
     eprintln!("impactobs-lcm: stopping on signal");
+    {
+        let n = node.lock().unwrap_or_else(|p| p.into_inner());
+        let st = n.stats();
+        if st.missed > 0 {
+            // liblcm 1.3.1 does not count what its queue drops: such
+            // messages show only as utime gaps.
+            eprintln!(
+                "impactobs-lcm: {} sample(s) missing in utime gaps: lost before the node saw them (liblcm's queue, see --queue-capacity, or the network)",
+                st.missed
+            );
+        }
+    }
     // Step and publish what the node still holds.
     node::finish_on(&lcm, &node, &c.out_channel).map_err(|e| e.to_string())?;
     drop(lcm);
@@ -173,6 +206,7 @@ fn run_live(a: LiveArgs) -> Result<bool, String> {
 
 fn run_replay(a: ReplayArgs) -> Result<bool, String> {
     let c = &a.common;
+    check_files(c, Some((&a.input, &a.output)))?;
     let (node, what) = make_node(c)?;
     let stop = stop_flag()?;
     lcm_channel_ok(&c.in_channel)?;

@@ -3,33 +3,45 @@
 //! node (udpm, memq) and the offline replay alike.
 //!
 //! A message is dropped (counted by [`DropReason`], logged at most once a
-//! second per reason) when it does not decode, when its array sizes do
+//! second per reason, and listed with the caller's tag by
+//! [`Node::drain_drops`]) when it does not decode, when its array sizes do
 //! not match the model, when y or f hold non-finite numbers, or when its
-//! utime does not increase. utime differences are taken in 128-bit
-//! integers, so no pair of utimes wraps.
+//! utime does not fit the stream. utime differences are taken in 128-bit
+//! integers, so no pair of utimes wraps. Every message is counted once:
+//! `received = used + unstepped + dropped` ([`Stats`]).
 //!
 //! # Period and decimation
 //!
-//! The node measures the stream's sampling period P from the utime of the
-//! first [`PERIOD_SAMPLES`] samples (it holds them until then): the lower
-//! median of their intervals, refined as the mean of the intervals within
-//! 1 µs + 1 % of it (so a few gaps or a fractional period stamped in whole
-//! µs do not disturb it). Δt must be a whole multiple N·P (within 1 % of N,
-//! at most a quarter period); otherwise the node refuses, naming both. It
-//! then steps the observer once per N samples: on the mean of y and f over
-//! those samples ([`Decimate::Mean`]) or the last one ([`Decimate::Last`]),
-//! always with the OR of their contact flags (an impact anywhere in the
-//! step is an impact of the step). The estimate carries the utime of the
-//! step, i.e. of the window's last sample.
+//! The node holds the first [`PERIOD_SAMPLES`] samples and measures the
+//! stream's period P from their utimes ([`measured_period`]: the median
+//! of the positive intervals, refined as the mean of the regular ones, so
+//! jitter, gaps and corrupt utimes do not disturb it). The grid starts at
+//! the first held sample followed by two regular intervals; earlier held
+//! samples that do not fit it are corrupt and dropped (`out_of_order`).
+//! Δt must be a whole multiple N·P (within 1 % of N, at most a quarter
+//! period); otherwise the node refuses, naming both.
 //!
-//! Each sample is placed on the stream's grid by rounding its interval to
-//! the previous one to whole periods; an interval of k ≥ 2 periods is a gap
-//! of k − 1 missing samples (counted, and carried by the next estimate). A
-//! window that lost its last samples is stepped on the samples it has when
-//! the first sample of a later window arrives (or at the end of the
-//! stream); one that lost all of them is not stepped. A utime more than 1 s
-//! earlier than the last one is a restarted stream: the pending window is
-//! stepped, the observer reset and the grid restarted.
+//! Observer step k refers to t_k = t_0 + k·Δt, grid slot kN from the
+//! stream's first sample t_0 (the grid restarts with the stream). Its
+//! contact flags are the OR over its interval (t_{k−1}, t_k] (an impact
+//! anywhere in the step is an impact of the step); y and f are those at
+//! t_k: [`Decimate::Last`] the sample at t_k, [`Decimate::Mean`] the mean
+//! of the window centred on t_k (`window` has the weights and the
+//! least-squares line that keeps missing samples from moving the instant).
+//! So the estimate is stamped with the utime of the sample at t_k (its grid
+//! time when that sample is missing), and `mean` publishes half a step
+//! later (when the window's last sample arrives), with no hidden delay.
+//!
+//! Each sample is placed on the grid by rounding its interval to the
+//! previous one to whole periods; an interval of k ≥ 2 periods is a gap of
+//! k − 1 missing samples (counted, and carried by the next estimate). A
+//! step is taken when its window is complete or a later sample shows it
+//! will not be; one with no sample at all is not taken. At the end of the
+//! stream (and at a restart) a step is taken only when the stream reached
+//! its instant t_k; the samples of a last, unfinished interval are counted
+//! as `unstepped`, never stepped as a full step. A utime more than 1 s
+//! earlier than the last one is a restarted stream: the observer is reset
+//! and the grid restarted.
 //!
 //! Once the period is known, a sample after a gap or a jump back is held
 //! until the next sample decides: if that one lies between the last
@@ -58,7 +70,7 @@ mod period;
 mod summary;
 mod window;
 
-pub use period::{decimation_factor, measured_period, Decimate, PERIOD_SAMPLES};
+pub use period::{decimation_factor, measured_period, Decimate, JITTER_FRACTION, PERIOD_SAMPLES};
 pub use summary::{DropReason, Stats};
 
 use crate::codec::DecodeError;
@@ -69,15 +81,30 @@ use impactobs_core::observer::{Observer, ObserverConfig, Sample};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 use summary::RateLimit;
-use window::{copy_measurement, Window};
+use window::{copy_measurement, Step};
 
 /// A utime jump back by more than this is a restarted stream (µs).
 const RESTART_BACKSTEP_US: i128 = 1_000_000;
+
+/// Drops one message can cause (its own, the held sample's, the held
+/// samples' at the end of the period measurement, observer errors).
+const DROPS_PER_MESSAGE: usize = 2 * PERIOD_SAMPLES + 16;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Discontinuity {
     Gap,
     Restart,
+}
+
+/// A dropped message: the caller's tag, the reason, how many samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Drop {
+    /// The tag given to [`Node::on_message_tagged`] with the message.
+    pub tag: u64,
+    /// Why.
+    pub reason: DropReason,
+    /// Samples (more than 1 for an observer error of a decimated step).
+    pub count: u64,
 }
 
 /// The node: decodes measurements, steps the observer, encodes estimates (module doc).
@@ -88,16 +115,21 @@ pub struct Node {
     dt_us: f64,
     decimate: Decimate,
     meas: Measurement,
-    /// Samples held until the period is known.
+    /// Samples (and tags) held until the period is known.
     learn: Vec<Measurement>,
+    learn_tags: [u64; PERIOD_SAMPLES],
     learn_len: usize,
     period_us: f64,
     /// Samples per step; 0 while the period is not known.
     factor: u64,
-    win: Window,
+    /// Half-width of a step's window in slots (N/2 for mean, 0 for last).
+    half: u128,
+    steps: [Step; 2],
+    /// y then f of the step being taken.
+    value: Vec<f64>,
     /// utime of the last accepted sample (order check).
     last_utime: Option<i64>,
-    /// utime and grid slot of the last sample placed into a window.
+    /// utime and grid slot of the last sample placed.
     placed: Option<i64>,
     slot: u128,
     /// Samples missing since the last estimate.
@@ -105,8 +137,9 @@ pub struct Node {
     /// A sample after a gap or jump back, until the next one confirms it.
     held: Option<Discontinuity>,
     held_meas: Measurement,
-    held_dropped: bool,
-    held_new: bool,
+    held_tag: u64,
+    tag: u64,
+    drops: Vec<Drop>,
     est: StateEstimate,
     out: Vec<u8>,
     seq: i64,
@@ -142,18 +175,22 @@ impl Node {
             decimate,
             meas: empty(),
             learn: (0..PERIOD_SAMPLES).map(|_| empty()).collect(),
+            learn_tags: [0; PERIOD_SAMPLES],
             learn_len: 0,
             period_us: 0.0,
             factor: 0,
-            win: Window { y: vec![0.0; p], f: vec![0.0; s], contact: vec![false; m], count: 0, index: 0, last_slot: 0, last_utime: 0 },
+            half: 0,
+            steps: [Step::new(p + s, m), Step::new(p + s, m)],
+            value: vec![0.0; p + s],
             last_utime: None,
             placed: None,
             slot: 0,
             pending_missed: 0,
             held: None,
             held_meas: empty(),
-            held_dropped: false,
-            held_new: false,
+            held_tag: 0,
+            tag: 0,
+            drops: Vec::with_capacity(DROPS_PER_MESSAGE),
             est,
             out,
             seq: 0,
@@ -186,21 +223,42 @@ impl Node {
         self.fatal.as_deref()
     }
 
-    fn drop(&mut self, reason: DropReason, count: u64, detail: impl FnOnce() -> String) {
+    /// The drops of the last call to `on_message*` or `finish`, with the
+    /// tags of the messages dropped (a held message may be dropped later
+    /// than it came).
+    pub fn drain_drops(&mut self, mut f: impl FnMut(Drop)) {
+        self.drops.drain(..).for_each(&mut f);
+    }
+
+    fn drop(&mut self, reason: DropReason, count: u64, tag: u64, detail: impl FnOnce() -> String) {
         let c = &mut self.stats.dropped[reason as usize];
         *c = c.saturating_add(count);
+        let d = Drop { tag, reason, count };
+        if self.drops.len() < DROPS_PER_MESSAGE {
+            self.drops.push(d);
+        } else if let Some(l) = self.drops.last_mut() {
+            l.count = l.count.saturating_add(count);
+        }
         if !self.quiet {
             self.drop_log[reason as usize].log(Instant::now(), || format!("dropped a message ({}): {}", reason.name(), detail()));
         }
     }
 
-    /// Handle one raw message; every estimate it completes is passed to
-    /// `publish` (which says whether publishing worked).
+    /// [`Node::on_message_tagged`] with the message's number as its tag.
     pub fn on_message(&mut self, data: &[u8], publish: &mut dyn FnMut(&[u8]) -> bool) {
+        self.on_message_tagged(data, self.stats.received, publish)
+    }
+
+    /// Handle one raw message; every estimate it completes is passed to
+    /// `publish` (which says whether publishing worked). `tag` names the
+    /// message in [`Node::drain_drops`].
+    pub fn on_message_tagged(&mut self, data: &[u8], tag: u64, publish: &mut dyn FnMut(&[u8]) -> bool) {
         self.stats.received += 1;
-        self.held_dropped = false;
-        self.held_new = false;
+        self.drops.clear();
+        self.tag = tag;
         if self.fatal.is_some() {
+            // Not stepped: the run ends with the refusal.
+            self.stats.unstepped += 1;
             return;
         }
         if let Err(e) = self.meas.decode_into(data) {
@@ -209,43 +267,23 @@ impl Node {
                 DecodeError::Truncated { .. } => DropReason::Truncated,
                 _ => DropReason::Malformed,
             };
-            return self.drop(reason, 1, || format!("{} ({} bytes)", e, data.len()));
+            return self.drop(reason, 1, tag, || format!("{} ({} bytes)", e, data.len()));
         }
         let (p, s, m) = self.dims;
         let meas = &self.meas;
         if meas.y.len() != p || meas.f.len() != s || meas.contact.len() != m {
             let (a, b, c) = (meas.y.len(), meas.f.len(), meas.contact.len());
-            return self.drop(DropReason::SizeMismatch, 1, || {
+            return self.drop(DropReason::SizeMismatch, 1, tag, || {
                 format!("{} outputs, {} inputs, {} contacts; the model has {}, {}, {}", a, b, c, p, s, m)
             });
         }
         if meas.y.iter().chain(&meas.f).any(|x| !x.is_finite()) {
             let t = meas.utime;
-            return self.drop(DropReason::NonFinite, 1, || format!("NaN or infinity in y or f at utime {}", t));
+            return self.drop(DropReason::NonFinite, 1, tag, || format!("NaN or infinity in y or f at utime {}", t));
         }
-        let utime = meas.utime;
-        if self.held.is_some() {
-            self.resolve_held(utime, publish);
-        }
-        if let Some(prev) = self.last_utime {
-            let delta = utime as i128 - prev as i128;
-            if delta < -RESTART_BACKSTEP_US {
-                if self.factor > 0 {
-                    return self.hold(Discontinuity::Restart);
-                }
-                self.restart(prev, utime, publish);
-                if self.fatal.is_some() {
-                    return;
-                }
-            } else if delta <= 0 {
-                return self.drop(DropReason::OutOfOrder, 1, || format!("utime {} does not follow {}", utime, prev));
-            } else if self.factor > 0 && delta as f64 > 1.5 * self.period_us {
-                return self.hold(Discontinuity::Gap);
-            }
-        }
-        self.last_utime = Some(utime);
         if self.factor == 0 {
             copy_measurement(&mut self.learn[self.learn_len], &self.meas);
+            self.learn_tags[self.learn_len] = tag;
             self.learn_len += 1;
             if self.learn_len == PERIOD_SAMPLES {
                 self.settle(publish);
@@ -253,8 +291,28 @@ impl Node {
             return;
         }
         let m = std::mem::take(&mut self.meas);
-        self.place(&m, publish);
+        self.accept(&m, tag, publish);
         self.meas = m;
+    }
+
+    /// Order and discontinuity checks of a decoded sample, then placing it.
+    fn accept(&mut self, m: &Measurement, tag: u64, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let utime = m.utime;
+        if self.held.is_some() {
+            self.resolve_held(utime, publish);
+        }
+        if let Some(prev) = self.last_utime {
+            let delta = utime as i128 - prev as i128;
+            if delta < -RESTART_BACKSTEP_US {
+                return self.hold(Discontinuity::Restart, m, tag);
+            } else if delta <= 0 {
+                return self.drop(DropReason::OutOfOrder, 1, tag, || format!("utime {} does not follow {}", utime, prev));
+            } else if delta as f64 > self.period_us * (1.0 + JITTER_FRACTION) + 1.0 {
+                return self.hold(Discontinuity::Gap, m, tag);
+            }
+        }
+        self.last_utime = Some(utime);
+        self.place(m, tag, publish);
     }
 
     /// Whether a sample after a gap or a jump back is held, waiting for
@@ -263,21 +321,10 @@ impl Node {
         self.held.is_some()
     }
 
-    /// Whether the last message dropped the held sample (its utime was
-    /// contradicted by the next sample) rather than, or besides, itself.
-    pub fn dropped_held(&self) -> bool {
-        self.held_dropped
-    }
-
-    /// Whether the last message is the one now held.
-    pub fn held_last(&self) -> bool {
-        self.held_new
-    }
-
-    fn hold(&mut self, kind: Discontinuity) {
-        copy_measurement(&mut self.held_meas, &self.meas);
+    fn hold(&mut self, kind: Discontinuity, m: &Measurement, tag: u64) {
+        copy_measurement(&mut self.held_meas, m);
         self.held = Some(kind);
-        self.held_new = true;
+        self.held_tag = tag;
     }
 
     /// The sample after a discontinuity decides it: one between the last
@@ -293,8 +340,7 @@ impl Node {
         };
         if corrupt {
             self.held = None;
-            self.held_dropped = true;
-            return self.drop(DropReason::OutOfOrder, 1, || {
+            return self.drop(DropReason::OutOfOrder, 1, self.held_tag, || {
                 format!("utime {} lies off the stream ({} before it, {} after it)", h, prev, next)
             });
         }
@@ -308,13 +354,14 @@ impl Node {
             self.restart(self.last_utime.unwrap_or(m.utime), m.utime, publish);
         }
         self.last_utime = Some(m.utime);
-        self.place(&m, publish);
+        self.place(&m, self.held_tag, publish);
         self.held_meas = m;
     }
 
     /// End of the stream: step what is still held (samples gathered for
-    /// the period, a window that lost its last samples).
+    /// the period, a step whose instant the stream reached).
     pub fn finish(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        self.drops.clear();
         if self.fatal.is_some() {
             return;
         }
@@ -322,17 +369,17 @@ impl Node {
             if self.learn_len > 0 {
                 self.settle(publish);
             }
-            return;
+            if self.factor == 0 || self.fatal.is_some() {
+                return;
+            }
         }
         // A discontinuity no later sample contradicted stands.
         self.accept_held(publish);
-        if self.win.count > 0 {
-            self.close_late(publish);
-        }
+        self.close_all(publish);
     }
 
-    /// Fix the period and the decimation from the held samples, then
-    /// place them.
+    /// Fix the period and the decimation from the held samples, drop the
+    /// leading ones that do not fit the grid, then accept the rest.
     fn settle(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
         let n = self.learn_len;
         let mut utimes = [0i64; PERIOD_SAMPLES];
@@ -344,30 +391,40 @@ impl Node {
         match decimation_factor(period, self.cfg.dt) {
             Ok(f) => self.factor = f,
             Err(e) => {
+                self.stats.unstepped += n as u64;
                 self.fatal = Some(e);
                 return;
             }
         }
         self.period_us = period;
+        self.half = if self.decimate == Decimate::Mean { self.factor as u128 / 2 } else { 0 };
         self.stats.period_us = period;
         self.stats.decimation = self.factor;
+        let start = period::grid_start(&utimes[..n], period);
+        let mut keep = [true; PERIOD_SAMPLES];
+        let mut next = utimes[start];
+        for j in (0..start).rev() {
+            keep[j] = period::fits_before(utimes[j], next, period);
+            if keep[j] {
+                next = utimes[j];
+            }
+        }
         for i in 0..n {
+            let tag = self.learn_tags[i];
+            if !keep[i] {
+                let (t, t0) = (utimes[i], utimes[start]);
+                self.drop(DropReason::OutOfOrder, 1, tag, || format!("utime {} does not fit the stream that starts at {}", t, t0));
+                continue;
+            }
             let m = std::mem::take(&mut self.learn[i]);
-            self.place(&m, publish);
+            self.accept(&m, tag, publish);
             self.learn[i] = m;
         }
         self.learn_len = 0;
     }
 
     fn restart(&mut self, prev: i64, utime: i64, publish: &mut dyn FnMut(&[u8]) -> bool) {
-        if self.factor == 0 {
-            self.settle(publish);
-            if self.fatal.is_some() {
-                return;
-            }
-        } else if self.win.count > 0 {
-            self.close_late(publish);
-        }
+        self.close_all(publish);
         self.stats.restarts += 1;
         if !self.quiet {
             eprintln!("impactobs-lcm: utime went back from {} to {}: stream restarted, observer reset", prev, utime);
@@ -385,19 +442,46 @@ impl Node {
         self.pending_missed = self.pending_missed.saturating_add(k);
     }
 
-    /// Step the current window although its last slots did not arrive;
-    /// its utime is the grid time of its last slot.
-    fn close_late(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
+    /// End of the stream or a restart: take the open steps whose instant
+    /// the stream reached; the samples of the others are `unstepped`.
+    fn close_all(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
         let n = self.factor as u128;
-        let end_slot = self.win.index.saturating_mul(n).saturating_add(n - 1);
-        let tail = end_slot.saturating_sub(self.win.last_slot);
-        let t = self.win.last_utime as f64 + tail as f64 * self.period_us;
-        let t = t.round().clamp(i64::MIN as f64, i64::MAX as f64) as i64;
-        self.close(t, publish);
+        for _ in 0..2 {
+            let Some(i) = self.oldest_open() else { break };
+            if self.placed.is_some() && self.slot >= self.steps[i].k.saturating_mul(n) {
+                self.close(i, publish);
+            } else {
+                self.stats.unstepped += self.steps[i].owned;
+                self.steps[i].open = false;
+            }
+        }
     }
 
-    /// Put one accepted sample on the grid and into its window.
-    fn place(&mut self, m: &Measurement, publish: &mut dyn FnMut(&[u8]) -> bool) {
+    fn oldest_open(&self) -> Option<usize> {
+        match (self.steps[0].open, self.steps[1].open) {
+            (true, true) => Some(if self.steps[0].k < self.steps[1].k { 0 } else { 1 }),
+            (true, false) => Some(0),
+            (false, true) => Some(1),
+            _ => None,
+        }
+    }
+
+    /// The accumulator of step `k`, started if it is not open.
+    fn step_slot(&mut self, k: u128, publish: &mut dyn FnMut(&[u8]) -> bool) -> usize {
+        let i = (k & 1) as usize;
+        if self.steps[i].open && self.steps[i].k != k {
+            // Cannot happen (older steps are closed first); keep the order anyway.
+            self.close(i, publish);
+        }
+        if !self.steps[i].open {
+            self.steps[i].start(k);
+        }
+        i
+    }
+
+    /// Put one accepted sample on the grid, into the windows it belongs
+    /// to and the step it owns, and take the steps it completes.
+    fn place(&mut self, m: &Measurement, _tag: u64, publish: &mut dyn FnMut(&[u8]) -> bool) {
         let n = self.factor as u128;
         let (slot, gap) = match self.placed {
             None => (0, 0),
@@ -409,71 +493,79 @@ impl Node {
         };
         if gap > 0 {
             self.stats.gaps += 1;
+            self.add_missed(gap);
             if !self.quiet {
                 let prev = self.placed.unwrap_or(0);
                 let t = m.utime;
                 self.gap_log.log(Instant::now(), || format!("utime gap: {} samples missing between {} and {} µs", gap, prev, t));
             }
         }
-        let index = slot / n;
-        if self.win.count > 0 && index != self.win.index {
-            // The missing samples at the end of this window belong to it.
-            let end_slot = self.win.index.saturating_mul(n).saturating_add(n - 1);
-            let tail = end_slot.saturating_sub(self.win.last_slot).min(gap);
-            self.add_missed(tail);
-            self.close_late(publish);
-            self.add_missed(gap - tail);
-        } else {
-            self.add_missed(gap);
-        }
-        self.win.index = index;
-        // Sum of x/N rather than x: no overflow for huge finite samples.
-        let nf = self.factor as f64;
-        match self.decimate {
-            Decimate::Mean => {
-                for (a, x) in self.win.y.iter_mut().zip(&m.y) {
-                    *a += x / nf;
-                }
-                for (a, x) in self.win.f.iter_mut().zip(&m.f) {
-                    *a += x / nf;
-                }
+        // Steps whose window ended before this slot.
+        while let Some(i) = self.oldest_open() {
+            if self.steps[i].k.saturating_mul(n).saturating_add(self.half) >= slot {
+                break;
             }
-            Decimate::Last => {
-                self.win.y.copy_from_slice(&m.y);
-                self.win.f.copy_from_slice(&m.f);
-            }
+            self.close(i, publish);
         }
-        for (a, c) in self.win.contact.iter_mut().zip(&m.contact) {
-            *a |= *c;
-        }
-        self.win.count += 1;
-        self.win.last_slot = slot;
-        self.win.last_utime = m.utime;
         self.slot = slot;
         self.placed = Some(m.utime);
-        if slot % n == n - 1 {
-            self.close(m.utime, publish);
+        let h = self.half;
+        let first = slot.saturating_sub(h).div_ceil(n);
+        let last = slot.saturating_add(h) / n;
+        for k in first..=last {
+            let i = self.step_slot(k, publish);
+            let at = k.saturating_mul(n);
+            let off = slot as f64 - at as f64;
+            let w = match self.decimate {
+                Decimate::Last => 1.0,
+                // Trapezoid: the two ends of an even window count half.
+                Decimate::Mean if 2.0 * off.abs() == n as f64 => 0.5 / n as f64,
+                Decimate::Mean => 1.0 / n as f64,
+            };
+            self.steps[i].add_window(off / n as f64, w, m);
+            if at == slot {
+                self.steps[i].stamp = Some(m.utime);
+            }
+        }
+        let owner = slot.div_ceil(n);
+        let i = self.step_slot(owner, publish);
+        self.steps[i].own(m);
+        if slot >= h && (slot - h) % n == 0 {
+            let i = (((slot - h) / n) & 1) as usize;
+            if self.steps[i].open {
+                self.close(i, publish);
+            }
         }
     }
 
-    /// One observer step on the window, one estimate at `utime`.
-    fn close(&mut self, utime: i64, publish: &mut dyn FnMut(&[u8]) -> bool) {
-        let count = self.win.count;
-        if self.decimate == Decimate::Mean && count < self.factor {
-            // A window that lost samples: the mean of those it has.
-            let scale = self.factor as f64 / count as f64;
-            self.win.y.iter_mut().chain(self.win.f.iter_mut()).for_each(|v| *v *= scale);
+    /// One observer step on step accumulator `i`, one estimate at its t_k.
+    fn close(&mut self, i: usize, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let st = &mut self.steps[i];
+        st.open = false;
+        if !st.has_data() {
+            return;
         }
-        let sample = Sample { y: &self.win.y, f: &self.win.f, contact: &self.win.contact };
+        let count = st.owned;
+        st.value(&mut self.value);
+        // The sample at t_k, or the grid time of its slot.
+        let at = st.k.saturating_mul(self.factor as u128);
+        let utime = st.stamp.unwrap_or_else(|| {
+            let base = self.placed.unwrap_or(0) as f64;
+            let t = base + (at as f64 - self.slot as f64) * self.period_us;
+            t.round().clamp(i64::MIN as f64, i64::MAX as f64) as i64
+        });
+        let (p, _, _) = self.dims;
+        let sample = Sample { y: &self.value[..p], f: &self.value[p..], contact: &self.steps[i].contact };
         let t0 = Instant::now();
         let res = self.observer.step(&sample);
         let step_ns = t0.elapsed().as_nanos() as u64;
-        self.win.clear();
         let finite = self.observer.q_hat().iter().chain(self.observer.u_hat()).all(|x| x.is_finite());
         if res.is_ok() && finite {
             let _ = self.stats.step_ns.record(step_ns.max(1));
+            self.stats.used = self.stats.used.saturating_add(count);
         } else {
-            self.drop(DropReason::ObserverError, count, || {
+            let tag = self.tag;
+            self.drop(DropReason::ObserverError, count, tag, || {
                 let why = match res {
                     Err(e) => e.to_string(),
                     Ok(()) => "the estimate became non-finite (NaN or infinity)".to_string(),

@@ -2,13 +2,17 @@
 //! factor N = Δt / period (one observer step per N samples); the rules are
 //! in the parent module's "Period and decimation".
 
+use crate::numfmt::num;
+
 /// What one observer step sees of its N samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Decimate {
-    /// Mean of y and f over the samples.
+    /// y and f at the step's instant t_k: the least-squares line through
+    /// the samples of the window centred on t_k, evaluated at t_k (with
+    /// every sample present: their trapezoidal mean).
     #[default]
     Mean,
-    /// y and f of the last sample.
+    /// y and f of the sample at t_k (the last of the step's interval).
     Last,
 }
 
@@ -22,28 +26,75 @@ impl Decimate {
     }
 }
 
-/// Samples whose utime intervals give the stream's period.
-pub const PERIOD_SAMPLES: usize = 9;
+/// Samples whose utime intervals give the stream's period (held until then).
+pub const PERIOD_SAMPLES: usize = 64;
+
+/// An interval within this fraction of the median is a regular one (the
+/// rest are gaps or corrupt utimes): utime jitter up to ±35 % / 2 of the
+/// period is tolerated (±8 µs at 20 kHz, ±170 µs at 1 kHz).
+pub const JITTER_FRACTION: f64 = 0.35;
 
 /// At most this many samples per observer step.
 const MAX_DECIMATION: f64 = 1e9;
 
-/// The stream's period (µs) from increasing utimes (module doc).
-pub fn measured_period(utimes: &[i64]) -> Option<f64> {
-    let mut d = [0i128; PERIOD_SAMPLES];
+fn differences(utimes: &[i64], d: &mut [i128; PERIOD_SAMPLES]) -> usize {
     let k = utimes.len().saturating_sub(1).min(PERIOD_SAMPLES);
-    if k == 0 {
-        return None;
-    }
     for i in 0..k {
         d[i] = utimes[i + 1] as i128 - utimes[i] as i128;
     }
-    let d = &mut d[..k];
-    d.sort_unstable();
-    let med = d[(k - 1) / 2] as f64;
-    let tol = 1.0 + 0.01 * med;
-    let (sum, n) = d.iter().map(|&x| x as f64).filter(|x| (x - med).abs() <= tol).fold((0.0, 0.0), |(s, n), x| (s + x, n + 1.0));
-    Some(sum / n)
+    k
+}
+
+/// The stream's period (µs) from the utimes of samples in arrival order,
+/// some of which may be corrupt (module doc of the parent): the median of
+/// the positive intervals, refined as the mean of the intervals within
+/// [`JITTER_FRACTION`] of it (consecutive ones telescope, so this is the
+/// slope over long runs and jitter averages out).
+pub fn measured_period(utimes: &[i64]) -> Option<f64> {
+    let mut d = [0i128; PERIOD_SAMPLES];
+    let k = differences(utimes, &mut d);
+    let mut pos = [0i128; PERIOD_SAMPLES];
+    let mut np = 0;
+    for &x in d[..k].iter().filter(|&&x| x > 0) {
+        pos[np] = x;
+        np += 1;
+    }
+    if np == 0 {
+        return None;
+    }
+    let pos = &mut pos[..np];
+    pos.sort_unstable();
+    let med = pos[(np - 1) / 2] as f64;
+    let tol = JITTER_FRACTION * med + 1.0;
+    let (sum, n) =
+        d[..k].iter().map(|&x| x as f64).filter(|x| (x - med).abs() <= tol).fold((0.0, 0.0), |(s, n), x| (s + x, n + 1.0));
+    Some(if n > 0.0 { sum / n } else { med })
+}
+
+/// Whether the interval `d` (µs) is one regular period `p` (with jitter).
+pub fn regular(d: i128, p: f64) -> bool {
+    (d as f64 - p).abs() <= JITTER_FRACTION * p + 1.0
+}
+
+/// Index of the first held sample whose two following intervals are
+/// regular (the stream's grid starts there), or 0 when none is.
+pub fn grid_start(utimes: &[i64], p: f64) -> usize {
+    let mut d = [0i128; PERIOD_SAMPLES];
+    let k = differences(utimes, &mut d);
+    (0..k.saturating_sub(1)).find(|&i| regular(d[i], p) && regular(d[i + 1], p)).unwrap_or(0)
+}
+
+/// Whether a held sample `t` before the grid start fits the grid ahead of
+/// it, whose next kept sample is at `next`: earlier, by a whole number
+/// (at most [`PERIOD_SAMPLES`]) of periods `p`. Anything else is a corrupt
+/// utime.
+pub fn fits_before(t: i64, next: i64, p: f64) -> bool {
+    let d = next as i128 - t as i128;
+    if d <= 0 {
+        return false;
+    }
+    let k = (d as f64 / p).round();
+    (1.0..=PERIOD_SAMPLES as f64).contains(&k) && (d as f64 - k * p).abs() <= JITTER_FRACTION * p + 1.0
 }
 
 /// Samples per observer step for period `period_us` (µs) and step `dt`
@@ -55,19 +106,20 @@ pub fn decimation_factor(period_us: f64, dt: f64) -> Result<u64, String> {
         return Ok(n as u64);
     }
     let hint = if n < 1.0 {
-        format!("--dt must be at least the period ({:e} s)", period_us / 1e6)
+        format!("--dt must be at least the period ({} s)", num(period_us / 1e6))
     } else if n > MAX_DECIMATION {
-        format!("--dt may be at most {:e} periods", MAX_DECIMATION)
+        format!("--dt may be at most {} periods", num(MAX_DECIMATION))
     } else {
         let lo = ratio.floor().max(1.0);
-        format!("--dt must be a whole multiple of it, e.g. {:e} or {:e} s", lo * period_us / 1e6, (lo + 1.0) * period_us / 1e6)
+        format!("--dt must be a whole multiple of it, e.g. {} or {} s", num(lo * period_us / 1e6), num((lo + 1.0) * period_us / 1e6))
     };
+    let periods = if ratio.abs() < 1e6 { format!("{:.4}", ratio) } else { num(ratio) };
     Err(format!(
-        "the measurement period (from utime) is {} µs = {:e} s, and --dt {:e} s is {:.4} periods: {}",
-        period_us,
-        period_us / 1e6,
-        dt,
-        ratio,
+        "the measurement period (from utime) is {} µs = {} s, and --dt {} s is {} periods: {}",
+        num(period_us),
+        num(period_us / 1e6),
+        num(dt),
+        periods,
         hint
     ))
 }

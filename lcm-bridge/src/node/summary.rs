@@ -3,6 +3,7 @@
 //! limit of the log lines.
 
 use super::period::Decimate;
+use crate::numfmt::num;
 use hdrhistogram::Histogram;
 use std::fmt::Write as _;
 use std::time::Instant;
@@ -60,6 +61,12 @@ pub struct Stats {
     pub received: u64,
     /// Estimates published.
     pub published: u64,
+    /// Samples of observer steps that were taken.
+    pub used: u64,
+    /// Samples never stepped: those of a last interval the stream did not
+    /// finish (at its end or a restart), and all of them when the stream
+    /// was refused.
+    pub unstepped: u64,
     /// Dropped messages by [`DropReason`] (index `reason as usize`).
     pub dropped: [u64; 7],
     /// utime gaps seen and samples missing in them (saturating).
@@ -87,6 +94,8 @@ impl Stats {
         Stats {
             received: 0,
             published: 0,
+            used: 0,
+            unstepped: 0,
             dropped: [0; 7],
             gaps: 0,
             missed: 0,
@@ -127,6 +136,8 @@ impl Stats {
         serde_json::json!({
             "received": self.received,
             "published": self.published,
+            "used": self.used,
+            "unstepped": self.unstepped,
             "dropped": dropped,
             "dropped_total": self.dropped_total(),
             "gaps": self.gaps,
@@ -151,7 +162,15 @@ impl Stats {
     /// Human-readable summary (several lines).
     pub fn summary(&self) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "received {}, published {}, dropped {}", self.received, self.published, self.dropped_total());
+        let _ = writeln!(
+            s,
+            "received {} (used {}, unstepped {}, dropped {}), published {}",
+            self.received,
+            self.used,
+            self.unstepped,
+            self.dropped_total(),
+            self.published
+        );
         let by: Vec<String> = DropReason::ALL
             .iter()
             .filter(|r| self.dropped(**r) > 0)
@@ -164,7 +183,7 @@ impl Stats {
             let _ = writeln!(
                 s,
                 "measurement period {} µs (from utime), {} sample(s) per observer step ({})",
-                self.period_us,
+                num(self.period_us),
                 self.decimation,
                 self.decimate.name()
             );
