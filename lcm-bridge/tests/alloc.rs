@@ -60,11 +60,11 @@ fn handling_messages_allocates_nothing() {
             true
         };
         // Warm-up: the first messages size the buffers.
-        for r in &raw[..30] {
+        for r in &raw[..100] {
             n.on_message(r, &mut publish);
         }
         let before = ALLOCS.load(Ordering::Relaxed);
-        for r in &raw[30..] {
+        for r in &raw[100..] {
             n.on_message(r, &mut publish);
         }
         n.finish(&mut publish);

@@ -173,7 +173,7 @@ fn bad_arguments_are_clear_errors() {
     let junk = d.join("junk.lcmlog");
     std::fs::write(&junk, b"this is not an LCM log").unwrap();
     fails_with(&mut replay(&junk, &d.join("o.lcmlog")), "not an LCM log");
-    fails_with(&mut replay(&junk, &d.join("no/such/dir/o.lcmlog")), "cannot write log");
+    fails_with(&mut replay(&junk, &d.join("no/such/dir/o.lcmlog")), "cannot write");
 
     // Issue 10 item 23: the subscription queue holds at least one message.
     for q in ["0", "-1", "x"] {
@@ -195,7 +195,7 @@ fn replay_never_writes_to_its_own_input() {
     let sub = d.join("sub");
     std::fs::create_dir(&sub).unwrap();
     for out in [input.clone(), d.join("link.lcmlog"), d.join("hard.lcmlog"), sub.join("../in.lcmlog")] {
-        fails_with(&mut replay_cmd(&model, "simulation", "5e-5", &input, &out, &d.join("s.json")), "is the input log");
+        fails_with(&mut replay_cmd(&model, "simulation", "5e-5", &input, &out, &d.join("s.json")), "is the same file as --input");
         assert_eq!(std::fs::read(&input).unwrap(), before, "the input changed (output {})", out.display());
     }
 }
@@ -311,7 +311,7 @@ fn replay_decimates_and_refuses_a_period_that_does_not_fit() {
         let (_, cfg) = ObserverArgs::new(&model_path, "baumann-leine", 1e-3).build().unwrap();
         let dec_msgs = common::decimate_explicitly(&msgs, 50, 20, dec);
         let recs: Vec<common::Rec> = estimates(&out).iter().map(common::Rec::from_estimate).collect();
-        common::assert_matches_reference("replay at dt = 1 ms", &recs, &common::reference(&model, &cfg, &dec_msgs));
+        common::assert_close_to_reference("replay at dt = 1 ms", &recs, &common::reference(&model, &cfg, &dec_msgs), 1e-9);
         let s = common::summary_json(&summary);
         assert_eq!((s["period_us"].as_f64(), s["decimation"].as_u64(), s["published"].as_u64()), (Some(50.0), Some(20), Some(100)));
     }

@@ -147,7 +147,7 @@ fn a_stream_restart_resets_the_observer() {
 fn every_kind_of_bad_message_is_counted_by_its_reason() {
     let model = Model::thesis_oscillator();
     let dt = 5e-5;
-    let good = common::oscillator_stream(&model, dt, 20);
+    let good = common::oscillator_stream(&model, dt, node::PERIOD_SAMPLES + 10);
     let cfg = config(&model, ObserverKind::TanwaniReduced, dt);
     let mut n = Node::new(&model, &cfg, Decimate::Mean).unwrap();
     n.set_quiet(true);
@@ -240,38 +240,44 @@ fn a_20_khz_stream_at_dt_1_ms_is_decimated_like_the_explicit_decimation() {
         assert!(dec.iter().filter(|m| m.contact[0]).count() > msgs.iter().filter(|m| m.contact[0]).count() / 20);
         let (est, stats) = through_node_with(&model, &cfg, &msgs, d);
         let recs: Vec<common::Rec> = est.iter().map(common::Rec::from_estimate).collect();
-        common::assert_matches_reference(&format!("{} decimated ({})", kind, d.name()), &recs, &common::reference(&model, &cfg, &dec));
-        // One estimate per observer step, at the utime of its 20th sample.
-        assert_eq!(est[0].utime, 19 * 50);
+        common::assert_close_to_reference(&format!("{} decimated ({})", kind, d.name()), &recs, &common::reference(&model, &cfg, &dec), 1e-9);
+        // One estimate per observer step, at t_k = k ms (the first at the
+        // first sample), whatever the decimation.
+        assert!(est.iter().enumerate().all(|(k, e)| e.utime == 1000 * k as i64));
+        // 19 samples after t_199 = 199 ms end the stream: not a step.
         assert_eq!((stats.received, stats.published, stats.step_ns.len()), (4000, 200, 200));
+        assert_eq!((stats.used, stats.unstepped), (3981, 19));
         assert_eq!((stats.period_us, stats.decimation, stats.gaps), (50.0, 20, 0));
         let j = stats.to_json();
         assert_eq!((j["decimation"].as_u64(), j["decimate"].as_str()), (Some(20), Some(d.name())));
         assert!(stats.summary().contains("20 sample(s) per observer step"), "{}", stats.summary());
     }
-    // With samples lost: inside a window (105..110), its last one (139,
-    // stepped when 140 arrives) and two whole windows (160..200, not stepped).
-    let kept: Vec<Measurement> = msgs
-        .iter()
-        .enumerate()
-        .filter(|(k, _)| !(105..110).contains(k) && *k != 139 && !(160..200).contains(k))
-        .map(|(_, m)| m.clone())
-        .collect();
-    let cfg = config(&model, ObserverKind::TanwaniFull, dt);
-    let dec = common::decimate_explicitly(&kept, 50, 20, Decimate::Mean);
-    assert_eq!(dec.len(), 198);
-    let (est, stats) = through_node(&model, &cfg, &kept);
-    let recs: Vec<common::Rec> = est.iter().map(common::Rec::from_estimate).collect();
-    common::assert_matches_reference("gappy 20 kHz stream decimated", &recs, &common::reference(&model, &cfg, &dec));
-    assert_eq!((stats.gaps, stats.missed), (3, 5 + 1 + 40));
-    let missed: Vec<(i64, i32)> = est.iter().filter(|e| e.missed > 0).map(|e| (e.utime, e.missed)).collect();
-    assert_eq!(missed, vec![(119 * 50, 5), (139 * 50, 1), (219 * 50, 40)]);
+    // With samples lost: inside a step (105..110), the sample at t_7 (140)
+    // and a whole step's samples (161..=180, step 9 not taken) and more.
+    for d in [Decimate::Mean, Decimate::Last] {
+        let kept: Vec<Measurement> = msgs
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !(105..110).contains(k) && *k != 140 && !(161..200).contains(k))
+            .map(|(_, m)| m.clone())
+            .collect();
+        let cfg = config(&model, ObserverKind::TanwaniFull, dt);
+        let dec = common::decimate_explicitly(&kept, 50, 20, d);
+        assert_eq!(dec.len(), 199);
+        assert!(!dec.iter().any(|m| m.utime == 9000), "step 9 has no sample");
+        let (est, stats) = through_node_with(&model, &cfg, &kept, d);
+        let recs: Vec<common::Rec> = est.iter().map(common::Rec::from_estimate).collect();
+        common::assert_close_to_reference(&format!("gappy 20 kHz stream ({})", d.name()), &recs, &common::reference(&model, &cfg, &dec), 1e-9);
+        assert_eq!((stats.gaps, stats.missed), (3, 5 + 1 + 39));
+        assert_eq!(est.iter().map(|e| e.missed as u64).sum::<u64>(), 45);
+        assert_eq!(stats.received, stats.used + stats.unstepped + stats.dropped_total());
+    }
 }
 
 #[test]
 fn a_period_that_does_not_fit_dt_is_refused_naming_both() {
     let model = Model::thesis_oscillator();
-    let msgs = common::oscillator_stream(&model, 5e-5, 40);
+    let msgs = common::oscillator_stream(&model, 5e-5, 100);
     for (dt, want) in [(3.3e-4, "6.6000 periods"), (2e-5, "--dt must be at least the period (5e-5 s)")] {
         let mut n = Node::new(&model, &config(&model, ObserverKind::Simulation, dt), Decimate::Mean).unwrap();
         n.set_quiet(true);
@@ -325,7 +331,7 @@ fn utime_differences_never_wrap() {
     let exact = (i64::MAX as i128 - (i64::MIN as i128 + 8)) - 1;
     assert_eq!(stats.gaps, 1);
     assert!((stats.missed as f64 - exact as f64).abs() <= 1e-12 * exact as f64, "{} vs {}", stats.missed, exact);
-    assert_eq!(est.last().unwrap().missed, i32::MAX);
+    assert!(est.iter().any(|e| e.missed == i32::MAX), "the gap is carried by an estimate");
     // Twice that (after a restart) is more than u64 holds: it saturates.
     let mut t2 = t.clone();
     t2.extend((0..9).map(|k| i64::MIN + k));

@@ -449,49 +449,82 @@ pub fn summary_json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
-/// Explicit decimation, independent of the node's incremental grid: sample
-/// at utime t is slot (t − t0)/period (whole multiples in these streams),
-/// window slot/n; per window the mean (Σ x/n, times n/count when samples
-/// are missing) or the last y and f, the OR of the contact flags, and the
-/// utime of the window's last slot.
+/// Explicit decimation, independent of the node's incremental grid: the
+/// sample at utime t is slot (t − t0)/period (whole multiples in these
+/// streams); step k is slot kN at t_k = t0 + kN·period, owns the slots of
+/// (kN − N, kN] (contact flags OR-ed) and takes y and f from its window
+/// kN − h ..= kN + h (h = N/2 for mean, 0 for last; weights 1, ½ at
+/// |τ| = N/2): the weighted least-squares line through them at t_k (their
+/// mean when one slot), else the latest owned sample. A step is taken when
+/// it has a sample and the stream reached slot kN.
 pub fn decimate_explicitly(msgs: &[Measurement], period_us: i64, n: i64, d: Decimate) -> Vec<Measurement> {
     let t0 = msgs[0].utime;
-    let mut out: Vec<(i64, Measurement, i64, i64)> = Vec::new();
-    for m in msgs {
+    let slot = |m: &Measurement| {
         assert_eq!((m.utime - t0) % period_us, 0);
-        let slot = (m.utime - t0) / period_us;
-        let w = slot / n;
-        if out.last().map(|o| o.0) != Some(w) {
-            let mut z = m.clone();
-            z.y.iter_mut().chain(z.f.iter_mut()).for_each(|v| *v = 0.0);
-            z.contact.iter_mut().for_each(|c| *c = false);
-            out.push((w, z, 0, 0));
+        (m.utime - t0) / period_us
+    };
+    let end = slot(msgs.last().unwrap());
+    let h = if d == Decimate::Mean { n / 2 } else { 0 };
+    let mut out = Vec::new();
+    for k in 0..=end / n {
+        let c = k * n;
+        let win: Vec<(f64, f64, &Measurement)> = msgs
+            .iter()
+            .filter(|m| (slot(m) - c).abs() <= h)
+            .map(|m| {
+                let tau = (slot(m) - c) as f64;
+                let w = if d == Decimate::Mean && 2 * (slot(m) - c).abs() == n { 0.5 } else { 1.0 };
+                (tau, w, m)
+            })
+            .collect();
+        let owned: Vec<&Measurement> = msgs.iter().filter(|m| slot(m) <= c && (slot(m) > c - n || (k == 0 && slot(m) == 0))).collect();
+        if win.is_empty() && owned.is_empty() {
+            continue;
         }
-        let (_, acc, count, last) = out.last_mut().unwrap();
-        for (a, x) in acc.y.iter_mut().zip(&m.y).chain(acc.f.iter_mut().zip(&m.f)) {
-            match d {
-                Decimate::Mean => *a += x / n as f64,
-                Decimate::Last => *a = *x,
+        let mut z = msgs[0].clone();
+        z.utime = t0 + c * period_us;
+        let value = |get: &dyn Fn(&Measurement) -> f64| -> f64 {
+            if win.is_empty() {
+                return get(owned.last().unwrap());
             }
+            let (sw, st, stt) = win.iter().fold((0.0, 0.0, 0.0), |a, (t, w, _)| (a.0 + w, a.1 + w * t, a.2 + w * t * t));
+            let (sx, stx) = win.iter().fold((0.0, 0.0), |a, (t, w, m)| (a.0 + w * get(m), a.1 + w * t * get(m)));
+            let distinct = win.iter().any(|x| x.0 != win[0].0);
+            if distinct {
+                (stt * sx - st * stx) / (sw * stt - st * st)
+            } else {
+                sx / sw
+            }
+        };
+        for i in 0..z.y.len() {
+            z.y[i] = value(&|m: &Measurement| m.y[i]);
         }
-        for (a, c) in acc.contact.iter_mut().zip(&m.contact) {
-            *a |= *c;
+        for i in 0..z.f.len() {
+            z.f[i] = value(&|m: &Measurement| m.f[i]);
         }
-        *count += 1;
-        *last = slot;
-        acc.utime = m.utime;
+        for j in 0..z.contact.len() {
+            z.contact[j] = owned.iter().any(|m| m.contact[j]);
+        }
+        out.push(z);
     }
-    out.into_iter()
-        .map(|(w, mut m, count, last)| {
-            if d == Decimate::Mean && count < n {
-                let s = n as f64 / count as f64;
-                m.y.iter_mut().chain(m.f.iter_mut()).for_each(|v| *v *= s);
-            }
-            let end = w * n + n - 1;
-            if last != end {
-                m.utime = t0 + end * period_us;
-            }
-            m
-        })
-        .collect()
+    out
+}
+
+/// The recorded estimates equal the reference's (utime, seq exactly; q̂, û
+/// within `rel` of the largest reference norm: the node's sums round
+/// differently).
+pub fn assert_close_to_reference(who: &str, recs: &[Rec], reference: &[(i64, Vec<f64>, Vec<f64>)], rel: f64) {
+    assert_eq!(recs.len(), reference.len(), "{}: received {} estimates, expected {}", who, recs.len(), reference.len());
+    let scale = |f: &dyn Fn(&(i64, Vec<f64>, Vec<f64>)) -> &Vec<f64>| reference.iter().flat_map(|r| f(r).iter()).fold(0.0f64, |a, x| a.max(x.abs()));
+    let (sq, su) = (scale(&|r| &r.1), scale(&|r| &r.2));
+    for (k, (r, (t, q, u))) in recs.iter().zip(reference).enumerate() {
+        assert_eq!(r.utime, *t, "{}: estimate {} has utime {}, expected {}", who, k, r.utime, t);
+        assert_eq!(r.seq, k as i64, "{}: estimate {} has seq {}", who, k, r.seq);
+        for (a, b) in r.q.iter().zip(q) {
+            assert!((a - b).abs() <= rel * sq, "{}: q̂ {} vs {} at sample {}", who, a, b, k);
+        }
+        for (a, b) in r.u.iter().zip(u) {
+            assert!((a - b).abs() <= rel * su, "{}: û {} vs {} at sample {}", who, a, b, k);
+        }
+    }
 }
