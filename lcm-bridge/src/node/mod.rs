@@ -16,8 +16,9 @@
 //! stream's period P from their utimes ([`measured_period`]: the median
 //! of the positive intervals, refined as the mean of the regular ones, so
 //! jitter, gaps and corrupt utimes do not disturb it). The grid starts at
-//! the first held sample followed by two regular intervals; earlier held
-//! samples that do not fit it are corrupt and dropped (`out_of_order`).
+//! the first held sample followed by two regular intervals; held samples
+//! off that grid (before it, or between samples on it) are corrupt and
+//! dropped (`out_of_order`).
 //! Δt must be a whole multiple N·P (within 1 % of N, at most a quarter
 //! period); otherwise the node refuses, naming both.
 //!
@@ -409,11 +410,12 @@ impl Node {
                 next = utimes[j];
             }
         }
+        period::off_grid(&utimes[..n], start, period, &mut keep);
         for i in 0..n {
             let tag = self.learn_tags[i];
             if !keep[i] {
                 let (t, t0) = (utimes[i], utimes[start]);
-                self.drop(DropReason::OutOfOrder, 1, tag, || format!("utime {} does not fit the stream that starts at {}", t, t0));
+                self.drop(DropReason::OutOfOrder, 1, tag, || format!("utime {} does not fit the stream's grid (from {})", t, t0));
                 continue;
             }
             let m = std::mem::take(&mut self.learn[i]);

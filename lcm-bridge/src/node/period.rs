@@ -97,6 +97,63 @@ pub fn fits_before(t: i64, next: i64, p: f64) -> bool {
     (1.0..=PERIOD_SAMPLES as f64).contains(&k) && (d as f64 - k * p).abs() <= JITTER_FRACTION * p + 1.0
 }
 
+/// Longest run of held samples judged corrupt by [`off_grid`]; a longer
+/// one is left to the node's discontinuity checks (a real restart).
+const CORRUPT_RUN: usize = 3;
+
+/// Marks in `keep` the held samples after `start` that are off the grid
+/// of `utimes[start]` (period `p`): not on a whole period, or out of the
+/// longest run of increasing grid slots (the consistent majority). Only
+/// runs of at most [`CORRUPT_RUN`] samples followed by one back on the
+/// grid are marked; with a longer run nothing is.
+pub fn off_grid(utimes: &[i64], start: usize, p: f64, keep: &mut [bool; PERIOD_SAMPLES]) {
+    let n = utimes.len();
+    let mut slot = [i128::MIN; PERIOD_SAMPLES];
+    for i in start..n {
+        let d = (utimes[i] as i128 - utimes[start] as i128) as f64;
+        let k = (d / p).round();
+        if k >= 0.0 && (d - k * p).abs() <= JITTER_FRACTION * p + 1.0 {
+            slot[i] = k as i128;
+        }
+    }
+    // Longest strictly increasing slot sequence through `start`.
+    let (mut len, mut from) = ([0usize; PERIOD_SAMPLES], [usize::MAX; PERIOD_SAMPLES]);
+    len[start] = 1;
+    for i in start + 1..n {
+        if slot[i] == i128::MIN {
+            continue;
+        }
+        for j in start..i {
+            if len[j] > 0 && slot[j] < slot[i] && len[j] + 1 > len[i] {
+                len[i] = len[j] + 1;
+                from[i] = j;
+            }
+        }
+    }
+    let Some(mut i) = (start..n).max_by_key(|&i| (len[i], i)) else { return };
+    let mut on = [false; PERIOD_SAMPLES];
+    loop {
+        on[i] = true;
+        if from[i] == usize::MAX {
+            break;
+        }
+        i = from[i];
+    }
+    let mut run = 0;
+    for o in &on[start..n] {
+        run = if *o { 0 } else { run + 1 };
+        if run > CORRUPT_RUN {
+            return;
+        }
+    }
+    // A run at the end has no sample back on the grid after it: that
+    // decision is the node's (it may be a real restart).
+    let end = (start..n).rev().find(|&i| on[i]).map_or(n, |i| i + 1);
+    for i in start..end {
+        keep[i] = on[i];
+    }
+}
+
 /// Samples per observer step for period `period_us` (µs) and step `dt`
 /// (s), or the refusal naming both.
 pub fn decimation_factor(period_us: f64, dt: f64) -> Result<u64, String> {
