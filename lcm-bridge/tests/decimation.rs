@@ -76,6 +76,36 @@ fn node_error(rec: &Recording, est: &[StateEstimate], dt: f64) -> ErrorSummary {
     ErrorSummary::new(&q, &qh, &u, &uh)
 }
 
+/// The core observer stepped on samples 0, 20, 40, … of the stream, as
+/// estimates stamped like the node's (utime of the sample, the offset).
+fn core_on_every_20th(model: &Model, cfg: &ObserverConfig, msgs: &[Measurement]) -> Vec<StateEstimate> {
+    let mut obs = impactobs_core::observer::build(model, cfg).unwrap();
+    msgs.iter()
+        .step_by(20)
+        .map(|m| {
+            obs.step(&impactobs_core::observer::Sample { y: &m.y, f: &m.f, contact: &contact_of(msgs, m.utime) }).unwrap();
+            StateEstimate {
+                utime: m.utime,
+                q: obs.q_hat().to_vec(),
+                u: obs.u_hat().to_vec(),
+                estimate_offset: obs.estimate_offset() as i8,
+                ..Default::default()
+            }
+        })
+        .collect()
+}
+
+/// The OR of the contact flags over (t − 1 ms, t] (slot t alone at t = 0).
+fn contact_of(msgs: &[Measurement], utime: i64) -> Vec<bool> {
+    let k = (utime / 50) as usize;
+    let from = k.saturating_sub(19);
+    let mut c = msgs[k].contact.clone();
+    for m in &msgs[from..k] {
+        c.iter_mut().zip(&m.contact).for_each(|(a, b)| *a |= *b);
+    }
+    c
+}
+
 fn node_config(dir: &std::path::Path, kind: ObserverKind, dt: f64) -> Option<(Model, ObserverConfig)> {
     let (path, _) = common::thesis_model_file(dir);
     match ObserverArgs::new(&path, kind.name(), dt).build() {
@@ -90,7 +120,9 @@ fn node_config(dir: &std::path::Path, kind: ObserverKind, dt: f64) -> Option<(Mo
 #[test]
 fn a_20_khz_stream_at_1_ms_with_the_defaults_gives_the_error_of_compare() {
     let dt = 1e-3;
-    let (model, rec, msgs) = experiment(10.0, 1);
+    // IMPACTOBS_DECIMATION_SECONDS=100 for the table of docs/lcm_decimation.md.
+    let secs = std::env::var("IMPACTOBS_DECIMATION_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0);
+    let (model, rec, msgs) = experiment(secs, 1);
     let dir = tempfile::tempdir().unwrap();
     let mut ran = 0;
     let mut results = Vec::new();
@@ -105,7 +137,16 @@ fn a_20_khz_stream_at_1_ms_with_the_defaults_gives_the_error_of_compare() {
                 continue;
             }
         };
-        let mut line = format!("{:>20}: compare e_u_rel {:.4} %", kind.name(), 100.0 * core.e_u_rel);
+        // The core's observer on every 20th sample of the node's own stream
+        // (the same sensor-noise draws), aligned as compare aligns.
+        let same = core_on_every_20th(&model, &cfg, &msgs);
+        let est_same = node_error(&rec, &same, dt);
+        let mut line = format!(
+            "{:>20}: compare e_u_rel {:.4} %, core on the stream's t_k samples {:.4} %",
+            kind.name(),
+            100.0 * core.e_u_rel,
+            100.0 * est_same.e_u_rel
+        );
         for d in [Decimate::Mean, Decimate::Last] {
             let est = through_node(&model, &cfg, &msgs, d);
             // One estimate per 1 ms step, each stamped with its step's instant.
@@ -116,17 +157,21 @@ fn a_20_khz_stream_at_1_ms_with_the_defaults_gives_the_error_of_compare() {
             let got = node_error(&rec, &est, dt);
             line += &format!(", node {} {:.4} %", d.name(), 100.0 * got.e_u_rel);
             let rel = (got.e_u_rel - core.e_u_rel) / core.e_u_rel;
-            results.push((kind, d, rel));
+            let rel_same = (got.e_u_rel - est_same.e_u_rel) / est_same.e_u_rel;
+            results.push((kind, d, rel, rel_same));
         }
         eprintln!("{}", line);
         ran += 1;
     }
-    for (kind, d, rel) in &results {
+    for (kind, d, rel, rel_same) in &results {
         match d {
-            // The sample at t_k, as compare's recording: the same error.
-            Decimate::Last => assert!(rel.abs() <= 0.02, "{} last: {:+.2} % from compare", kind, 100.0 * rel),
+            // The sample at t_k, as compare's recording: the same error as
+            // the core on those samples (and compare's, up to noise draws).
+            Decimate::Last => assert!(rel_same.abs() <= 1e-9, "{} last: {:+e} from the core on the same samples", kind, rel_same),
             // The default: centred on t_k, averaging the sensor noise: no worse.
-            Decimate::Mean => assert!(*rel <= 0.02, "{} mean (default): {:+.2} % worse than compare", kind, 100.0 * rel),
+            Decimate::Mean => {
+                assert!(*rel <= 0.02 && *rel_same <= 0.02, "{} mean (default): {:+.2} % / {:+.2} % worse", kind, 100.0 * rel, 100.0 * rel_same)
+            }
         }
     }
     assert_eq!(Decimate::default(), Decimate::Mean);
