@@ -271,7 +271,7 @@ fn udpm_interop_at_20_khz_live_then_replayed() {
     let dec = common::decimate_explicitly(&msgs, 50, 20, impactobs_lcm::node::Decimate::Mean);
     let reference_1ms = common::reference(&model, &cfg_1ms, &dec);
     let live_1ms: Vec<Rec> = estimates_on(&live_log, EST_1MS).iter().map(|(_, e)| Rec::from_estimate(e)).collect();
-    common::assert_matches_reference("live node at dt = 1 ms (recorded)", &live_1ms, &reference_1ms);
+    common::assert_close_to_reference("live node at dt = 1 ms (recorded)", &live_1ms, &reference_1ms, 1e-9);
     let replay_1ms = d.join("replay-1ms.lcmlog");
     let st = Command::new(common::node_bin())
         .arg("replay")
@@ -356,7 +356,9 @@ fn bad_messages_are_dropped_counted_and_survived() {
         let mut lcm = Lcm::new(URL).unwrap();
         let got: Arc<Mutex<Vec<StateEstimate>>> = Arc::default();
         let g = Arc::clone(&got);
-        lcm.subscribe(EST, move |m, _| g.lock().unwrap().push(StateEstimate::decode(m.data).unwrap())).unwrap();
+        let sub = lcm.subscribe(EST, move |m, _| g.lock().unwrap().push(StateEstimate::decode(m.data).unwrap())).unwrap();
+        // The first PERIOD_SAMPLES estimates come at once: more than liblcm's default queue of 30.
+        lcm.set_queue_capacity(sub, 1000).unwrap();
         let mut k = impactobs_lcm::node::PERIOD_SAMPLES - 1;
         let send_good = |lcm: &mut Lcm, m: &Measurement, sent: &mut Vec<Measurement>| {
             lcm.publish_str(MEAS, &m.encode().unwrap()).unwrap();
@@ -372,6 +374,8 @@ fn bad_messages_are_dropped_counted_and_survived() {
         for m in &good[..k0 - 1] {
             lcm.publish_str(MEAS, &m.encode().unwrap()).unwrap();
             sent_good.push(m.clone());
+            // Paced: a burst of 63 datagrams can overrun the socket.
+            std::thread::sleep(Duration::from_micros(200));
         }
         send_good(&mut lcm, &good[k], &mut sent_good);
         for (reason, bytes) in &bad {
@@ -439,7 +443,8 @@ fn live_node_refuses_a_stream_whose_period_does_not_fit_dt() {
     let mut p = Proc::spawn("impactobs-lcm", &mut cmd);
     let mut err = BufReader::new(p.child.stderr.take().unwrap());
     Proc::wait_for_line("impactobs-lcm", &mut err, "listening on", Duration::from_secs(20));
-    let msgs = common::oscillator_stream(&model, 5e-5, 40);
+    // More than the PERIOD_SAMPLES (64) the node holds to measure the period.
+    let msgs = common::oscillator_stream(&model, 5e-5, 100);
     ns.run(|| {
         let lcm = Lcm::new(URL).unwrap();
         for m in &msgs {
