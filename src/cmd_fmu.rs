@@ -1,6 +1,7 @@
-//! `impactobs fmu [--model FILE] --out DIR`: writes DIR/impactobs_observer.fmu
-//! and DIR/impactobs_plant.fmu for a model (default: the embedded
-//! chapter-7 oscillator).
+//! `impactobs fmu [--model FILE] --out DIR [--fmi-version 2|3|both]`: writes
+//! DIR/impactobs_observer.fmu and DIR/impactobs_plant.fmu (FMI 2.0; with 3:
+//! impactobs_observer_fmi3.fmu and impactobs_plant_fmi3.fmu) for a model
+//! (default: the embedded chapter-7 oscillator).
 //!
 //! Both archives carry the same shared library, libimpactobs_fmu.so of the
 //! `impactobs-fmu` crate, renamed to binaries/linux64/<modelIdentifier>.so.
@@ -22,7 +23,7 @@
 
 use impactobs_core::observer::{self, ObserverConfig, ObserverKind};
 use impactobs_core::Model;
-use impactobs_model_description::bundle::{bundle, check_c_runtime_only};
+use impactobs_model_description::bundle::{bundle, bundle_fmi3, check_c_runtime_only};
 use impactobs_design::defaults::default_gains_with;
 use impactobs_model_description::layout::DEFAULT_OBSERVER_DT;
 use impactobs_model_description::{GainsFile, Parameters};
@@ -50,6 +51,10 @@ pub struct Args {
     /// to this executable.
     #[arg(long)]
     so: Option<PathBuf>,
+    /// FMI version of the FMUs written: 2 (impactobs_*.fmu), 3
+    /// (impactobs_*_fmi3.fmu: arrays, early return) or both.
+    #[arg(long, default_value = "2", value_parser = ["2", "3", "both"])]
+    fmi_version: String,
     /// Design of the embedded passivity-type gains (as `impactobs design`).
     #[command(flatten)]
     design: crate::cmd_design::DesignFlags,
@@ -137,7 +142,15 @@ pub fn run(args: Args) -> Result<(), String> {
             if runs.is_empty() { "none".to_string() } else { runs.join(", ") }
         ));
     }
-    let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
+    let mut written = Vec::new();
+    if args.fmi_version != "3" {
+        let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
+        written.extend([obs, plant]);
+    }
+    if args.fmi_version != "2" {
+        let (obs, plant) = bundle_fmi3(&model, &gains, &so, &args.out)?;
+        written.extend([obs, plant]);
+    }
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
         match gains.entry(kind) {
@@ -154,7 +167,8 @@ pub fn run(args: Args) -> Result<(), String> {
         }
     }
     println!("  default observer: {}", gains.default_observer);
-    println!("wrote {}", obs.display());
-    println!("wrote {}", plant.display());
+    for p in &written {
+        println!("wrote {}", p.display());
+    }
     Ok(())
 }

@@ -14,6 +14,8 @@ use impactobs_model_description::{GainsFile, Parameters};
 pub struct PlantEngine {
     ps: PaoliSchatzman,
     state: Vec<f64>,
+    /// Per constraint: positive percussion in the step before (impact onset test).
+    active: Vec<bool>,
 }
 
 impl PlantEngine {
@@ -21,12 +23,17 @@ impl PlantEngine {
         let mut ps = PaoliSchatzman::new(&p.model, p.h).map_err(|e| e.to_string())?;
         ps.set_state(&p.q0, &p.u0).map_err(|e| format!("initial state: {}", e))?;
         let state = vec![0.0; ps.state_len()];
-        Ok(PlantEngine { ps, state })
+        let active = vec![false; p.model.num_constraints()];
+        Ok(PlantEngine { ps, state, active })
     }
 
     /// `substeps` Paoli–Schatzman steps with inputs `f` held; percussions
     /// summed into `perc`, `contact[j]` set if constraint j had a positive
     /// percussion in any of them. `t0` is the time at the start (for logs).
+    /// With `stop_at_impact` (FMI 3.0 early return) it stops after the first
+    /// step in which a constraint starts to have a positive percussion.
+    /// Returns the steps taken.
+    #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
         f: &[f64],
@@ -35,10 +42,14 @@ impl PlantEngine {
         contact: &mut [bool],
         log: &Logger,
         t0: f64,
+        stop_at_impact: bool,
     ) -> Result<u64, (u64, Failure)> {
         perc.fill(0.0);
         contact.fill(false);
         for k in 0..substeps {
+            for (a, &p) in self.active.iter_mut().zip(self.ps.percussion()) {
+                *a = p > 0.0;
+            }
             if let Err(e) = self.ps.step(f) {
                 let fail = match e {
                     StepError::BadInput(m) => Failure::Refused(m),
@@ -58,6 +69,10 @@ impl PlantEngine {
                     }
                     contact[j] = true;
                 }
+            }
+            let onset = self.ps.percussion().iter().zip(&self.active).any(|(&p, &a)| p > 0.0 && !a);
+            if stop_at_impact && onset && k + 1 < substeps {
+                return Ok(k + 1);
             }
         }
         Ok(substeps)

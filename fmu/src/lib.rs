@@ -10,6 +10,9 @@
 //! each instance owns everything it uses, so any number of instances of
 //! either FMU can live in one process. Every entry point catches panics.
 //!
+//! The same library exports the FMI 3.0 functions (module `fmi3`, a thin
+//! adapter over the same instances) for the `*_fmi3.fmu` archives.
+//!
 //! See fmu/README.md for the state machine, the internal step rules, the
 //! timing of outputs relative to inputs and the logging categories.
 
@@ -19,6 +22,7 @@
 mod boundary;
 mod engine;
 pub mod ffi;
+pub mod fmi3;
 mod instance;
 mod log;
 mod state;

@@ -67,6 +67,8 @@ const STATUS_BITS: u32 = ALL_BITS & !(1 << Category::Events as u32) & !(1 << Cat
 
 pub struct Logger {
     callback: fmi2CallbackLogger,
+    /// The FMI 3.0 logMessage callback (instances made by fmi3Instantiate*).
+    callback3: crate::fmi3::ffi::fmi3LogMessageCallback,
     env: fmi2ComponentEnvironment,
     name: CString,
     /// Debug logging on (fmi2SetDebugLogging / loggingOn).
@@ -78,6 +80,7 @@ impl Logger {
     pub fn new(callbacks: Option<&fmi2CallbackFunctions>, name: &str, logging_on: bool) -> Logger {
         Logger {
             callback: callbacks.and_then(|c| c.logger),
+            callback3: None,
             env: callbacks.map(|c| c.componentEnvironment).unwrap_or(std::ptr::null_mut()),
             name: CString::new(name.replace('\0', "")).unwrap_or_default(),
             debug: logging_on,
@@ -85,8 +88,13 @@ impl Logger {
         }
     }
 
+    /// A logger that sends to an FMI 3.0 logMessage callback.
+    pub fn new_fmi3(callback: crate::fmi3::ffi::fmi3LogMessageCallback, env: fmi2ComponentEnvironment, name: &str, logging_on: bool) -> Logger {
+        Logger { callback3: callback, env, ..Logger::new(None, name, logging_on) }
+    }
+
     pub fn enabled(&self, cat: Category) -> bool {
-        if self.callback.is_none() || self.enabled & cat.bit() == 0 {
+        if (self.callback.is_none() && self.callback3.is_none()) || self.enabled & cat.bit() == 0 {
             return false;
         }
         cat.is_status() || self.debug
@@ -97,9 +105,15 @@ impl Logger {
         if !self.enabled(cat) {
             return;
         }
-        let Some(cb) = self.callback else { return };
         let text = CString::new(msg.replace('\0', " ")).unwrap_or_default();
         let category = CString::new(cat.name()).unwrap_or_default();
+        if let Some(cb3) = self.callback3 {
+            // SAFETY: the importer's callback, with NUL-terminated strings
+            // that live across the call (FMI 3.0 passes no format string).
+            unsafe { cb3(self.env, status, category.as_ptr(), text.as_ptr()) };
+            return;
+        }
+        let Some(cb) = self.callback else { return };
         // The message goes through "%s" so a '%' in it is never a format directive.
         unsafe { cb(self.env, self.name.as_ptr(), status, category.as_ptr(), c"%s".as_ptr(), text.as_ptr()) };
     }

@@ -4,6 +4,8 @@
 
 use crate::gains::GainsFile;
 use crate::layout::{FmuKind, Layout, Parameters};
+use crate::layout3::Layout3;
+use crate::xml3::model_description_xml3;
 use crate::{guid, model_description_xml, GAINS_RESOURCE, MODEL_RESOURCE};
 use impactobs_core::Model;
 use std::io::Write;
@@ -12,6 +14,8 @@ use zip::write::SimpleFileOptions;
 
 /// Platform directory of FMI 2.0 for this build.
 pub const PLATFORM: &str = "linux64";
+/// Platform tuple (binaries/ directory) of FMI 3.0 for this build.
+pub const PLATFORM3: &str = "x86_64-linux";
 
 /// Shared libraries an FMU binary may need: glibc (libc, libm, libpthread,
 /// libdl and its dynamic loader) and libgcc_s, present on every Linux.
@@ -83,8 +87,23 @@ pub fn fmu_texts(kind: FmuKind, model_toml: &str, gains: &GainsFile) -> Result<F
     Ok(FmuTexts { model_toml: model_toml.to_string(), gains_json, guid, model_description })
 }
 
+/// The FMI 3.0 texts for `kind`: the same resources and token as the FMI
+/// 2.0 FMU ([`fmu_texts`]), the FMI 3.0 modelDescription.xml of the arrays.
+pub fn fmu_texts3(kind: FmuKind, model_toml: &str, gains: &GainsFile) -> Result<FmuTexts, String> {
+    let mut t = fmu_texts(kind, model_toml, gains)?;
+    let model = Model::from_toml_str(model_toml).map_err(|e| e.to_string())?;
+    let layout = Layout::new(kind, &Parameters::new(&model, gains)?);
+    t.model_description = model_description_xml3(&Layout3::new(&layout), &t.guid, &model.name);
+    Ok(t)
+}
+
 /// Writes `path` (.fmu) for `kind` with the shared library bytes `so`.
 pub fn write_fmu(path: &Path, kind: FmuKind, texts: &FmuTexts, so: &[u8]) -> Result<(), String> {
+    write_archive(path, PLATFORM, kind, texts, so)
+}
+
+/// The archive with the binary in `binaries/<platform>/`.
+fn write_archive(path: &Path, platform: &str, kind: FmuKind, texts: &FmuTexts, so: &[u8]) -> Result<(), String> {
     let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {}", path.display(), e))?;
     let mut zip = zip::ZipWriter::new(file);
     let text_opts = SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
@@ -95,7 +114,7 @@ pub fn write_fmu(path: &Path, kind: FmuKind, texts: &FmuTexts, so: &[u8]) -> Res
         zip.write_all(bytes).map_err(|e| err(&e))
     };
     add("modelDescription.xml", texts.model_description.as_bytes(), text_opts)?;
-    add(&format!("binaries/{}/{}.so", PLATFORM, kind.model_identifier()), so, so_opts)?;
+    add(&format!("binaries/{}/{}.so", platform, kind.model_identifier()), so, so_opts)?;
     add(&format!("resources/{}", MODEL_RESOURCE), texts.model_toml.as_bytes(), text_opts)?;
     if let Some(g) = &texts.gains_json {
         add(&format!("resources/{}", GAINS_RESOURCE), g.as_bytes(), text_opts)?;
@@ -114,6 +133,22 @@ pub fn bundle(model: &Model, gains: &GainsFile, so: &Path, out: &Path) -> Result
         let texts = fmu_texts(kind, &model_toml, gains)?;
         let path = out.join(format!("{}.fmu", kind.model_identifier()));
         write_fmu(&path, kind, &texts, &so_bytes)?;
+        paths.push(path);
+    }
+    Ok((paths[0].clone(), paths[1].clone()))
+}
+
+/// Writes the FMI 3.0 FMUs `<modelIdentifier>_fmi3.fmu` into `out`;
+/// returns their paths (observer, plant).
+pub fn bundle_fmi3(model: &Model, gains: &GainsFile, so: &Path, out: &Path) -> Result<(PathBuf, PathBuf), String> {
+    let so_bytes = std::fs::read(so).map_err(|e| format!("cannot read {}: {}", so.display(), e))?;
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {}", out.display(), e))?;
+    let model_toml = model.to_toml_string();
+    let mut paths = Vec::new();
+    for kind in [FmuKind::Observer, FmuKind::Plant] {
+        let texts = fmu_texts3(kind, &model_toml, gains)?;
+        let path = out.join(format!("{}_fmi3.fmu", kind.model_identifier()));
+        write_archive(&path, PLATFORM3, kind, &texts, &so_bytes)?;
         paths.push(path);
     }
     Ok((paths[0].clone(), paths[1].clone()))

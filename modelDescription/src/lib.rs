@@ -1,6 +1,7 @@
 //! The FMU variable contract of impactobs (DESIGN.md, "FMUs"): variable
 //! layout for a model's dimensions, modelDescription.xml, the GUID, the
-//! gains file and (feature `bundle`) writing the .fmu archives. The FMU
+//! gains file and (feature `bundle`) writing the .fmu archives; FMI 2.0
+//! (layout.rs, xml.rs) and FMI 3.0 (layout3.rs, xml3.rs: the same scalars as arrays). The FMU
 //! binary uses the same layout, so both sides agree by construction.
 
 #![deny(missing_docs)]
@@ -8,7 +9,9 @@
 pub mod gain_fields;
 pub mod gains;
 pub mod layout;
+pub mod layout3;
 pub mod xml;
+pub mod xml3;
 #[cfg(feature = "bundle")]
 pub mod bundle;
 
@@ -16,6 +19,8 @@ pub use gains::{GainEntry, GainsFile};
 pub use gain_fields::GainField;
 pub use layout::{Causality, FmuKind, Layout, Param, Parameters, Role, VarType, Variability, Variable};
 pub use xml::model_description_xml;
+pub use xml3::model_description_xml3;
+pub use layout3::{Layout3, Type3};
 
 use sha2::{Digest, Sha256};
 

@@ -45,9 +45,14 @@ def test_fmpy_validation_finds_no_problems(request, which, kind):
 
 @pytest.mark.parametrize("kind", ["plant", "observer"])
 def test_exports_exactly_the_34_fmi2_functions(default_fmus, kind):
+    """... and, for the FMI 3.0 FMUs that share the library, every function
+    of fmpy's copy of fmi3FunctionTypes.h (test_fmi3.py), nothing else."""
+    from test_fmi3 import FMI3_FUNCTIONS
+
     out = subprocess.run(["nm", "-D", "--defined-only", str(library(default_fmus[kind]))], capture_output=True, text=True, check=True).stdout
     exported = {line.split()[-1] for line in out.splitlines() if line.split() and line.split()[1] in "TtWw"}
-    assert exported == FMI2_CS_FUNCTIONS
+    assert {e for e in exported if e.startswith("fmi2")} == FMI2_CS_FUNCTIONS
+    assert {e for e in exported if not e.startswith("fmi2")} == FMI3_FUNCTIONS
 
 
 @pytest.mark.parametrize("kind", ["plant", "observer"])

@@ -201,8 +201,9 @@ impl Instance {
         let b = self.blocks.clone();
         match self.engine.as_mut() {
             Some(Engine::Plant(e)) => {
-                match e.step(&self.io[b.f.clone()], n, &mut self.perc, &mut self.contact, &self.log, now) {
-                    Ok(_) => self.steps += n,
+                match e.step(&self.io[b.f.clone()], n, &mut self.perc, &mut self.contact, &self.log, now, self.early_return) {
+                    // Fewer than n only with early return (FMI 3.0) at an impact.
+                    Ok(done) => self.steps += done,
                     Err((done, fail)) => {
                         self.steps += done;
                         return Err(match fail {

@@ -95,6 +95,9 @@ pub struct Instance {
     /// The last fmi2ExitInitializationMode failed (fmi2Terminate is then
     /// accepted as a no-op, for importers' clean-up paths).
     init_failed: bool,
+    /// Plant: doStep returns early at an impact (FMI 3.0 earlyReturnAllowed;
+    /// always false for FMI 2.0). Kept by reset, like the logger.
+    pub early_return: bool,
 }
 
 /// Path of a `file:` URI (fmi2Instantiate's fmuResourceLocation).
@@ -184,6 +187,7 @@ impl Instance {
             warned_residual: false,
             warned_multi: false,
             init_failed: false,
+            early_return: false,
         };
         inst.initial_outputs();
         Ok(inst)
