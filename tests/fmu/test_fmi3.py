@@ -85,7 +85,9 @@ def test_fmpy_validates_and_simulates_on_defaults(request, which, kind):
     md = read_model_description(path)
     assert md.fmiVersion == "3.0"
     res = fmpy.simulate_fmu(path)
-    assert res["time"][-1] == pytest.approx(md.defaultExperiment.stopTime)
+    # fmpy stops at the last output point it can reach (no variable step sizes).
+    stop = float(md.defaultExperiment.stopTime)
+    assert stop - 0.01 < res["time"][-1] <= stop
     assert len(res) > 100
 
 
