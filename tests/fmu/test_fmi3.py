@@ -18,7 +18,7 @@ from fmpy.validation import validate_fmu
 
 from conftest import bundle
 from fmi3harness import Fmu3, closed_loop3
-from fmuharness import OBSERVERS, THREE_DOF_FILE, Fmu, closed_loop
+from fmuharness import OBSERVERS, REPO, THREE_DOF_FILE, Fmu, closed_loop, two_mass_force
 
 # Every function of the FMI 3.0 headers (fmpy's copy), all exported.
 _HEADER = pathlib.Path(fmpy.__file__).parent / "c-code" / "fmi3FunctionTypes.h"
@@ -41,6 +41,12 @@ def default3(tmp_path_factory):
 @pytest.fixture(scope="module")
 def three_dof3(tmp_path_factory):
     return _both(tmp_path_factory.mktemp("fmi3_3dof"), THREE_DOF_FILE)
+
+
+@pytest.fixture(scope="module")
+def two_mass3(tmp_path_factory):
+    """§6.5 two-mass example, case I: the deadbeat observer runs on it."""
+    return _both(tmp_path_factory.mktemp("fmi3_two_mass"), REPO / "core/models/two-mass.toml")
 
 
 @pytest.fixture
@@ -70,6 +76,7 @@ def two_input_force(t):
 X0 = {
     "default": ({"q0": [1.88e-3, -4.19e-3], "u0": [0.26, 0.87]}, chapter7_force),
     "3dof": ({"q0": [0.0, 0.0, 0.0], "u0": [0.0, 0.3, -0.3]}, two_input_force),
+    "two-mass": ({"q0": [0.0, 0.0], "u0": [0.0, 0.5]}, two_mass_force),
 }
 
 
@@ -161,10 +168,10 @@ def _run_fmi2(fmus, kind, x0, force, duration, dt=1e-3, substeps=20):
 KINDS = ["simulation", "baumann-leine", "tanwani-reduced", "tanwani-full", "passivity", "extended-passivity", "deadbeat"]
 
 
-@pytest.mark.parametrize("which", ["default", "3dof"])
+@pytest.mark.parametrize("which", ["default", "3dof", "two-mass"])
 @pytest.mark.parametrize("kind", KINDS)
-def test_closed_loop_equals_the_fmi2_loop_bit_for_bit(make3, default3, three_dof3, which, kind):
-    fmus = default3 if which == "default" else three_dof3
+def test_closed_loop_equals_the_fmi2_loop_bit_for_bit(make3, default3, three_dof3, two_mass3, which, kind):
+    fmus = {"default": default3, "3dof": three_dof3, "two-mass": two_mass3}[which]
     x0, force = X0[which]
     ref = _run_fmi2(fmus, kind, x0, force, 0.3)
     plant, obs = make3(fmus["plant3"], name="plant"), make3(fmus["observer3"], name=kind)
@@ -174,6 +181,7 @@ def test_closed_loop_equals_the_fmi2_loop_bit_for_bit(make3, default3, three_dof
         with pytest.raises(FMICallException):
             obs.init({"observer": OBSERVERS[kind], "dt": 1e-3})
         assert obs.errors()
+        assert kind == "deadbeat" and which != "two-mass", "every other kind runs on these models"
         return
     obs.init({"observer": OBSERVERS[kind], "dt": 1e-3})
     truth, est = closed_loop3(plant, obs, 0.3, 1e-3, 20, force)
