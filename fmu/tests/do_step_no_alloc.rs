@@ -12,6 +12,7 @@ use impactobs_core::observer::ObserverKind;
 use impactobs_core::Model;
 use impactobs_design::defaults::default_gains;
 use impactobs_fmu::ffi::*;
+use impactobs_fmu::*;
 use impactobs_fmu::fmi3::exports::*;
 use impactobs_model_description::bundle::fmu_texts;
 use impactobs_model_description::layout::{FmuKind, Layout, Parameters};
@@ -72,6 +73,10 @@ fn fmi2_allocations(fx: &Fixture, observer: Option<ObserverKind>) -> Option<usiz
         let step = |k: usize| assert_eq!(fmi2DoStep(c, k as f64 * 1e-3, 1e-3, 1), fmi2OK);
         (0..20).for_each(step);
         let n = common_alloc::count(|| (20..220).for_each(step));
+        // The counter sees the library's allocations: the first residual
+        // step formats its one-time warning.
+        let warned = common_alloc::count(|| assert_eq!(fmi2DoStep(c, 0.22, 1e-12, 1), fmi2OK));
+        assert!(warned > 0);
         fmi2FreeInstance(c);
         Some(n)
     }
@@ -116,7 +121,7 @@ fn fmi3_allocations(fx: &Fixture, observer: Option<ObserverKind>, early: bool) -
         (0..20).for_each(&mut step);
         let n_step = common_alloc::count(|| (20..220).for_each(&mut step));
         let mut out = [0.0; 8];
-        let io = || {
+        let mut io = || {
             if observer.is_some() {
                 assert_eq!(fmi3SetFloat64(c, [v3("y"), v3("f")].as_ptr(), 2, [1e-3, 2e-3, 0.1].as_ptr(), 3), 0);
                 assert_eq!(fmi3SetBoolean(c, &v3("contact"), 1, &true, 1), 0);
