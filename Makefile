@@ -7,7 +7,7 @@ OUT := out
 TARGET := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET)/release/impactobs
 
-.PHONY: all setup build demo test test-rust test-python bench bench-lcm clean
+.PHONY: all setup build demo test test-rust test-python python-package bench bench-lcm clean
 
 all: build
 
@@ -34,8 +34,14 @@ test: test-rust test-python
 test-rust: build
 	$(CARGO) test --release --workspace
 
+# The Python module `import impactobs` (python/, PyO3 + maturin, abi3):
+# build the wheel and install it into the venv.
+python-package: build
+	$(PY) -m maturin build --release -m python/Cargo.toml --compatibility linux --out $(TARGET)/wheels
+	$(PY) -m pip install -q --force-reinstall --no-deps $(TARGET)/wheels/impactobs-*-abi3-*.whl
+
 # pytest exits 5 when it collects nothing; that is not a failure here.
-test-python: build
+test-python: build python-package
 	@if find tests -name 'test_*.py' | grep -q .; then \
 		$(PY) -m pytest -q tests; rc=$$?; \
 		if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc; \

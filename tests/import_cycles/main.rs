@@ -21,7 +21,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Every crate directory of the workspace whose src/ is checked.
-const CRATES: &[&str] = &[".", "core", "design", "fmu", "lcm-bridge", "lcm-bridge/lcmgen", "modelDescription", "plot"];
+const CRATES: &[&str] = &[".", "core", "design", "fmu", "lcm-bridge", "lcm-bridge/lcmgen", "modelDescription", "plot", "python"];
 
 /// The workspace's `members` (root Cargo.toml) are the crates above: a new
 /// member cannot slip past the checks.
