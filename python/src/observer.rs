@@ -111,10 +111,16 @@ fn gains_from(model: &Model, kind: ObserverKind, dt: f64, g: Option<&Bound<'_, P
 }
 
 impl PyObserver {
-    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
-        // A panic cannot happen inside (no Rust code here panics across the
-        // lock), but a poisoned lock is still usable: the state is whole.
-        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    /// The state, or RuntimeError while another thread is inside `run`
+    /// (waiting here with the GIL held could deadlock with that thread,
+    /// which needs the GIL to return).
+    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, State>> {
+        match self.state.try_lock() {
+            Ok(g) => Ok(g),
+            // No code holding the lock panics, but a poisoned state is still whole.
+            Err(std::sync::TryLockError::Poisoned(p)) => Ok(p.into_inner()),
+            Err(std::sync::TryLockError::WouldBlock) => Err(PyRuntimeError::new_err("the observer is busy: another thread is inside its run()")),
+        }
     }
 
     fn dims(&self) -> (usize, usize, usize, usize) {
@@ -194,7 +200,7 @@ impl PyObserver {
         let mut x = vec![0.0; rows * 2 * n];
         let mut t = vec![0.0; rows];
         let (t0, dt) = (self.t0, self.dt);
-        let mut guard = self.lock();
+        let mut guard = self.lock()?;
         let st: &mut State = &mut guard;
         let done = py.detach(|| {
             for k in 0..rows {
@@ -250,7 +256,7 @@ impl PyObserver {
             }
             None => vec![false; m],
         };
-        let mut st = self.lock();
+        let mut st = self.lock()?;
         st.step(&Sample { y: &y, f: &f, contact: &contact }).map_err(observer_err)?;
         let mut x = Vec::with_capacity(2 * n);
         x.extend_from_slice(st.obs.q_hat());
@@ -262,7 +268,7 @@ impl PyObserver {
     #[pyo3(signature = (q0=None, u0=None))]
     fn reset(&self, q0: Option<&Bound<'_, PyAny>>, u0: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
         let n = self.model.dof();
-        let mut st = self.lock();
+        let mut st = self.lock()?;
         if let Some(q) = q0.filter(|o| !o.is_none()) {
             st.q0 = f64_1d(q, "q0", n)?;
         }
@@ -276,17 +282,17 @@ impl PyObserver {
     }
 
     /// The complete internal state as bytes (the core's saved-state format).
-    fn get_state<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+    fn get_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         let mut out = Vec::new();
-        self.lock().obs.save_state(&mut out);
-        PyBytes::new(py, &out)
+        self.lock()?.obs.save_state(&mut out);
+        Ok(PyBytes::new(py, &out))
     }
 
     /// Restores a state from `get_state` of an observer of the same kind and
     /// model; `samples` sets the sample count the estimate times follow.
     #[pyo3(signature = (state, samples=None))]
     fn set_state(&self, state: &[u8], samples: Option<u64>) -> PyResult<()> {
-        let mut st = self.lock();
+        let mut st = self.lock()?;
         st.obs.load_state(state).map_err(observer_err)?;
         if let Some(k) = samples {
             st.samples = k;
@@ -296,29 +302,29 @@ impl PyObserver {
 
     /// Current estimate x̂ = (q̂, û) (2n,).
     #[getter]
-    fn x_hat<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let st = self.lock();
-        to_1d(py, st.obs.q_hat().iter().chain(st.obs.u_hat()).copied().collect())
+    fn x_hat<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let st = self.lock()?;
+        Ok(to_1d(py, st.obs.q_hat().iter().chain(st.obs.u_hat()).copied().collect()))
     }
     /// Time the current estimate refers to (s).
     #[getter]
-    fn t(&self) -> f64 {
-        self.lock().time(self.t0, self.dt)
+    fn t(&self) -> PyResult<f64> {
+        Ok(self.lock()?.time(self.t0, self.dt))
     }
     /// Samples taken since construction or reset.
     #[getter]
-    fn samples(&self) -> u64 {
-        self.lock().samples
+    fn samples(&self) -> PyResult<u64> {
+        Ok(self.lock()?.samples)
     }
     /// Estimate time relative to the last sample, in steps (+1: predictor (6.34)).
     #[getter]
-    fn estimate_offset(&self) -> i32 {
-        self.lock().obs.estimate_offset()
+    fn estimate_offset(&self) -> PyResult<i32> {
+        Ok(self.lock()?.obs.estimate_offset())
     }
     /// Whether the gains carry a certificate (None for observers without one).
     #[getter]
-    fn certified(&self) -> Option<bool> {
-        self.lock().obs.certified()
+    fn certified(&self) -> PyResult<Option<bool>> {
+        Ok(self.lock()?.obs.certified())
     }
     #[getter]
     fn kind(&self) -> &'static str {
@@ -329,7 +335,8 @@ impl PyObserver {
         self.dt
     }
     fn __repr__(&self) -> String {
-        format!("Observer({}, dt = {}, {} samples)", self.kind, self.dt, self.lock().samples)
+        let samples = self.lock().map(|s| s.samples.to_string()).unwrap_or_else(|_| "busy,".into());
+        format!("Observer({}, dt = {}, {} samples)", self.kind, self.dt, samples)
     }
 }
 

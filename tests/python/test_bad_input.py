@@ -101,9 +101,10 @@ def test_nan_gets_the_core_message_and_names_the_row(io, obs):
 
 
 def test_overflow_is_an_exception(io):
-    o = io.Observer(io.Model.thesis_oscillator(), "simulation", DT)
+    """Finite measurements far too large overflow the observer (as in the FMU's tests)."""
+    o = io.Observer(io.Model.thesis_oscillator(), "tanwani-full", DT)
     with pytest.raises((RuntimeError, ValueError), match="non-finite|numerics"):
-        o.run(np.zeros((50, 2)), np.full((50, 1), 1e308))
+        o.run(np.full((50, 2), 1e308), np.zeros((50, 1)))
 
 
 def test_bad_arguments(io):

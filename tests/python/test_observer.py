@@ -167,12 +167,18 @@ def test_run_releases_the_gil(io):
         done.set()
 
     th = threading.Thread(target=work)
-    gaps, last = [], time.perf_counter()
+    gaps, last, busy = [], time.perf_counter(), []
     th.start()
     while not done.is_set():
         now = time.perf_counter()
         gaps.append(now - last)
         last = now
+        try:
+            obs.samples
+        except RuntimeError as e:  # refused, not a deadlock, while run() holds the observer
+            busy.append(str(e))
     th.join()
+    assert busy and "busy" in busy[0]
+    assert obs.samples == 1000 + n
     # Holding the GIL for the whole run would stall this loop for the run's length.
     assert max(gaps) < 0.5 * span["run"], (max(gaps), span["run"])

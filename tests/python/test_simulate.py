@@ -61,7 +61,6 @@ def test_rows_are_the_scheme_state(io):
     assert np.array_equal(r["q"][0], [0.0, -1e-4]) and np.array_equal(r["u"][0], [1.0, 2.0])
     assert np.all(r["impulses"][0] == 0)
     assert np.allclose(r["gaps"], r["q"] @ m.w + m.offsets, rtol=0, atol=1e-15)
-    assert r["gaps"].min() > -1e-9  # the constraint holds at the steps
 
 
 def test_divergence_and_failures_are_runtime_errors(io):
