@@ -13,6 +13,9 @@ from target/criterion when it is there, and their ratio.
 """
 
 import json
+import math
+import resource
+import subprocess
 import pathlib
 import time
 
@@ -32,12 +35,25 @@ def criterion_ns(group, name):
     return json.loads(p.read_text())["mean"]["point_estimate"]
 
 
-def best_of(fn, repeat=3):
+def best_of(fn, repeat=5):
+    """Least CPU time of this process over `repeat` calls: on a shared,
+    loaded machine wall time mostly measures the other processes."""
     best = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
+    return best
+
+
+def best_of_children(fn, repeat=5):
+    """Least CPU time (user + system) of the child process fn runs."""
+    best = float("inf")
+    for _ in range(repeat):
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        fn()
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        best = min(best, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime))
     return best
 
 
@@ -54,8 +70,18 @@ def main():
     t = np.arange(N) * DT
     force = (25.0 * np.sin(2 * np.pi * 8.5 * t))[:, None]
     x0 = [1.88e-3, -4.19e-3, 0.26, 0.87]
+    force = np.array([[0.0 + 25.0 * math.sin(2.0 * math.pi * 8.5 * (k * DT))] for k in range(N)])
     sec = best_of(lambda: io.simulate(model, DT, N, x0=x0, force=force))
     report("simulate (paoli-schatzman, 1e6 steps)", sec, criterion_ns("step", "paoli_schatzman_thesis_oscillator"))
+    # The same run by the CLI (same sine, as it evaluates it), writing 2 rows:
+    # its CPU time is the core's stepping plus a process start.
+    cli = REPO / "target" / "release" / "impactobs"
+    if cli.is_file():
+        def run_cli():
+            subprocess.run([str(cli), "simulate", "--dt", str(DT), "--steps", str(N), "--x0", ",".join(map(str, x0)),
+                            "--force-sine", "25,8.5", "--every", str(N), "--out", "/dev/null"], check=True, capture_output=True)
+        ref = best_of_children(run_cli)
+        print(f"{'CLI simulate, same run (CPU of the process)':45s} {ref / N * 1e9:8.1f} ns/step   python/CLI {sec / ref:5.2f}")
     r = io.simulate(model, DT, N, x0=x0, force=force)
     y = np.ascontiguousarray(np.hstack([r["q"], r["u"]])[1:] @ model.output.T)
     f = np.ascontiguousarray(force)
