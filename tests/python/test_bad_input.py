@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import MODELS, cli
+from pyharness import MODELS, cli, io  # noqa: F401 (fixtures)
 
 DT = 1e-3
 

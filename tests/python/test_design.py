@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import MODELS, cli
+from pyharness import MODELS, cli, io  # noqa: F401 (fixtures)
 
 CASES = [
     # §6.5 case I: basic LMI (6.41) feasible.

@@ -6,7 +6,7 @@ import base64
 import nbformat
 from nbclient import NotebookClient
 
-from conftest import REPO
+from pyharness import REPO, io  # noqa: F401 (fixtures)
 
 NOTEBOOK = REPO / "docs" / "examples" / "impactobs_python.ipynb"
 

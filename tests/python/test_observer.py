@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import MODELS
+from pyharness import MODELS, io, oscillator_fmu, two_mass_fmu  # noqa: F401 (fixtures)
 from fmuharness import Fmu
 
 DT = 1e-3

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import MODELS, cli
+from pyharness import MODELS, cli, io  # noqa: F401 (fixtures)
 
 
 def stacked(r):

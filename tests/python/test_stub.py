@@ -6,7 +6,7 @@ import ast
 import importlib.metadata
 import inspect
 
-from conftest import REPO
+from pyharness import REPO, io  # noqa: F401 (fixtures)
 
 STUB = REPO / "python" / "impactobs.pyi"
 

@@ -8,7 +8,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from conftest import MODELS
+from pyharness import MODELS, io  # noqa: F401 (fixtures)
 
 
 def test_model_and_design_pickle_exactly(io):

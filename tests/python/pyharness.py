@@ -1,4 +1,7 @@
-"""Fixtures of the `import impactobs` tests.
+"""Helpers and fixtures of the `import impactobs` tests (paths, the CLI,
+FMU bundles). Test modules import the fixtures they use from here: a
+conftest.py in this directory would shadow tests/fmu's for its
+`from conftest import ...`.
 
 The module is the wheel `make python-package` builds and installs into the
 venv (`make test` does that first); the CLI they compare against is the one
@@ -27,6 +30,15 @@ def cli(*args, check=True):
     return r
 
 
+def bundle_observer(out_dir, model_file=None):
+    """The observer FMU for a model, bundled by the CLI (as tests/fmu/conftest.py)."""
+    args = ["fmu", "--out", out_dir]
+    if model_file is not None:
+        args += ["--model", model_file]
+    cli(*args)
+    return pathlib.Path(out_dir) / "impactobs_observer.fmu"
+
+
 @pytest.fixture(scope="session")
 def io():
     try:
@@ -36,20 +48,11 @@ def io():
     return impactobs
 
 
-def bundle(out_dir, model_file=None):
-    """Both FMUs for a model, by the CLI (as tests/fmu/conftest.py)."""
-    args = ["fmu", "--out", out_dir]
-    if model_file is not None:
-        args += ["--model", model_file]
-    cli(*args)
-    return pathlib.Path(out_dir) / "impactobs_observer.fmu"
-
-
 @pytest.fixture(scope="session")
 def oscillator_fmu(tmp_path_factory):
-    return bundle(tmp_path_factory.mktemp("py_fmu_osc"))
+    return bundle_observer(tmp_path_factory.mktemp("py_fmu_osc"))
 
 
 @pytest.fixture(scope="session")
 def two_mass_fmu(tmp_path_factory):
-    return bundle(tmp_path_factory.mktemp("py_fmu_2m"), MODELS / "two-mass.toml")
+    return bundle_observer(tmp_path_factory.mktemp("py_fmu_2m"), MODELS / "two-mass.toml")
