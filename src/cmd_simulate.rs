@@ -22,6 +22,7 @@ use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::model::num;
 use impactobs_core::Model;
 use crate::csv_pipeline::{default_formatters, CsvPipeline, CHUNK_ROWS};
+use crate::output::{self, Staged};
 use impactobs_plot::{save_png, Panel, Series, Style};
 use nalgebra::DMatrix;
 use std::io::Write as _;
@@ -186,6 +187,19 @@ pub fn run(a: Args) -> Result<(), String> {
             (steps * columns).div_ceil(MAX_VALUES - columns).max(1)
         ));
     }
+    // The last row's t must be a double too (item 5 of issue 22).
+    if !(steps as f64 * dt).is_finite() {
+        return Err(format!(
+            "--dt {} × --steps {} overflows the range of doubles (the column t would reach inf); \
+             take fewer steps or a smaller --dt",
+            num(dt),
+            steps
+        ));
+    }
+    // Before any work: refusals of the output policy come first. Declared
+    // before `out`, so dropped after it: the writer threads stop before
+    // their temporaries are removed.
+    let (staged, write_to, columns_to, plot_to) = stage_outputs(&a, npy)?;
     if let Some(w) = stability_warning(&model, a.scheme, dt)? {
         eprintln!("impactobs: warning: {}", w);
     }
@@ -219,9 +233,6 @@ pub fn run(a: Args) -> Result<(), String> {
         }
     };
 
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
-    }
     let mut header = String::from("t");
     for (prefix, count) in [("q", n), ("u", n), ("g", m), ("p", m)] {
         for i in 1..=count {
@@ -229,7 +240,7 @@ pub fn run(a: Args) -> Result<(), String> {
         }
     }
     header.push('\n');
-    let mut out = Output::create(&a.out, npy, rows, columns as usize, &header)?;
+    let mut out = Output::create(&write_to, &a.out, npy, rows, &header, columns_to.as_deref())?;
 
     // Rows kept for the figure (at most ~20000 points per series).
     let fig_every = steps / 20_000 + 1;
@@ -249,7 +260,14 @@ pub fn run(a: Args) -> Result<(), String> {
 
     let mut f = f_const.clone();
     let mut row = vec![0.0; columns as usize];
+    let mut progress = Progress::new(steps);
     for k in 0..=steps {
+        if k & PROGRESS_CHECK_MASK == 0 {
+            if let Some(sig) = output::interrupted() {
+                return Err(output::interrupted_message(sig));
+            }
+            progress.tick(k);
+        }
         if k > 0 {
             let t = (k - 1) as f64 * dt + t_shift;
             f.copy_from_slice(&f_const);
@@ -283,7 +301,7 @@ pub fn run(a: Args) -> Result<(), String> {
     }
     out.finish()?;
 
-    if let Some(path) = &a.plot {
+    if let Some(path) = &plot_to {
         let t = fig[0].clone();
         let panel = |label: &str, cols: std::ops::Range<usize>, name: &str, style: Style| Panel {
             y_label: label.into(),
@@ -304,81 +322,120 @@ pub fn run(a: Args) -> Result<(), String> {
         };
         let title = format!("{} — {}, Δt = {} s", model.name, scheme, num(dt));
         save_png(path, &title, "t (s)", &panels, 1000, 250 * panels.len() as u32 + 100)
-            .map_err(|e| format!("cannot write figure {}: {}", path.display(), e))?;
+            .map_err(|e| format!("cannot write figure {}: {}", a.plot.as_deref().unwrap_or(path).display(), e))?;
     }
+    staged.commit()?;
     Ok(())
 }
 
-/// The trajectory file being written: a temporary file beside the target,
-/// renamed over it by [`Output::finish`]; dropped unfinished, it is removed.
+/// Registers the outputs with the output policy (crate::output): the data
+/// file, its `.columns` side file for `.npy` (none for a device), the
+/// figure; the model file is the input they must not replace. Returns the
+/// paths to write them to.
+fn stage_outputs(a: &Args, npy: bool) -> Result<(Staged, PathBuf, Option<PathBuf>, Option<PathBuf>), String> {
+    output::watch_signals();
+    let inputs: Vec<(&str, &Path)> = a.model.iter().map(|p| ("--model", p.as_path())).collect();
+    let mut staged = Staged::new(&inputs);
+    let data = staged.add("--out", &a.out)?;
+    let columns = if npy && !staged.is_direct(0) {
+        let mut name = staged.target(0).as_os_str().to_owned();
+        name.push(".columns");
+        Some(staged.add("--out (its .columns file)", Path::new(&name))?)
+    } else {
+        None
+    };
+    let plot = a.plot.as_deref().map(|p| staged.add("--plot", p)).transpose()?;
+    Ok((staged, data, columns, plot))
+}
+
+/// Steps between checks for a signal and the progress clock (a power of
+/// two minus one, as a mask).
+const PROGRESS_CHECK_MASK: u64 = (1 << 14) - 1;
+/// A run reports progress on stderr once it has lasted
+/// [`PROGRESS_FIRST`], then every [`PROGRESS_INTERVAL`] (also when stderr
+/// is not a terminal: a log shows that a long run is alive).
+pub const PROGRESS_FIRST: std::time::Duration = std::time::Duration::from_secs(1);
+/// See [`PROGRESS_FIRST`].
+pub const PROGRESS_INTERVAL: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// Progress lines of a long run.
+struct Progress {
+    steps: u64,
+    start: std::time::Instant,
+    next: std::time::Duration,
+}
+
+impl Progress {
+    fn new(steps: u64) -> Progress {
+        Progress { steps, start: std::time::Instant::now(), next: PROGRESS_FIRST }
+    }
+
+    fn tick(&mut self, k: u64) {
+        let elapsed = self.start.elapsed();
+        if elapsed < self.next {
+            return;
+        }
+        self.next = elapsed + PROGRESS_INTERVAL;
+        let done = k as f64 / self.steps as f64;
+        let left = if done > 0.0 { format!(", about {:.0} s left", elapsed.as_secs_f64() * (1.0 - done) / done) } else { String::new() };
+        eprintln!("impactobs: simulate: step {} of {} ({:.1} %) after {:.0} s{}", k, self.steps, 100.0 * done, elapsed.as_secs_f64(), left);
+    }
+}
+
+/// The trajectory file being written to the path [`Staged`] gave it (a
+/// temporary, or a device); `X.npy.columns` is written at once when asked.
 ///
 /// CSV text is made by [`CsvPipeline`] on the cores the stepping leaves
 /// free; `.npy` rows are plain bytes, written from the stepping thread.
+/// Every value is checked finite before it is written.
 struct Output {
-    /// None when writing straight to a device or FIFO.
-    tmp: Option<PathBuf>,
     target: PathBuf,
-    /// `X.npy.columns` (with its own temporary) for .npy output.
-    columns_file: Option<(PathBuf, PathBuf)>,
-    columns: usize,
+    names: Vec<String>,
     sink: Sink,
-    finished: bool,
 }
 
 enum Sink {
     Npy { file: std::fs::File, buf: Vec<u8> },
     Csv(CsvPipeline<std::fs::File>),
-    /// After `finish`, or being dropped.
+    /// After `finish`.
     Closed,
 }
 
 impl Output {
-    fn create(target: &Path, npy: bool, rows: u64, columns: usize, header: &str) -> Result<Output, String> {
+    /// `write_to` is where the data go, `target` the name shown in
+    /// messages, `columns_file` the side file for the header of `.npy`.
+    fn create(write_to: &Path, target: &Path, npy: bool, rows: u64, header: &str, columns_file: Option<&Path>) -> Result<Output, String> {
         let cannot = |e: std::io::Error| format!("cannot write {}: {}", target.display(), e);
-        // A symlink is followed (the file it names is replaced, not the
-        // link); a device or FIFO (`/dev/null`) is written directly, since
-        // renaming over it would replace the device node.
-        let target = match std::fs::symlink_metadata(target) {
-            Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(target).map_err(cannot)?,
-            _ => target.to_path_buf(),
-        };
-        let target = target.as_path();
-        let direct = match std::fs::metadata(target) {
-            Ok(m) if m.is_dir() => return Err(format!("cannot write {}: it is a directory", target.display())),
-            Ok(m) => !m.is_file(),
-            Err(_) => false,
-        };
-        let tmp = if direct { None } else { Some(temp_beside(target)) };
-        let file = std::fs::File::create(tmp.as_deref().unwrap_or(target)).map_err(cannot)?;
-        let mut columns_file = None;
+        let names: Vec<String> = header.trim_end().split(',').map(String::from).collect();
+        let columns = names.len();
+        let file = std::fs::File::create(write_to).map_err(cannot)?;
         let sink = if npy {
-            let mut name = target.as_os_str().to_owned();
-            name.push(".columns");
-            let columns_path = PathBuf::from(name);
-            let columns_tmp = temp_beside(&columns_path);
-            std::fs::write(&columns_tmp, header).map_err(|e| format!("cannot write {}: {}", columns_path.display(), e))?;
-            columns_file = Some((columns_tmp, columns_path));
+            if let Some(path) = columns_file {
+                std::fs::write(path, header).map_err(|e| format!("cannot write {}.columns: {}", target.display(), e))?;
+            }
             let mut buf = Vec::with_capacity(CHUNK + 8 * columns);
             buf.extend_from_slice(&npy_header(rows, columns));
             Sink::Npy { file, buf }
         } else {
-            match CsvPipeline::start(file, header, columns, CHUNK_ROWS, default_formatters()) {
-                Ok(p) => Sink::Csv(p),
-                Err(e) => {
-                    if let Some(tmp) = &tmp {
-                        let _ = std::fs::remove_file(tmp);
-                    }
-                    return Err(cannot(e));
-                }
-            }
+            Sink::Csv(CsvPipeline::start(file, header, columns, CHUNK_ROWS, default_formatters()).map_err(cannot)?)
         };
-        Ok(Output { tmp, target: target.to_path_buf(), columns_file, columns, sink, finished: false })
+        Ok(Output { target: target.to_path_buf(), names, sink })
     }
 
-    /// Appends one row.
+    /// Appends one row of finite values (a non-finite one is refused,
+    /// naming its column).
     #[inline]
     fn row(&mut self, row: &[f64]) -> Result<(), String> {
-        debug_assert_eq!(row.len(), self.columns);
+        debug_assert_eq!(row.len(), self.names.len());
+        if let Some(i) = row.iter().position(|x| !x.is_finite()) {
+            return Err(format!(
+                "column {} of the row at t = {} s is {}, which the output must not carry; {} was not written",
+                self.names[i],
+                num(row[0]),
+                num(row[i]),
+                self.target.display()
+            ));
+        }
         match &mut self.sink {
             Sink::Npy { file, buf } => {
                 for x in row {
@@ -395,7 +452,7 @@ impl Output {
         Ok(())
     }
 
-    /// Writes the rest and renames the temporaries into place.
+    /// Writes the rest and closes the file (the rename is [`Staged::commit`]'s).
     fn finish(mut self) -> Result<(), String> {
         let cannot = |e: std::io::Error| format!("cannot write {}: {}", self.target.display(), e);
         match std::mem::replace(&mut self.sink, Sink::Closed) {
@@ -403,37 +460,8 @@ impl Output {
             Sink::Csv(p) => drop(p.finish().map_err(cannot)?),
             Sink::Closed => return Err(cannot(std::io::Error::other("already closed"))),
         }
-        if let Some((tmp, path)) = &self.columns_file {
-            std::fs::rename(tmp, path).map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
-        }
-        if let Some(tmp) = &self.tmp {
-            std::fs::rename(tmp, &self.target).map_err(cannot)?;
-        }
-        self.finished = true;
         Ok(())
     }
-}
-
-impl Drop for Output {
-    fn drop(&mut self) {
-        // Stops the CSV threads before their file is removed.
-        self.sink = Sink::Closed;
-        if !self.finished {
-            if let Some(tmp) = &self.tmp {
-                let _ = std::fs::remove_file(tmp);
-            }
-            if let Some((tmp, _)) = &self.columns_file {
-                let _ = std::fs::remove_file(tmp);
-            }
-        }
-    }
-}
-
-/// `.NAME.tmp-PID` in the directory of `path` (same file system, so the
-/// final rename is atomic).
-fn temp_beside(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{}.tmp-{}", name, std::process::id()))
 }
 
 /// numpy format 1.0 header for a C-order little-endian f8 array of

@@ -10,6 +10,7 @@ mod cmd_fmu;
 mod cmd_lcp;
 mod cmd_simulate;
 mod csv_pipeline;
+mod output;
 
 #[derive(Parser)]
 #[command(name = "impactobs", version, about = "State observers for mechanical systems with impacts")]

@@ -136,8 +136,10 @@ fn a_step_beyond_the_stability_limit_is_reported() {
     let out = dir().join("dt.csv");
     let o = impactobs(&["simulate", "--dt", "1e10", "--steps", "3", "--x0", "0.01,0,0,0", "--out", out.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
-    // Either a warning with the limit (and the values are written), or a refusal; never silence.
-    assert!(err.contains("stability limit") && err.contains("--dt <"), "{err}");
+    // Either a warning with the limit (and the values are written), or a
+    // refusal naming dt and the limit (issue 22 item 6: dt²|M⁻¹K| beyond
+    // 1/ε leaves no digit of the state); never silence.
+    assert!(err.contains("stability limit") && (err.contains("--dt <") || err.contains("system.stiffness with dt = ")), "{err}");
     // A fine step is silent.
     let o = impactobs(&["simulate", "--dt", "1e-3", "--steps", "3", "--out", out.to_str().unwrap()]);
     assert!(o.status.success() && o.stderr.is_empty(), "{}", String::from_utf8_lossy(&o.stderr));
