@@ -251,7 +251,7 @@ fn observability_if_small(lcs: &DiscreteLcs) -> Option<analysis::Observability> 
         );
         return None;
     }
-    Some(analysis::observability(lcs))
+    analysis::observability(lcs).map_err(|e| eprintln!("impactobs design: observability analysis failed: {}; \"observability\" is null", e)).ok()
 }
 
 /// Progress on stderr once the design has run for an interval (a second;

@@ -5,7 +5,42 @@
 // `!(x > t)` on purpose: NaN must fail these checks.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector, Dyn, SymmetricEigen, SVD};
+
+/// Iterations an SVD or a symmetric eigen-decomposition may take per
+/// value before it is abandoned (LAPACK's dsteqr allows 30; typical runs
+/// take 2–3). nalgebra's `svd()` and `symmetric_eigenvalues()` have no
+/// limit, and loop forever on non-finite data.
+pub const ITERATIONS_PER_VALUE: usize = 30;
+
+fn max_iterations(values: usize) -> usize {
+    ITERATIONS_PER_VALUE * values.max(1) + 100
+}
+
+fn check_finite(m: &DMatrix<f64>, what: &str) -> Result<(), String> {
+    match m.iter().find(|x| !x.is_finite()) {
+        Some(x) => Err(format!("{} of a matrix with a non-finite entry ({}): the data overflow the range of doubles", what, x)),
+        None => Ok(()),
+    }
+}
+
+/// SVD of a non-empty finite matrix with bounded iteration
+/// ([`ITERATIONS_PER_VALUE`]); an error for non-finite data or no
+/// convergence, never a hang.
+pub fn bounded_svd(m: &DMatrix<f64>, compute_u: bool, compute_v: bool) -> Result<SVD<f64, Dyn, Dyn>, String> {
+    check_finite(m, "SVD")?;
+    SVD::try_new(m.clone(), compute_u, compute_v, f64::EPSILON, max_iterations(m.nrows().min(m.ncols())))
+        .ok_or_else(|| format!("the SVD of a {}×{} matrix did not converge in {} iterations", m.nrows(), m.ncols(), max_iterations(m.nrows().min(m.ncols()))))
+}
+
+/// Eigenvalues of the symmetric matrix `m` (lower triangle read), bounded
+/// as [`bounded_svd`].
+pub fn bounded_symmetric_eigenvalues(m: &DMatrix<f64>) -> Result<DVector<f64>, String> {
+    check_finite(m, "eigenvalues")?;
+    SymmetricEigen::try_new(m.clone(), f64::EPSILON, max_iterations(m.nrows()))
+        .map(|e| e.eigenvalues)
+        .ok_or_else(|| format!("the eigenvalues of a {}×{} symmetric matrix did not converge", m.nrows(), m.ncols()))
+}
 
 /// Dot product of two equally long slices.
 #[inline]

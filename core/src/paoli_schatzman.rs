@@ -16,7 +16,7 @@
 
 use crate::contact::{check_slice, with_dim, ContactSolver, Dim};
 pub use crate::contact::StepError;
-use crate::model::Model;
+use crate::model::{num, Model};
 use nalgebra::DMatrix;
 
 /// Paoli–Schatzman stepper for one model and step Δt.
@@ -54,13 +54,58 @@ pub struct PaoliSchatzman {
     g_prev: Vec<f64>,
 }
 
+/// Largest Δt²·‖M⁻¹K‖∞ a step can resolve: the velocity update carries
+/// Δt·M⁻¹K·q, whose rounding error, ε·Δt²‖M⁻¹K‖·|q| in q_{k+1}, is then
+/// as large as q itself, so a contact's percussion cancels it to no
+/// significant digit (issue 22 item 6: stiffness 1e40 froze the state with
+/// the gap open and P = 1e33 every step). 1/ε; the stability limit of the
+/// free motion is 4, far below.
+pub const STEP_STIFFNESS_MAX: f64 = 1.0 / f64::EPSILON;
+/// Largest Δt·‖M⁻¹D‖∞ a step can resolve (the same rounding argument for
+/// the damping term Δt·M⁻¹D·u against the step's displacement Δt·u).
+pub const STEP_DAMPING_MAX: f64 = 1.0 / f64::EPSILON;
+
 /// Checks Δt and the model for either stepper; returns (n, m, s, nf).
 pub(crate) fn check_stepper_input(model: &Model, dt: f64) -> Result<(usize, usize, usize, usize), StepError> {
     if !(dt > 0.0 && dt.is_finite()) {
-        return Err(StepError::BadInput(format!("time step must be positive and finite, got {}", dt)));
+        return Err(StepError::BadInput(format!("time step must be positive and finite, got {}", num(dt))));
     }
     model.validate().map_err(|e| StepError::BadInput(e.to_string()))?;
+    check_resolvable(model, dt)?;
     Ok((model.dof(), model.num_constraints(), model.num_inputs(), model.num_friction()))
+}
+
+/// Refuses a Δt whose one-step update cannot be resolved in doubles
+/// ([`STEP_STIFFNESS_MAX`], [`STEP_DAMPING_MAX`]).
+fn check_resolvable(model: &Model, dt: f64) -> Result<(), StepError> {
+    let sig = |x: f64| format!("{:.3e}", x);
+    let Some(chol) = model.mass.clone().cholesky() else { return Ok(()) };
+    let norm = |m: &DMatrix<f64>| (0..m.nrows()).map(|i| m.row(i).iter().map(|x| x.abs()).sum::<f64>()).fold(0.0, f64::max);
+    let (rk, rd) = (norm(&chol.solve(&model.stiffness)), norm(&chol.solve(&model.damping)));
+    let (sk, sd) = (dt * dt * rk, dt * rd);
+    if !(sk <= STEP_STIFFNESS_MAX) {
+        return Err(StepError::BadInput(format!(
+            "system.stiffness with dt = {} s: dt²·|M⁻¹K| = {} is beyond {} (1/ε), so a step's velocity update \
+             (dt·M⁻¹K·q) leaves no significant digit of the state after a contact; take dt < {} s \
+             (the stability limit of the free motion is dt < {} s) or rescale the stiffness",
+            num(dt),
+            sig(sk),
+            sig(STEP_STIFFNESS_MAX),
+            sig((STEP_STIFFNESS_MAX / rk).sqrt()),
+            sig(2.0 / rk.sqrt())
+        )));
+    }
+    if !(sd <= STEP_DAMPING_MAX) {
+        return Err(StepError::BadInput(format!(
+            "system.damping with dt = {} s: dt·|M⁻¹D| = {} is beyond {} (1/ε), so a step's velocity update \
+             (dt·M⁻¹D·u) leaves no significant digit of the state; take dt < {} s or rescale the damping",
+            num(dt),
+            sig(sd),
+            sig(STEP_DAMPING_MAX),
+            sig(STEP_DAMPING_MAX / rd)
+        )));
+    }
+    Ok(())
 }
 
 /// Constant matrices shared by both schemes: (−Δt M⁻¹K, I − Δt M⁻¹D, Δt M⁻¹B, M⁻¹).

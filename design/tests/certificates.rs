@@ -150,7 +150,7 @@ output = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], [0.0, 
 "#;
     let chain = Model::from_toml_str(toml).unwrap();
     let lcs = DiscreteLcs::new(&chain, 1e-3);
-    let w = analysis::DeadbeatWindow::new(&lcs);
+    let w = analysis::DeadbeatWindow::new(&lcs).unwrap();
     assert_eq!(w.rank, 6);
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
         let d = design::design(&lcs, kind, &DesignOptions::default()).unwrap();

@@ -219,7 +219,7 @@ fn thesis_oscillator_basic_observer_has_no_friction_certificate() {
     // vᵀC projected off the row space of G.
     let vc = v.transpose() * &lcs.c;
     let g = &lcs.g;
-    let proj = DMatrix::<f64>::identity(4, 4) - analysis::pseudo_inverse(g) * g;
+    let proj = DMatrix::<f64>::identity(4, 4) - analysis::pseudo_inverse(g).unwrap() * g;
     let resid = (&vc * &proj).amax();
     let eps = model.constraints[0].restitution;
     assert!(resid > 0.5 * eps * dt * v[0].abs(), "vᵀC off row(G): {resid:e}");
@@ -353,8 +353,8 @@ fn deadbeat_window_with_friction_is_not_a_p_matrix() {
     let dt = 1e-3;
     let model = two_mass_friction(Some(y_q1()));
     let fric = DiscreteLcs::with_friction(&model, dt);
-    let w = analysis::DeadbeatWindow::new(&fric);
-    let plain = analysis::DeadbeatWindow::new(&DiscreteLcs::new(&model, dt));
+    let w = analysis::DeadbeatWindow::new(&fric).unwrap();
+    let plain = analysis::DeadbeatWindow::new(&DiscreteLcs::new(&model, dt)).unwrap();
     assert!(plain.is_observable());
     assert_eq!(w.rank, 4);
     assert!(!w.is_observable());
@@ -371,7 +371,7 @@ fn deadbeat_window_with_friction_is_not_a_p_matrix() {
     }
     // The thesis oscillator: not with y = q either.
     let osc = DiscreteLcs::with_friction(&Model::thesis_oscillator(), dt);
-    assert!(!analysis::DeadbeatWindow::new(&osc).is_observable());
+    assert!(!analysis::DeadbeatWindow::new(&osc).unwrap().is_observable());
     // The observer runs the frictionless window (6.24) where that is observable.
     let cfg = ObserverConfig::new(&model, ObserverKind::Deadbeat, dt);
     assert!(DeadbeatObserver::new(&model, &cfg).is_ok());

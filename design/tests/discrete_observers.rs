@@ -147,7 +147,7 @@ fn out_dir() -> PathBuf {
 /// Relative round-off allowance of the window reconstruction: it grows
 /// with cond(O) through O† of (6.23).
 fn deadbeat_tolerance(model: &Model, dt: f64) -> f64 {
-    let cond = analysis::DeadbeatWindow::new(&DiscreteLcs::new(model, dt)).o_condition();
+    let cond = analysis::DeadbeatWindow::new(&DiscreteLcs::new(model, dt)).unwrap().o_condition();
     1e3 * f64::EPSILON * cond.max(1.0)
 }
 
@@ -156,7 +156,7 @@ fn deadbeat_is_exact_after_its_window_in_cases_i_and_ii() {
     for case in [1u8, 2] {
         for dt in [1e-3, 1e-4] {
             let (model, run) = two_mass_run(case, dt, 0.6);
-            let cond = analysis::DeadbeatWindow::new(&DiscreteLcs::new(&model, dt)).o_condition();
+            let cond = analysis::DeadbeatWindow::new(&DiscreteLcs::new(&model, dt)).unwrap().o_condition();
             let mut obs = DeadbeatObserver::new(&model, &config(&model, ObserverKind::Deadbeat, dt, &[0.0; 4])).unwrap();
             let nwin = obs.window_len();
             assert_eq!(nwin, 4, "window of n = 2·dof samples");

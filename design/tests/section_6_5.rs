@@ -21,7 +21,7 @@ fn lcs(case: usize, dt: f64) -> DiscreteLcs {
 fn observability_conditions_of_section_6_5() {
     for &dt in &DTS {
         for case in 1..=3 {
-            let w = DeadbeatWindow::new(&lcs(case, dt));
+            let w = DeadbeatWindow::new(&lcs(case, dt)).unwrap();
             assert_eq!(w.rank, 4, "case {case}, dt {dt}: rank O");
             let expect = if case == 3 { PMatrixTest::No } else { PMatrixTest::Yes };
             assert_eq!(w.p_matrix.result, expect, "case {case}, dt {dt}: P-matrix test {:?}", w.p_matrix);
@@ -40,7 +40,7 @@ fn observability_conditions_of_section_6_5() {
 fn window_matrices_match_a_simulated_lcs() {
     let dt = 1e-3;
     let sys = lcs(2, dt);
-    let w = DeadbeatWindow::new(&sys);
+    let w = DeadbeatWindow::new(&sys).unwrap();
     let len = w.len;
     let mut x = DVector::from_vec(vec![0.0, -0.002, 0.5, 1.5]);
     let (mut xs, mut ps, mut fs) = (Vec::new(), Vec::new(), Vec::new());

@@ -1,6 +1,7 @@
 //! Numerical rank, pseudo-inverse and the P-matrix test (all relative
 //! tolerances: the §6.5 window matrices are badly conditioned).
 
+use crate::linalg::{bounded_svd, bounded_symmetric_eigenvalues};
 use nalgebra::DMatrix;
 
 /// Largest matrix order for which the P-matrix test enumerates all
@@ -17,35 +18,46 @@ pub fn rank_tolerance(rows: usize, cols: usize, sigma_max: f64) -> f64 {
     rows.max(cols) as f64 * f64::EPSILON * sigma_max
 }
 
-/// Singular values (descending) of `m`; empty for an empty matrix.
-pub fn singular_values(m: &DMatrix<f64>) -> Vec<f64> {
+/// Singular values (descending) of `m`; empty for an empty matrix. Bounded
+/// iteration ([`crate::linalg::bounded_svd`]): an error for non-finite
+/// data or no convergence, never a hang (issue 22 item 11).
+pub fn singular_values(m: &DMatrix<f64>) -> Result<Vec<f64>, String> {
     if m.is_empty() {
-        return Vec::new();
+        return Ok(Vec::new());
     }
-    let mut s: Vec<f64> = m.clone().svd(false, false).singular_values.iter().copied().collect();
+    let mut s: Vec<f64> = bounded_svd(m, false, false)?.singular_values.iter().copied().collect();
     s.sort_by(|a, b| b.total_cmp(a));
-    s
+    Ok(s)
 }
 
 /// Numerical rank with the relative tolerance of [`rank_tolerance`].
-pub fn numerical_rank(m: &DMatrix<f64>) -> usize {
-    let s = singular_values(m);
-    let Some(&smax) = s.first() else { return 0 };
+pub fn numerical_rank(m: &DMatrix<f64>) -> Result<usize, String> {
+    let s = singular_values(m)?;
+    let Some(&smax) = s.first() else { return Ok(0) };
     let tol = rank_tolerance(m.nrows(), m.ncols(), smax);
-    s.iter().filter(|&&x| x > tol).count()
+    Ok(s.iter().filter(|&&x| x > tol).count())
 }
 
 /// Moore–Penrose pseudo-inverse via SVD, singular values below
 /// [`rank_tolerance`] treated as zero (the left inverse O† of (6.23) when
-/// O has full column rank).
-pub fn pseudo_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
+/// O has full column rank). Errors as [`singular_values`].
+pub fn pseudo_inverse(m: &DMatrix<f64>) -> Result<DMatrix<f64>, String> {
+    Ok(svd_summary(m)?.2)
+}
+
+/// Singular values (descending), numerical rank and pseudo-inverse of `m`
+/// from one SVD.
+pub fn svd_summary(m: &DMatrix<f64>) -> Result<(Vec<f64>, usize, DMatrix<f64>), String> {
     if m.is_empty() {
-        return DMatrix::zeros(m.ncols(), m.nrows());
+        return Ok((Vec::new(), 0, DMatrix::zeros(m.ncols(), m.nrows())));
     }
-    let svd = m.clone().svd(true, true);
-    let smax = svd.singular_values.max();
-    let tol = rank_tolerance(m.nrows(), m.ncols(), smax).max(f64::MIN_POSITIVE);
-    svd.pseudo_inverse(tol).expect("U and V were computed")
+    let svd = bounded_svd(m, true, true)?;
+    let mut s: Vec<f64> = svd.singular_values.iter().copied().collect();
+    s.sort_by(|a, b| b.total_cmp(a));
+    let tol = rank_tolerance(m.nrows(), m.ncols(), s[0]);
+    let rank = s.iter().filter(|&&x| x > tol).count();
+    let pinv = svd.pseudo_inverse(tol.max(f64::MIN_POSITIVE)).map_err(|e| e.to_string())?;
+    Ok((s, rank, pinv))
 }
 
 /// Outcome of the P-matrix test (all principal minors strictly positive).
@@ -94,7 +106,9 @@ pub fn p_matrix_test(m: &DMatrix<f64>) -> PMatrixReport {
             return PMatrixReport { result: PMatrixTest::No, min_relative_minor: f64::NAN, exact: false };
         }
         let sym = (m + m.transpose()) * 0.5;
-        let eig = sym.clone().symmetric_eigenvalues();
+        let Ok(eig) = bounded_symmetric_eigenvalues(&sym) else {
+            return PMatrixReport { result: PMatrixTest::Undetermined, min_relative_minor: f64::NAN, exact: false };
+        };
         let norm = eig.iter().fold(0.0f64, |a, x| a.max(x.abs()));
         let result = if eig.min() > MINOR_RTOL * norm { PMatrixTest::Yes } else { PMatrixTest::Undetermined };
         return PMatrixReport { result, min_relative_minor: f64::NAN, exact: false };
@@ -154,11 +168,30 @@ mod tests {
     #[test]
     fn pseudo_inverse_is_left_inverse() {
         let o = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1e-8, 1.0, 1.0]);
-        let pinv = pseudo_inverse(&o);
+        let pinv = pseudo_inverse(&o).unwrap();
         let id = &pinv * &o;
         assert!((id - DMatrix::<f64>::identity(2, 2)).amax() < 1e-6);
-        assert_eq!(numerical_rank(&o), 2);
+        assert_eq!(numerical_rank(&o), Ok(2));
         let rank1 = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 4.0]);
-        assert_eq!(numerical_rank(&rank1), 1);
+        assert_eq!(numerical_rank(&rank1), Ok(1));
+    }
+
+    /// Issue 22 item 11: nalgebra's unbounded SVD never returned on these
+    /// (an overflowed deadbeat window); now each is a prompt error.
+    #[test]
+    fn non_finite_or_huge_data_end_promptly() {
+        let t0 = std::time::Instant::now();
+        for bad in [f64::INFINITY, f64::NAN, f64::NEG_INFINITY] {
+            let m = DMatrix::from_row_slice(3, 2, &[1.0, bad, 0.0, 1.0, 2.0, 3.0]);
+            let e = singular_values(&m).unwrap_err();
+            assert!(e.contains("non-finite"), "{e}");
+            assert!(pseudo_inverse(&m).is_err() && numerical_rank(&m).is_err());
+        }
+        // Finite but at the top of the range: still exact (nalgebra scales
+        // by the largest entry), singular values as for the unit matrix.
+        let big = DMatrix::from_row_slice(2, 2, &[1e300, 0.0, 0.0, 1e-300]);
+        let s = singular_values(&big).unwrap();
+        assert_eq!(s, vec![1e300, 1e-300]);
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5));
     }
 }

@@ -1,7 +1,7 @@
 //! The moving-window deadbeat observer's matrices (6.15)–(6.28), the
 //! extended output (6.43) and the observability summary.
 
-use super::rank::{numerical_rank, p_matrix_test, pseudo_inverse, singular_values, PMatrixReport, PMatrixTest};
+use super::rank::{p_matrix_test, svd_summary, PMatrixReport, PMatrixTest};
 use crate::lcs::DiscreteLcs;
 use nalgebra::{DMatrix, DVector};
 
@@ -57,8 +57,10 @@ pub struct DeadbeatWindow {
 }
 
 impl DeadbeatWindow {
-    /// Builds the window matrices for `lcs` with window length = states.
-    pub fn new(lcs: &DiscreteLcs) -> DeadbeatWindow {
+    /// Builds the window matrices for `lcs` with window length = states; an
+    /// error when they overflow (A^k beyond the doubles: a badly scaled
+    /// model or a far too long Δt) or their SVD does not converge.
+    pub fn new(lcs: &DiscreteLcs) -> Result<DeadbeatWindow, String> {
         let nx = lcs.states();
         let len = nx;
         let (p, m, s) = (lcs.g.nrows(), lcs.b.ncols(), lcs.e.ncols());
@@ -97,9 +99,14 @@ impl DeadbeatWindow {
             q.view_mut((0, j * m), (nx, m)).copy_from(&ab[e]);
             r.view_mut((0, j * s), (nx, s)).copy_from(&ae[e]);
         }
-        let o_singular_values = singular_values(&o);
-        let rank = numerical_rank(&o);
-        let o_pinv = pseudo_inverse(&o);
+        if o.iter().chain(mm.iter()).chain(m_bar.iter()).chain(o_bar.iter()).any(|x| !x.is_finite()) {
+            return Err(format!(
+                "the deadbeat window (6.16)-(6.19) overflows at dt = {} s: the powers of A reach beyond the range of \
+                 doubles; the model is badly scaled for this dt (rescale its units or take a shorter dt)",
+                crate::model::num(lcs.dt)
+            ));
+        }
+        let (o_singular_values, rank, o_pinv) = svd_summary(&o).map_err(|e| format!("the deadbeat window's O (6.16): {}", e))?;
         let lcp_y = &o_bar * &o_pinv;
         let lcp_matrix = &m_bar - &lcp_y * &mm;
         let lcp_v = &n_bar_in - &lcp_y * &n_in;
@@ -112,7 +119,7 @@ impl DeadbeatWindow {
         let x_w = &q - &x_y * &mm;
         let x_v = &r - &x_y * &n_in;
         let p_matrix = p_matrix_test(&lcp_matrix);
-        DeadbeatWindow {
+        Ok(DeadbeatWindow {
             len,
             o,
             m: mm,
@@ -133,7 +140,7 @@ impl DeadbeatWindow {
             x_w,
             x_v,
             p_matrix,
-        }
+        })
     }
 
     /// Number of states (columns of O).
@@ -193,8 +200,9 @@ pub struct Observability {
     pub o_condition: f64,
 }
 
-/// Rank of O and P-matrix test of M̄ − Ō O† M, (6.24).
-pub fn observability(lcs: &DiscreteLcs) -> Observability {
-    let w = DeadbeatWindow::new(lcs);
-    Observability { rank: w.rank, states: w.states(), p_matrix: w.p_matrix.result, o_condition: w.o_condition() }
+/// Rank of O and P-matrix test of M̄ − Ō O† M, (6.24); errors as
+/// [`DeadbeatWindow::new`].
+pub fn observability(lcs: &DiscreteLcs) -> Result<Observability, String> {
+    let w = DeadbeatWindow::new(lcs)?;
+    Ok(Observability { rank: w.rank, states: w.states(), p_matrix: w.p_matrix.result, o_condition: w.o_condition() })
 }

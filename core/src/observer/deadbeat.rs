@@ -102,7 +102,7 @@ impl DeadbeatObserver {
         let big_n = ns;
         let lcs = DiscreteLcs::new(model, cfg.dt);
         // (6.16)–(6.28) with O† of relative tolerance, shared with the analysis.
-        let win = analysis::DeadbeatWindow::new(&lcs);
+        let win = analysis::DeadbeatWindow::new(&lcs).map_err(ObserverError::Config)?;
         debug_assert_eq!(win.len, big_n);
         if win.rank < ns {
             return Err(ObserverError::Config(format!(
