@@ -21,6 +21,7 @@
 //! certificate exists, and the FMU logs which at initialisation.
 
 use impactobs_core::observer::{self, ObserverConfig, ObserverKind};
+use impactobs_core::model::num;
 use impactobs_core::Model;
 use impactobs_model_description::bundle::{bundle, check_c_runtime_only};
 use impactobs_design::defaults::default_gains_with;
@@ -29,6 +30,9 @@ use impactobs_model_description::{GainsFile, Parameters};
 use std::path::PathBuf;
 
 pub const SO_NAME: &str = "libimpactobs_fmu.so";
+/// Largest FMU library read (the real one is a few MB): `--so /dev/zero`
+/// or a huge file is refused instead of read until memory runs out.
+pub const FMU_LIBRARY_MAX_BYTES: u64 = 256 << 20;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -103,7 +107,7 @@ fn observer_runs(model: &Model, gains: &GainsFile, kind: ObserverKind) -> Result
 
 pub fn run(args: Args) -> Result<(), String> {
     if !(args.dt > 0.0 && args.dt.is_finite()) {
-        return Err(format!("--dt must be positive, got {}", args.dt));
+        return Err(format!("--dt must be positive, got {}", num(args.dt)));
     }
     let model = match &args.model {
         Some(p) => Model::from_file(p).map_err(|e| e.to_string())?,
@@ -120,7 +124,7 @@ pub fn run(args: Args) -> Result<(), String> {
         Some(p) => p.clone(),
         None => default_so()?,
     };
-    let so_bytes = std::fs::read(&so).map_err(|e| format!("cannot read the FMU library {}: {}", so.display(), e))?;
+    let so_bytes = impactobs_core::model::read_file_bytes(&so, FMU_LIBRARY_MAX_BYTES, "the FMU library")?;
     check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
     let opts = args.design.options()?;
     let gains = default_gains_with(&model, args.dt, default_observer, &opts);
@@ -132,7 +136,7 @@ pub fn run(args: Args) -> Result<(), String> {
             "the {} observer cannot run on model `{}` at dt = {}: {}; observers that can: {} (pass one with --observer)",
             chosen,
             model.name,
-            args.dt,
+            num(args.dt),
             why,
             if runs.is_empty() { "none".to_string() } else { runs.join(", ") }
         ));
@@ -141,12 +145,12 @@ pub fn run(args: Args) -> Result<(), String> {
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
         match gains.entry(kind) {
-            Some(e) if e.certified => println!("  {}: certified {} gains embedded (dt = {})", kind, opts.objective.name(), args.dt),
+            Some(e) if e.certified => println!("  {}: certified {} gains embedded (dt = {})", kind, opts.objective.name(), num(args.dt)),
             Some(e) if e.L1.is_some() => println!(
                 "  {}: UNCERTIFIED {} gains embedded (dt = {}; {})",
                 kind,
                 opts.objective.name(),
-                args.dt,
+                num(args.dt),
                 e.note.as_deref().unwrap_or("no certificate P")
             ),
             Some(e) => println!("  {}: no gains ({})", kind, e.note.as_deref().unwrap_or("not feasible")),

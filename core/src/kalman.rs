@@ -85,9 +85,28 @@ impl Default for NoiseLevels {
     }
 }
 
+/// Largest noise level accepted (any unit): the covariances carry σ², and
+/// the designs multiply them further; 1e100 is beyond any sensor and far
+/// from the overflow of σ² near 1.3e154 (issue 22 item 8).
+pub const NOISE_LEVEL_MAX: f64 = 1e100;
+
 impl NoiseLevels {
-    /// σ_y > 0 (R must be positive definite), σ_f, σ_w >= 0, all finite.
+    /// Every level finite, >= 0 and at most [`NOISE_LEVEL_MAX`], named by
+    /// its flag (`--sigma-y`, `--sigma-f`, `--model-error`); the check both
+    /// the kalman and the robust objectives make.
+    pub fn check_range(&self) -> Result<(), String> {
+        for (name, flag, v) in [("sigma_y", "--sigma-y", self.sigma_y), ("sigma_f", "--sigma-f", self.sigma_f), ("model_error", "--model-error", self.model_error)] {
+            if !(v.is_finite() && (0.0..=NOISE_LEVEL_MAX).contains(&v)) {
+                return Err(format!("{} ({}) = {} must be a number in [0, {:e}]", name, flag, crate::model::num(v), NOISE_LEVEL_MAX));
+            }
+        }
+        Ok(())
+    }
+
+    /// σ_y > 0 (R must be positive definite), σ_f, σ_w >= 0, all finite
+    /// and in range ([`NoiseLevels::check_range`]).
     pub fn validate(&self) -> Result<(), String> {
+        self.check_range()?;
         if !(self.sigma_y.is_finite() && self.sigma_y > 0.0) {
             return Err(format!("sigma_y = {} must be a positive number (the output noise makes R positive definite)", self.sigma_y));
         }
@@ -129,8 +148,11 @@ pub fn solve_dare(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMat
     if a.ncols() != nx || g.ncols() != nx || q.shape() != (nx, nx) || r.shape() != (g.nrows(), g.nrows()) {
         return Err("DARE: inconsistent dimensions".into());
     }
-    if a.iter().chain(g.iter()).chain(q.iter()).chain(r.iter()).any(|x| !x.is_finite()) {
-        return Err("DARE: non-finite data".into());
+    if a.iter().chain(g.iter()).any(|x| !x.is_finite()) {
+        return Err("DARE: the discrete model (A or G) has a non-finite entry: the model overflows at this dt".into());
+    }
+    if q.iter().chain(r.iter()).any(|x| !x.is_finite()) {
+        return Err("DARE: the noise covariances (Q or R) have a non-finite entry: --sigma-y, --sigma-f or --model-error is too large".into());
     }
     let rinv = nalgebra::Cholesky::new(r.clone()).ok_or("DARE: R is not positive definite")?.inverse();
     let mut ak = a.transpose();

@@ -222,7 +222,9 @@ pub fn design_robust_with_progress(
     check_mu(opts.mu)?;
     let nl = opts.noise;
     let sigmas = [nl.sigma_y, nl.sigma_f, nl.model_error];
-    if sigmas.iter().any(|x| !(x.is_finite() && *x >= 0.0)) || sigmas.iter().all(|&x| x == 0.0) {
+    // The same range check as the kalman objective (σ ≥ 1e155 overflowed σ²).
+    nl.check_range().map_err(DesignError::Invalid)?;
+    if sigmas.iter().all(|&x| x == 0.0) {
         return Err(DesignError::Invalid(format!(
             "the robust objective needs noise levels >= 0, not all zero (sigma_y = {}, sigma_f = {}, model_error = {})",
             nl.sigma_y, nl.sigma_f, nl.model_error

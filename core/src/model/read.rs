@@ -216,10 +216,17 @@ impl Model {
     }
 }
 
-/// Reads a text file of at most `max` bytes. Refuses anything that is not
-/// a regular file before opening it (opening a FIFO blocks; a device may
-/// never end) and never reads more than `max + 1` bytes.
+/// Reads a text file of at most `max` bytes, as [`read_file_bytes`].
 pub fn read_text_file(path: &Path, max: u64, what: &str) -> Result<String, String> {
+    let shown = path.display();
+    let bytes = read_file_bytes(path, max, what)?;
+    String::from_utf8(bytes).map_err(|e| format!("cannot read {} {}: not UTF-8 text ({})", what, shown, e))
+}
+
+/// Reads a file of at most `max` bytes. Refuses anything that is not a
+/// regular file before opening it (opening a FIFO blocks; a device may
+/// never end) and never reads more than `max + 1` bytes.
+pub fn read_file_bytes(path: &Path, max: u64, what: &str) -> Result<Vec<u8>, String> {
     use std::io::Read;
     let shown = path.display();
     let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {} {}: {}", what, shown, e))?;
@@ -236,7 +243,7 @@ pub fn read_text_file(path: &Path, max: u64, what: &str) -> Result<String, Strin
     if bytes.len() as u64 > max {
         return Err(format!("cannot read {} {}: it grew beyond the limit of {} bytes while being read", what, shown, max));
     }
-    String::from_utf8(bytes).map_err(|e| format!("cannot read {} {}: not UTF-8 text ({})", what, shown, e))
+    Ok(bytes)
 }
 
 /// The dotted field (`system.mass`, `constraint[2].restitution`) whose

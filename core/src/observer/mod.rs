@@ -54,7 +54,7 @@ use crate::model::Model;
 /// Build an observer for `model`.
 pub fn build(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Observer>, ObserverError> {
     if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
-        return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));
+        return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", crate::model::num(cfg.dt))));
     }
     let n = model.dof();
     if cfg.q0_hat.len() != n || cfg.u0_hat.len() != n {
@@ -68,6 +68,13 @@ pub fn build(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Observer>, O
     }
     if cfg.q0_hat.iter().chain(&cfg.u0_hat).any(|x| !x.is_finite()) {
         return Err(ObserverError::Config("initial estimate contains a non-finite number".into()));
+    }
+    // Every front end (FMU, LCM node, compare, Python) builds through here.
+    if !(cfg.contact_threshold >= 0.0 && cfg.contact_threshold.is_finite()) {
+        return Err(ObserverError::Config(format!(
+            "contact_threshold must be a finite number >= 0 (m), got {}",
+            crate::model::num(cfg.contact_threshold)
+        )));
     }
     Ok(match cfg.kind {
         ObserverKind::Simulation => Box::new(simulation::SimulationObserver::new(model, cfg)?),
