@@ -90,6 +90,10 @@ unsafe fn call(c: fmi2Component, rule: Rule, f: impl FnOnce(&mut Instance) -> R)
         return fmi2Error;
     }
     let ptr = c as *mut Instance;
+    // A freed component: no logger left to tell, but no use after free either.
+    if !Instance::is_live(ptr) {
+        return fmi2Error;
+    }
     let result = catch_unwind(AssertUnwindSafe(|| {
         let inst = &mut *ptr;
         if inst.mode == Mode::Fatal {
@@ -233,7 +237,8 @@ export!(fn fmi2Instantiate: fmi2InstantiateTYPE(
 });
 
 export!(fn fmi2FreeInstance: fmi2FreeInstanceTYPE(c: fmi2Component) {
-    if c.is_null() {
+    // Freed before (a double free): ignored, there is nothing left to free.
+    if c.is_null() || !Instance::is_live(c as *const Instance) {
         return;
     }
     let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(c as *mut Instance))));
@@ -268,13 +273,45 @@ get_set!(strings fmi2GetString: fmi2GetStringTYPE, fmi2SetString: fmi2SetStringT
 
 // --------------------------------------------------------------- FMU state
 
+/// What an fmi2FMUstate points at: the snapshot and a tag, set while it is
+/// alive and cleared on free, so that a freed (or stale copied) state is
+/// refused with a message instead of read or freed again (issue 22 item 20).
+#[repr(C)]
+struct TaggedState {
+    tag: u64,
+    snap: Snapshot,
+}
+
+/// [`TaggedState::tag`] of a live FMU state.
+const STATE_TAG: u64 = 0x696d_7061_6374_7374; // "impactst"
+
+impl Drop for TaggedState {
+    fn drop(&mut self) {
+        // SAFETY: a valid, aligned u64 of a live value.
+        unsafe { std::ptr::write_volatile(&mut self.tag, 0) };
+    }
+}
+
+/// The live state behind `s`, or a refusal for NULL or a freed one (best
+/// effort, as [`Instance::is_live`]).
+///
 /// # Safety
-/// `s` is NULL or an FMU state this library handed out and not yet freed.
-unsafe fn state_ref<'a>(s: fmi2FMUstate) -> R<&'a Snapshot> {
+/// `s` is NULL or an FMU state this library handed out (freed or not).
+unsafe fn tagged<'a>(s: fmi2FMUstate) -> R<&'a mut TaggedState> {
     if s.is_null() {
         return Err(Failure::Refused("FMUstate is NULL".into()));
     }
-    Ok(&*(s as *const Snapshot))
+    let t = s as *mut TaggedState;
+    if std::ptr::read_volatile(std::ptr::addr_of!((*t).tag)) != STATE_TAG {
+        return Err(Failure::Refused("FMUstate was freed (fmi2FreeFMUstate) or is not a state of this FMU".into()));
+    }
+    Ok(&mut *t)
+}
+
+/// # Safety
+/// As [`tagged`].
+unsafe fn state_ref<'a>(s: fmi2FMUstate) -> R<&'a Snapshot> {
+    Ok(&tagged(s)?.snap)
 }
 
 /// Stores `snap` in `*slot`: a new FMU state if `*slot` is NULL, else in
@@ -288,9 +325,9 @@ unsafe fn store(slot: *mut fmi2FMUstate, snap: Snapshot) -> R {
     }
     let slot = &mut *slot;
     if slot.is_null() {
-        *slot = Box::into_raw(Box::new(snap)) as fmi2FMUstate;
+        *slot = Box::into_raw(Box::new(TaggedState { tag: STATE_TAG, snap })) as fmi2FMUstate;
     } else {
-        *(*slot as *mut Snapshot) = snap;
+        tagged(*slot)?.snap = snap;
     }
     Ok(())
 }
@@ -311,7 +348,8 @@ on_instance!(fn fmi2FreeFMUstate: fmi2FreeFMUstateTYPE(c, FMUstate: *mut fmi2FMU
     }
     let slot = &mut *FMUstate;
     if !slot.is_null() {
-        drop(Box::from_raw(*slot as *mut Snapshot));
+        let t: *mut TaggedState = tagged(*slot)?;
+        drop(Box::from_raw(t));
         *slot = std::ptr::null_mut();
     }
     Ok(())

@@ -66,6 +66,10 @@ impl Blocks {
 }
 
 pub struct Instance {
+    /// [`INSTANCE_TAG`] while alive; cleared when dropped, so a component
+    /// freed twice or used after fmi2FreeInstance is recognised (issue 22
+    /// item 20) instead of freed again.
+    tag: u64,
     pub log: Logger,
     pub kind: FmuKind,
     pub mode: Mode,
@@ -113,7 +117,29 @@ pub fn uri_to_path(uri: &str) -> Result<PathBuf, String> {
     Ok(PathBuf::from(decoded.as_ref()))
 }
 
+/// [`Instance`]'s tag while it is alive.
+const INSTANCE_TAG: u64 = 0x696d_7061_6374_6f62; // "impactob"
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        // Volatile: the store must survive although the memory is freed next.
+        // SAFETY: `self.tag` is a valid, aligned u64 of a live value.
+        unsafe { std::ptr::write_volatile(&mut self.tag, 0) };
+    }
+}
+
 impl Instance {
+    /// Whether `p` points at a live instance (its tag is set). Reads the
+    /// tag of a freed instance from memory the allocator keeps mapped (a
+    /// small block): a best effort for one load per call, as the FMI
+    /// standard leaves such calls undefined.
+    ///
+    /// # Safety
+    /// `p` is non-NULL and came from `Box::into_raw` of an instance, freed or not.
+    pub unsafe fn is_live(p: *const Instance) -> bool {
+        std::ptr::read_volatile(std::ptr::addr_of!((*p).tag)) == INSTANCE_TAG
+    }
+
     /// fmi2Instantiate. Reads the resources, identifies the FMU by its GUID.
     pub fn new(name: &str, fmu_type: fmi2Type, fmu_guid: &str, resource_uri: Option<&str>, log: Logger) -> Result<Instance, String> {
         if name.is_empty() {
@@ -162,6 +188,7 @@ impl Instance {
         let io_start: Vec<f64> = layout.variables.iter().map(|v| v.start.unwrap_or(0.0)).collect();
         let m = model.num_constraints();
         let mut inst = Instance {
+            tag: INSTANCE_TAG,
             log,
             kind,
             mode: Mode::Instantiated,
