@@ -492,7 +492,8 @@ impl Node {
         est.missed = self.pending_missed.min(i32::MAX as u64) as i32;
         est.dropped = self.stats.dropped_total().min(i64::MAX as u64) as i64;
         est.step_time_ns = step_ns.min(i64::MAX as u64) as i64;
-        est.resets = self.stats.resets.min(i32::MAX as u64) as i32;
+        // The node's own resets plus the core's divergence-guard restarts.
+        est.resets = (self.stats.resets + self.observer.resets()).min(i32::MAX as u64) as i32;
         self.seq += 1;
         self.pending_missed = 0;
         // Sizes are fixed at construction, so encoding cannot fail.
