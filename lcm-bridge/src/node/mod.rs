@@ -45,7 +45,9 @@
 //! finite but huge measurement), is an observer error: its samples are
 //! counted as `observer_error`, the observer is reset to its initial
 //! estimate and that estimate is published with the step's utime and the
-//! `resets` counter increased, so subscribers see the reset.
+//! `resets` counter increased, so subscribers see the reset. `resets` also
+//! counts the restarts of the core's divergence guard
+//! (`Observer::resets`, chapter-6 observers).
 //!
 //! Per message (after the first) nothing is allocated: measurements are
 //! decoded into reused vectors and estimates encoded into a reused buffer.
