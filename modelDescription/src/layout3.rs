@@ -374,7 +374,7 @@ mod tests {
     use super::*;
     use crate::gain_fields::gain_shape;
     use crate::layout::Parameters;
-    use crate::GainsFile;
+    use crate::gains::GainsFile;
     use impactobs_core::Model;
 
     /// The FMI 2.0 name of element `idx` (1-based) of array `name`.
