@@ -294,6 +294,21 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
     };
     let mut gains = kd.gains;
     let certified = fixed.outcome == Outcome::Feasible;
+    // Uncertified gains must pass the mode-wise test or are refused.
+    let stability = if certified { None } else { Some(crate::stability::mode_stability(lcs, kind, &gains)?) };
+    if let Some(st) = stability.as_ref().filter(|st| !st.stable) {
+        let mut d = Design::undetermined(kind, lcs.dt, Objective::Kalman);
+        d.outcome = Outcome::Infeasible;
+        d.margin_t = fixed.margin_t;
+        d.solver_status = fixed.solver_status;
+        d.note = Some(format!(
+            "Kalman gains refused for model error {} N: no certificate (6.40), and {}",
+            opts.noise.model_error,
+            st.reason.clone().unwrap_or_default()
+        ));
+        d.stability = stability;
+        return Ok(d);
+    }
     if let Some(p) = fixed.p {
         gains.p = p;
     }
@@ -329,6 +344,7 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
         objective: Objective::Kalman,
         gamma: None,
         l2_certificate: None,
+        stability,
     })
 }
 

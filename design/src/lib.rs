@@ -24,6 +24,8 @@ mod fixed;
 mod limits;
 mod lmi;
 mod robust;
+pub mod stability;
+pub mod tune;
 
 pub use error::DesignError;
 pub use fixed::{certify_fixed_gains, certify_fixed_gains_with_progress, FixedGainCertificate};

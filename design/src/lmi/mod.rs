@@ -193,6 +193,9 @@ pub struct Design {
     pub gamma: Option<f64>,
     /// Independent check of `gamma` (robust objective only).
     pub l2_certificate: Option<analysis::L2Certificate>,
+    /// Mode-wise stability test of gains (6.40) does not certify
+    /// (`crate::stability`); None when not run.
+    pub stability: Option<crate::stability::ModeStability>,
 }
 
 impl Design {
@@ -212,6 +215,7 @@ impl Design {
             objective,
             gamma: None,
             l2_certificate: None,
+            stability: None,
         }
     }
 

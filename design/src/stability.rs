@@ -1,0 +1,208 @@
+//! Mode-wise stability test of the chapter-6 error dynamics
+//! (docs/divergence.md), for gains that (6.40) does not certify.
+//!
+//! **Error map.** With the error dynamics (6.35)/(6.44),
+//! x̃_{k+1} = A_cl x̃_k + B_cl w̃_k, and the observer's and the truth's
+//! contact problems on the same matrix D̄ = D_cl (a P-matrix), w and ŵ are
+//! values of one piecewise-affine solution map S of the per-step problem
+//! (normal LCP, and friction channels with known bound: slip gives a
+//! constant percussion, stick a zero relative velocity). Along the segment
+//! between the two arguments S is affine by pieces, so
+//! w̃ = J C_cl x̃ with J in the convex hull of the mode Jacobians
+//! J_α = −E_α D̄_αα⁻¹ E_αᵀ (α the channels that are active: in contact or
+//! sticking). Hence, for the same model and no noise,
+//!
+//! ```text
+//! x̃_{k+1} ∈ conv{ A_α x̃_k },   A_α = A_cl − B_cl E_α D̄_αα⁻¹ E_αᵀ C_cl,
+//! ```
+//!
+//! a polytopic linear difference inclusion over the 2^m contact modes.
+//! α = ∅ is the free flight map A_cl (the only one a Kalman design on the
+//! linear part looks at).
+//!
+//! **Test** (what `design` applies to gains (6.40) does not certify):
+//! every ρ(A_α) ≤ 1 + [`NEUTRAL_TOL`]. A mode whose map expands makes the
+//! estimate diverge for as long as it lasts (a sustained contact, a
+//! sticking phase); that is how the Kalman designs of issue 17 diverge
+//! (docs/divergence.md). It is necessary, not sufficient, for the LDI.
+//! The sufficient condition, a common quadratic Lyapunov function
+//! (P ≻ 0 with A_αᵀ P A_α ≺ P for all α; by convexity it covers the hull),
+//! is tried too and reported (`common_lyapunov`), but it does not exist
+//! for impacting systems in these coordinates: the contact map turns a
+//! position error δ into a velocity error of order δ/Δt, more than any
+//! metric in which the free flight contracts allows. Solved as phase 1
+//! (min t: A_αᵀPA_α − P ⪯ tI, I ⪯ P ⪯ κI) in the §6.5 coordinates, its
+//! P is re-checked by the contraction factor max_α ‖Rᵀ A_α R⁻ᵀ‖₂
+//! (P = R Rᵀ).
+
+use crate::error::DesignError;
+use crate::lmi::assembly::{Conic, Lmi, Vars};
+use crate::lmi::p_floor;
+use impactobs_core::analysis::{self, ErrorDynamics};
+use impactobs_core::lcs::DiscreteLcs;
+use impactobs_core::observer::{Gains, ObserverKind};
+use nalgebra::DMatrix;
+
+/// Most channels the test enumerates (2^k modes).
+pub const MAX_MODE_CHANNELS: usize = 10;
+
+/// Upper bound κ of P (with P ⪰ I) in the common-Lyapunov LMI.
+pub const LYAPUNOV_P_CAP: f64 = 1e6;
+
+/// A mode map with ρ ≤ 1 + this counts as not expanding (a neutral mode:
+/// both friction contacts sticking freeze an unmeasured position error).
+pub const NEUTRAL_TOL: f64 = 1e-9;
+
+/// A certified contraction factor must be below 1 − this.
+pub const CONTRACTION_MARGIN: f64 = 1e-9;
+
+/// Result of [`mode_stability`].
+#[derive(Clone, Debug)]
+pub struct ModeStability {
+    /// ρ(A_α) per mode; bit i of the index set means channel i active.
+    pub spectral_radius: Vec<(u32, f64)>,
+    /// The largest of them (a lower bound of the joint spectral radius).
+    pub max_spectral_radius: f64,
+    /// Mode with the largest radius.
+    pub worst_mode: u32,
+    /// Active sets left out: their channels are linearly dependent.
+    pub modes_skipped: Vec<u32>,
+    /// A common quadratic Lyapunov function was found and re-checked.
+    pub common_lyapunov: bool,
+    /// max_α ‖A_α‖_P for the solver's best P (< 1: `common_lyapunov`).
+    pub contraction: Option<f64>,
+    /// The test passes: no mode map expands (every ρ(A_α) ≤ 1 + [`NEUTRAL_TOL`]).
+    pub stable: bool,
+    /// Why it does not pass.
+    pub reason: Option<String>,
+}
+
+/// The active channels of mode `mask` as a list.
+pub fn mode_channels(mask: u32, channels: usize) -> Vec<usize> {
+    (0..channels).filter(|i| mask >> i & 1 == 1).collect()
+}
+
+/// A_α of the module docs for every mode, or why D̄ has a singular principal block.
+/// Active sets whose principal block of D̄ is singular are left out (returned second).
+pub fn mode_maps(err: &ErrorDynamics) -> Result<(Vec<(u32, DMatrix<f64>)>, Vec<u32>), String> {
+    let m = err.d_cl.nrows();
+    if m > MAX_MODE_CHANNELS {
+        return Err(format!("{} contact channels: 2^{} modes is too many for the mode-wise test (at most {})", m, m, MAX_MODE_CHANNELS));
+    }
+    let mut out = Vec::with_capacity(1 << m);
+    let mut skipped = Vec::new();
+    for mask in 0..(1u32 << m) {
+        let act = mode_channels(mask, m);
+        let mut a = err.a_cl.clone();
+        if !act.is_empty() {
+            let k = act.len();
+            let daa = DMatrix::from_fn(k, k, |i, j| err.d_cl[(act[i], act[j])]);
+            let ca = DMatrix::from_fn(k, err.c_cl.ncols(), |i, j| err.c_cl[(act[i], j)]);
+            let ba = DMatrix::from_fn(err.b_cl.nrows(), k, |i, j| err.b_cl[(i, act[j])]);
+            let sv = daa.singular_values();
+            if !(sv.min() > 1e-12 * sv.max()) {
+                // Dependent channels (a stop and a friction contact on the
+                // same direction): no piece of the solution map has this
+                // active set; the state update is that of a smaller one.
+                skipped.push(mask);
+                continue;
+            }
+            let sol = daa.lu().solve(&ca).ok_or("singular principal block of D̄")?;
+            a -= ba * sol;
+        }
+        out.push((mask, a));
+    }
+    if out.is_empty() {
+        return Err("no contact mode with a regular principal block of D̄".into());
+    }
+    Ok((out, skipped))
+}
+
+/// Spectral radius of a square matrix.
+pub fn spectral_radius(a: &DMatrix<f64>) -> f64 {
+    a.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
+}
+
+/// §6.5 state scaling T = diag(I, Δt I) applied to a map: T A T⁻¹.
+fn scaled(a: &DMatrix<f64>, dt: f64) -> DMatrix<f64> {
+    let n = a.nrows() / 2;
+    DMatrix::from_fn(a.nrows(), a.ncols(), |i, j| {
+        let si = if i < n { 1.0 } else { dt };
+        let sj = if j < n { 1.0 } else { dt };
+        a[(i, j)] * si / sj
+    })
+}
+
+/// max_α ‖Rᵀ A_α R⁻ᵀ‖₂ for P = R Rᵀ (None if P is not positive definite).
+pub fn contraction_factor(maps: &[DMatrix<f64>], p: &DMatrix<f64>) -> Option<f64> {
+    let r = nalgebra::Cholesky::new(p.clone())?.l();
+    let rt = r.transpose();
+    let rt_inv = rt.clone().try_inverse()?;
+    Some(maps.iter().map(|a| (&rt * a * &rt_inv).singular_values().max()).fold(0.0, f64::max))
+}
+
+/// The mode-wise test of the module docs for `gains` on `lcs`.
+pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Result<ModeStability, DesignError> {
+    let err = analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
+    let (maps, skipped) = mode_maps(&err).map_err(DesignError::Invalid)?;
+    let radii: Vec<(u32, f64)> = maps.iter().map(|(m, a)| (*m, spectral_radius(a))).collect();
+    let (worst_mode, max_rho) = radii.iter().copied().fold((0, 0.0), |acc, (m, r)| if r > acc.1 || r.is_nan() { (m, r) } else { acc });
+    let mut out = ModeStability {
+        spectral_radius: radii,
+        max_spectral_radius: max_rho,
+        worst_mode,
+        modes_skipped: skipped,
+        common_lyapunov: false,
+        contraction: None,
+        stable: false,
+        reason: None,
+    };
+    let chan = |mask: u32| {
+        let act = mode_channels(mask, lcs.channels());
+        if act.is_empty() { "free flight".to_string() } else { format!("channels {:?} active", act) }
+    };
+    if !(max_rho <= 1.0 + NEUTRAL_TOL) {
+        out.reason = Some(format!("the error map of mode {} ({}) has spectral radius {:.6}: the estimate diverges while that mode lasts", worst_mode, chan(worst_mode), max_rho));
+        return Ok(out);
+    }
+    out.stable = true;
+    let scaled_maps: Vec<DMatrix<f64>> = maps.iter().map(|(_, a)| scaled(a, lcs.dt)).collect();
+    if max_rho < 1.0 {
+        if let Some(c) = common_lyapunov(&scaled_maps)?.and_then(|p| contraction_factor(&scaled_maps, &p)) {
+            out.common_lyapunov = c < 1.0 - CONTRACTION_MARGIN;
+            out.contraction = Some(c);
+        }
+    }
+    Ok(out)
+}
+
+/// Phase 1 of the common-Lyapunov LMI on the (scaled) mode maps; the P
+/// of the solver's point when it solved.
+fn common_lyapunov(maps: &[DMatrix<f64>]) -> Result<Option<DMatrix<f64>>, DesignError> {
+    let nx = maps[0].nrows();
+    let mut v = Vars::default();
+    let p = v.symmetric(nx);
+    let t = v.scalar();
+    let mut c = Conic::new(v.count);
+    for a in maps {
+        // Aᵀ P A − P − tI ⪯ 0, with Aᵀ P A given entrywise.
+        let mut f = Lmi::new(&[nx]);
+        f.add_var(0, 0, 1.0, Some(&a.transpose()), &p, Some(a));
+        f.add_var(0, 0, -1.0, None, &p, None);
+        f.add_scalar_identity(0, t, -1.0, nx);
+        c.nsd(f);
+    }
+    c.nsd(p_floor(&p, 1.0));
+    let mut cap = Lmi::new(&[nx]);
+    cap.add_var(0, 0, 1.0, None, &p, None);
+    cap.add_const(0, 0, &(DMatrix::<f64>::identity(nx, nx) * -LYAPUNOV_P_CAP));
+    c.nsd(cap);
+    c.le(&[(vec![(t, -1.0)], 1.0)]);
+    let mut q = vec![0.0; v.count];
+    q[t] = 1.0;
+    let r = c.solve(&q, None)?;
+    if !r.solved() {
+        return Ok(None);
+    }
+    Ok(Some(p.value(&r.x)))
+}

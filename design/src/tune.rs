@@ -1,0 +1,289 @@
+//! Noise levels of the Kalman design chosen from data (docs/tuning.md).
+//!
+//! **Criterion.** For levels θ = (σ_y, σ_w) the basic observer (6.34)
+//! with the Kalman gains of θ is run over a recorded stretch; its
+//! estimate after sample k is the prediction x̂_{k+1|k}, so
+//! ν_{k+1} = y_{k+1} − G x̂_{k+1|k} is the innovation, with covariance
+//! S(θ) = G Σ(θ) Gᵀ + R(θ) if the model and θ were right. θ minimises the
+//! negative log-likelihood of the innovations (prediction-error method)
+//!
+//! ```text
+//! ℓ(θ) = Σ_k [ ln det S(θ) + ν_kᵀ S(θ)⁻¹ ν_k ]      (k after the burn-in)
+//! ```
+//!
+//! over the samples not within [`IMPACT_WINDOW`] after a measured contact
+//! (an impact the model's restitution gets wrong is not the random-walk
+//! force σ_w stands for: with them, y = q2 picked σ_w = 2.2 N, 6× the
+//! best e_u^rel of a sweep), and over the levels whose gains pass the mode-wise stability test
+//! (`crate::stability`; levels that would diverge are not candidates).
+//! σ_w is searched on a logarithmic grid, then refined by golden section
+//! in log σ_w between the grid neighbours of the best point; σ_y, when
+//! asked, by one pass over a grid around the given value followed by a
+//! second σ_w refinement. The mean normalised innovation
+//! NIS = mean(νᵀS⁻¹ν)/p is returned as a consistency figure (1 for a
+//! consistent filter).
+
+use crate::error::DesignError;
+use impactobs_core::experiment::Recording;
+use impactobs_core::kalman::{kalman_gains, NoiseLevels};
+use impactobs_core::lcs::DiscreteLcs;
+use impactobs_core::observer::{self, ObserverConfig, ObserverKind, Sample, DEFAULT_CONTACT_THRESHOLD};
+use impactobs_core::Model;
+use nalgebra::{DMatrix, DVector};
+
+/// A recorded run at the observer's step: y, f and the contact signal per sample.
+#[derive(Clone, Debug)]
+pub struct RunData {
+    /// Sampling step (s).
+    pub dt: f64,
+    /// Outputs, forces and contact flags per sample (p, s, m).
+    pub dims: (usize, usize, usize),
+    /// y row by row (len · p).
+    pub y: Vec<f64>,
+    /// f row by row (len · s).
+    pub f: Vec<f64>,
+    /// Contact flags row by row (len · m).
+    pub contact: Vec<bool>,
+}
+
+impl RunData {
+    /// Samples `from..to` of a recording of the virtual experiment.
+    pub fn from_recording(rec: &Recording, from: usize, to: usize) -> RunData {
+        let to = to.min(rec.len());
+        let (p, s, m) = (rec.y(0).len(), rec.f(0).len(), rec.contact(0).len());
+        let mut d = RunData { dt: rec.dt, dims: (p, s, m), y: Vec::new(), f: Vec::new(), contact: Vec::new() };
+        for k in from..to {
+            d.y.extend_from_slice(rec.y(k));
+            d.f.extend_from_slice(rec.f(k));
+            d.contact.extend_from_slice(rec.contact(k));
+        }
+        d
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        if self.dims.0 == 0 { 0 } else { self.y.len() / self.dims.0 }
+    }
+
+    /// True without samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Sample k.
+    pub fn sample(&self, k: usize) -> Sample<'_> {
+        let (p, s, m) = self.dims;
+        Sample { y: &self.y[k * p..(k + 1) * p], f: &self.f[k * s..(k + 1) * s], contact: &self.contact[k * m..(k + 1) * m] }
+    }
+}
+
+/// Options of [`tune_noise`].
+#[derive(Clone, Copy, Debug)]
+pub struct TuneOptions {
+    /// Smallest and largest σ_w tried (N).
+    pub model_error_range: (f64, f64),
+    /// Grid points of the first σ_w pass.
+    pub grid: usize,
+    /// Golden-section steps of the refinement.
+    pub refine: usize,
+    /// Also choose σ_y (otherwise the given σ_y is the sensor's, kept).
+    pub tune_sigma_y: bool,
+    /// Fraction of the samples left out at the start (the filter's transient).
+    pub burn_in: f64,
+}
+
+impl Default for TuneOptions {
+    fn default() -> Self {
+        TuneOptions { model_error_range: (1e-4, 10.0), grid: 11, refine: 6, tune_sigma_y: false, burn_in: 0.1 }
+    }
+}
+
+/// Time after a measured contact whose innovations the likelihood leaves
+/// out (s): the impact and the response to it.
+pub const IMPACT_WINDOW: f64 = 5e-3;
+
+/// One evaluated candidate.
+#[derive(Clone, Copy, Debug)]
+pub struct Candidate {
+    /// The levels.
+    pub noise: NoiseLevels,
+    /// ℓ(θ) per sample (NaN when refused or diverged).
+    pub nll: f64,
+    /// Mean NIS per output.
+    pub nis: f64,
+    /// The gains passed the stability test.
+    pub stable: bool,
+}
+
+/// Result of [`tune_noise`].
+#[derive(Clone, Debug)]
+pub struct Tuned {
+    /// The chosen levels.
+    pub noise: NoiseLevels,
+    /// ℓ per sample at the choice.
+    pub nll: f64,
+    /// Mean NIS per output at the choice.
+    pub nis: f64,
+    /// Samples the likelihood used.
+    pub samples: usize,
+    /// Every candidate, in evaluation order.
+    pub candidates: Vec<Candidate>,
+}
+
+/// ℓ per sample and NIS of the levels `noise` on `data` (module docs);
+/// None if the gains fail the stability test or the estimate leaves the finite numbers.
+fn evaluate(model: &Model, lcs: &DiscreteLcs, data: &RunData, noise: &NoiseLevels, burn: usize) -> Result<Candidate, DesignError> {
+    let mut cand = Candidate { noise: *noise, nll: f64::NAN, nis: f64::NAN, stable: false };
+    let kd = kalman_gains(lcs, ObserverKind::Passivity, noise, crate::DEFAULT_MU).map_err(DesignError::Invalid)?;
+    cand.stable = crate::stability::mode_stability(lcs, ObserverKind::Passivity, &kd.gains)?.stable;
+    if !cand.stable {
+        return Ok(cand);
+    }
+    let p = lcs.g.nrows();
+    let r = DMatrix::identity(p, p) * noise.sigma_y.powi(2);
+    let s = &lcs.g * &kd.sigma * lcs.g.transpose() + r;
+    let Some(chol) = nalgebra::Cholesky::new(s) else { return Ok(cand) };
+    let logdet = 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
+    let mut cfg = ObserverConfig::new(model, ObserverKind::Passivity, data.dt);
+    cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * noise.sigma_y);
+    cfg.gains = kd.gains;
+    let mut obs = observer::build(model, &cfg).map_err(|e| DesignError::Invalid(e.to_string()))?;
+    let n = model.dof();
+    let mut x = DVector::zeros(2 * n);
+    let mut nu = DVector::zeros(p);
+    let (mut sum, mut nis, mut count) = (0.0, 0.0, 0usize);
+    // Samples within IMPACT_WINDOW of a measured contact are left out: a
+    // restitution the model gets wrong is no random-walk force.
+    let window = (IMPACT_WINDOW / data.dt).ceil() as usize;
+    let mut last_contact: Option<usize> = None;
+    for k in 0..data.len() {
+        let smp = data.sample(k);
+        if smp.contact.iter().any(|&c| c) {
+            last_contact = Some(k);
+        }
+        let near_impact = last_contact.is_some_and(|j| k - j <= window);
+        if k > burn && !near_impact {
+            // x̂ after sample k−1 predicts x_k (estimate_offset +1).
+            x.rows_mut(0, n).copy_from_slice(obs.q_hat());
+            x.rows_mut(n, n).copy_from_slice(obs.u_hat());
+            nu.copy_from_slice(smp.y);
+            nu -= &lcs.g * &x;
+            let q = chol.solve(&nu).dot(&nu);
+            if !q.is_finite() {
+                return Ok(cand);
+            }
+            sum += logdet + q;
+            nis += q;
+            count += 1;
+        }
+        if obs.step(&smp).is_err() {
+            return Ok(cand);
+        }
+    }
+    if count == 0 {
+        return Err(DesignError::Invalid("too few samples to tune the noise levels".into()));
+    }
+    cand.nll = sum / count as f64;
+    cand.nis = nis / (count as f64 * p as f64);
+    Ok(cand)
+}
+
+/// Chooses σ_w (and, if asked, σ_y) for the Kalman gains of `model` at
+/// the data's step by maximum likelihood of the innovations (module
+/// docs), starting from `start` (σ_f and, unless tuned, σ_y kept). The
+/// gains are made on the LCS with the model's friction contacts, as
+/// `design_for_model` makes Kalman gains. `compare` calls it on a stretch
+/// of the virtual experiment disjoint from the one it evaluates.
+pub fn tune_noise(model: &Model, data: &RunData, start: &NoiseLevels, opts: &TuneOptions) -> Result<Tuned, DesignError> {
+    start.validate().map_err(DesignError::Invalid)?;
+    let (p, s, m) = data.dims;
+    if p != model.num_outputs() || s != model.num_inputs() || m != model.num_constraints() {
+        return Err(DesignError::Invalid(format!(
+            "the run has {} outputs, {} inputs and {} contact flags per sample; the model {}, {} and {}",
+            p,
+            s,
+            m,
+            model.num_outputs(),
+            model.num_inputs(),
+            model.num_constraints()
+        )));
+    }
+    let (lo, hi) = opts.model_error_range;
+    if !(lo > 0.0 && hi > lo && hi.is_finite() && opts.grid >= 2) {
+        return Err(DesignError::Invalid(format!("bad model-error range ({}, {}) or grid {}", lo, hi, opts.grid)));
+    }
+    if !(data.dt > 0.0 && data.dt.is_finite()) {
+        return Err(DesignError::Invalid(format!("the run's step must be positive, not {}", data.dt)));
+    }
+    let lcs = DiscreteLcs::with_friction(model, data.dt);
+    let burn = (opts.burn_in.clamp(0.0, 0.9) * data.len() as f64) as usize;
+    let mut all: Vec<Candidate> = Vec::new();
+    let mut eval = |noise: NoiseLevels, all: &mut Vec<Candidate>| -> Result<f64, DesignError> {
+        let c = evaluate(model, &lcs, data, &noise, burn)?;
+        all.push(c);
+        Ok(if c.nll.is_finite() { c.nll } else { f64::INFINITY })
+    };
+    let mut best = *start;
+    best.model_error = search_model_error(&mut eval, &mut all, best, lo, hi, opts)?;
+    // The choice is the best candidate seen (below), whichever pass found it.
+    if opts.tune_sigma_y {
+        let mut best_y = (f64::INFINITY, best.sigma_y);
+        for f in [0.25, 0.5, 0.71, 1.0, 1.41, 2.0, 4.0] {
+            let v = eval(NoiseLevels { sigma_y: start.sigma_y * f, ..best }, &mut all)?;
+            if v < best_y.0 {
+                best_y = (v, start.sigma_y * f);
+            }
+        }
+        best.sigma_y = best_y.1;
+        search_model_error(&mut eval, &mut all, best, lo, hi, opts)?;
+    }
+    let chosen = all
+        .iter()
+        .filter(|c| c.nll.is_finite())
+        .min_by(|a, b| a.nll.total_cmp(&b.nll))
+        .copied()
+        .ok_or_else(|| DesignError::Invalid("no noise level gave Kalman gains that pass the stability test and stay finite on this run".into()))?;
+    Ok(Tuned { noise: chosen.noise, nll: chosen.nll, nis: chosen.nis, samples: data.len() - burn.min(data.len()), candidates: all })
+}
+
+/// Grid in log σ_w, then golden section between the best point's neighbours.
+fn search_model_error(
+    eval: &mut dyn FnMut(NoiseLevels, &mut Vec<Candidate>) -> Result<f64, DesignError>,
+    all: &mut Vec<Candidate>,
+    base: NoiseLevels,
+    lo: f64,
+    hi: f64,
+    opts: &TuneOptions,
+) -> Result<f64, DesignError> {
+    let (a, b) = (lo.ln(), hi.ln());
+    let xs: Vec<f64> = (0..opts.grid).map(|i| a + (b - a) * i as f64 / (opts.grid - 1) as f64).collect();
+    let mut vals = Vec::with_capacity(xs.len());
+    for &x in &xs {
+        vals.push(eval(NoiseLevels { model_error: x.exp(), ..base }, all)?);
+    }
+    let i = (0..xs.len()).min_by(|&i, &j| vals[i].total_cmp(&vals[j])).unwrap_or(0);
+    if !vals[i].is_finite() {
+        return Ok(base.model_error);
+    }
+    let (mut l, mut r) = (xs[i.saturating_sub(1)], xs[(i + 1).min(xs.len() - 1)]);
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (r - phi * (r - l), l + phi * (r - l));
+    let (mut fc, mut fd) = (eval(NoiseLevels { model_error: c.exp(), ..base }, all)?, eval(NoiseLevels { model_error: d.exp(), ..base }, all)?);
+    for _ in 0..opts.refine {
+        if fc < fd {
+            r = d;
+            d = c;
+            fd = fc;
+            c = r - phi * (r - l);
+            fc = eval(NoiseLevels { model_error: c.exp(), ..base }, all)?;
+        } else {
+            l = c;
+            c = d;
+            fc = fd;
+            d = l + phi * (r - l);
+            fd = eval(NoiseLevels { model_error: d.exp(), ..base }, all)?;
+        }
+    }
+    let best = [(vals[i], xs[i]), (fc, c), (fd, d)].into_iter().min_by(|x, y| x.0.total_cmp(&y.0)).map(|x| x.1).unwrap_or(xs[i]);
+    Ok(best.exp())
+}

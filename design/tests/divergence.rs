@@ -1,0 +1,119 @@
+//! Why the Kalman designs of issue 17 diverge, and that no design offered
+//! does (docs/divergence.md): the mode-wise test of
+//! `impactobs_design::stability` against runs of the observer on the
+//! virtual chapter-7 experiment, and the levels `tune::tune_noise` picks
+//! against a hand sweep of σ_w (docs/tuning.md).
+
+use impactobs_core::experiment::{run_observer, run_plant, PlantConfig, Recording, CHAPTER7_SIGMA_Q};
+use impactobs_core::kalman::{kalman_gains, NoiseLevels};
+use impactobs_core::observer::{Gains, ObserverConfig, ObserverError, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
+use impactobs_core::{DiscreteLcs, Model};
+use impactobs_design::stability::mode_stability;
+use impactobs_design::tune::{tune_noise, RunData, TuneOptions};
+use impactobs_design::{self as design, DesignOptions, Objective};
+use nalgebra::DMatrix;
+
+const DT: f64 = 1e-4;
+
+fn with_output(row: &[f64]) -> Model {
+    let mut m = Model::thesis_oscillator();
+    m.output = DMatrix::from_row_slice(row.len() / 4, 4, row);
+    m
+}
+
+fn record(model: &Model, secs: f64, seed: u64) -> Recording {
+    run_plant(model, &PlantConfig::chapter7(secs, seed).resampled(DT).unwrap()).unwrap()
+}
+
+/// e_u^rel (7.7) of `kind` with `gains` over all of `rec`; NaN if it diverged.
+fn e_u_rel(model: &Model, rec: &Recording, kind: ObserverKind, gains: &Gains) -> f64 {
+    let mut cfg = ObserverConfig::new(model, kind, rec.dt);
+    cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * CHAPTER7_SIGMA_Q);
+    cfg.gains = gains.clone();
+    let run = match run_observer(model, &cfg, rec) {
+        Ok(run) => run,
+        Err(ObserverError::Config(e)) => panic!("the observer refused the gains: {e}"),
+        Err(_) => return f64::NAN, // non-finite estimate
+    };
+    let s = run.summary(rec, 0, rec.len());
+    if s.e_u_rel.is_finite() && s.e_u_rel < 1.0 { s.e_u_rel } else { f64::NAN }
+}
+
+fn kalman(lcs: &DiscreteLcs, kind: ObserverKind, model_error: f64) -> Gains {
+    kalman_gains(lcs, kind, &NoiseLevels { model_error, ..NoiseLevels::default() }, design::DEFAULT_MU).unwrap().gains
+}
+
+/// The two measurements of issue 17 whose Kalman rows went non-finite:
+/// at σ_w = 0.3 N their contact mode expands (ρ > 1, the same with and
+/// without friction channels), and the observer diverges on a 3 s run;
+/// at 0.01 N every mode is non-expanding and the run stays accurate. The
+/// test accepts exactly the gains that run.
+#[test]
+fn the_mode_test_refuses_the_gains_that_diverge_and_accepts_those_that_run() {
+    for row in [[1.0, 1.0, 0.0, 0.0], [1.0, -0.5, 0.0, 0.0]] {
+        let model = with_output(&row);
+        let rec = record(&model, 3.0, 1);
+        let lcs = DiscreteLcs::with_friction(&model, DT);
+        for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+            let bad = kalman(&lcs, kind, 0.3);
+            let st = mode_stability(&lcs, kind, &bad).unwrap();
+            assert!(!st.stable && st.max_spectral_radius > 1.05, "{row:?} {kind}: {st:?}");
+            assert!(st.worst_mode & 1 == 1, "{row:?} {kind}: the expanding mode has the stop in contact: {st:?}");
+            let plain = DiscreteLcs::new(&model, DT);
+            assert!(!mode_stability(&plain, kind, &kalman(&plain, kind, 0.3)).unwrap().stable, "{row:?} {kind} without friction");
+            assert!(e_u_rel(&model, &rec, kind, &bad).is_nan(), "{row:?} {kind}: these gains diverge");
+            let good = kalman(&lcs, kind, 0.01);
+            let st = mode_stability(&lcs, kind, &good).unwrap();
+            assert!(st.stable, "{row:?} {kind}: {st:?}");
+            let e = e_u_rel(&model, &rec, kind, &good);
+            assert!(e < 0.01, "{row:?} {kind}: e_u_rel {e}");
+        }
+    }
+}
+
+/// What `design_for_model` offers with the Kalman objective at the
+/// defaults (σ_w = 0.3 N) for those measurements: on main, gains that
+/// diverge within a second; now the design is refused with the reason,
+/// and whatever it offers runs.
+#[test]
+fn the_default_kalman_design_does_not_diverge() {
+    for row in [[1.0, 1.0, 0.0, 0.0], [1.0, -0.5, 0.0, 0.0]] {
+        let model = with_output(&row);
+        let rec = record(&model, 3.0, 1);
+        for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+            let opts = DesignOptions { objective: Objective::Kalman, ..DesignOptions::default() };
+            let (d, _) = design::design_for_model(&model, DT, kind, &opts).unwrap();
+            match (&d.gains, d.feasible()) {
+                (Some(g), true) => assert!(e_u_rel(&model, &rec, kind, g).is_finite(), "{row:?} {kind}: offered gains diverge"),
+                _ => {
+                    let note = d.note.clone().unwrap_or_default();
+                    assert!(note.contains("spectral radius"), "{row:?} {kind}: refused without the reason: {note}");
+                    assert!(d.stability.as_ref().is_some_and(|s| !s.stable));
+                }
+            }
+        }
+    }
+}
+
+/// Tuned levels against a hand sweep of σ_w on the same evaluation run
+/// (seed 1, 6 s at 0.1 ms; the tuning run is seed 2, disjoint noise):
+/// e_u^rel within 10 % of the sweep's best, for y = q and y = q1.
+#[test]
+fn tuned_levels_are_within_ten_percent_of_the_best_hand_sweep_point() {
+    for row in [vec![1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0], vec![1.0, 0.0, 0.0, 0.0]] {
+        let model = with_output(&row);
+        let eval = record(&model, 6.0, 1);
+        let tune_rec = record(&model, 6.0, 2);
+        let lcs = DiscreteLcs::with_friction(&model, DT);
+        let best = [1e-4, 3e-4, 1e-3, 3e-3, 0.01, 0.03, 0.1, 0.3, 1.0]
+            .iter()
+            .map(|&me| e_u_rel(&model, &eval, ObserverKind::Passivity, &kalman(&lcs, ObserverKind::Passivity, me)))
+            .filter(|e| e.is_finite())
+            .fold(f64::INFINITY, f64::min);
+        let tuned = tune_noise(&model, &RunData::from_recording(&tune_rec, 0, tune_rec.len()), &NoiseLevels::default(), &TuneOptions::default()).unwrap();
+        let e = e_u_rel(&model, &eval, ObserverKind::Passivity, &kalman(&lcs, ObserverKind::Passivity, tuned.noise.model_error));
+        println!("{row:?}: tuned σ_w = {:.3e} N (NIS {:.3}): e_u_rel {:.4} %, sweep best {:.4} %", tuned.noise.model_error, tuned.nis, 100.0 * e, 100.0 * best);
+        assert!(e <= 1.1 * best, "{row:?}: tuned {e} vs best {best}");
+        assert!((0.8..1.25).contains(&tuned.nis), "{row:?}: NIS {}", tuned.nis);
+    }
+}
