@@ -61,9 +61,10 @@ pub struct Args {
     /// 50 µs; default: the chapter-5 observers' 1 ms.
     #[arg(long)]
     pub dt6: Option<f64>,
-    /// Model-error level of the Kalman gains (N per DOF and step).
-    #[arg(long, default_value_t = NoiseLevels::default().model_error)]
-    pub model_error: f64,
+    /// Model-error level of the Kalman gains (N per DOF and step); default:
+    /// tuned from a separate run (impactobs_design::tune::tune_on_separate_run).
+    #[arg(long)]
+    pub model_error: Option<f64>,
 }
 
 /// Gain designs tried for the passivity-type observers, today's default first.
@@ -182,7 +183,15 @@ pub fn run(args: Args) -> Result<(), String> {
     };
     let rec_of = |kind: ObserverKind| if is_chapter6(kind) { rec6.as_ref().unwrap_or(&rec) } else { &rec };
 
-    let noise = NoiseLevels { sigma_y: plant.sigma_y, sigma_f: plant.sigma_f, model_error: args.model_error };
+    let model_error = match args.model_error {
+        Some(me) => me,
+        None => {
+            let (t, seed) = design::tune::tune_on_separate_run(&model, &model, &plant, dt6).map_err(|e| format!("tuning the Kalman levels: {}", e))?;
+            println!("Kalman model error tuned on a separate run (seed {:#x}, {:.0} s, {} samples): sigma_w = {:.3e} N (NIS {:.3})", seed, plant.duration.min(design::tune::TUNING_RUN_MAX), t.samples, t.noise.model_error, t.nis);
+            t.noise.model_error
+        }
+    };
+    let noise = NoiseLevels { sigma_y: plant.sigma_y, sigma_f: plant.sigma_f, model_error };
     noise.validate().map_err(|e| format!("noise levels: {}", e))?;
     // One job per row: (kind, objective) with objective only for the passivity-type observers.
     let mut jobs: Vec<(ObserverKind, Option<Objective>)> = Vec::new();
@@ -207,6 +216,8 @@ pub fn run(args: Args) -> Result<(), String> {
         cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * plant.sigma_y);
         let skip = |reason: String| Skipped { kind, objective, reason };
         if let Some(obj) = objective {
+            // The tuned σ_w is the Kalman design's; robust keeps its default weighting.
+            let noise = if obj == Objective::Kalman || args.model_error.is_some() { noise } else { NoiseLevels { model_error: NoiseLevels::default().model_error, ..noise } };
             let opts = DesignOptions { objective: obj, noise, ..DesignOptions::default() };
             match design::design_for_model(&model, dt6, kind, &opts).map(|(d, _)| d) {
                 Ok(d) if d.feasible() => cfg.gains = d.gains.expect("feasible designs carry gains"),
@@ -245,7 +256,7 @@ pub fn run(args: Args) -> Result<(), String> {
     let restitution = restitution_report(&rec, &model);
     figures(&args, &rows, &rec, &model)?;
     let gap_fig = gap_figure(&args, &model, plant.dt, &split)?;
-    write_json(&args, &rows, &skipped, &rec, &plant, restitution, split, plant6.as_ref(), args.model_error)?;
+    write_json(&args, &rows, &skipped, &rec, &plant, restitution, split, plant6.as_ref(), model_error)?;
     println!(
         "wrote {}/table.json and figures fig_7_5_restitution.png, fig_7_6_transient.png, fig_7_6_converged.png, fig_7_8_moving_window.png{}",
         args.out.display(),

@@ -51,6 +51,14 @@ pub struct Args {
     pub dt: f64,
     #[command(flatten)]
     pub design: DesignFlags,
+    /// Choose the model-error level σ_w of the Kalman gains from a recorded
+    /// run (CSV with a `t` column, outputs `y1..yp` or the states
+    /// `q1..qn,u1..un` of `simulate`, forces `f1..fs` (else 0), contact
+    /// flags `c1..cm` or gaps `g1..gm` (contact where g <= 0)) by maximum
+    /// likelihood of the innovations (docs/tuning.md); implies
+    /// `--objective kalman` and overrides `--model-error`.
+    #[arg(long)]
+    pub tune_from: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -108,7 +116,32 @@ pub fn run(args: Args) -> Result<(), String> {
     // The usable Δt range from the model's time scales, before any discrete
     // model is built (1/Δt and Δt² overflow outside it).
     design::check_model_dt(&model, kind, args.dt).map_err(|e| e.to_string())?;
-    let opts = args.design.options()?;
+    let mut opts = args.design.options()?;
+    let tuning = match &args.tune_from {
+        Some(path) => {
+            let data = read_run(path, &model)?;
+            if (data.dt - args.dt).abs() > 1e-9 * args.dt {
+                return Err(format!("{}: the run is sampled every {} s, the design is for --dt {}", path.display(), data.dt, args.dt));
+            }
+            let t = design::tune::tune_noise(&model, &data, &opts.noise, &design::tune::TuneOptions::default()).map_err(|e| format!("{}: {}", path.display(), e))?;
+            eprintln!(
+                "impactobs design: tuned on {} ({} samples): sigma_w = {:.4e} N (sigma_y = {:e}, sigma_f = {:e} kept), NIS {:.3}",
+                path.display(),
+                t.samples,
+                t.noise.model_error,
+                t.noise.sigma_y,
+                t.noise.sigma_f,
+                t.nis
+            );
+            if t.nis > 10.0 {
+                eprintln!("impactobs design: warning: the innovations are {:.0}× larger than the tuned filter expects: the run does not fit the model (forces missing from the file? another model?)", t.nis);
+            }
+            opts.objective = Objective::Kalman;
+            opts.noise = t.noise;
+            Some(t)
+        }
+        None => None,
+    };
     // With the model's friction contacts as LCS channels where that works
     // (the observer then predicts with friction), else the seed's (6.14).
     let progress = progress_on_stderr();
@@ -161,6 +194,16 @@ pub fn run(args: Args) -> Result<(), String> {
                 "p_matrix": obs.p_matrix == PMatrixTest::Yes,
             })),
             "gains": gains,
+            "stability": stability_json(&d),
+            "tuning": tuning.as_ref().map(|t| json!({
+                "from": args.tune_from.as_ref().map(|p| p.display().to_string()),
+                "method": "maximum likelihood of the innovations",
+                "samples": t.samples,
+                "model_error": t.noise.model_error,
+                "nis": t.nis,
+                "nll_per_sample": t.nll,
+                "candidates": t.candidates.len(),
+            })),
             "mu": d.gains.as_ref().map(|g| g.mu).unwrap_or(opts.mu),
             "friction_channels": lcs.friction(),
         });
@@ -212,6 +255,15 @@ pub fn run(args: Args) -> Result<(), String> {
             out += &format!("l2-gain bound gamma = {:.4e}\n", gamma);
         }
     }
+    if let Some(st) = &d.stability {
+        out += &format!(
+            "mode-wise test of the error dynamics (docs/divergence.md): {} (largest spectral radius {:.6} over {} contact modes{})\n",
+            if st.stable { "passed" } else { "FAILED, gains refused" },
+            st.max_spectral_radius,
+            st.spectral_radius.len(),
+            st.reason.as_ref().map(|r| format!(": {}", r)).unwrap_or_default()
+        );
+    }
     out += &format!("gains: {}\n", if certified { "certified" } else if feasible { "uncertified" } else { "none" });
     if let (Some(g), true) = (&d.gains, feasible) {
         out += &format!("mu = {:e}, largest gain entry {:.4e} (scaled system of §6.5: {:.4e})\n", g.mu, design::max_gain_entry(g), d.scaled_gains.as_ref().map(design::max_gain_entry).unwrap_or(f64::NAN));
@@ -232,6 +284,76 @@ pub fn run(args: Args) -> Result<(), String> {
         }
     }
     emit(&out)
+}
+
+/// How the gains are known not to diverge: the (6.40) certificate, the
+/// mode-wise test of `design::stability`, or neither (refused or none).
+fn stability_json(d: &design::Design) -> Value {
+    if d.certified() {
+        return json!({"test": "certificate (6.40)", "stable": true});
+    }
+    match &d.stability {
+        Some(st) => json!({
+            "test": "mode-wise spectral radius of the error maps (docs/divergence.md)",
+            "stable": st.stable,
+            "max_spectral_radius": st.max_spectral_radius,
+            "worst_mode_active_channels": design::stability::mode_channels(st.worst_mode, 32),
+            "modes": st.spectral_radius.iter().map(|(m, r)| json!({"active": design::stability::mode_channels(*m, 32), "spectral_radius": r})).collect::<Vec<_>>(),
+            "common_lyapunov": st.common_lyapunov,
+            "reason": st.reason,
+        }),
+        None => Value::Null,
+    }
+}
+
+/// A recorded run for `--tune-from` (see `Args::tune_from`).
+fn read_run(path: &std::path::Path, model: &Model) -> Result<design::tune::RunData, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {}", path.display(), e))?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<String> = lines.next().ok_or_else(|| format!("{}: empty file", path.display()))?.split(',').map(|s| s.trim().to_string()).collect();
+    let col = |name: &str| header.iter().position(|h| h == name);
+    let cols = |prefix: &str, k: usize| (1..=k).map(|i| col(&format!("{}{}", prefix, i))).collect::<Option<Vec<usize>>>();
+    let (n, p, s, m) = (model.dof(), model.num_outputs(), model.num_inputs(), model.num_constraints());
+    let t_col = col("t").ok_or_else(|| format!("{}: no column t", path.display()))?;
+    let y_cols = cols("y", p);
+    let x_cols = match (cols("q", n), cols("u", n)) {
+        (Some(q), Some(u)) => Some([q, u].concat()),
+        _ => None,
+    };
+    if y_cols.is_none() && x_cols.is_none() {
+        return Err(format!("{}: needs columns y1..y{} or q1..q{},u1..u{}", path.display(), p, n, n));
+    }
+    let (f_cols, c_cols, g_cols) = (cols("f", s), cols("c", m), cols("g", m));
+    let (mut t, mut data) = (Vec::new(), design::tune::RunData { dt: 0.0, dims: (p, s, m), y: Vec::new(), f: Vec::new(), contact: Vec::new() });
+    for (i, line) in lines.enumerate() {
+        let v: Vec<f64> = line.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{}: row {}: {}", path.display(), i + 2, e))?;
+        if v.len() != header.len() || v.iter().any(|x| !x.is_finite()) {
+            return Err(format!("{}: row {} has {} finite numbers, the header {} columns", path.display(), i + 2, v.len(), header.len()));
+        }
+        t.push(v[t_col]);
+        match (&y_cols, &x_cols) {
+            (Some(y), _) => data.y.extend(y.iter().map(|&c| v[c])),
+            (None, Some(x)) => {
+                let xv = nalgebra::DVector::from_iterator(2 * n, x.iter().map(|&c| v[c]));
+                data.y.extend((&model.output * xv).iter().copied());
+            }
+            _ => unreachable!(),
+        }
+        data.f.extend((0..s).map(|j| f_cols.as_ref().map_or(0.0, |f| v[f[j]])));
+        data.contact.extend((0..m).map(|j| match (&c_cols, &g_cols) {
+            (Some(c), _) => v[c[j]] != 0.0,
+            (None, Some(g)) => v[g[j]] <= 0.0,
+            _ => false,
+        }));
+    }
+    if t.len() < 100 {
+        return Err(format!("{}: {} samples are too few to tune from (at least 100)", path.display(), t.len()));
+    }
+    data.dt = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+    if !(data.dt > 0.0) || t.windows(2).any(|w| ((w[1] - w[0]) - data.dt).abs() > 1e-6 * data.dt) {
+        return Err(format!("{}: the samples must be evenly spaced in t", path.display()));
+    }
+    Ok(data)
 }
 
 /// Largest window size (outputs or constraints) × states for which the

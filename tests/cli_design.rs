@@ -246,3 +246,113 @@ fn designs_on_a_friction_model_use_the_friction_channels() {
     let cert = impactobs_core::analysis::certify(&lcs, impactobs_core::observer::ObserverKind::ExtendedPassivity, &gains);
     assert!(cert.holds, "{:?}", cert.reason);
 }
+
+fn with_output(row: &[f64]) -> (Model, tempfile_path::Path) {
+    let mut text = std::fs::read_to_string(model_path("thesis-oscillator.toml")).unwrap();
+    let start = text.find("output =").unwrap();
+    let end = start + text[start..].find('\n').unwrap();
+    text.replace_range(start..end, &format!("output = [[{}]]", row.iter().map(|x| format!("{:?}", x)).collect::<Vec<_>>().join(", ")));
+    let path = tempfile_path::Path::new("design-output", "toml", &text);
+    (Model::from_file(&path.0).unwrap(), path)
+}
+
+/// A file under the target directory, removed on drop.
+mod tempfile_path {
+    pub struct Path(pub std::path::PathBuf);
+    impl Path {
+        pub fn new(stem: &str, ext: &str, text: &str) -> Path {
+            let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+            let p = dir.join(format!("{}-{}-{:?}.{}", stem, std::process::id(), std::thread::current().id(), ext).replace(['(', ')'], ""));
+            std::fs::write(&p, text).unwrap();
+            Path(p)
+        }
+    }
+    impl Drop for Path {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+}
+
+/// ρ of each contact-mode error map A_α = A_cl − B E_α D_αα⁻¹ E_αᵀ C_cl
+/// (docs/divergence.md) of basic-observer gains, computed here from the LCS.
+fn mode_radii(lcs: &DiscreteLcs, l1: &DMatrix<f64>, l2: &DMatrix<f64>) -> Vec<f64> {
+    let (ac, cc) = (&lcs.a - l1 * &lcs.g, &lcs.c - l2 * &lcs.g);
+    let m = lcs.d.nrows();
+    let mut out = Vec::new();
+    for mask in 0..(1usize << m) {
+        let act: Vec<usize> = (0..m).filter(|i| mask >> i & 1 == 1).collect();
+        let k = act.len();
+        let daa = DMatrix::from_fn(k, k, |i, j| lcs.d[(act[i], act[j])]);
+        if k > 0 && daa.clone().singular_values().min() <= 1e-12 * daa.singular_values().max() {
+            continue;
+        }
+        let map = if k == 0 {
+            ac.clone()
+        } else {
+            let ca = DMatrix::from_fn(k, ac.ncols(), |i, j| cc[(act[i], j)]);
+            let ba = DMatrix::from_fn(ac.nrows(), k, |i, j| lcs.b[(i, act[j])]);
+            &ac - ba * daa.try_inverse().unwrap() * ca
+        };
+        out.push(map.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max));
+    }
+    out
+}
+
+/// y = q1 + q2 at 0.1 ms: the default σ_w = 0.3 N gives Kalman gains whose
+/// contact-mode error map expands (the rows issue 17 saw go non-finite):
+/// refused, with every mode's radius in "stability". At 0.01 N the gains
+/// are offered, and the radii recomputed here from the returned gains are
+/// all ≤ 1 and match the JSON.
+#[test]
+fn kalman_gains_whose_contact_mode_expands_are_refused() {
+    let (model, path) = with_output(&[1.0, 1.0, 0.0, 0.0]);
+    let p = path.0.to_str().unwrap();
+    let out = run(&["--model", p, "--observer", "passivity", "--dt", "1e-4", "--objective", "kalman", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["feasible"], false, "{v}");
+    assert!(v["gains"].is_null());
+    assert_eq!(v["stability"]["stable"], false);
+    assert!(v["stability"]["max_spectral_radius"].as_f64().unwrap() > 1.05, "{}", v["stability"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("spectral radius"));
+
+    let out = run(&["--model", p, "--observer", "passivity", "--dt", "1e-4", "--objective", "kalman", "--model-error", "0.01", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["feasible"], true, "{v}");
+    assert_eq!(v["stability"]["stable"], true, "{}", v["stability"]);
+    let lcs = if v["friction_channels"].as_u64().unwrap() > 0 { DiscreteLcs::with_friction(&model, 1e-4) } else { DiscreteLcs::new(&model, 1e-4) };
+    let radii = mode_radii(&lcs, &matrix(&v["gains"]["L1"]), &matrix(&v["gains"]["L2"]));
+    let json: Vec<f64> = v["stability"]["modes"].as_array().unwrap().iter().map(|m| m["spectral_radius"].as_f64().unwrap()).collect();
+    assert_eq!(radii.len(), json.len());
+    for (a, b) in radii.iter().zip(&json) {
+        assert!(*a <= 1.0 + 1e-9 && (a - b).abs() <= 1e-9, "{radii:?} vs {json:?}");
+    }
+}
+
+/// `--tune-from`: a virtual-experiment run written as CSV (t, y1, f1, c1)
+/// gives a σ_w stored with the gains ("noise", "tuning"), a consistent
+/// filter on that run (NIS near 1) and gains that pass the mode test.
+#[test]
+fn tune_from_a_recorded_run_stores_the_chosen_levels() {
+    use impactobs_core::experiment::{run_plant, PlantConfig};
+    let (model, path) = with_output(&[1.0, 0.0, 0.0, 0.0]);
+    let rec = run_plant(&model, &PlantConfig::chapter7(3.0, 7).resampled(1e-4).unwrap()).unwrap();
+    let mut csv = String::from("t,y1,f1,c1\n");
+    for k in 0..rec.len() {
+        csv += &format!("{:?},{:?},{:?},{}\n", rec.t(k), rec.y(k)[0], rec.f(k)[0], rec.contact(k)[0] as u8);
+    }
+    let run_csv = tempfile_path::Path::new("design-run", "csv", &csv);
+    let out = run(&["--model", path.0.to_str().unwrap(), "--observer", "passivity", "--dt", "1e-4", "--tune-from", run_csv.0.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["objective"], "kalman");
+    let me = v["tuning"]["model_error"].as_f64().unwrap();
+    assert_eq!(v["noise"]["model_error"].as_f64().unwrap(), me);
+    assert!(me > 0.0 && me < 0.3, "σ_w = {me}");
+    let nis = v["tuning"]["nis"].as_f64().unwrap();
+    assert!((0.8..1.25).contains(&nis), "NIS {nis}");
+    assert_eq!(v["feasible"], true);
+    assert!(v["certified"] == true || v["stability"]["stable"] == true, "{}", v["stability"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tuned on"));
+}

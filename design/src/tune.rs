@@ -287,3 +287,31 @@ fn search_model_error(
     let best = [(vals[i], xs[i]), (fc, c), (fd, d)].into_iter().min_by(|x, y| x.0.total_cmp(&y.0)).map(|x| x.1).unwrap_or(xs[i]);
     Ok(best.exp())
 }
+
+/// Seeds of the tuning run are the evaluated run's mixed with this, so
+/// its sensor noise is a separate draw.
+pub const TUNING_SEED_MIX: u64 = 0x5eed_7u64 << 20;
+
+/// Longest tuning run (s) [`tune_on_separate_run`] simulates.
+pub const TUNING_RUN_MAX: f64 = 10.0;
+
+/// The tuning used by `compare`: [`tune_noise`] on a run of the virtual
+/// experiment `plant` (the truth `truth`, measured at `dt`) with its own
+/// noise seed and at most [`TUNING_RUN_MAX`] s, so the stretch the levels
+/// come from is disjoint from the one evaluated. σ_y and σ_f are the
+/// plant's sensor figures, σ_w is chosen.
+pub fn tune_on_separate_run(
+    model: &Model,
+    truth: &Model,
+    plant: &impactobs_core::experiment::PlantConfig,
+    dt: f64,
+) -> Result<(Tuned, u64), DesignError> {
+    let mut cfg = plant.clone();
+    cfg.duration = plant.duration.min(TUNING_RUN_MAX);
+    cfg.seed = plant.seed ^ TUNING_SEED_MIX;
+    let cfg = if (cfg.dt - dt).abs() <= 1e-12 * dt { cfg } else { cfg.resampled(dt).map_err(DesignError::Invalid)? };
+    let rec = impactobs_core::experiment::run_plant(truth, &cfg).map_err(DesignError::Invalid)?;
+    let start = NoiseLevels { sigma_y: plant.sigma_y.max(1e-12), sigma_f: plant.sigma_f, model_error: impactobs_core::kalman::DEFAULT_MODEL_ERROR };
+    let tuned = tune_noise(model, &RunData::from_recording(&rec, 0, rec.len()), &start, &TuneOptions::default())?;
+    Ok((tuned, cfg.seed))
+}
