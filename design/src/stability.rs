@@ -37,7 +37,6 @@
 
 use crate::error::DesignError;
 use crate::lmi::assembly::{Conic, Lmi, Vars};
-use crate::lmi::p_floor;
 use impactobs_core::analysis::{self, ErrorDynamics};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
@@ -192,7 +191,11 @@ fn common_lyapunov(maps: &[DMatrix<f64>]) -> Result<Option<DMatrix<f64>>, Design
         f.add_scalar_identity(0, t, -1.0, nx);
         c.nsd(f);
     }
-    c.nsd(p_floor(&p, 1.0));
+    // I − P ⪯ 0 and P − κI ⪯ 0.
+    let mut floor = Lmi::new(&[nx]);
+    floor.add_const(0, 0, &DMatrix::<f64>::identity(nx, nx));
+    floor.add_var(0, 0, -1.0, None, &p, None);
+    c.nsd(floor);
     let mut cap = Lmi::new(&[nx]);
     cap.add_var(0, 0, 1.0, None, &p, None);
     cap.add_const(0, 0, &(DMatrix::<f64>::identity(nx, nx) * -LYAPUNOV_P_CAP));

@@ -134,7 +134,7 @@ pub struct Tuned {
 /// None if the gains fail the stability test or the estimate leaves the finite numbers.
 fn evaluate(model: &Model, lcs: &DiscreteLcs, data: &RunData, noise: &NoiseLevels, burn: usize) -> Result<Candidate, DesignError> {
     let mut cand = Candidate { noise: *noise, nll: f64::NAN, nis: f64::NAN, stable: false };
-    let kd = kalman_gains(lcs, ObserverKind::Passivity, noise, crate::DEFAULT_MU).map_err(DesignError::Invalid)?;
+    let kd = kalman_gains(lcs, ObserverKind::Passivity, noise, crate::lmi::DEFAULT_MU).map_err(DesignError::Invalid)?;
     cand.stable = crate::stability::mode_stability(lcs, ObserverKind::Passivity, &kd.gains)?.stable;
     if !cand.stable {
         return Ok(cand);
