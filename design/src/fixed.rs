@@ -295,7 +295,10 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
     let mut gains = kd.gains;
     let certified = fixed.outcome == Outcome::Feasible;
     // Uncertified gains must pass the mode-wise test or are refused.
-    let stability = if certified { None } else { Some(crate::stability::mode_stability(lcs, kind, &gains)?) };
+    // Past MAX_MODE_CHANNELS the 2^m modes are not enumerated: the gains
+    // stay uncertified and untested, and the note says so.
+    let untested = !certified && lcs.channels() > crate::stability::MAX_MODE_CHANNELS;
+    let stability = if certified || untested { None } else { Some(crate::stability::mode_stability(lcs, kind, &gains)?) };
     if let Some(st) = stability.as_ref().filter(|st| !st.stable) {
         let mut d = Design::undetermined(kind, lcs.dt, Objective::Kalman);
         d.outcome = Outcome::Infeasible;
@@ -339,7 +342,15 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
         note: if certified {
             None
         } else {
-            Some(format!("Kalman gains are uncertified: {}", fixed.note.unwrap_or_else(|| "no certificate found".into())))
+            Some(format!(
+                "Kalman gains are uncertified: {}{}",
+                fixed.note.unwrap_or_else(|| "no certificate found".into()),
+                if untested {
+                    format!("; the mode-wise stability test was not run ({} channels, at most {})", lcs.channels(), crate::stability::MAX_MODE_CHANNELS)
+                } else {
+                    "; they passed the mode-wise stability test".into()
+                }
+            ))
         },
         objective: Objective::Kalman,
         gamma: None,
