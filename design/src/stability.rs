@@ -45,6 +45,9 @@ use nalgebra::DMatrix;
 /// Most channels the test enumerates (2^k modes).
 pub const MAX_MODE_CHANNELS: usize = 10;
 
+/// The common-Lyapunov LMI (dense in P) is tried up to this many states.
+pub const CQLF_MAX_STATES: usize = 20;
+
 /// Upper bound κ of P (with P ⪰ I) in the common-Lyapunov LMI.
 pub const LYAPUNOV_P_CAP: f64 = 1e6;
 
@@ -166,7 +169,7 @@ pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> R
     }
     out.stable = true;
     let scaled_maps: Vec<DMatrix<f64>> = maps.iter().map(|(_, a)| scaled(a, lcs.dt)).collect();
-    if max_rho < 1.0 {
+    if max_rho < 1.0 && lcs.states() <= CQLF_MAX_STATES {
         if let Some(c) = common_lyapunov(&scaled_maps)?.and_then(|p| contraction_factor(&scaled_maps, &p)) {
             out.common_lyapunov = c < 1.0 - CONTRACTION_MARGIN;
             out.contraction = Some(c);
