@@ -84,8 +84,10 @@ fn json_answers_for_section_6_5_are_certified() {
         sorted.sort();
         assert_eq!(
             sorted,
-            ["certificate", "certified", "dt", "feasible", "friction_channels", "gains", "mu", "noise", "objective", "observability", "observer"]
+            ["certificate", "certified", "dt", "feasible", "friction_channels", "gains", "mu", "noise", "objective", "observability", "observer", "stability", "tuning"]
         );
+        // Certified LMI gains need no mode test; no run was tuned from.
+        assert!(v["tuning"].is_null());
         // The §6.5 models have no friction contacts.
         assert_eq!(v["friction_channels"], 0, "{file}");
         assert_eq!(v["objective"], "small-gains");
