@@ -161,8 +161,33 @@ pub fn run(args: Args) -> Result<(), String> {
     let n = model.dof();
 
     // The observers' designs keep the nominal noise levels and model.
-    let noise = NoiseLevels { sigma_y: CHAPTER7_SIGMA_Q, sigma_f: CHAPTER7_SIGMA_F, model_error: args.model_error };
+    // Without --model-error, the Kalman level of each chapter-6 Δt is tuned
+    // on a separate run of the truth (own noise seed), as a user tunes on a
+    // recorded run of the rig; robust rows keep the default weighting.
+    let default_error = args.model_error.unwrap_or(NoiseLevels::default().model_error);
+    let noise = NoiseLevels { sigma_y: CHAPTER7_SIGMA_Q, sigma_f: CHAPTER7_SIGMA_F, model_error: default_error };
     noise.validate().map_err(|e| format!("noise levels: {}", e))?;
+    let mut tuned: Vec<(f64, f64)> = Vec::new();
+    if args.model_error.is_none() {
+        for &dt in &dts6 {
+            let (t, seed) = design::tune::tune_on_separate_run(&model, &truth, &plant, dt)
+                .map_err(|e| format!("tuning the Kalman levels at dt = {:e}: {}", dt, e))?;
+            println!(
+                "Kalman model error at dt = {:e} s tuned on a separate run (seed {:#x}, {:.0} s, {} samples): sigma_w = {:.3e} N (NIS {:.3})",
+                dt,
+                seed,
+                plant.duration.min(design::tune::TUNING_RUN_MAX),
+                t.samples,
+                t.noise.model_error,
+                t.nis
+            );
+            tuned.push((dt, t.noise.model_error));
+        }
+    }
+    let noise_for = |job: &Job| match (job.objective, tuned.iter().find(|(dt, _)| *dt == job.dt)) {
+        (Some(Objective::Kalman), Some(&(_, me))) => NoiseLevels { model_error: me, ..noise },
+        _ => noise,
+    };
     let contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * CHAPTER7_SIGMA_Q);
 
     let mut jobs = Vec::new();
@@ -196,7 +221,7 @@ pub fn run(args: Args) -> Result<(), String> {
             i + 1,
             jobs.len()
         ));
-        match make(&model, job, noise, contact_threshold) {
+        match make(&model, job, noise_for(&job), contact_threshold) {
             Ok(obs) => {
                 let trace = (stream == 0 && !is_chapter6(job.kind)).then(|| traces.add_row(job.kind));
                 let dump = match &args.dump {
@@ -260,7 +285,7 @@ pub fn run(args: Args) -> Result<(), String> {
         Some(d) => serde_json::json!({"dir": d.display().to_string(), "files": dumped}),
         None => serde_json::Value::Null,
     };
-    let setup = report::Setup { args: &args, plant: &plant, dts: &dts, dts6: &dts6, truth: truth_info, impacts: &impacts, samples: grid_len, dump: dump_info };
+    let setup = report::Setup { args: &args, plant: &plant, dts: &dts, dts6: &dts6, truth: truth_info, impacts: &impacts, samples: grid_len, dump: dump_info, model_error: default_error, tuned: &tuned };
     report::write_json(&setup, &rows, &not_run, restitution, split)?;
     println!(
         "wrote {}/table.json and figures fig_7_5_restitution.png, fig_7_6_transient.png, fig_7_6_converged.png, fig_7_8_moving_window.png{}{}",

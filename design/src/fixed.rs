@@ -294,6 +294,24 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
     };
     let mut gains = kd.gains;
     let certified = fixed.outcome == Outcome::Feasible;
+    // Uncertified gains must pass the mode-wise test or are refused.
+    // Past MAX_MODE_CHANNELS the 2^m modes are not enumerated: the gains
+    // stay uncertified and untested, and the note says so.
+    let untested = !certified && lcs.channels() > crate::stability::MAX_MODE_CHANNELS;
+    let stability = if certified || untested { None } else { Some(crate::stability::mode_stability(lcs, kind, &gains)?) };
+    if let Some(st) = stability.as_ref().filter(|st| !st.stable) {
+        let mut d = Design::undetermined(kind, lcs.dt, Objective::Kalman);
+        d.outcome = Outcome::Infeasible;
+        d.margin_t = fixed.margin_t;
+        d.solver_status = fixed.solver_status;
+        d.note = Some(format!(
+            "Kalman gains refused for model error {} N: no certificate (6.40), and {}",
+            opts.noise.model_error,
+            st.reason.clone().unwrap_or_default()
+        ));
+        d.stability = stability;
+        return Ok(d);
+    }
     if let Some(p) = fixed.p {
         gains.p = p;
     }
@@ -324,11 +342,20 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
         note: if certified {
             None
         } else {
-            Some(format!("Kalman gains are uncertified: {}", fixed.note.unwrap_or_else(|| "no certificate found".into())))
+            Some(format!(
+                "Kalman gains are uncertified: {}{}",
+                fixed.note.unwrap_or_else(|| "no certificate found".into()),
+                if untested {
+                    format!("; the mode-wise stability test was not run ({} channels, at most {})", lcs.channels(), crate::stability::MAX_MODE_CHANNELS)
+                } else {
+                    "; they passed the mode-wise stability test".into()
+                }
+            ))
         },
         objective: Objective::Kalman,
         gamma: None,
         l2_certificate: None,
+        stability,
     })
 }
 

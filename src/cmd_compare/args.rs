@@ -1,6 +1,5 @@
 //! The options of `impactobs compare`.
 
-use impactobs_design::NoiseLevels;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -30,9 +29,11 @@ pub struct Args {
     /// step too, so that every Δt has its open-loop row.
     #[arg(long)]
     pub dt6: Option<f64>,
-    /// Model-error level of the Kalman gains (N per DOF and step).
-    #[arg(long, default_value_t = NoiseLevels::default().model_error)]
-    pub model_error: f64,
+    /// Model-error level of the Kalman gains (N per DOF and step); default:
+    /// tuned per chapter-6 Δt on a separate run of the truth
+    /// (impactobs_design::tune::tune_on_separate_run).
+    #[arg(long)]
+    pub model_error: Option<f64>,
     /// Model file of the truth (same DOF, constraints and inputs as --model);
     /// the observers keep --model, and the sensors measure --model's outputs.
     #[arg(long)]

@@ -198,6 +198,10 @@ pub struct Setup<'a> {
     pub impacts: &'a ImpactStats,
     pub samples: usize,
     pub dump: serde_json::Value,
+    /// The model-error level of the non-Kalman designs (N).
+    pub model_error: f64,
+    /// (Δt, σ_w) tuned for the Kalman rows; empty when --model-error was given.
+    pub tuned: &'a [(f64, f64)],
 }
 
 pub fn write_json(s: &Setup, rows: &[Row], not_run: &[NotRun], restitution: serde_json::Value, tanwani_split: serde_json::Value) -> Result<(), String> {
@@ -235,7 +239,8 @@ pub fn write_json(s: &Setup, rows: &[Row], not_run: &[NotRun], restitution: serd
                 "after_transient": format!("the same over t >= {} s, relative to the maximum over that window", TRANSIENT_END),
                 "transient_end": TRANSIENT_END,
             },
-            "model_error": args.model_error,
+            "model_error": s.model_error,
+            "model_error_tuned": s.tuned.iter().map(|(dt, me)| serde_json::json!({"dt": dt, "model_error": me})).collect::<Vec<_>>(),
             "truth_steps_per_sample": plant.substeps,
             "seed": plant.seed,
             "sigma_y": plant.sigma_y,
