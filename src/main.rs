@@ -7,6 +7,7 @@ use std::process::ExitCode;
 mod cmd_compare;
 mod cmd_design;
 mod cmd_fmu;
+mod cmd_identify;
 mod cmd_lcp;
 mod cmd_simulate;
 mod csv_pipeline;
@@ -30,6 +31,8 @@ enum Command {
     Compare(cmd_compare::Args),
     /// Write the observer and plant FMUs for a model.
     Fmu(cmd_fmu::Args),
+    /// Identify a model's parameters from recorded runs (§7.2).
+    Identify(cmd_identify::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +45,7 @@ fn main() -> ExitCode {
         Command::Design(a) => cmd_design::run(a),
         Command::Compare(a) => cmd_compare::run(a),
         Command::Fmu(a) => cmd_fmu::run(a),
+        Command::Identify(a) => cmd_identify::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

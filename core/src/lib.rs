@@ -21,6 +21,7 @@ pub mod analysis;
 pub mod kalman;
 pub mod metrics;
 pub mod experiment;
+pub mod identify;
 
 pub use model::{Constraint, FrictionContact, Model, ModelError};
 pub use lcs::DiscreteLcs;

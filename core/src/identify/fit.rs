@@ -1,0 +1,131 @@
+//! The identification: checks on the data, stage 1 (equation error,
+//! [`super::linear`]), the restitution fits ([`super::restitution`]) and the
+//! identified model.
+
+use super::data::Recording;
+use super::linear::{fit_linear, half_width, Estimate, LinearFit, LinearOptions};
+use super::restitution::{constant, impacts, Impact, RestitutionOptions};
+use super::spec::{FreeGroups, Param};
+use super::weak::noise_level;
+use crate::model::{num, Model};
+
+/// All settings.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct IdentifyOptions {
+    /// Equation-error fit.
+    pub linear: LinearOptions,
+    /// Impact fits.
+    pub restitution: RestitutionOptions,
+}
+
+/// The result: every free parameter's estimate (or why it is not
+/// determined), the impacts, and the model when everything is determined.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Identification {
+    /// Linear parameters, then μ, then restitution coefficients.
+    pub estimates: Vec<Estimate>,
+    /// Every resolved impact (Fig. 7.5).
+    pub impacts: Vec<Impact>,
+    /// Impacts used by each constraint's constant ε.
+    pub impacts_used: Vec<usize>,
+    /// The equation-error fit's statistics.
+    pub linear: LinearFit,
+    /// Position noise level of each degree of freedom (m), from the data.
+    pub noise: Vec<f64>,
+    /// The identified model (validated), None when a parameter is
+    /// undetermined or the model is not valid.
+    pub model: Option<Model>,
+    /// Why the estimates do not make a valid model (e.g. a negative μ).
+    pub model_error: Option<String>,
+}
+
+impl Identification {
+    /// "name: reason" of each undetermined parameter.
+    pub fn undetermined(&self) -> Vec<String> {
+        self.estimates.iter().filter_map(|e| e.undetermined.as_ref().map(|r| format!("{}: {}", e.param.name(), r))).collect()
+    }
+}
+
+/// Identifies the parameters of `template` that `groups` frees from
+/// `runs` (each with its force set). Errors for unusable data; an
+/// undetermined parameter is reported in the result (no model).
+pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: &IdentifyOptions) -> Result<Identification, String> {
+    if runs.is_empty() {
+        return Err("no data: give at least one run".into());
+    }
+    let n = template.dof();
+    let mut noise = vec![0.0f64; n];
+    let mut spread = vec![0.0f64; n];
+    for run in runs {
+        let f = run.f.as_ref().ok_or_else(|| {
+            format!("{}: no force columns f1..f{}; record them or give the applied force (--force-sine / --force-const)", run.source, template.num_inputs())
+        })?;
+        if run.q.len() != n || f.len() != template.num_inputs() || f.iter().any(|c| c.len() != run.len()) {
+            return Err(format!("{}: columns do not match the template's {} positions and {} inputs", run.source, n, template.num_inputs()));
+        }
+        let half = half_width(&opt.linear, run.dt);
+        if run.len() < 8 * half + 1 {
+            return Err(format!(
+                "{}: too short: {} samples ({} s); the fit needs at least {} (four windows of {} s; see --window)",
+                run.source,
+                run.len(),
+                num(run.len() as f64 * run.dt),
+                8 * half + 1,
+                num(opt.linear.window)
+            ));
+        }
+        for i in 0..n {
+            noise[i] = noise[i].max(noise_level(&run.q[i]));
+            let mean = run.q[i].iter().sum::<f64>() / run.len() as f64;
+            let sd = (run.q[i].iter().map(|x| (x - mean).powi(2)).sum::<f64>() / run.len() as f64).sqrt();
+            spread[i] = spread[i].max(sd);
+        }
+    }
+    if (0..n).all(|i| spread[i] <= 20.0 * noise[i]) {
+        return Err(format!(
+            "no excitation: the positions' standard deviations ({}) are within 20 times their noise level ({}); the runs carry no information on the model",
+            spread.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", "),
+            noise.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    let params = groups.linear_params(template);
+    let linear = fit_linear(template, &params, runs, &opt.linear);
+    let mut estimates = linear.estimates.clone();
+    let imp = impacts(template, runs, &opt.restitution);
+    let mut impacts_used = vec![0; template.num_constraints()];
+    if groups.restitution {
+        for j in 0..template.num_constraints() {
+            let param = Param::Restitution(j);
+            let mut e = Estimate { param, tied: false, template: param.get(template), value: None, std_error: None, undetermined: None };
+            match constant(&imp, j, opt.restitution.range) {
+                Some((x, se, count)) => {
+                    e.value = Some(x);
+                    e.std_error = Some(se);
+                    impacts_used[j] = count;
+                }
+                None => {
+                    let any = imp.iter().filter(|i| i.constraint == j).count();
+                    e.undetermined = Some(match (any, opt.restitution.range) {
+                        (0, _) => "no impact on this constraint was resolved in the data".into(),
+                        (k, Some((lo, hi))) => format!("none of the {} impacts has a pre-impact speed in [{}, {}] m/s", k, num(lo), num(hi)),
+                        (_, None) => unreachable!("all impacts are used without a range"),
+                    });
+                }
+            }
+            estimates.push(e);
+        }
+    }
+    let (mut model, mut model_error) = (None, None);
+    if estimates.iter().all(|e| e.undetermined.is_none()) {
+        let mut m = template.clone();
+        for e in &estimates {
+            e.param.set(&mut m, e.value.expect("determined"), e.tied);
+        }
+        let text = m.to_toml_string();
+        match Model::from_toml_str(&text) {
+            Ok(m) => model = Some(m),
+            Err(e) => model_error = Some(format!("the identified model is not valid: {}", e)),
+        }
+    }
+    Ok(Identification { estimates, impacts: imp, impacts_used, linear, noise, model, model_error })
+}

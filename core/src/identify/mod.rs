@@ -1,0 +1,21 @@
+//! Identification of a model from recorded runs (the seed's §7.2): the
+//! template's free stiffness, damping, force-input entries and friction
+//! coefficients by equation-error least squares in weak form on the
+//! contact-free, slipping stretches (`linear.rs`, kernels in `weak.rs`),
+//! restitution per impact and as a constant (`restitution.rs`, Fig. 7.5);
+//! `data.rs` reads runs, `spec.rs` the template's free groups, `fit.rs`
+//! puts the stages together. Method and limits: docs/identify.md.
+
+mod data;
+mod fit;
+mod linear;
+mod restitution;
+mod spec;
+mod weak;
+
+pub use data::{Recording, RUN_FILE_MAX_BYTES};
+pub use fit::{identify, Identification, IdentifyOptions};
+pub use linear::{Estimate, LinearFit, LinearOptions};
+pub use restitution::{Impact, RestitutionOptions};
+pub use spec::{read_template, FreeGroups, Param, GROUPS};
+pub use weak::Kernel;

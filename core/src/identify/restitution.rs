@@ -1,0 +1,176 @@
+//! Restitution per impact, as in Fig. 7.5: ε_i = −γ⁺/γ⁻ from the normal
+//! velocities just before and after impact i, and a constant ε over a
+//! range of pre-impact speeds (§7.2 took the mean over |γ⁻| ∈ [0.2, 0.5] m/s).
+//!
+//! With positions only, each side of an impact is fitted with a free
+//! flight, a quadratic in time (friction and damping change the
+//! acceleration at impact, so each side has its own): the flight before
+//! over the samples since the previous contact, the flight after up to the
+//! next one (each at most `window` long), leaving out the samples with g
+//! below the gap tolerance. γ⁻ and γ⁺ are the slopes where the fits cross
+//! g = 0, each at its own crossing: an impact takes time (two steps of the
+//! Paoli–Schatzman scheme, a finite contact on a rig), and forcing one
+//! common crossing biases γ⁺. Crossings more than `max_contact` apart are
+//! a resting contact, not an impact, and are skipped.
+
+use super::data::Recording;
+use crate::model::Model;
+use nalgebra::{SMatrix, SVector};
+
+/// Settings of the impact fits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RestitutionOptions {
+    /// A gap below this (m) counts as contact.
+    pub gap_tol: f64,
+    /// Longest one-sided flight fitted (s).
+    pub window: f64,
+    /// Pre-impact speed range |γ⁻| (m/s) of the constant ε; None: all.
+    pub range: Option<(f64, f64)>,
+    /// Longest time between the two flights' zero crossings (s): beyond
+    /// it, a resting contact rather than an impact.
+    pub max_contact: f64,
+}
+
+impl Default for RestitutionOptions {
+    fn default() -> Self {
+        RestitutionOptions { gap_tol: 1e-5, window: 3e-3, range: None, max_contact: 1e-3 }
+    }
+}
+
+/// One impact.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Impact {
+    /// Constraint index (0-based).
+    pub constraint: usize,
+    /// Run index (0-based, in the order given).
+    pub run: usize,
+    /// Impact time (s): midway between the flights' crossings.
+    pub time: f64,
+    /// Pre-impact normal velocity γ⁻ (< 0, m/s).
+    pub pre: f64,
+    /// Post-impact normal velocity γ⁺ (m/s).
+    pub post: f64,
+    /// −γ⁺/γ⁻.
+    pub restitution: f64,
+    /// Its standard error (from the two flight fits).
+    pub std_error: f64,
+}
+
+/// Degree of the flight polynomials: a cubic, since the acceleration
+/// changes over a few milliseconds (jerk of the spring forces); a
+/// quadratic biases the slope at the crossing by about j·T²/10.
+const DEGREE: usize = 3;
+
+/// Least squares of g = Σ c_d x^d over `pts` (τ, g), x = τ/scale; at the
+/// zero crossing nearest τ = 0: (crossing τ, velocity, its variance).
+fn flight(pts: &[(f64, f64)], scale: f64) -> Option<(f64, f64, f64)> {
+    const P: usize = DEGREE + 1;
+    let mut h = SMatrix::<f64, P, P>::zeros();
+    let mut b = SVector::<f64, P>::zeros();
+    let basis = |x: f64| SVector::<f64, P>::from_fn(|d, _| x.powi(d as i32));
+    for &(t, g) in pts {
+        let x = basis(t / scale);
+        h += x * x.transpose();
+        b += x * g;
+    }
+    let hinv = h.try_inverse()?;
+    let c = hinv * b;
+    let poly = |x: f64| (0..P).rev().fold(0.0, |acc, d| acc * x + c[d]);
+    let slope = |x: f64| (1..P).rev().fold(0.0, |acc, d| acc * x + d as f64 * c[d]);
+    let sse: f64 = pts.iter().map(|&(t, g)| (g - poly(t / scale)).powi(2)).sum();
+    let cov = hinv * (sse / pts.len().saturating_sub(P).max(1) as f64);
+    // Newton from x = 0 (the samples next to the contact are near the crossing).
+    let mut x = 0.0;
+    for _ in 0..50 {
+        let step = poly(x) / slope(x);
+        x -= step;
+        if !x.is_finite() || x.abs() > 1.0 {
+            return None;
+        }
+        if step.abs() < 1e-14 {
+            break;
+        }
+    }
+    let v = slope(x);
+    // Delta method: v = p'(x*) with p(x*) = 0, so dv/dc_d = d x^(d−1) − p''(x*) x^d / v.
+    let curv = (2..P).rev().fold(0.0, |acc, d| acc * x + (d * (d - 1)) as f64 * c[d]);
+    let grad = SVector::<f64, P>::from_fn(|d, _| if d == 0 { 0.0 } else { d as f64 * x.powi(d as i32 - 1) } - curv * x.powi(d as i32) / v);
+    let var = (grad.transpose() * cov * grad)[0];
+    Some((x * scale, v / scale, var / (scale * scale)))
+}
+
+/// Every resolved impact on every constraint of `model` in `runs`.
+pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> Vec<Impact> {
+    let mut out = Vec::new();
+    for (ri, run) in runs.iter().enumerate() {
+        let len = run.len();
+        let nw = ((opt.window / run.dt).round() as usize).max(6);
+        for (j, c) in model.constraints.iter().enumerate() {
+            let g: Vec<f64> = (0..len).map(|k| c.offset + (0..model.dof()).map(|i| c.w[i] * run.q[i][k]).sum::<f64>()).collect();
+            // Contact runs [a, b] of samples below the tolerance.
+            let mut contact: Vec<(usize, usize)> = Vec::new();
+            let mut k = 0;
+            while k < len {
+                if g[k] < opt.gap_tol {
+                    let a = k;
+                    while k < len && g[k] < opt.gap_tol {
+                        k += 1;
+                    }
+                    contact.push((a, k - 1));
+                } else {
+                    k += 1;
+                }
+            }
+            for (ci, &(a, b)) in contact.iter().enumerate() {
+                let prev_end = if ci == 0 { None } else { Some(contact[ci - 1].1) };
+                let next_start = contact.get(ci + 1).map_or(len, |x| x.0);
+                let pre_lo = prev_end.map_or(0, |e| e + 1).max(a.saturating_sub(nw));
+                let post_hi = (next_start).min(b + 1 + nw);
+                if a < pre_lo + 8 || post_hi < b + 1 + 6 || a == 0 {
+                    continue;
+                }
+                let time = |k: usize| run.t0 + k as f64 * run.dt;
+                let pre: Vec<(f64, f64)> = (pre_lo..a).map(|k| (time(k), g[k])).collect();
+                let post: Vec<(f64, f64)> = (b + 1..post_hi).map(|k| (time(k), g[k])).collect();
+                let scale = nw as f64 * run.dt;
+                // Each side in its own time origin: its sample next to the contact.
+                let (ta, tb) = (time(a - 1), time(b + 1));
+                let pre: Vec<(f64, f64)> = pre.iter().map(|&(t, g)| (t - ta, g)).collect();
+                let post: Vec<(f64, f64)> = post.iter().map(|&(t, g)| (t - tb, g)).collect();
+                let (Some((tm, vm, var_m)), Some((tp, vp, var_p))) = (flight(&pre, scale), flight(&post, scale)) else {
+                    continue;
+                };
+                let (tm, tp) = (tm + ta, tp + tb);
+                // An approach, a rebound, and a short contact between the
+                // crossings (else a resting contact, not an impact).
+                if !(vm < 0.0 && vp > 0.0) || !(tp - tm <= opt.max_contact) || tm < time(pre_lo) || tp > time(post_hi - 1) {
+                    continue;
+                }
+                let eps = -vp / vm;
+                let se = ((var_p + eps * eps * var_m) / (vm * vm)).sqrt();
+                let tc = 0.5 * (tm + tp);
+                out.push(Impact { constraint: j, run: ri, time: tc, pre: vm, post: vp, restitution: eps, std_error: se });
+            }
+        }
+    }
+    out
+}
+
+/// A constant ε for constraint j over the impacts with |γ⁻| in `range`:
+/// the mean of ε_i weighted by (γ⁻)², i.e. the least-squares slope of
+/// −γ⁺ against γ⁻; standard error from the scatter. (estimate, se, count).
+pub fn constant(impacts: &[Impact], j: usize, range: Option<(f64, f64)>) -> Option<(f64, f64, usize)> {
+    let sel: Vec<&Impact> =
+        impacts.iter().filter(|i| i.constraint == j && range.map_or(true, |(lo, hi)| (lo..=hi).contains(&-i.pre))).collect();
+    if sel.is_empty() {
+        return None;
+    }
+    let wsum: f64 = sel.iter().map(|i| i.pre * i.pre).sum();
+    let est = sel.iter().map(|i| i.pre * i.pre * i.restitution).sum::<f64>() / wsum;
+    let se = if sel.len() > 1 {
+        sel.iter().map(|i| (i.pre * i.pre * (i.restitution - est)).powi(2)).sum::<f64>().sqrt() / wsum
+    } else {
+        sel[0].std_error
+    };
+    Some((est, se, sel.len()))
+}

@@ -1,0 +1,266 @@
+//! `impactobs identify`: from recorded runs to a model (the seed's §7.2;
+//! method in impactobs_core::identify and docs/identify.md).
+//!
+//! Reads the template (a model file, optionally with an `[identify]`
+//! section naming the free groups), the runs (`simulate` CSV/.npy column
+//! layout: `t`, `q1..qn`, and `f1..fs` when recorded, else the force given
+//! by `--force-sine`/`--force-const`), fits, and writes the validated
+//! model, a JSON report and figures. A parameter the data do not
+//! determine is named in the error; then no model is written (the report
+//! still is, with the reason).
+
+use impactobs_core::identify::{identify, read_template, FreeGroups, Identification, IdentifyOptions, Recording};
+use impactobs_core::model::{num, read_text_file, MODEL_FILE_MAX_BYTES};
+use impactobs_core::paoli_schatzman::PaoliSchatzman;
+use impactobs_core::Model;
+use impactobs_plot::{save_png, Panel, Series};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// Length of the measured-vs-simulated comparison (s).
+const SIM_SECONDS: f64 = 1.0;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Template model file: its structure, masses and fixed entries; an
+    /// optional `[identify]` section `free = [...]` names the free groups
+    /// (default stiffness, damping, friction, restitution).
+    #[arg(long, value_name = "MODEL.toml")]
+    pub template: PathBuf,
+    /// A recorded run (CSV or .npy in the `simulate` column layout); repeat for several.
+    #[arg(long, value_name = "RUN", required = true)]
+    pub data: Vec<PathBuf>,
+    /// Where to write the identified model.
+    #[arg(long, value_name = "MODEL.toml")]
+    pub out: PathBuf,
+    /// Also write a JSON report (estimates, standard errors, residuals, impacts).
+    #[arg(long, value_name = "REPORT.json")]
+    pub json: Option<PathBuf>,
+    /// Write fit.png (measured vs simulated) and restitution.png here.
+    #[arg(long, value_name = "DIR")]
+    pub figures: Option<PathBuf>,
+    /// Free groups, overriding the template's (comma-separated: stiffness,damping,force_input,friction,restitution).
+    #[arg(long, value_name = "LIST")]
+    pub free: Option<String>,
+    /// For runs without f columns: the applied AMP·sin(2π·FREQ_HZ·t) on input 1 (as `simulate --force-sine`).
+    #[arg(long, value_name = "AMP,FREQ_HZ", allow_hyphen_values = true)]
+    pub force_sine: Option<String>,
+    /// For runs without f columns: constant inputs F1,..,Fs.
+    #[arg(long, value_name = "F1,..,Fs", allow_hyphen_values = true)]
+    pub force_const: Option<String>,
+    /// Pre-impact speed range |γ⁻| (m/s) of the constant restitution (default: all impacts).
+    #[arg(long, value_name = "VMIN,VMAX")]
+    pub restitution_range: Option<String>,
+    /// Kernel width of the equation-error fit (s).
+    #[arg(long, value_name = "S", default_value = "0.02")]
+    pub window: String,
+    /// Gap below which a constraint counts as closed (m).
+    #[arg(long, value_name = "M", default_value = "1e-5")]
+    pub gap_tol: String,
+}
+
+fn number(flag: &str, s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(format!("{}: {:?} is not a finite number", flag, s.trim())),
+    }
+}
+
+fn list(flag: &str, s: &str, expected: usize, what: &str) -> Result<Vec<f64>, String> {
+    let v: Vec<f64> = s.split(',').map(|p| number(flag, p)).collect::<Result<_, _>>()?;
+    if v.len() != expected {
+        return Err(format!("{} needs {} comma-separated numbers ({}), got {}", flag, expected, what, v.len()));
+    }
+    Ok(v)
+}
+
+fn positive(flag: &str, s: &str) -> Result<f64, String> {
+    let v = number(flag, s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{} must be positive, got {}", flag, num(v)))
+    }
+}
+
+/// Writes beside the target and renames, so a failure leaves no partial file.
+fn write_atomic(path: &Path, text: &str) -> Result<(), String> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
+    }
+    let tmp = PathBuf::from(format!("{}.tmp{}", path.display(), std::process::id()));
+    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {}", tmp.display(), e))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("cannot write {}: {}", path.display(), e)
+    })
+}
+
+pub fn run(a: Args) -> Result<(), String> {
+    let text = read_text_file(&a.template, MODEL_FILE_MAX_BYTES, "template")?;
+    let (template, mut groups) = read_template(&text).map_err(|e| format!("{}: {}", a.template.display(), e))?;
+    if let Some(f) = &a.free {
+        let names: Vec<&str> = f.split(',').collect();
+        groups = FreeGroups::from_names(&names).map_err(|e| format!("--free: {}", e))?;
+    }
+    let (n, s) = (template.dof(), template.num_inputs());
+    let mut opt = IdentifyOptions::default();
+    opt.linear.window = positive("--window", &a.window)?;
+    let gap_tol = positive("--gap-tol", &a.gap_tol)?;
+    opt.linear.gap_tol = gap_tol;
+    opt.restitution.gap_tol = gap_tol;
+    if let Some(r) = &a.restitution_range {
+        let v = list("--restitution-range", r, 2, "VMIN,VMAX in m/s")?;
+        if !(0.0 <= v[0] && v[0] < v[1]) {
+            return Err(format!("--restitution-range: need 0 <= VMIN < VMAX, got {},{}", num(v[0]), num(v[1])));
+        }
+        opt.restitution.range = Some((v[0], v[1]));
+    }
+    let sine = match &a.force_sine {
+        Some(t) => {
+            let v = list("--force-sine", t, 2, "AMP,FREQ_HZ")?;
+            Some((v[0], v[1]))
+        }
+        None => None,
+    };
+    let constant = match &a.force_const {
+        Some(t) => list("--force-const", t, s, &format!("one per model input, the model has {s}"))?,
+        None => vec![0.0; s],
+    };
+    let mut runs = Vec::new();
+    for path in &a.data {
+        let mut r = Recording::read(path, n, s)?;
+        if r.f.is_none() && (sine.is_some() || a.force_const.is_some()) {
+            r.set_force(&constant, sine);
+        } else if r.f.is_some() && (sine.is_some() || a.force_const.is_some()) {
+            return Err(format!("{} has force columns; --force-sine/--force-const are for runs without them", path.display()));
+        }
+        runs.push(r);
+    }
+    let id = identify(&template, &groups, &runs, &opt)?;
+    let sim = id.model.as_ref().map(|m| simulate_against(m, &runs[0]));
+    if let Some(path) = &a.json {
+        let report = report(&a, &id, sim.as_ref().map(|s| &s.1), &opt);
+        write_atomic(path, &(serde_json::to_string_pretty(&report).expect("JSON") + "\n"))?;
+    }
+    if let Some(dir) = &a.figures {
+        figures(dir, &id, sim.as_ref(), n)?;
+    }
+    for e in &id.estimates {
+        eprintln!(
+            "{:<28} {:>14} ± {:<10} (template {}){}",
+            e.param.name(),
+            e.value.map_or("undetermined".into(), num),
+            e.std_error.map_or("-".into(), num),
+            num(e.template),
+            e.undetermined.as_ref().map_or(String::new(), |r| format!(": {}", r))
+        );
+    }
+    if let Some(e) = &id.model_error {
+        return Err(format!("{}; no model was written", e));
+    }
+    let missing = id.undetermined();
+    let Some(model) = &id.model else {
+        return Err(format!(
+            "the data do not determine {} parameter(s), so no model was written:\n  {}\n(fix them in the template's [identify] free list, or record runs that excite them)",
+            missing.len(),
+            missing.join("\n  ")
+        ));
+    };
+    let mut named = model.clone();
+    named.name = format!("{} (identified)", template.name);
+    write_atomic(&a.out, &named.to_toml_string())
+}
+
+/// Measured positions and the identified model simulated from the run's
+/// smoothed initial state with its force, over its first [`SIM_SECONDS`]:
+/// ((t, measured, simulated), RMS difference per DOF).
+type SimCompare = ((Vec<f64>, Vec<Vec<f64>>, Vec<Vec<f64>>), Vec<f64>);
+
+fn simulate_against(model: &Model, run: &Recording) -> SimCompare {
+    let n = model.dof();
+    let kern = impactobs_core::identify::Kernel::new(((0.002 / run.dt).round() as usize).max(2), run.dt);
+    let start = kern.half;
+    let steps = ((SIM_SECONDS / run.dt) as usize).min(run.len().saturating_sub(start + 1));
+    let q0: Vec<f64> = (0..n).map(|i| kern.apply(&kern.w0, &run.q[i], start)).collect();
+    let u0: Vec<f64> = (0..n).map(|i| kern.apply(&kern.w1, &run.q[i], start)).collect();
+    let f = run.f.as_ref().expect("force set");
+    let (mut t, mut meas, mut simu) = (Vec::new(), vec![Vec::new(); n], vec![Vec::new(); n]);
+    let mut sq = vec![0.0; n];
+    if let Ok(mut ps) = PaoliSchatzman::new(model, run.dt) {
+        if ps.set_state(&q0, &u0).is_ok() {
+            let mut fk = vec![0.0; f.len()];
+            for k in 0..steps {
+                let idx = start + k;
+                t.push(run.t0 + idx as f64 * run.dt);
+                for i in 0..n {
+                    meas[i].push(run.q[i][idx]);
+                    simu[i].push(ps.q()[i]);
+                    sq[i] += (run.q[i][idx] - ps.q()[i]).powi(2);
+                }
+                for (r, x) in fk.iter_mut().enumerate() {
+                    *x = f[r][idx];
+                }
+                if ps.step(&fk).is_err() {
+                    break;
+                }
+            }
+        }
+    }
+    let len = t.len().max(1) as f64;
+    ((t, meas, simu), sq.iter().map(|x| (x / len).sqrt()).collect())
+}
+
+fn report(a: &Args, id: &Identification, sim_rms: Option<&Vec<f64>>, opt: &IdentifyOptions) -> Value {
+    let params: Vec<Value> = id
+        .estimates
+        .iter()
+        .map(|e| {
+            json!({"name": e.param.name(), "template": e.template, "estimate": e.value, "std_error": e.std_error,
+                   "determined": e.undetermined.is_none(), "reason": e.undetermined})
+        })
+        .collect();
+    let impacts: Vec<Value> = id
+        .impacts
+        .iter()
+        .map(|i| {
+            json!({"constraint": i.constraint + 1, "run": i.run + 1, "t": i.time, "pre_velocity": i.pre,
+                   "post_velocity": i.post, "restitution": i.restitution, "std_error": i.std_error})
+        })
+        .collect();
+    let lin = &id.linear;
+    json!({
+        "template": a.template.display().to_string(),
+        "data": a.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "model": id.model.as_ref().map(|_| a.out.display().to_string()),
+        "parameters": params,
+        "fit": {"method": "equation error, weak form (kernel (1-(t/T)^2)^4)", "window": opt.linear.window,
+                "rows_used": lin.rows_used, "rows_total": lin.rows_total,
+                "residual_rms": lin.residual_rms, "response_rms": lin.response_rms,
+                "relative_residual": lin.residual_rms / lin.response_rms.max(f64::MIN_POSITIVE)},
+        "noise": id.noise,
+        "restitution": {"range": opt.restitution.range.map(|(lo, hi)| vec![lo, hi]), "impacts_used": id.impacts_used, "impacts": impacts},
+        "simulation": sim_rms.map(|r| json!({"run": 1, "duration": SIM_SECONDS, "rms_q": r})),
+    })
+}
+
+fn figures(dir: &Path, id: &Identification, sim: Option<&SimCompare>, n: usize) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
+    if let Some(((t, meas, simu), _)) = sim {
+        let panels: Vec<Panel> = (0..n)
+            .map(|i| {
+                Panel::new(format!("q{} (m)", i + 1))
+                    .with(Series::line("measured", t.clone(), meas[i].clone()))
+                    .with(Series::dashed("identified model", t.clone(), simu[i].clone()))
+            })
+            .collect();
+        save_png(&dir.join("fit.png"), "measured vs identified model (run 1, open loop)", "t (s)", &panels, 1000, 250 * n as u32 + 100)?;
+    }
+    if !id.impacts.is_empty() {
+        let speed: Vec<f64> = id.impacts.iter().map(|i| -i.pre).collect();
+        let eps: Vec<f64> = id.impacts.iter().map(|i| i.restitution).collect();
+        let panel = Panel::new("restitution ε = −γ⁺/γ⁻").with(Series::points("impacts", speed, eps));
+        save_png(&dir.join("restitution.png"), "restitution per impact (cf. Fig. 7.5)", "|γ⁻| (m/s)", &[panel], 900, 500)?;
+    }
+    Ok(())
+}
