@@ -84,7 +84,7 @@ impl Recording {
             return Err(format!("{}: {} rows; a run needs many samples", source, rows));
         }
         let t = &cols[t_col];
-        let dt = (t[rows - 1] - t[0]) / (rows - 1) as f64;
+        let dt = t[1] - t[0];
         if !(dt > 0.0) {
             return Err(format!("{}: the time column does not increase", source));
         }

@@ -61,6 +61,9 @@ pub struct Impact {
 /// quadratic biases the slope at the crossing by about j·T²/10.
 const DEGREE: usize = 3;
 
+/// Contact runs fewer than this many samples apart are one contact.
+const MERGE_GAP: usize = 4;
+
 /// Least squares of g = Σ c_d x^d over `pts` (τ, g), x = τ/scale; at the
 /// zero crossing nearest τ = 0: (crossing τ, velocity, its variance).
 fn flight(pts: &[(f64, f64)], scale: f64) -> Option<(f64, f64, f64)> {
@@ -116,7 +119,12 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
                     while k < len && g[k] < opt.gap_tol {
                         k += 1;
                     }
-                    contact.push((a, k - 1));
+                    // Noise flickering around the tolerance splits one
+                    // contact into several: merge runs a few samples apart.
+                    match contact.last_mut() {
+                        Some(last) if a <= last.1 + MERGE_GAP => last.1 = k - 1,
+                        _ => contact.push((a, k - 1)),
+                    }
                 } else {
                     k += 1;
                 }
@@ -157,18 +165,21 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
 }
 
 /// A constant ε for constraint j over the impacts with |γ⁻| in `range`:
-/// the mean of ε_i weighted by (γ⁻)², i.e. the least-squares slope of
-/// −γ⁺ against γ⁻; standard error from the scatter. (estimate, se, count).
+/// the mean of the ε_i weighted by their inverse variances (a grazing
+/// impact's ratio of two small, noisy velocities counts for little), with
+/// its standard error from the scatter (sandwich form, so a velocity-
+/// dependent ε widens it). (estimate, se, count).
 pub fn constant(impacts: &[Impact], j: usize, range: Option<(f64, f64)>) -> Option<(f64, f64, usize)> {
     let sel: Vec<&Impact> =
         impacts.iter().filter(|i| i.constraint == j && range.map_or(true, |(lo, hi)| (lo..=hi).contains(&-i.pre))).collect();
     if sel.is_empty() {
         return None;
     }
-    let wsum: f64 = sel.iter().map(|i| i.pre * i.pre).sum();
-    let est = sel.iter().map(|i| i.pre * i.pre * i.restitution).sum::<f64>() / wsum;
+    let w: Vec<f64> = sel.iter().map(|i| 1.0 / i.std_error.max(1e-12).powi(2)).collect();
+    let wsum: f64 = w.iter().sum();
+    let est = sel.iter().zip(&w).map(|(i, w)| w * i.restitution).sum::<f64>() / wsum;
     let se = if sel.len() > 1 {
-        sel.iter().map(|i| (i.pre * i.pre * (i.restitution - est)).powi(2)).sum::<f64>().sqrt() / wsum
+        sel.iter().zip(&w).map(|(i, w)| (w * (i.restitution - est)).powi(2)).sum::<f64>().sqrt() / wsum
     } else {
         sel[0].std_error
     };
