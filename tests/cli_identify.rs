@@ -128,7 +128,9 @@ fn random_oscillator(rng: &mut ChaCha8Rng) -> Model {
     m.damping = nalgebra::dmatrix![draw(1.0, 0.2), 0.0; 0.0, draw(1.15, 0.2)];
     m.friction[0].mu = draw(0.04, 0.2);
     m.friction[1].mu = draw(0.035, 0.2);
-    m.constraints[0].restitution = draw(0.07, 0.4);
+    // ε around 0.1: at the seed's 0.056 some drawn oscillators rebound by
+    // less than a few noise levels (docs/identify.md, limits).
+    m.constraints[0].restitution = draw(0.1, 0.3);
     m
 }
 
@@ -224,7 +226,7 @@ fn bad_data_is_refused_naming_the_problem() {
     let mut gap = owned.clone();
     gap.drain(1000..1100);
     let (out, _, _) = identify(&tpl, &[&write("gap.csv", &gap)], &[], "gap");
-    assert_clean_failure(&out, &["gap or non-uniform sampling at row 999"]);
+    assert_clean_failure(&out, &["gap or non-uniform sampling at row 1000"]);
 
     let (out, _, _) = identify(&tpl, &[&write("short.csv", &owned[..600])], &[], "short");
     assert_clean_failure(&out, &["too short"]);

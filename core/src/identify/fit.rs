@@ -4,7 +4,7 @@
 
 use super::data::Recording;
 use super::linear::{fit_linear, half_width, Estimate, LinearFit, LinearOptions};
-use super::restitution::{constant, impacts, Impact, RestitutionOptions};
+use super::restitution::{constant, impacts, Impact, RestitutionOptions, MIN_IMPACTS};
 use super::spec::{FreeGroups, Param};
 use super::weak::noise_level;
 use crate::model::{num, Model};
@@ -107,8 +107,17 @@ pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: 
                     let any = imp.iter().filter(|i| i.constraint == j).count();
                     e.undetermined = Some(match (any, opt.restitution.range) {
                         (0, _) => "no impact on this constraint was resolved in the data".into(),
-                        (k, Some((lo, hi))) => format!("none of the {} impacts has a pre-impact speed in [{}, {}] m/s", k, num(lo), num(hi)),
-                        (_, None) => unreachable!("all impacts are used without a range"),
+                        (k, Some((lo, hi))) => format!(
+                            "fewer than {} of the {} resolved impacts have a pre-impact speed in [{}, {}] m/s",
+                            MIN_IMPACTS,
+                            k,
+                            num(lo),
+                            num(hi)
+                        ),
+                        (k, None) => format!(
+                            "only {} impacts resolved, fewer than {} (rebounds too low against the position noise?)",
+                            k, MIN_IMPACTS
+                        ),
                     });
                 }
             }

@@ -61,6 +61,11 @@ pub struct Impact {
 /// quadratic biases the slope at the crossing by about j·T²/10.
 const DEGREE: usize = 3;
 
+/// Fewest resolved impacts for a constant ε: a rebound lower than a few
+/// noise levels is not resolved, and the few noise-made "impacts" left
+/// then must not pass for a measurement.
+pub const MIN_IMPACTS: usize = 10;
+
 /// Contact runs fewer than this many samples apart are one contact.
 const MERGE_GAP: usize = 4;
 
@@ -172,7 +177,7 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
 pub fn constant(impacts: &[Impact], j: usize, range: Option<(f64, f64)>) -> Option<(f64, f64, usize)> {
     let sel: Vec<&Impact> =
         impacts.iter().filter(|i| i.constraint == j && range.map_or(true, |(lo, hi)| (lo..=hi).contains(&-i.pre))).collect();
-    if sel.is_empty() {
+    if sel.len() < MIN_IMPACTS {
         return None;
     }
     let w: Vec<f64> = sel.iter().map(|i| 1.0 / i.std_error.max(1e-12).powi(2)).collect();
