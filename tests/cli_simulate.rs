@@ -128,7 +128,7 @@ fn bad_arguments_fail_cleanly() {
         (vec!["--dt", "1e-3", "--steps", "10"], "--out"),
         (vec!["--steps", "10", "--out", o], "--dt"),
         // The parent "folder" is a regular file, so it can be neither used nor created.
-        (vec!["--dt", "1e-3", "--steps", "10", "--out", concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml/x.csv")], "cannot create"),
+        (vec!["--dt", "1e-3", "--steps", "10", "--out", concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml/x.csv")], "is a file, not a directory"),
         (vec!["--dt", "1e-3", "--steps", "10", "--model", "/nonexistent/model.toml", "--out", o], "cannot read"),
         (vec!["--dt", "10", "--steps", "100000", "--x0", "0.01,0,0,0", "--out", o], "diverged"),
     ];
@@ -179,7 +179,8 @@ fn no_blas_pool_thread_spins_beside_a_run() {
         .spawn()
         .unwrap();
     let pid = child.id();
-    let tmp_file = dir.join(format!(".long.csv.tmp-{pid}"));
+    // src/output.rs: `.NAME.tmp-PID.EXT` (the extension kept for the figure writer).
+    let tmp_file = dir.join(format!(".long.csv.tmp-{pid}.csv"));
     let started = std::time::Instant::now();
     // The temporary file exists from just after start-up to the end.
     while !tmp_file.exists() {

@@ -82,7 +82,8 @@ fn check_resolvable(model: &Model, dt: f64) -> Result<(), StepError> {
     let Some(chol) = model.mass.clone().cholesky() else { return Ok(()) };
     let norm = |m: &DMatrix<f64>| (0..m.nrows()).map(|i| m.row(i).iter().map(|x| x.abs()).sum::<f64>()).fold(0.0, f64::max);
     let (rk, rd) = (norm(&chol.solve(&model.stiffness)), norm(&chol.solve(&model.damping)));
-    let (sk, sd) = (dt * dt * rk, dt * rd);
+    // A zero rate is no limit (dt² may be inf, and inf·0 NaN).
+    let (sk, sd) = (if rk == 0.0 { 0.0 } else { dt * dt * rk }, if rd == 0.0 { 0.0 } else { dt * rd });
     if !(sk <= STEP_STIFFNESS_MAX) {
         return Err(StepError::BadInput(format!(
             "system.stiffness with dt = {} s: dt²·|M⁻¹K| = {} is beyond {} (1/ε), so a step's velocity update \
