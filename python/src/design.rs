@@ -209,7 +209,7 @@ fn report(model: &Model, kind: ObserverKind, dt: f64, opts: &DesignOptions) -> R
     let (d, lcs) = synthesis::design_for_model(model, dt, kind, opts).map_err(|e| e.to_string())?;
     let plain = DiscreteLcs::new(model, dt);
     let window = plain.g.nrows().max(plain.b.ncols()) * plain.states();
-    let obs = (window <= OBSERVABILITY_WINDOW_MAX).then(|| analysis::observability(&plain));
+    let obs = (window <= OBSERVABILITY_WINDOW_MAX).then(|| analysis::observability(&plain).ok()).flatten();
     let feasible = d.outcome == Outcome::Feasible;
     let certified = d.certified();
     let gains = match (&d.gains, feasible) {
