@@ -1,0 +1,93 @@
+"""Every command README.md and the user guide show runs, with the output
+they show where it is deterministic (tests/docs/doccmd.py has the format)."""
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import doccmd
+
+DOCS = doccmd.documents()
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=[str(p.relative_to(doccmd.REPO)) for p in DOCS])
+def test_documented_commands_run(doc):
+    blocks = doccmd.parse(doc.read_text())
+    before = _untracked_outside_out()
+    failures = doccmd.run_document(doc)
+    assert not failures, "\n".join(failures)
+    assert _untracked_outside_out() == before, "documented commands wrote files outside out/"
+
+
+def _untracked_outside_out():
+    r = subprocess.run(["git", "status", "--porcelain", "--ignored"], cwd=doccmd.REPO,
+                       capture_output=True, text=True, check=True)
+    return sorted(l for l in r.stdout.splitlines() if not l[3:].startswith(("out/", "target/", ".venv/"))
+                  and "__pycache__" not in l)
+
+
+def test_the_guide_is_listed_and_every_chapter_exists():
+    summary = doccmd.REPO / "docs" / "SUMMARY.md"
+    assert summary.exists()
+    assert len(DOCS) >= 8, [str(d) for d in DOCS]
+
+
+def test_parser_reads_commands_continuations_and_expected_output():
+    text = """intro
+```console
+$ impactobs simulate --dt 1e-4 \\
+    --steps 3 --out out/x.csv
+$ echo hello
+hello
+...
+```
+<!-- doc-test: skip needs a rig -->
+```console
+$ impactobs-lcm --lcm-url udpm://real-rig
+```
+```python
+print(1)
+```
+"""
+    blocks = doccmd.parse(text)
+    assert [b.kind for b in blocks] == ["console", "python"]
+    c = blocks[0].commands
+    assert c[0].text == "impactobs simulate --dt 1e-4 \n    --steps 3 --out out/x.csv"
+    assert c[0].expected == [] and c[1].expected == ["hello", "..."]
+    with pytest.raises(ValueError, match="reason"):
+        doccmd.parse("<!-- doc-test: skip -->\n```console\n$ true\n```\n")
+
+
+def test_matcher_wildcards():
+    assert doccmd.matches(["a [..] c", "..."], "a bbb c\nmore\n") is None
+    assert doccmd.matches(["a", "b"], "a\nx\n") is not None
+    assert doccmd.matches(["...", "z"], "a\nb\nz\n") is None
+    assert doccmd.matches(["a"], "a\nb\n") is not None
+
+
+def test_a_renamed_flag_fails_the_harness(tmp_path):
+    # The guarantee this file exists for: a documented flag that the CLI no
+    # longer knows makes the document fail.
+    good = "```console\n$ impactobs simulate --dt 1e-4 --steps 3 --out out/doccmd-flag.csv\n```\n"
+    bad = good.replace("--steps", "--step-count")
+    (tmp_path / "good.md").write_text(good)
+    (tmp_path / "bad.md").write_text(bad)
+    assert doccmd.run_document(tmp_path / "good.md") == []
+    failures = doccmd.run_document(tmp_path / "bad.md")
+    assert failures and "--step-count" in failures[0], failures
+
+
+def test_wrong_expected_output_fails(tmp_path):
+    doc = tmp_path / "out.md"
+    doc.write_text("```console\n$ echo 0.114\n0.113\n```\n")
+    assert doccmd.run_document(doc)
+
+
+def test_file_blocks_are_written_before_the_commands_that_use_them(tmp_path):
+    doc = tmp_path / "file.md"
+    doc.write_text("<!-- doc-test: file out/doccmd-file.txt -->\n```toml\nx = 1\n```\n"
+                   "```console\n$ cat out/doccmd-file.txt\nx = 1\n```\n")
+    assert doccmd.run_document(doc) == []
+    with pytest.raises(ValueError, match="under out/"):
+        doccmd.parse("<!-- doc-test: file /etc/passwd -->\n```toml\nx\n```\n")
