@@ -12,6 +12,11 @@ Format (what the documents use):
   the exit status is checked (0).
 - a fenced block whose info string is ``python`` runs as a script with
   the venv's Python (its exit status must be 0).
+- a fenced block whose info string is ``sh`` (the long runs behind the
+  results tables) is not run: every ``impactobs``/``impactobs-lcm``
+  command in it must name a subcommand that exists and only flags that
+  subcommand's ``--help`` lists (`check_flags`), so a renamed flag still
+  fails the build;
 - ``<!-- doc-test: file PATH -->`` right before a block of any language
   writes the block's text to PATH (relative to the repository root, under
   out/), so a model file the text shows is the one the commands use;
@@ -241,3 +246,73 @@ def documents() -> list[Path]:
             if p.exists() and p not in docs:
                 docs.append(p)
     return docs
+
+
+_BINARIES = ("impactobs", "impactobs-lcm")
+
+
+def sh_commands(text: str) -> list[tuple[int, str]]:
+    """(line, command) of every ``sh`` block of a document, continuations
+    joined, comments dropped."""
+    out: list[tuple[int, str]] = []
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines):
+        f = _FENCE.match(lines[i])
+        if not f:
+            i += 1
+            continue
+        fence, lang = f.group(2), f.group(3)
+        i += 1
+        start = i
+        body: list[str] = []
+        while i < len(lines) and not lines[i].strip().startswith(fence):
+            body.append(lines[i])
+            i += 1
+        i += 1
+        if lang != "sh":
+            continue
+        j = 0
+        while j < len(body):
+            line, at = body[j], start + j + 1
+            while line.rstrip().endswith("\\") and j + 1 < len(body):
+                j += 1
+                line = line.rstrip()[:-1] + " " + body[j]
+            out.append((at, line.split(" #")[0] if not line.lstrip().startswith("#") else ""))
+            j += 1
+    return [(a, c) for a, c in out if c.strip()]
+
+
+def _help(binary: str, sub: str | None, cache: dict) -> str | None:
+    key = (binary, sub)
+    if key not in cache:
+        target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target")) / "release" / binary
+        argv = [str(target)] + ([sub] if sub else []) + ["--help"]
+        p = subprocess.run(argv, capture_output=True, text=True)
+        cache[key] = p.stdout if p.returncode == 0 else None
+    return cache[key]
+
+
+def check_flags(text: str) -> list[str]:
+    """Every impactobs command of the ``sh`` blocks: subcommand and flags exist."""
+    problems: list[str] = []
+    cache: dict = {}
+    for line, cmd in sh_commands(text):
+        for part in re.split(r"\s*(?:&&|\|\||;|\|)\s*", cmd):
+            words = part.split()
+            for k, w in enumerate(words):
+                base = w.rsplit("/", 1)[-1]
+                if base in _BINARIES or w in ("$B", "${B}"):
+                    binary = base if base in _BINARIES else "impactobs"
+                    rest = words[k + 1:]
+                    top = _help(binary, None, cache) or ""
+                    sub = rest[0] if rest and not rest[0].startswith("-") and re.search(rf"^\s+{re.escape(rest[0])}\b", top, re.M) else None
+                    h = _help(binary, sub, cache)
+                    if h is None:
+                        problems.append(f"line {line}: `{binary} {sub or ''} --help` fails")
+                        break
+                    for flag in (x.split("=")[0] for x in rest if x.startswith("--")):
+                        if not re.search(rf"(^|[\s,]){re.escape(flag)}\b", h):
+                            problems.append(f"line {line}: `{binary} {sub or ''}` has no flag {flag}")
+                    break
+    return problems

@@ -91,3 +91,17 @@ def test_file_blocks_are_written_before_the_commands_that_use_them(tmp_path):
     assert doccmd.run_document(doc) == []
     with pytest.raises(ValueError, match="under out/"):
         doccmd.parse("<!-- doc-test: file /etc/passwd -->\n```toml\nx\n```\n")
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=[str(p.relative_to(doccmd.REPO)) for p in DOCS])
+def test_flags_of_the_long_runs_exist(doc):
+    problems = doccmd.check_flags(doc.read_text())
+    assert not problems, "\n".join(problems)
+
+
+def test_flag_check_catches_a_renamed_flag():
+    ok = "```sh\nB=target/release/impactobs\n$B compare --dt6 1e-4 --model-error 0.03   # comment\n```\n"
+    assert doccmd.check_flags(ok) == []
+    bad = ok.replace("--dt6", "--dt-six")
+    assert any("--dt-six" in p for p in doccmd.check_flags(bad))
+    assert doccmd.check_flags("```sh\nimpactobs frobnicate --x 1\n```\n")
