@@ -1,6 +1,7 @@
-//! `impactobs fmu [--model FILE] --out DIR`: writes DIR/impactobs_observer.fmu
-//! and DIR/impactobs_plant.fmu for a model (default: the embedded
-//! chapter-7 oscillator).
+//! `impactobs fmu [--model FILE] --out DIR [--fmi-version 2|3|both]`: writes
+//! DIR/impactobs_observer.fmu and DIR/impactobs_plant.fmu (FMI 2.0; with 3:
+//! impactobs_observer_fmi3.fmu and impactobs_plant_fmi3.fmu) for a model
+//! (default: the embedded chapter-7 oscillator).
 //!
 //! Both archives carry the same shared library, libimpactobs_fmu.so of the
 //! `impactobs-fmu` crate, renamed to binaries/linux64/<modelIdentifier>.so.
@@ -13,7 +14,7 @@
 //!
 //! The FMU binary carries no LMI solver (it must need nothing beyond the C
 //! runtime), so this command designs default gains for each passivity-type
-//! observer with `--objective` (default small-gains; the noise flags as in
+//! observer with `--objective` (default kalman, small-gains where those are refused; the noise flags as in
 //! `impactobs design`) at `--dt`, checks a certificate with the eigenvalues
 //! and embeds them in resources/gains.json (and as parameter start values),
 //! recording objective and certified. LMI objectives embed certified gains
@@ -21,16 +22,24 @@
 //! certificate exists, and the FMU logs which at initialisation.
 
 use impactobs_core::observer::{self, ObserverConfig, ObserverKind};
+use impactobs_core::model::num;
 use impactobs_core::Model;
-use impactobs_model_description::bundle::{bundle, check_c_runtime_only};
+use impactobs_model_description::bundle::{bundle, bundle_fmi3, check_c_runtime_only};
 use impactobs_design::defaults::default_gains_with;
 use impactobs_model_description::layout::DEFAULT_OBSERVER_DT;
 use impactobs_model_description::{GainsFile, Parameters};
 use std::path::PathBuf;
 
 pub const SO_NAME: &str = "libimpactobs_fmu.so";
+/// Largest FMU library read (the real one is a few MB): `--so /dev/zero`
+/// or a huge file is refused instead of read until memory runs out.
+pub const FMU_LIBRARY_MAX_BYTES: u64 = 256 << 20;
 
 #[derive(clap::Args)]
+// The FMU's embedded gains default to the design that measures best on the
+// chapter-7 experiment (docs/estimate-instant.md): Kalman gains where they are
+// certified or pass the contact-mode test, else certified small-gains.
+#[command(mut_arg("objective", |a| a.default_value("kalman")))]
 pub struct Args {
     /// Model file (TOML); default: the embedded chapter-7 oscillator.
     #[arg(long)]
@@ -50,6 +59,10 @@ pub struct Args {
     /// to this executable.
     #[arg(long)]
     so: Option<PathBuf>,
+    /// FMI version of the FMUs written: 2 (impactobs_*.fmu), 3
+    /// (impactobs_*_fmi3.fmu: arrays, early return) or both.
+    #[arg(long, default_value = "2", value_parser = ["2", "3", "both"])]
+    fmi_version: String,
     /// Design of the embedded passivity-type gains (as `impactobs design`).
     #[command(flatten)]
     design: crate::cmd_design::DesignFlags,
@@ -103,7 +116,7 @@ fn observer_runs(model: &Model, gains: &GainsFile, kind: ObserverKind) -> Result
 
 pub fn run(args: Args) -> Result<(), String> {
     if !(args.dt > 0.0 && args.dt.is_finite()) {
-        return Err(format!("--dt must be positive, got {}", args.dt));
+        return Err(format!("--dt must be positive, got {}", num(args.dt)));
     }
     let model = match &args.model {
         Some(p) => Model::from_file(p).map_err(|e| e.to_string())?,
@@ -120,7 +133,7 @@ pub fn run(args: Args) -> Result<(), String> {
         Some(p) => p.clone(),
         None => default_so()?,
     };
-    let so_bytes = std::fs::read(&so).map_err(|e| format!("cannot read the FMU library {}: {}", so.display(), e))?;
+    let so_bytes = impactobs_core::model::read_file_bytes(&so, FMU_LIBRARY_MAX_BYTES, "the FMU library")?;
     check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
     let opts = args.design.options()?;
     let gains = default_gains_with(&model, args.dt, default_observer, &opts);
@@ -132,21 +145,29 @@ pub fn run(args: Args) -> Result<(), String> {
             "the {} observer cannot run on model `{}` at dt = {}: {}; observers that can: {} (pass one with --observer)",
             chosen,
             model.name,
-            args.dt,
+            num(args.dt),
             why,
             if runs.is_empty() { "none".to_string() } else { runs.join(", ") }
         ));
     }
-    let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
+    let mut written = Vec::new();
+    if args.fmi_version != "3" {
+        let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
+        written.extend([obs, plant]);
+    }
+    if args.fmi_version != "2" {
+        let (obs, plant) = bundle_fmi3(&model, &gains, &so, &args.out)?;
+        written.extend([obs, plant]);
+    }
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
         match gains.entry(kind) {
-            Some(e) if e.certified => println!("  {}: certified {} gains embedded (dt = {})", kind, opts.objective.name(), args.dt),
+            Some(e) if e.certified => println!("  {}: certified {} gains embedded (dt = {})", kind, opts.objective.name(), num(args.dt)),
             Some(e) if e.L1.is_some() => println!(
                 "  {}: UNCERTIFIED {} gains embedded (dt = {}; {})",
                 kind,
                 opts.objective.name(),
-                args.dt,
+                num(args.dt),
                 e.note.as_deref().unwrap_or("no certificate P")
             ),
             Some(e) => println!("  {}: no gains ({})", kind, e.note.as_deref().unwrap_or("not feasible")),
@@ -154,7 +175,8 @@ pub fn run(args: Args) -> Result<(), String> {
         }
     }
     println!("  default observer: {}", gains.default_observer);
-    println!("wrote {}", obs.display());
-    println!("wrote {}", plant.display());
+    for p in &written {
+        println!("wrote {}", p.display());
+    }
     Ok(())
 }

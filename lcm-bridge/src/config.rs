@@ -3,10 +3,15 @@
 //! gain), initial estimate and contact threshold.
 
 use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective};
-use impactobs_core::model::Model;
+use crate::numfmt::num;
+use impactobs_core::model::{read_text_file, Model};
 use impactobs_core::observer::{ObserverConfig, ObserverKind};
 use nalgebra::DMatrix;
 use std::path::{Path, PathBuf};
+
+/// Largest `--gains` file read (a design JSON is a few kB; the file is
+/// refused up front when larger or not a regular file, e.g. `/dev/zero`).
+pub const GAINS_FILE_MAX_BYTES: u64 = 16 << 20;
 
 #[derive(clap::Args, Clone, Debug)]
 /// The node's observer flags (shared by `run` and `replay`).
@@ -47,8 +52,10 @@ pub struct ObserverArgs {
 #[derive(clap::Args, Clone, Debug)]
 pub struct DesignArgs {
     /// feasibility, small-gains, kalman or robust, as in `impactobs design
-    /// --objective`. Kalman gains may be uncertified.
-    #[arg(long, value_name = "OBJECTIVE", default_value = "small-gains")]
+    /// --objective`. Kalman gains may be uncertified (they then passed the
+    /// contact-mode stability test); where they are refused, the certified
+    /// small-gains design is used.
+    #[arg(long, value_name = "OBJECTIVE", default_value = "kalman")]
     pub objective: String,
     /// Output noise σ for --objective kalman/robust (unit of y).
     #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().sigma_y)]
@@ -64,7 +71,7 @@ pub struct DesignArgs {
 impl Default for DesignArgs {
     fn default() -> Self {
         let n = NoiseLevels::default();
-        DesignArgs { objective: "small-gains".into(), sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
+        DesignArgs { objective: "kalman".into(), sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
     }
 }
 
@@ -78,7 +85,17 @@ fn design_gains(a: &DesignArgs, model: &Model, cfg: &mut ObserverConfig) -> Resu
     noise.validate()?;
     let opts = DesignOptions { objective, noise, ..DesignOptions::default() };
     // With the model's friction contacts as LCS channels where that works.
-    let (d, _) = design::design_for_model(model, cfg.dt, cfg.kind, &opts).map_err(|e| e.to_string())?;
+    let (mut d, _) = design::design_for_model(model, cfg.dt, cfg.kind, &opts).map_err(|e| e.to_string())?;
+    if objective == Objective::Kalman && !(d.feasible() && d.gains.is_some()) {
+        let small = DesignOptions { objective: Objective::SmallGains, ..opts };
+        eprintln!(
+            "impactobs-lcm: kalman gains refused for {} at dt = {}{}; using certified small-gains",
+            cfg.kind,
+            num(cfg.dt),
+            d.note.as_ref().map(|n| format!(" ({})", n)).unwrap_or_default()
+        );
+        d = design::design_for_model(model, cfg.dt, cfg.kind, &small).map_err(|e| e.to_string())?.0;
+    }
     match d.gains {
         Some(g) if d.feasible() => {
             cfg.gains = g;
@@ -88,7 +105,7 @@ fn design_gains(a: &DesignArgs, model: &Model, cfg: &mut ObserverConfig) -> Resu
             "no {} gains ({}) for this model at dt = {}: LMI {:?}{}",
             cfg.kind,
             objective.name(),
-            cfg.dt,
+            num(cfg.dt),
             d.outcome,
             d.note.map(|n| format!(" ({})", n)).unwrap_or_default()
         )),
@@ -119,7 +136,7 @@ fn matrix(v: &serde_json::Value, key: &str) -> Result<DMatrix<f64>, String> {
 /// Read the JSON of `impactobs design --json` into `cfg.gains`, checking
 /// that it is for this observer and Δt and that the LMI was feasible.
 pub fn load_gains(path: &Path, cfg: &mut ObserverConfig) -> Result<(), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read gains {}: {}", path.display(), e))?;
+    let text = read_text_file(path, GAINS_FILE_MAX_BYTES, "gains")?;
     let v: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| format!("gains {}: not valid JSON: {}", path.display(), e))?;
     let ctx = |m: String| format!("gains {}: {}", path.display(), m);
@@ -130,7 +147,7 @@ pub fn load_gains(path: &Path, cfg: &mut ObserverConfig) -> Result<(), String> {
     }
     if let Some(dt) = v.get("dt").and_then(|d| d.as_f64()) {
         if (dt - cfg.dt).abs() > 1e-12 * cfg.dt.abs().max(dt.abs()) {
-            return Err(ctx(format!("designed for dt = {}, the node runs dt = {}", dt, cfg.dt)));
+            return Err(ctx(format!("designed for dt = {}, the node runs dt = {}", num(dt), num(cfg.dt))));
         }
     }
     if v.get("feasible").and_then(|f| f.as_bool()) == Some(false) {
@@ -189,7 +206,7 @@ impl ObserverArgs {
             format!("unknown observer `{}` (one of: {})", self.observer, names.join(", "))
         })?;
         if !(self.dt > 0.0 && self.dt.is_finite()) {
-            return Err(format!("--dt must be a positive number, got {}", self.dt));
+            return Err(format!("--dt must be a positive number, got {}", num(self.dt)));
         }
         let n = model.dof();
         let mut cfg = ObserverConfig::new(&model, kind, self.dt);
@@ -200,7 +217,7 @@ impl ObserverArgs {
         }
         if let Some(l) = self.gain {
             if !l.is_finite() {
-                return Err(format!("--gain must be finite, got {}", l));
+                return Err(format!("--gain must be finite, got {}", num(l)));
             }
             cfg.gains.l = l;
             if kind == ObserverKind::TanwaniFull {

@@ -201,8 +201,9 @@ impl Instance {
         let b = self.blocks.clone();
         match self.engine.as_mut() {
             Some(Engine::Plant(e)) => {
-                match e.step(&self.io[b.f.clone()], n, &mut self.perc, &mut self.contact, &self.log, now) {
-                    Ok(_) => self.steps += n,
+                match e.step(&self.io[b.f.clone()], n, &mut self.perc, &mut self.contact, &self.log, now, self.early_return) {
+                    // Fewer than n only with early return (FMI 3.0) at an impact.
+                    Ok(done) => self.steps += done,
                     Err((done, fail)) => {
                         self.steps += done;
                         return Err(match fail {
@@ -235,10 +236,15 @@ impl Instance {
                 let sample = Sample { y: &self.io[b.y.clone()], f: &self.io[b.f.clone()], contact: &self.contact };
                 for k in 0..n {
                     let tk = now + k as f64 * self.params.dt;
+                    let resets = e.resets();
                     e.step(&sample).map_err(|f| match f {
                         Failure::Refused(m) if k == 0 => Failure::Refused(m),
                         Failure::Refused(m) | Failure::Failed(m) => Failure::Failed(format!("observer step at t = {} failed: {}", tk, m)),
                     })?;
+                    if e.resets() > resets {
+                        let msg = format!("observer diverged at t = {}: restarted by the divergence guard ({} restarts so far)", tk, e.resets());
+                        self.log.log(fmi2Warning, Category::StatusWarning, &msg);
+                    }
                     self.steps += 1;
                     self.samples += 1;
                 }
