@@ -7,7 +7,7 @@ OUT := out
 TARGET := $(or $(CARGO_TARGET_DIR),target)
 BIN := $(TARGET)/release/impactobs
 
-.PHONY: all setup build demo test test-rust test-python python-package bench bench-lcm clean
+.PHONY: all setup build demo docs test test-rust test-python python-package bench bench-lcm clean
 
 all: build
 
@@ -46,6 +46,18 @@ test-python: build python-package
 		$(PY) -m pytest -q tests; rc=$$?; \
 		if [ $$rc -eq 5 ]; then echo "pytest: no tests collected"; exit 0; fi; exit $$rc; \
 	else echo "pytest: no Python tests yet"; fi
+
+# The user guide (mdBook, docs/ -> out/book) and the API docs; mdBook is
+# installed into .tools/ by cargo on first use (crates.io, pinned).
+MDBOOK_VERSION := 0.5.4
+MDBOOK := .tools/bin/mdbook
+
+$(MDBOOK):
+	$(CARGO) install mdbook --version $(MDBOOK_VERSION) --locked --root .tools
+
+docs: setup $(MDBOOK)
+	$(MDBOOK) build docs
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --workspace --no-deps
 
 bench: build
 	$(CARGO) bench --workspace
