@@ -126,7 +126,7 @@ def _commands(body: list[str], start: int, timeout: float | None) -> list[Comman
         text, at = line[2:], start + j + 1
         while text.endswith("\\") and j + 1 < len(body):
             j += 1
-            text = text[:-1] + "\n" + body[j]
+            text = text + "\n" + body[j]  # bash reads the continuation itself
         cmds.append(Command(text, [], at, timeout))
         j += 1
     for c in cmds:

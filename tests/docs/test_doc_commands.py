@@ -53,7 +53,7 @@ print(1)
     blocks = doccmd.parse(text)
     assert [b.kind for b in blocks] == ["console", "python"]
     c = blocks[0].commands
-    assert c[0].text == "impactobs simulate --dt 1e-4 \n    --steps 3 --out out/x.csv"
+    assert c[0].text == "impactobs simulate --dt 1e-4 \\\n    --steps 3 --out out/x.csv"
     assert c[0].expected == [] and c[1].expected == ["hello", "..."]
     with pytest.raises(ValueError, match="reason"):
         doccmd.parse("<!-- doc-test: skip -->\n```console\n$ true\n```\n")
