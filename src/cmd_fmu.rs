@@ -4,9 +4,9 @@
 //! (default: the embedded chapter-7 oscillator).
 //!
 //! Both archives carry the same shared library, libimpactobs_fmu.so of the
-//! `impactobs-fmu` crate, renamed to binaries/linux64/<modelIdentifier>.so.
+//! `impactobs-fmu` crate, renamed to `binaries/linux64/<modelIdentifier>.so`.
 //! It is taken from `--so PATH`, else $IMPACTOBS_FMU_SO, else from this
-//! executable's directory target/<profile>/, where `cargo build --release
+//! executable's directory `target/<profile>/`, where `cargo build --release
 //! --workspace` puts both (the root Cargo.toml strips the library's debug
 //! info). The LMI design lives in impactobs-design, which the FMU crate does
 //! not link, so the library needs only the C runtime; one that needs more is

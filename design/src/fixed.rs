@@ -88,7 +88,7 @@ fn check_certificate_size(lcs: &DiscreteLcs) -> Result<(), DesignError> {
 }
 
 /// Looks for a certificate P of (6.40) (or its analogue for (6.44)) for
-/// *given* gains: the LMI [`fixed_gain_lmi`] in P alone, decided like
+/// *given* gains: the LMI `fixed_gain_lmi` in P alone, decided like
 /// phase 1 of `design` (same scaling, normalisation P ⪰ δI and
 /// tolerances). A P found is mapped back to physical coordinates and
 /// re-checked with [`analysis::certify`]; only then is the outcome
