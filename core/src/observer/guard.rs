@@ -122,12 +122,6 @@ impl Guarded {
                 self.u_new.copy_from_slice(&self.u0);
             }
         }
-        // A measurement that overflows the restart state (y = 1e308) gives
-        // no usable restart: the configured initial estimate instead.
-        if !self.q_new.iter().chain(&self.u_new).all(|v| v.is_finite()) {
-            self.q_new.copy_from_slice(&self.q0);
-            self.u_new.copy_from_slice(&self.u0);
-        }
         self.inner.reset(&self.q_new, &self.u_new);
         self.resets += 1;
         self.strikes = 0;
