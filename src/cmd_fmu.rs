@@ -14,7 +14,7 @@
 //!
 //! The FMU binary carries no LMI solver (it must need nothing beyond the C
 //! runtime), so this command designs default gains for each passivity-type
-//! observer with `--objective` (default kalman, small-gains where those are refused; the noise flags as in
+//! observer with `--objective` (default small-gains; the noise flags as in
 //! `impactobs design`) at `--dt`, checks a certificate with the eigenvalues
 //! and embeds them in resources/gains.json (and as parameter start values),
 //! recording objective and certified. LMI objectives embed certified gains
@@ -36,10 +36,6 @@ pub const SO_NAME: &str = "libimpactobs_fmu.so";
 pub const FMU_LIBRARY_MAX_BYTES: u64 = 256 << 20;
 
 #[derive(clap::Args)]
-// The FMU's embedded gains default to the design that measures best on the
-// chapter-7 experiment (docs/estimate-instant.md): Kalman gains where they are
-// certified or pass the contact-mode test, else certified small-gains.
-#[command(mut_arg("objective", |a| a.default_value("kalman")))]
 pub struct Args {
     /// Model file (TOML); default: the embedded chapter-7 oscillator.
     #[arg(long)]

@@ -73,22 +73,9 @@ pub fn default_gains_with(model: &Model, dt: f64, default_observer: Option<Obser
         file.observers.insert(kind.name().into(), GainEntry::from_gains(kind, model, &cfg.gains, false));
     }
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
-        let mut entry = passivity_entry(model, dt, kind, opts);
-        // Kalman gains that neither (6.40) certifies nor the contact-mode
-        // test accepts are refused; the certified small-gains design is then
-        // the one that runs (the note says why).
-        if opts.objective == crate::Objective::Kalman && entry.L1.is_none() {
-            let why = entry.note.clone().unwrap_or_default();
-            let small = DesignOptions { objective: crate::Objective::SmallGains, ..*opts };
-            entry = passivity_entry(model, dt, kind, &small);
-            let was = format!("kalman gains refused ({}); certified small-gains instead", why);
-            entry.note = Some(match entry.note.take() { Some(n) => format!("{}; {}", was, n), None => was });
-        }
-        file.observers.insert(kind.name().into(), entry);
+        file.observers.insert(kind.name().into(), passivity_entry(model, dt, kind, opts));
     }
-    // Gains are embedded only when certified or, for Kalman gains, accepted
-    // by the contact-mode stability test (design::stability).
-    let certified = |k: ObserverKind| file.entry(k).map(|e| e.certified || e.L1.is_some()).unwrap_or(false);
+    let certified = |k: ObserverKind| file.entry(k).map(|e| e.certified).unwrap_or(false);
     // Tanwani (reduced) first where it applies: it had the smallest velocity
     // error in the seed's Table 7.2 and in our noisy virtual experiment,
     // where the passivity-type observers amplify noise (Remark 7.1).

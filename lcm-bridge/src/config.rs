@@ -52,10 +52,8 @@ pub struct ObserverArgs {
 #[derive(clap::Args, Clone, Debug)]
 pub struct DesignArgs {
     /// feasibility, small-gains, kalman or robust, as in `impactobs design
-    /// --objective`. Kalman gains may be uncertified (they then passed the
-    /// contact-mode stability test); where they are refused, the certified
-    /// small-gains design is used.
-    #[arg(long, value_name = "OBJECTIVE", default_value = "kalman")]
+    /// --objective`. Kalman gains may be uncertified.
+    #[arg(long, value_name = "OBJECTIVE", default_value = "small-gains")]
     pub objective: String,
     /// Output noise σ for --objective kalman/robust (unit of y).
     #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().sigma_y)]
@@ -71,7 +69,7 @@ pub struct DesignArgs {
 impl Default for DesignArgs {
     fn default() -> Self {
         let n = NoiseLevels::default();
-        DesignArgs { objective: "kalman".into(), sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
+        DesignArgs { objective: "small-gains".into(), sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
     }
 }
 
@@ -85,17 +83,7 @@ fn design_gains(a: &DesignArgs, model: &Model, cfg: &mut ObserverConfig) -> Resu
     noise.validate()?;
     let opts = DesignOptions { objective, noise, ..DesignOptions::default() };
     // With the model's friction contacts as LCS channels where that works.
-    let (mut d, _) = design::design_for_model(model, cfg.dt, cfg.kind, &opts).map_err(|e| e.to_string())?;
-    if objective == Objective::Kalman && !(d.feasible() && d.gains.is_some()) {
-        let small = DesignOptions { objective: Objective::SmallGains, ..opts };
-        eprintln!(
-            "impactobs-lcm: kalman gains refused for {} at dt = {}{}; using certified small-gains",
-            cfg.kind,
-            num(cfg.dt),
-            d.note.as_ref().map(|n| format!(" ({})", n)).unwrap_or_default()
-        );
-        d = design::design_for_model(model, cfg.dt, cfg.kind, &small).map_err(|e| e.to_string())?.0;
-    }
+    let (d, _) = design::design_for_model(model, cfg.dt, cfg.kind, &opts).map_err(|e| e.to_string())?;
     match d.gains {
         Some(g) if d.feasible() => {
             cfg.gains = g;
