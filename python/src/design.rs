@@ -251,5 +251,28 @@ fn report(model: &Model, kind: ObserverKind, dt: f64, opts: &DesignOptions) -> R
         "gains": gains,
         "mu": d.gains.as_ref().map(|g| g.mu).unwrap_or(opts.mu),
         "friction_channels": lcs.friction(),
+        "stability": stability_json(&d),
+        // Levels tuned from a recorded run (`design --tune-from`): not offered here.
+        "tuning": serde_json::Value::Null,
     }))
+}
+
+/// As `impactobs design --json` says it: the (6.40) certificate, the
+/// mode-wise test of `impactobs_design::stability`, or neither.
+fn stability_json(d: &impactobs_design::Design) -> serde_json::Value {
+    if d.certified() {
+        return json!({"test": "certificate (6.40)", "stable": true});
+    }
+    match &d.stability {
+        Some(st) => json!({
+            "test": "mode-wise spectral radius of the error maps (docs/divergence.md)",
+            "stable": st.stable,
+            "max_spectral_radius": st.max_spectral_radius,
+            "worst_mode_active_channels": impactobs_design::stability::mode_channels(st.worst_mode, 32),
+            "modes": st.spectral_radius.iter().map(|(m, r)| json!({"active": impactobs_design::stability::mode_channels(*m, 32), "spectral_radius": r})).collect::<Vec<_>>(),
+            "common_lyapunov": st.common_lyapunov,
+            "reason": st.reason,
+        }),
+        None => serde_json::Value::Null,
+    }
 }
