@@ -331,7 +331,8 @@ fn run(case: &Case, kind: ObserverKind, g: &Gains, nl: &NoiseLevels, dist: &Dist
             v2 += sq(&dist.ny[k + 1]) + sq(&dist.ny[k - 1]);
         }
         errors.push(err);
-        est = obs.q_hat().iter().chain(obs.u_hat()).copied().collect();
+        // The scheme state (the ℓ2 bound and V are about it), not the t_k output.
+        est = obs.q_hat().iter().chain(obs.scheme_u_hat()).copied().collect();
     }
     let count = errors.len() as f64;
     NoiseRun { e2, v2, errors, rms_err: (e2 / count).sqrt(), rms_u: (u2 / count).sqrt(), impacts }

@@ -205,6 +205,10 @@ impl ObserverEngine {
     pub fn offset(&self) -> i32 {
         self.obs.estimate_offset()
     }
+    /// Restarts by the core's divergence guard (logged by the caller).
+    pub fn resets(&self) -> u64 {
+        self.obs.resets()
+    }
     /// One line for the log at initialisation: which observer, and for the
     /// passivity-type ones whether their gains are certified.
     pub fn status_line(&self) -> String {

@@ -15,6 +15,7 @@ use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::Model;
 use impactobs_model_description::GainsFile;
 use std::path::Path;
+use nalgebra::DVector;
 use std::sync::Arc;
 
 struct Loaded {
@@ -228,6 +229,7 @@ fn case_ii_closed_loop_through_fmi_rs() {
     let mut truth = Vec::new();
     let mut last_err = f64::NAN;
     let mut first_err = f64::NAN;
+    let minv = model.mass.clone().try_inverse().unwrap();
     for k in 0..3000 {
         let t = k as f64 * dt;
         let f = 10.0 * (5.25 * 2.0 * std::f64::consts::PI * t).sin();
@@ -238,7 +240,15 @@ fn case_ii_closed_loop_through_fmi_rs() {
         assert_eq!(obs.fmu.doStep(t, dt, fmi2True), fmi2Status::Ok);
         obs.fmu.getReal(&ov, &mut e);
         let j = (e[4] / dt).round() as usize;
-        let err = (0..4).map(|i| (e[i] - truth[j][i]).abs()).fold(0.0, f64::max);
+        // The observer outputs u(t_j) (docs/estimate-instant.md (E1)): the
+        // plant's scheme velocity plus half a step of its smooth forces.
+        let tj = j as f64 * dt;
+        let (q, u) = (DVector::from_column_slice(&truth[j][0..2]), DVector::from_column_slice(&truth[j][2..4]));
+        let fj = DVector::from_element(1, 10.0 * (5.25 * 2.0 * std::f64::consts::PI * tj).sin());
+        let acc = &minv * (&model.force_input * fj - &model.damping * &u - &model.stiffness * &q);
+        let u_tj = &u + acc * (0.5 * dt);
+        let want = [q[0], q[1], u_tj[0], u_tj[1]];
+        let err = (0..4).map(|i| (e[i] - want[i]).abs()).fold(0.0, f64::max);
         if k == 1 {
             first_err = err;
         }

@@ -124,8 +124,23 @@ pub trait Observer: Send {
     fn step(&mut self, sample: &Sample) -> Result<(), ObserverError>;
     /// Current estimate of q (length n).
     fn q_hat(&self) -> &[f64];
-    /// Current estimate of u (length n).
+    /// Current estimate of u (length n), the velocity at the estimate's
+    /// instant (for the chapter-6 observers u(t) by (E1) of
+    /// docs/estimate-instant.md, not the scheme's backward difference).
     fn u_hat(&self) -> &[f64];
+    /// The velocity of the observer's own scheme state: for the
+    /// Paoli–Schatzman-based chapter-6 observers the backward difference
+    /// (q̂_k − q̂_{k−1})/Δt of (6.4), which their error dynamics and (6.40)
+    /// are about; `u_hat` for every other observer.
+    fn scheme_u_hat(&self) -> &[f64] {
+        self.u_hat()
+    }
+    /// How often the run-time divergence guard restarted the observer
+    /// (docs/estimate-instant.md §4; 0 for observers without a guard).
+    /// Tools report it: FMU log, LCM `resets`, compare rows.
+    fn resets(&self) -> u64 {
+        0
+    }
     /// Time of the current estimate relative to the last sample's t_k, in
     /// steps: +1 = x̂_{k+1} (the one-step predictor (6.34)), 0 = x̂_k (every
     /// other observer). No observer lags behind its newest sample.

@@ -17,6 +17,9 @@
 //! must be A^{N−1} (as in (6.25)/(6.26)), which is what is used here.
 //!
 //! Timing: after sample k the estimate is x̂_k (`estimate_offset` = 0).
+//! The velocity output `u_hat` is u(t_k) by (E1) of `instant`
+//! (docs/estimate-instant.md), not the scheme's backward difference
+//! (`x_hat` keeps that).
 //! Until the window is full (the first N−1 samples) the estimate is the
 //! open-loop prediction of the LCS (6.14) from the initial estimate, driven
 //! by the measured inputs. O† is the pseudo-inverse with singular values
@@ -46,6 +49,7 @@
 //! test `deadbeat_window_with_friction_is_not_a_p_matrix`).
 
 use super::discrete::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
+use super::instant::InstantVelocity;
 use super::api::{check_sample, Observer, ObserverConfig, ObserverError, Sample};
 use crate::gains::ObserverKind;
 use crate::model::Model;
@@ -81,6 +85,8 @@ pub struct DeadbeatObserver {
     x: DVector<f64>,
     win: DVector<f64>,
     samples: u64,
+    /// û(t_k) by (E1), the `u_hat` output.
+    instant: InstantVelocity,
     // Scratch.
     x_next: DVector<f64>,
     win_new: DVector<f64>,
@@ -157,6 +163,7 @@ impl DeadbeatObserver {
             x: DVector::zeros(ns),
             win: DVector::zeros(ny + nv + nm),
             samples: 0,
+            instant: InstantVelocity::new(model, cfg.dt),
             x_next: DVector::zeros(ns),
             win_new: DVector::zeros(ny + nv + nm),
             q_win: DVector::zeros(nm),
@@ -181,7 +188,7 @@ impl DeadbeatObserver {
         self.samples >= self.window as u64
     }
 
-    /// Full estimate x̂ = (q̂, û).
+    /// Full scheme state x̂ = (q̂, û), û the backward difference of (6.4).
     pub fn x_hat(&self) -> &[f64] {
         self.x.as_slice()
     }
@@ -403,6 +410,7 @@ impl Observer for DeadbeatObserver {
     /// leave the estimate unchanged.
     fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
         set_stacked_estimate(&mut self.x, self.dof, q0_hat, u0_hat);
+        self.instant.set(&self.x.as_slice()[self.dof..]);
         self.win.fill(0.0);
         self.lcp_window.reset();
         self.samples = 0;
@@ -430,6 +438,10 @@ impl Observer for DeadbeatObserver {
         }
         std::mem::swap(&mut self.x, &mut self.x_next);
         std::mem::swap(&mut self.win, &mut self.win_new);
+        if self.samples > 0 {
+            let (q, u) = self.x.as_slice().split_at(self.dof);
+            self.instant.apply(q, u, sample.f);
+        }
         self.samples += 1;
         Ok(())
     }
@@ -439,6 +451,10 @@ impl Observer for DeadbeatObserver {
     }
 
     fn u_hat(&self) -> &[f64] {
+        self.instant.get()
+    }
+
+    fn scheme_u_hat(&self) -> &[f64] {
         &self.x.as_slice()[self.dof..]
     }
 
@@ -450,14 +466,14 @@ impl Observer for DeadbeatObserver {
         // Active set of the warm-started window LCP: saved too, so a
         // restored run repeats the original bit for bit.
         let flags: Vec<f64> = self.lcp_window.active.iter().map(|&a| if a { 1.0 } else { 0.0 }).collect();
-        save_discrete_state(out, &self.state_id(), self.samples, &[self.x.as_slice(), self.win.as_slice(), &flags]);
+        save_discrete_state(out, &self.state_id(), self.samples, &[self.x.as_slice(), self.win.as_slice(), self.instant.get(), &flags]);
     }
 
     fn load_state(&mut self, bytes: &[u8]) -> Result<(), ObserverError> {
         let id = self.state_id();
         let mut flags = vec![0.0; self.lcp_window.active.len()];
-        let nxw = self.x.len() + self.win.len();
-        let mut dst = [self.x.as_mut_slice(), self.win.as_mut_slice(), flags.as_mut_slice()];
+        let nxw = self.x.len() + self.win.len() + self.dof;
+        let mut dst = [self.x.as_mut_slice(), self.win.as_mut_slice(), self.instant.get_mut(), flags.as_mut_slice()];
         self.samples = load_discrete_state(bytes, &id, &mut dst, |v| {
             if v[nxw..].iter().all(|&f| f == 0.0 || f == 1.0) {
                 Ok(())

@@ -24,6 +24,11 @@
 //!   module: +1 for the predictor (6.34), 0 for the extended and deadbeat
 //!   observers.
 //!
+//! The chapter-6 observers' `u_hat` is the velocity at that instant by the
+//! half-step correction (E1) of docs/estimate-instant.md; q̂ is the
+//! scheme's position, which refers to t_k as it is. [`build`] puts them
+//! behind the divergence guard of `guard` ([`Observer::resets`]).
+//!
 //! # Saved state
 //!
 //! `save_state` writes little-endian bytes: the header of [`StateWriter`]
@@ -40,6 +45,8 @@ pub mod deadbeat;
 pub mod midpoint;
 mod api;
 mod discrete;
+mod guard;
+mod instant;
 mod state;
 
 pub use crate::gains::{Gains, ObserverKind};
@@ -47,6 +54,7 @@ pub use api::{
     check_sample, model_dims, Observer, ObserverConfig, ObserverError, Sample, DEFAULT_CONTACT_THRESHOLD,
     SEED_TANWANI_GAIN,
 };
+pub use guard::{GUARD_RATIO, GUARD_STRIKES};
 pub use state::{StateReader, StateWriter};
 
 use crate::model::Model;
@@ -76,7 +84,7 @@ pub fn build(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Observer>, O
             crate::model::num(cfg.contact_threshold)
         )));
     }
-    Ok(match cfg.kind {
+    let obs: Box<dyn Observer> = match cfg.kind {
         ObserverKind::Simulation => Box::new(simulation::SimulationObserver::new(model, cfg)?),
         ObserverKind::BaumannLeine => Box::new(baumann_leine::BaumannLeineObserver::new(model, cfg)?),
         ObserverKind::TanwaniReduced => Box::new(tanwani::TanwaniReducedObserver::new(model, cfg)?),
@@ -85,5 +93,11 @@ pub fn build(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Observer>, O
             Box::new(passivity::PassivityObserver::new(model, cfg)?)
         }
         ObserverKind::Deadbeat => Box::new(deadbeat::DeadbeatObserver::new(model, cfg)?),
+    };
+    // The chapter-6 observers (inputs f, y) run behind the divergence guard.
+    Ok(if matches!(cfg.kind, ObserverKind::Passivity | ObserverKind::ExtendedPassivity | ObserverKind::Deadbeat) {
+        Box::new(guard::Guarded::new(obs, model, &cfg.q0_hat, &cfg.u0_hat))
+    } else {
+        obs
     })
 }

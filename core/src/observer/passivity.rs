@@ -23,6 +23,11 @@
 //!   has all three outputs and the error dynamics (6.44) hold from the
 //!   first step on (an update without y_{k−1} would not satisfy them).
 //!
+//! The velocity output is the estimate at the instant above, not the
+//! scheme's backward difference: [`Observer::u_hat`] is (E1) of
+//! `instant` (docs/estimate-instant.md) applied to x̂, while [`PassivityObserver::x_hat`]
+//! and the error dynamics keep the scheme's state.
+//!
 //! Both are evaluated in the rearranged form (6.45) of Remark 6.7 (for
 //! (6.34) its analogue with L3..L6 = 0): one product for ẑ, the m×m LCP
 //! with matrix D̄ = D − L4 G B (the ŵ inside ŷ⁽⁻⁾_{k+1} moves −L4 G B into
@@ -47,6 +52,7 @@
 //! says which).
 
 use super::api::{check_sample, Observer, ObserverConfig, ObserverError, Sample};
+use super::instant::InstantVelocity;
 use super::discrete::{load_discrete_state, save_discrete_state, set_stacked_estimate, Fingerprint, StateId};
 use crate::gains::ObserverKind;
 use crate::model::Model;
@@ -93,6 +99,8 @@ pub struct PassivityObserver {
     y_prev: DVector<f64>,
     f_cur: DVector<f64>,
     samples: u64,
+    /// û at the estimate's instant (E1), the `u_hat` output.
+    instant: InstantVelocity,
     // Scratch: u = (x̂_k, v_k, y_k[, y_{k+1}, y_{k−1}], ŵ_k).
     u: DVector<f64>,
     x_next: DVector<f64>,
@@ -267,6 +275,7 @@ impl PassivityObserver {
             y_prev: DVector::zeros(p),
             f_cur: DVector::zeros(s),
             samples: 0,
+            instant: InstantVelocity::new(model, cfg.dt),
             u: DVector::zeros(nu + nc),
             x_next: DVector::zeros(ns),
             qv: DVector::zeros(nc),
@@ -281,7 +290,8 @@ impl PassivityObserver {
         self.kind == ObserverKind::ExtendedPassivity
     }
 
-    /// Full estimate x̂ = (q̂, û) (2n).
+    /// Full scheme state x̂ = (q̂, û) (2n), û the backward difference of
+    /// (6.4) (`u_hat` is the velocity at the estimate's instant).
     pub fn x_hat(&self) -> &[f64] {
         self.x.as_slice()
     }
@@ -361,6 +371,7 @@ impl Observer for PassivityObserver {
     /// unchanged (build() has validated the configured one).
     fn reset(&mut self, q0_hat: &[f64], u0_hat: &[f64]) {
         set_stacked_estimate(&mut self.x, self.dof, q0_hat, u0_hat);
+        self.instant.set(&self.x.as_slice()[self.dof..]);
         self.w_hat.fill(0.0);
         self.y_cur.fill(0.0);
         self.y_prev.fill(0.0);
@@ -400,6 +411,8 @@ impl Observer for PassivityObserver {
         }
         std::mem::swap(&mut self.x, &mut self.x_next);
         self.w_hat.copy_from(&self.w_lcp);
+        let (q, u) = self.x.as_slice().split_at(self.dof);
+        self.instant.apply(q, u, sample.f);
         if self.extended() {
             std::mem::swap(&mut self.y_prev, &mut self.y_cur);
             self.y_cur.copy_from_slice(sample.y);
@@ -414,6 +427,10 @@ impl Observer for PassivityObserver {
     }
 
     fn u_hat(&self) -> &[f64] {
+        self.instant.get()
+    }
+
+    fn scheme_u_hat(&self) -> &[f64] {
         &self.x.as_slice()[self.dof..]
     }
 
@@ -432,7 +449,7 @@ impl Observer for PassivityObserver {
     /// original bit for bit.
     fn save_state(&self, out: &mut Vec<u8>) {
         let guess: Vec<f64> = self.channels.as_ref().map(|cs| cs.guess().iter().map(|&g| g as f64).collect()).unwrap_or_default();
-        let parts = [self.x.as_slice(), self.w_hat.as_slice(), self.y_cur.as_slice(), self.y_prev.as_slice(), self.f_cur.as_slice(), &guess];
+        let parts = [self.x.as_slice(), self.w_hat.as_slice(), self.y_cur.as_slice(), self.y_prev.as_slice(), self.f_cur.as_slice(), self.instant.get(), &guess];
         save_discrete_state(out, &self.state_id(), self.samples, &parts);
     }
 
@@ -444,7 +461,7 @@ impl Observer for PassivityObserver {
         let id = self.state_id();
         let ng = self.channels.as_ref().map(|cs| cs.guess().len()).unwrap_or(0);
         let mut guess = vec![0.0; ng];
-        let before = self.x.len() + self.w_hat.len() + self.y_cur.len() + self.y_prev.len() + self.f_cur.len();
+        let before = self.x.len() + self.w_hat.len() + self.y_cur.len() + self.y_prev.len() + self.f_cur.len() + self.dof;
         let cs = self.channels.as_ref();
         let mut dst = [
             self.x.as_mut_slice(),
@@ -452,6 +469,7 @@ impl Observer for PassivityObserver {
             self.y_cur.as_mut_slice(),
             self.y_prev.as_mut_slice(),
             self.f_cur.as_mut_slice(),
+            self.instant.get_mut(),
             guess.as_mut_slice(),
         ];
         self.samples = load_discrete_state(bytes, &id, &mut dst, |v| {

@@ -236,10 +236,15 @@ impl Instance {
                 let sample = Sample { y: &self.io[b.y.clone()], f: &self.io[b.f.clone()], contact: &self.contact };
                 for k in 0..n {
                     let tk = now + k as f64 * self.params.dt;
+                    let resets = e.resets();
                     e.step(&sample).map_err(|f| match f {
                         Failure::Refused(m) if k == 0 => Failure::Refused(m),
                         Failure::Refused(m) | Failure::Failed(m) => Failure::Failed(format!("observer step at t = {} failed: {}", tk, m)),
                     })?;
+                    if e.resets() > resets {
+                        let msg = format!("observer diverged at t = {}: restarted by the divergence guard ({} restarts so far)", tk, e.resets());
+                        self.log.log(fmi2Warning, Category::StatusWarning, &msg);
+                    }
                     self.steps += 1;
                     self.samples += 1;
                 }

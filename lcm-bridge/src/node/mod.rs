@@ -58,7 +58,9 @@
 //! finite but huge measurement), is an observer error: its samples are
 //! counted as `observer_error`, the observer is reset to its initial
 //! estimate and that estimate is published with the step's utime and the
-//! `resets` counter increased, so subscribers see the reset.
+//! `resets` counter increased, so subscribers see the reset. `resets` also
+//! counts the restarts of the core's divergence guard
+//! (`Observer::resets`, chapter-6 observers).
 //!
 //! Per message (after the first) nothing is allocated: measurements are
 //! decoded into reused vectors and estimates encoded into a reused buffer.
@@ -586,7 +588,8 @@ impl Node {
         est.missed = self.pending_missed.min(i32::MAX as u64) as i32;
         est.dropped = self.stats.dropped_total().min(i64::MAX as u64) as i64;
         est.step_time_ns = step_ns.min(i64::MAX as u64) as i64;
-        est.resets = self.stats.resets.min(i32::MAX as u64) as i32;
+        // The node's own resets plus the core's divergence-guard restarts.
+        est.resets = (self.stats.resets + self.observer.resets()).min(i32::MAX as u64) as i32;
         self.seq += 1;
         self.pending_missed = 0;
         // Sizes are fixed at construction, so encoding cannot fail.
