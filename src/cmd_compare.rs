@@ -21,13 +21,15 @@
 //! table.json: `{"rows": [{"observer", "inputs", "estimates", "e_q", "e_u",
 //! "e_q_rel", "e_u_rel", "e_q_after_transient", "e_u_after_transient",
 //! "e_q_rel_after_transient", "e_u_rel_after_transient", "estimate_offset",
-//! "dt", "objective", "certified"}], "not_run": [{"observer", "objective",
+//! "dt", "objective", "certified", "resets"}], "not_run": [{"observer", "objective",
 //! "dt", "reason"}], "experiment": {..., "truth": {...}, "evaluation": {...}},
 //! "restitution": {...}, "tanwani_split": {...}}`; e_q in m, e_u in m/s,
 //! the relative values fractions: (7.6)–(7.7) over the whole run as the
 //! seed defines them, and the same over t >= 1 s relative to that window's
 //! maximum. "not_run" lists the designs refused (LMI infeasible, deadbeat
-//! P-matrix test failing, ...) and the runs that diverged, with the reason.
+//! P-matrix test failing, ...) and the runs that diverged, with the reason;
+//! "resets" counts the divergence guard's restarts of a row's observer.
+//! `--observers LIST` runs only the named rows (open loop always).
 
 mod args;
 mod dump;
@@ -48,7 +50,7 @@ use impactobs_core::Model;
 use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective};
 use progress::Progress;
 use report::ImpactStats;
-use rows::{is_chapter6, Job, NotRun, Row};
+use rows::{is_chapter6, Job, NotRun, Row, Selection};
 
 /// Gain designs tried for the passivity-type observers, today's default first.
 const OBJECTIVES: [Objective; 4] = [Objective::SmallGains, Objective::Feasibility, Objective::Kalman, Objective::Robust];
@@ -167,9 +169,25 @@ pub fn run(args: Args) -> Result<(), String> {
     let default_error = args.model_error.unwrap_or(NoiseLevels::default().model_error);
     let noise = NoiseLevels { sigma_y: CHAPTER7_SIGMA_Q, sigma_f: CHAPTER7_SIGMA_F, model_error: default_error };
     noise.validate().map_err(|e| format!("noise levels: {}", e))?;
+    let selection = Selection::parse(&args.observers)?;
+    let mut jobs = Vec::new();
+    for (si, r) in rates.iter().enumerate() {
+        for kind in ORDER {
+            if !(if is_chapter6(kind) { r.chapter6 } else { r.chapter5 }) {
+                continue;
+            }
+            if kind.is_passivity_type() {
+                jobs.extend(OBJECTIVES.iter().filter(|&&o| selection.wants(kind, Some(o))).map(|&o| (si, Job { kind, objective: Some(o), dt: r.dt })));
+            } else if selection.wants(kind, None) {
+                jobs.push((si, Job { kind, objective: None, dt: r.dt }));
+            }
+        }
+    }
     let mut tuned: Vec<(f64, f64)> = Vec::new();
     if args.model_error.is_none() {
-        for &dt in &dts6 {
+        // Only where a Kalman row runs (--observers may leave them out).
+        let kalman_at = |dt: f64| jobs.iter().any(|(_, j)| j.dt == dt && j.objective == Some(Objective::Kalman));
+        for &dt in dts6.iter().filter(|&&dt| kalman_at(dt)) {
             let (t, seed) = design::tune::tune_on_separate_run(&model, &truth, &plant, dt)
                 .map_err(|e| format!("tuning the Kalman levels at dt = {:e}: {}", dt, e))?;
             println!(
@@ -190,19 +208,6 @@ pub fn run(args: Args) -> Result<(), String> {
     };
     let contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * CHAPTER7_SIGMA_Q);
 
-    let mut jobs = Vec::new();
-    for (si, r) in rates.iter().enumerate() {
-        for kind in ORDER {
-            if !(if is_chapter6(kind) { r.chapter6 } else { r.chapter5 }) {
-                continue;
-            }
-            if kind.is_passivity_type() {
-                jobs.extend(OBJECTIVES.iter().map(|&o| (si, Job { kind, objective: Some(o), dt: r.dt })));
-            } else {
-                jobs.push((si, Job { kind, objective: None, dt: r.dt }));
-            }
-        }
-    }
     let mut progress = Progress::new(args.progress_every);
     let grid: Vec<usize> = dts.iter().map(|&dt| (plant.dt / dt).round() as usize).collect();
     let grid_len = stream_samples(&plant, plant.dt);
@@ -268,6 +273,7 @@ pub fn run(args: Args) -> Result<(), String> {
                 after: a.run.summary_after_transient(),
                 offset: a.run.observer().estimate_offset(),
                 certified: a.run.observer().certified(),
+                resets: a.run.observer().resets(),
             }),
         }
     }

@@ -525,3 +525,39 @@ fn progress_lines_on_stderr_when_it_is_not_a_terminal() {
     let lines: Vec<&str> = err.lines().filter(|l| l.contains("% (") && l.contains("s simulated")).collect();
     assert!(lines.len() >= 3, "progress lines: {}", err);
 }
+
+/// `--observers LIST` (for sweeps that need a few rows): only the named
+/// rows run, open-loop simulation always, each with the numbers it has in a
+/// full run (same truth, noise draws and tuned Kalman level: what runs
+/// beside a row does not change it); every row carries the guard's
+/// "resets"; unknown names are refused with the list of names.
+#[test]
+fn observers_flag_runs_only_the_named_rows_with_the_numbers_of_a_full_run() {
+    let (full, some) = (out_dir("compare-observers-full"), out_dir("compare-observers-some"));
+    let base = ["--duration", "2", "--dt", "1e-3"];
+    let mut a = base.to_vec();
+    a.extend(["--out", full.to_str().unwrap()]);
+    assert!(run(&a).status.success());
+    let mut b = base.to_vec();
+    b.extend(["--observers", "passivity:kalman,tanwani-full", "--out", some.to_str().unwrap()]);
+    let out = run(&b);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (tf, ts) = (table(&full), table(&some));
+    let names = |t: &Value| -> Vec<(String, Value)> {
+        t["rows"].as_array().unwrap().iter().chain(t["not_run"].as_array().unwrap()).map(|r| (r["observer"].as_str().unwrap().to_string(), r["objective"].clone())).collect()
+    };
+    let mut got = names(&ts);
+    got.sort_by(|x, y| x.0.cmp(&y.0));
+    assert_eq!(got, vec![("passivity".into(), Value::from("kalman")), ("simulation".into(), Value::Null), ("tanwani-full".into(), Value::Null)]);
+    for r in ts["rows"].as_array().unwrap() {
+        let twin = tf["rows"].as_array().unwrap().iter().find(|f| f["observer"] == r["observer"] && f["objective"] == r["objective"]).expect("row of the full run");
+        assert_eq!(r, twin, "{} differs from the full run's row", r["observer"]);
+        assert!(r["resets"].is_u64(), "{}: resets {:?}", r["observer"], r["resets"]);
+    }
+    assert_eq!(ts["experiment"]["model_error_tuned"], tf["experiment"]["model_error_tuned"]);
+    for bad in ["tanwani", "passivity:best", "simulation:kalman"] {
+        let out = run(&["--duration", "2", "--observers", bad, "--out", some.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains("--observers") && !err.contains("panicked"), "{}: {}", bad, err);
+    }
+}

@@ -59,6 +59,13 @@ pub struct Args {
     /// Directory for the truth, the measurements and every row's estimates as CSV.
     #[arg(long)]
     pub dump: Option<PathBuf>,
+    /// Run only these rows (comma separated): observer names (simulation,
+    /// baumann-leine, tanwani-reduced, tanwani-full, passivity,
+    /// extended-passivity, deadbeat), for the passivity type optionally
+    /// KIND:OBJECTIVE (e.g. passivity:kalman); open-loop simulation always
+    /// runs. Default: every observer and design.
+    #[arg(long, value_delimiter = ',')]
+    pub observers: Vec<String>,
     /// Seconds between progress lines on stderr when it is not a terminal.
     #[arg(long, default_value_t = 5.0)]
     pub progress_every: f64,

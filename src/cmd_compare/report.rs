@@ -61,6 +61,9 @@ fn group_lines(dt: f64, rows: &[&Row], not_run: &[&NotRun]) {
             r.summary.e_u
         );
     }
+    for r in rows.iter().filter(|r| r.resets > 0) {
+        println!("divergence-guard restarts: {}{}: {}", r.job.kind.name(), r.job.objective.map(|o| format!(" ({})", o.name())).unwrap_or_default(), r.resets);
+    }
     for sk in not_run {
         println!("not run: {}{}: {}", sk.job.kind.name(), sk.job.objective.map(|o| format!(" ({})", o.name())).unwrap_or_default(), sk.reason);
     }
@@ -221,6 +224,7 @@ pub fn write_json(s: &Setup, rows: &[Row], not_run: &[NotRun], restitution: serd
                 "dt": r.job.dt,
                 "objective": r.job.objective.map(|o| o.name()),
                 "certified": r.certified,
+                "resets": r.resets,
             })
         }).collect::<Vec<_>>(),
         "not_run": not_run.iter().map(|sk| json!({

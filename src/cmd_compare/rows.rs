@@ -28,12 +28,49 @@ pub struct Row {
     pub after: ErrorSummary,
     pub offset: i32,
     pub certified: Option<bool>,
+    /// Restarts of the observer's divergence guard (0 without a guard).
+    pub resets: u64,
 }
 
 /// A job refused (design, observer conditions) or diverged, with the reason.
 pub struct NotRun {
     pub job: Job,
     pub reason: String,
+}
+
+/// The rows `--observers` asks for: (kind, objective or every objective).
+/// Empty: every row. Open-loop simulation is always in.
+pub struct Selection(Vec<(ObserverKind, Option<Objective>)>);
+
+impl Selection {
+    pub fn parse(names: &[String]) -> Result<Selection, String> {
+        let kinds: Vec<&str> = ObserverKind::ALL.iter().map(|k| k.name()).collect();
+        let mut out = Vec::new();
+        for entry in names {
+            let entry = entry.trim();
+            let (kind, objective) = match entry.split_once(':') {
+                Some((k, o)) => (k, Some(o)),
+                None => (entry, None),
+            };
+            let kind = ObserverKind::from_name(kind)
+                .ok_or_else(|| format!("--observers: `{}` is not an observer; one of {} (passivity types also KIND:OBJECTIVE)", kind, kinds.join(", ")))?;
+            let objective = match objective {
+                None => None,
+                Some(o) if kind.is_passivity_type() => Some(Objective::from_name(o).ok_or_else(|| {
+                    format!("--observers: `{}` is not a gain design of {}; one of small-gains, feasibility, kalman, robust", o, kind.name())
+                })?),
+                Some(o) => return Err(format!("--observers: {} has no gain designs, so `{}:{}` names nothing", kind.name(), kind.name(), o)),
+            };
+            out.push((kind, objective));
+        }
+        Ok(Selection(out))
+    }
+
+    pub fn wants(&self, kind: ObserverKind, objective: Option<Objective>) -> bool {
+        self.0.is_empty()
+            || kind == ObserverKind::Simulation
+            || self.0.iter().any(|&(k, o)| k == kind && (o.is_none() || o == objective))
+    }
 }
 
 pub fn is_chapter6(kind: ObserverKind) -> bool {
