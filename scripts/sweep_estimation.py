@@ -1,0 +1,703 @@
+#!/usr/bin/env python3
+"""Issue 17's "must show" sweeps: estimation off the tuning bench.
+
+Runs the built CLIs (`impactobs compare`, `impactobs design`,
+`impactobs-lcm replay`) with their defaults and writes the tables of
+docs/sweeps.md from the runs' own output:
+
+  a  measurements: y = q, q1, q2, q1 + q2, q1 - 0.5 q2 and N seeded random
+     rows [a, b, 0, 0] that pass the observability test, each seed, at
+     every --dts (compare --dt LIST): open loop against the default
+     chapter-6 design, and the failures of every design compare offers;
+  b  truths that differ from the model (compare's --truth-*-scale and
+     --noise-scale), y = q and y = q1, through compare and through
+     impactobs-lcm replay of a 20 kHz measurement log of the same truth;
+  c  the 20 kHz stream replayed at 1 ms with the node's defaults against
+     compare at 1 ms, every observer.
+
+Every run's output is cached under --out (a rerun skips what is done:
+compare's table.json, the replays' result.json). Standard library and
+numpy only.
+
+  .venv/bin/python scripts/sweep_estimation.py --parts a,b,c --seeds 1-5 \
+      --outputs 20 --duration 100 --jobs 2 --markdown out/sweeps/tables.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import math
+import os
+import re
+import shutil
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+BASE_MODEL = REPO / "core" / "models" / "thesis-oscillator.toml"
+CHAPTER6 = ("passivity", "extended-passivity", "deadbeat")
+PASSIVITY_TYPE = ("passivity", "extended-passivity")
+ALL_KINDS = ("simulation", "baumann-leine", "tanwani-reduced", "tanwani-full", "passivity", "extended-passivity", "deadbeat")
+FINE_DT = 5e-5  # the truth's step: the 20 kHz stream the LCM node replays
+GRID_DT = 1e-3  # every error is taken on the 1 ms grid, as compare does
+TRANSIENT_END = 1.0  # compare's after-transient window t >= 1 s
+
+# The fixed measurements of part a: (--fixed key, name, output matrix G).
+FIXED = [("q", "q", [[1, 0, 0, 0], [0, 1, 0, 0]]), ("q1", "q1", [[1, 0, 0, 0]]), ("q2", "q2", [[0, 1, 0, 0]]),
+         ("q1+q2", "q1 + q2", [[1, 1, 0, 0]]), ("q1-0.5q2", "q1 − 0.5 q2", [[1, -0.5, 0, 0]])]
+BC_OUTPUTS = {"q": [[1, 0, 0, 0], [0, 1, 0, 0]], "q1": [[1, 0, 0, 0]]}
+
+# The truths of part b: compare's perturbation flags (the observers keep the
+# nominal model and noise levels).
+TRUTHS = [
+    ("nominal", "nominal", []),
+    ("mass", "masses +3 %", ["--truth-mass-scale", "1.03"]),
+    ("stiffness", "stiffness −3 %", ["--truth-stiffness-scale", "0.97"]),
+    ("friction", "friction ×0.5", ["--truth-friction-scale", "0.5"]),
+    ("restitution", "restitution ×2", ["--truth-restitution-scale", "2"]),
+    ("noise", "noise ×2.5", ["--noise-scale", "2.5"]),
+    ("all", "all at once", ["--truth-mass-scale", "1.03", "--truth-stiffness-scale", "0.97", "--truth-friction-scale", "0.5",
+                            "--truth-restitution-scale", "2", "--noise-scale", "2.5"]),
+]
+
+# --- LCM wire format (lcm-bridge/lcmtypes, the lcm-logger file format) -------
+# lcm-gen's fingerprints of impactobs.measurement_t and state_estimate_t (the
+# node drops messages with another one as `fingerprint`, so a wrong constant
+# shows as a replay that uses nothing).
+MEASUREMENT_FINGERPRINT = 0x9AC80966620A44C3
+LOG_SYNC = 0xEDA1DA01
+MEAS_CHANNEL = b"IMPACTOBS_MEASUREMENT"
+
+
+def write_measurement_log(path: Path, t: np.ndarray, y: np.ndarray, f: np.ndarray, contact: np.ndarray) -> None:
+    """measurement_t events, one per sample (utime = t in µs), as lcm-logger writes them."""
+    n, p, s, m = len(t), y.shape[1], f.shape[1], contact.shape[1]
+    payload = [("fp", ">u8"), ("utime", ">i8"), ("p", ">i4"), ("y", ">f8", (p,)), ("s", ">i4"), ("f", ">f8", (s,)),
+               ("m", ">i4"), ("c", "i1", (m,))]
+    size = 8 + 8 + 4 + 8 * p + 4 + 8 * s + 4 + m
+    dt = np.dtype([("sync", ">u4"), ("ev", ">i8"), ("ts", ">i8"), ("chlen", ">i4"), ("dlen", ">i4"),
+                   ("ch", f"S{len(MEAS_CHANNEL)}")] + payload)
+    a = np.zeros(n, dtype=dt)
+    utime = np.rint(t * 1e6).astype(np.int64)
+    a["sync"], a["ev"], a["ts"], a["chlen"], a["dlen"], a["ch"] = LOG_SYNC, np.arange(n), utime, len(MEAS_CHANNEL), size, MEAS_CHANNEL
+    a["fp"], a["utime"], a["p"], a["y"], a["s"], a["f"], a["m"], a["c"] = MEASUREMENT_FINGERPRINT, utime, p, y, s, f, m, contact != 0
+    a.tofile(path)
+
+
+def read_estimate_log(path: Path) -> dict:
+    """state_estimate_t events of a replay's output log: utime, q, u, estimate_offset, resets."""
+    data = path.read_bytes()
+    out = {"utime": [], "q": [], "u": [], "offset": [], "resets": []}
+    i = 0
+    while i < len(data):
+        sync, _ev, _ts, chlen, dlen = struct.unpack_from(">IqqII", data, i)
+        if sync != LOG_SYNC:
+            raise ValueError(f"{path}: no sync word at byte {i}")
+        j = i + 28 + chlen
+        _fp, utime, n = struct.unpack_from(">Qqi", data, j)
+        j += 20
+        q = struct.unpack_from(f">{n}d", data, j)
+        u = struct.unpack_from(f">{n}d", data, j + 8 * n)
+        j += 16 * n
+        _obs, offset, _seq, _missed, _dropped, _step_ns, resets = struct.unpack_from(">bbqiqqi", data, j)
+        out["utime"].append(utime)
+        out["q"].append(q)
+        out["u"].append(u)
+        out["offset"].append(offset)
+        out["resets"].append(resets)
+        i += 28 + chlen + dlen
+    return {k: np.array(v) for k, v in out.items()}
+
+
+# --- (7.7), as compare computes it ---------------------------------------------
+def rel_errors(tq: np.ndarray, tu: np.ndarray, eq: np.ndarray, eu: np.ndarray) -> dict:
+    """(7.6)-(7.7): mean error norm over the instants, relative to the largest true norm there."""
+    nq = np.linalg.norm(tq - eq, axis=1)
+    nu = np.linalg.norm(tu - eu, axis=1)
+    return {"e_q_rel": float(nq.mean() / np.linalg.norm(tq, axis=1).max()),
+            "e_u_rel": float(nu.mean() / np.linalg.norm(tu, axis=1).max())}
+
+
+def evaluate_estimates(est: dict, truth_t: np.ndarray, truth_q: np.ndarray, truth_u: np.ndarray, dt: float) -> dict:
+    """The replay's estimates against the truth at the instant each states
+    (utime + estimate_offset·dt), on the 1 ms grid: whole run and t >= 1 s."""
+    t_est = est["utime"] * 1e-6 + est["offset"] * dt
+    k = np.rint(t_est / GRID_DT).astype(np.int64)
+    on_grid = np.abs(t_est - k * GRID_DT) < 1e-7
+    inside = on_grid & (k >= 0) & (k < len(truth_t))
+    k, q, u = k[inside], est["q"][inside], est["u"][inside]
+    if len(k) == 0:
+        raise ValueError("no estimate on the truth's 1 ms grid")
+    res = {"whole": rel_errors(truth_q[k], truth_u[k], q, u), "instants": int(len(k))}
+    late = truth_t[k] >= TRANSIENT_END - 0.5 * GRID_DT
+    res["after"] = rel_errors(truth_q[k][late], truth_u[k][late], q[late], u[late])
+    res["finite"] = bool(np.isfinite(est["q"]).all() and np.isfinite(est["u"]).all())
+    return res
+
+
+# --- running things --------------------------------------------------------------
+class Runner:
+    def __init__(self, args):
+        self.bin = Path(args.bin_dir).resolve()
+        self.out = Path(args.out).resolve()
+        self.duration = args.duration
+        self.lock = threading.Lock()
+        self.done = 0
+        self.total = 0  # grows as runs are queued
+        self.t0 = time.time()
+        self.compare_help = self.run([str(self.bin / "impactobs"), "compare", "--help"]).stdout
+        self.node_help = self.run([str(self.bin / "impactobs-lcm"), "replay", "--help"]).stdout
+        self.commit = commit()
+        self.commits: set[str] = set()
+
+    @staticmethod
+    def run(cmd, **kw) -> subprocess.CompletedProcess:
+        return subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, **kw)
+
+    def used(self, commit: str):
+        """Records the commit a result (cached or new) was made at."""
+        with self.lock:
+            self.commits.add(commit)
+
+    def add(self, n: int):
+        with self.lock:
+            self.total += n
+
+    def note(self, what: str, cached: bool, secs: float = 0.0):
+        with self.lock:
+            self.done += 1
+            el = time.time() - self.t0
+            print(f"[{self.done}/{self.total}] {what}: {'cached' if cached else f'{secs:.0f} s'} ({el:.0f} s elapsed)", flush=True)
+
+    def compare(self, out: Path, model: Path, seed: int, dts: list[float], extra: list[str], observers: list[str] | None,
+                what: str) -> dict:
+        """One `impactobs compare` run; its table.json (cached)."""
+        table = out / "table.json"
+        if table.exists():
+            self.used(json.loads((out / "command.json").read_text())["commit"])
+            self.note(what, True)
+            return json.loads(table.read_text())
+        out.mkdir(parents=True, exist_ok=True)
+        cmd = [str(self.bin / "impactobs"), "compare", "--model", str(model), "--seed", str(seed), "--duration", f"{self.duration:g}",
+               "--dt", ",".join(f"{d:g}" for d in dts), "--out", str(out / "run"), "--progress-every", "1e9"] + extra
+        if observers and "--observers" in self.compare_help:
+            cmd += ["--observers", ",".join(observers)]
+        t = time.time()
+        r = self.run(cmd)
+        if r.returncode != 0:
+            raise RuntimeError(f"{what}: {' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
+        # The table and the printed report; the figures are not needed.
+        shutil.move(str(out / "run" / "table.json"), table)
+        (out / "stdout.txt").write_text(r.stdout)
+        (out / "command.json").write_text(json.dumps({"command": cmd, "commit": self.commit, "seconds": time.time() - t}))
+        shutil.rmtree(out / "run", ignore_errors=True)
+        self.used(self.commit)
+        self.note(what, False, time.time() - t)
+        return json.loads(table.read_text())
+
+
+def rust_e(x: float) -> str:
+    """x as Rust's `{:e}` writes it (compare's dump file names: 5e-5, 1e-3, 2.5e-4)."""
+    import decimal
+    _, digits, exp = decimal.Decimal(repr(float(x))).normalize().as_tuple()
+    d = "".join(map(str, digits))
+    return f"{d[0]}{'.' + d[1:] if len(d) > 1 else ''}e{exp + len(d) - 1}"
+
+
+def commit() -> str:
+    r = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True, cwd=REPO)
+    h = r.stdout.strip() or "unknown"
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, cwd=REPO).stdout.strip()
+    return h + ("+uncommitted" if dirty else "")
+
+
+def model_file(dirpath: Path, name: str, row: list[list[float]]) -> Path:
+    """The thesis oscillator with the output matrix `row` (the model file's [measurement])."""
+    text = BASE_MODEL.read_text()
+    line = "output = [" + ", ".join("[" + ", ".join(repr(float(x)) for x in r) + "]" for r in row) + "]"
+    new, count = re.subn(r"^output = .*$", line, text, flags=re.M)
+    if count != 1:
+        raise RuntimeError(f"{BASE_MODEL}: expected one `output = ` line, found {count}")
+    new = re.sub(r'^name = ".*"$', f'name = "thesis-oscillator-{slug(name)}"', new, count=1, flags=re.M)
+    dirpath.mkdir(parents=True, exist_ok=True)
+    path = dirpath / f"{slug(name)}.toml"
+    if not path.exists() or path.read_text() != new:
+        path.write_text(new)
+    return path
+
+
+def slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", name.replace("−", "-").replace("×", "x").replace("%", "pc")).strip("_")
+
+
+def observable(runner: Runner, model: Path) -> tuple[bool, str]:
+    """The observability test `impactobs design` reports (rank of the
+    observability matrix of the LCS's linear part = number of states)."""
+    r = runner.run([str(runner.bin / "impactobs"), "design", "--model", str(model), "--observer", "passivity", "--dt", "1e-3", "--json"])
+    if r.returncode != 0:
+        return False, r.stderr.strip()[-300:]
+    o = json.loads(r.stdout)["observability"]
+    return o["rank"] == o["states"], f"rank {o['rank']} of {o['states']}"
+
+
+def measurements(runner: Runner, fixed_keys: list[str], n_random: int, draw_seed: int) -> tuple[list[tuple[str, list]], list[str]]:
+    """The fixed rows and n_random seeded draws [a, b, 0, 0] (a, b uniform in
+    [-1, 1], scaled so that max(|a|, |b|) = 1, like the fixed rows) that
+    pass the observability test; the draws that failed are returned too."""
+    fixed = [(name, row) for key, name, row in FIXED if key in fixed_keys]
+    rng = np.random.default_rng(draw_seed)
+    out, skipped = list(fixed), []
+    mdir = runner.out / "models"
+    while sum(1 for n, _ in out if n.startswith("r")) < n_random:
+        ab = rng.uniform(-1.0, 1.0, 2)
+        ab = ab / np.abs(ab).max()
+        a, b = (float(f"{x:.4f}") for x in ab)
+        name = f"r{len(out) - len(fixed) + 1:02d} [{a:+.4f}, {b:+.4f}]"
+        ok, why = observable(runner, model_file(mdir, name, [[a, b, 0, 0]]))
+        if ok:
+            out.append((name, [[a, b, 0, 0]]))
+        else:
+            skipped.append(f"[{a:+.4f}, {b:+.4f}]: {why}")
+            if len(skipped) > 10 * max(n_random, 1):
+                raise RuntimeError(f"too many draws fail the observability test: {skipped[:5]}")
+    return out, skipped
+
+
+def help_text(bin_dir: Path) -> str:
+    """`impactobs-lcm replay --help`."""
+    return subprocess.run([str(Path(bin_dir) / "impactobs-lcm"), "replay", "--help"], capture_output=True, text=True).stdout
+
+
+def node_default_objective_from(node_help: str) -> str:
+    """The node's `--objective` default (from its help text): the design the
+    LCM node uses when none is named."""
+    m = re.search(r"--objective <OBJECTIVE>.*?\[default: ([a-z-]+)\]", node_help, flags=re.S)
+    if not m:
+        raise RuntimeError("impactobs-lcm replay --help names no --objective default")
+    return m.group(1)
+
+
+def node_default_objective(runner: Runner) -> str:
+    return node_default_objective_from(runner.node_help)
+
+
+def default_rows(table: dict, dt: float, objective: str) -> dict:
+    """The default chapter-6 design's rows at dt: rows table.json marks
+    "default" if it does, else each passivity-type observer with the node's
+    default objective. {kind: row or None (refused / diverged)}."""
+    rows = [r for r in table["rows"] if r["dt"] == dt]
+    marked = [r for r in rows if r.get("default") and r["observer"] in CHAPTER6]
+    if marked:
+        return {r["observer"]: r for r in marked}
+    return {k: next((r for r in rows if r["observer"] == k and r["objective"] == objective), None) for k in PASSIVITY_TYPE}
+
+
+def failures(table: dict, dt: float) -> dict:
+    """Every chapter-6 design at dt: diverged, non-finite, guard restarts, refused."""
+    nr = [r for r in table["not_run"] if r["dt"] == dt and r["observer"] in CHAPTER6]
+    div = [r for r in nr if r["reason"].startswith("diverged")]
+    return {
+        "diverged": sum(1 for r in div if "non-finite" not in r["reason"]),
+        "non_finite": sum(1 for r in div if "non-finite" in r["reason"]),
+        "resets": sum(int(r.get("resets", 0)) for r in table["rows"] if r["dt"] == dt and r["observer"] in CHAPTER6),
+        "refused": len(nr) - len(div),
+        "offered": len(nr) + sum(1 for r in table["rows"] if r["dt"] == dt and r["observer"] in CHAPTER6),
+        "diverged_names": [f"{r['observer']}:{r['objective']}" for r in div],
+    }
+
+
+def row_of(table: dict, kind: str, dt: float, objective=None) -> dict | None:
+    return next((r for r in table["rows"] if r["observer"] == kind and r["dt"] == dt and r["objective"] == objective), None)
+
+
+def best_chapter6(table: dict, dt: float, key: str) -> dict | None:
+    rows = [r for r in table["rows"] if r["dt"] == dt and r["observer"] in CHAPTER6]
+    return min(rows, key=lambda r: r[key]) if rows else None
+
+
+def label(r: dict | None) -> str:
+    if r is None:
+        return "—"
+    short = {"passivity": "P", "extended-passivity": "E", "deadbeat": "D"}.get(r["observer"], r["observer"])
+    return short + (f" {r['objective']}" if r.get("objective") else "")
+
+
+def pct(x: float) -> str:
+    if x is None or not math.isfinite(x):
+        return "—"
+    x *= 100
+    return f"{x:.3f}" if x < 10 else (f"{x:.1f}" if x < 1e4 else f"{x:.1e}")
+
+
+# --- part a ---------------------------------------------------------------------
+def part_a(runner: Runner, args, pool) -> dict:
+    meas, skipped = measurements(runner, args.fixed, args.outputs, args.draw_seed)
+    print(f"part a: {len(meas)} measurements ({len(skipped)} draws failed the observability test)", flush=True)
+    observers = list(CHAPTER6)  # open loop always runs
+    futs = {}
+    runner.add(len(meas) * len(args.seeds))
+    for name, row in meas:
+        model = model_file(runner.out / "models", name, row)
+        for seed in args.seeds:
+            out = runner.out / f"d{args.duration:g}" / "a" / slug(name) / f"seed{seed}"
+            futs[(name, seed)] = pool.submit(runner.compare, out, model, seed, args.dts, [], observers, f"a {name} seed {seed}")
+    tables = {k: f.result() for k, f in futs.items()}
+    return {"measurements": meas, "skipped": skipped, "tables": tables}
+
+
+def summarize_a(res: dict, args, objective: str) -> tuple[str, dict]:
+    lines, claims = [], {"lose": [], "fail": []}
+    dflt = f"default design ({objective})" if objective else "default design"
+    for dt in args.dts:
+        for window, key in (("whole run, (7.7) as the seed defines it", "e_u_rel"), ("t ≥ 1 s, relative to that window's maximum", "e_u_rel_after_transient")):
+            lines.append(f"\n**Δt = {dt:g} s, e_u^rel [%] over the {window}**: mean over seeds (worst)\n")
+            head = ["measurement", "open loop", f"passivity, {dflt}", f"extended, {dflt}", "best chapter-6 row (mean)", "diverged / non-finite / restarts / refused (of offered)", "loses to open loop"]
+            if objective != "kalman":
+                head[4:4] = ["passivity, kalman", "extended, kalman"]
+            lines.append("| " + " | ".join(head) + " |")
+            lines.append("|" + "---|" * len(head))
+            for name, _ in res["measurements"]:
+                tabs = [res["tables"][(name, s)] for s in args.seeds]
+                ol = [row_of(t, "simulation", dt)[key] for t in tabs]
+
+                def cell(kind, obj=None, use_default=False):
+                    vals = []
+                    for t in tabs:
+                        r = default_rows(t, dt, objective).get(kind) if use_default else row_of(t, kind, dt, obj)
+                        vals.append(r[key] if r else float("nan"))
+                    return vals
+
+                def fmt(vals):
+                    if all(not math.isfinite(v) for v in vals):
+                        return "not run"
+                    miss = sum(1 for v in vals if not math.isfinite(v))
+                    ok = [v for v in vals if math.isfinite(v)]
+                    return f"{pct(np.mean(ok))} ({pct(max(ok))})" + (f", {miss} not run" if miss else "")
+
+                pdef, edef = cell("passivity", use_default=True), cell("extended-passivity", use_default=True)
+                cells = [name, f"{pct(np.mean(ol))} ({pct(max(ol))})", fmt(pdef), fmt(edef)]
+                if objective != "kalman":
+                    cells += [fmt(cell("passivity", "kalman")), fmt(cell("extended-passivity", "kalman"))]
+                # The best chapter-6 design by its mean over seeds.
+                designs = {}
+                for t in tabs:
+                    for r in t["rows"]:
+                        if r["dt"] == dt and r["observer"] in CHAPTER6:
+                            designs.setdefault(label(r), []).append(r[key])
+                best = min(((np.mean(v), k) for k, v in designs.items() if len(v) == len(tabs)), default=None)
+                cells.append(f"{best[1]} {pct(best[0])}" if best else "—")
+                fl = [failures(t, dt) for t in tabs]
+                tot = {k: sum(f[k] for f in fl) for k in ("diverged", "non_finite", "resets", "refused", "offered")}
+                cells.append(f"{tot['diverged']} / {tot['non_finite']} / {tot['resets']} / {tot['refused']} ({tot['offered']})")
+                lose = []
+                for kind, vals in (("P", pdef), ("E", edef)):
+                    n = sum(1 for v, o in zip(vals, ol) if not (math.isfinite(v) and v < o))
+                    if n:
+                        lose.append(f"**{kind}** {n}/{len(tabs)}")
+                        claims["lose"].append((name, dt, key, kind, n))
+                cells.append(", ".join(lose) if lose else "no")
+                if tot["diverged"] or tot["non_finite"]:
+                    claims["fail"].append((name, dt, [n for f in fl for n in f["diverged_names"]]))
+                lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("P, E: the passivity (6.34) and extended (6.42) observers with the default design; "
+                 "\"loses\": seeds on which that row is not below open loop (or did not run). "
+                 "Restarts: the divergence guard's (compare's `resets`), summed over the designs and seeds.")
+    return "\n".join(lines), claims
+
+
+# --- parts b and c: compare and the node on the same truth -----------------------------
+def truth_log(runner: Runner, base: Path, model: Path, seed: int, extra: list[str], what: str) -> Path:
+    """A 20 kHz measurement log and the 1 ms truth of the experiment compare
+    runs with these flags (compare --dt 1e-3,5e-5 --dump: the same 20 kHz
+    truth at both rates, own noise draws per rate)."""
+    log, truth = base / "measurements_20khz.lcmlog", base / "truth_1ms.npy"
+    if log.exists() and truth.exists():
+        return log
+    dump = base / "dump"
+    shutil.rmtree(base / "dumprun", ignore_errors=True)  # its cached table has no dump
+    runner.compare(base / "dumprun", model, seed, [GRID_DT, FINE_DT], extra + ["--dump", str(dump)], ["simulation"], what + " (20 kHz dump)")
+    fine = np.loadtxt(dump / f"truth_dt{rust_e(FINE_DT)}.csv", delimiter=",", skiprows=1)
+    coarse = np.loadtxt(dump / f"truth_dt{rust_e(GRID_DT)}.csv", delimiter=",", skiprows=1)
+    # The same truth at both rates (compare's promise the replay relies on).
+    sub = fine[::round(GRID_DT / FINE_DT)]
+    if not (sub.shape == coarse.shape and np.array_equal(sub[:, 1:], coarse[:, 1:]) and np.allclose(sub[:, 0], coarse[:, 0], rtol=0, atol=1e-9)):
+        raise RuntimeError(f"{what}: the 20 kHz truth is not the 1 ms truth at the 1 ms instants")
+    del fine
+    np.save(truth, coarse)
+    mpath = dump / f"measurements_dt{rust_e(FINE_DT)}.csv"
+    head = mpath.open().readline().strip().split(",")
+    meas = np.loadtxt(mpath, delimiter=",", skiprows=1)
+    cols = lambda prefix: [i for i, h in enumerate(head) if re.fullmatch(prefix + r"\d+", h)]
+    tmp = log.with_suffix(".tmp")
+    write_measurement_log(tmp, meas[:, 0], meas[:, cols("y")], meas[:, cols("f")], meas[:, cols("contact")])
+    tmp.rename(log)
+    shutil.rmtree(dump)
+    return log
+
+
+def replay_stem(kind: str, dt: float, decimate: str | None) -> str:
+    return f"{kind}_dt{dt:g}" + (f"_{decimate}" if decimate else "")
+
+
+def replay(runner: Runner, base: Path, log: Path, model: Path, kind: str, dt: float, what: str, decimate: str | None = None) -> dict:
+    """`impactobs-lcm replay` of the log with the node's defaults (or another
+    --decimate, for the diagnosis of part c); its errors (cached)."""
+    stem = replay_stem(kind, dt, decimate)
+    res_path = base / f"replay_{stem}.json"
+    if res_path.exists():
+        res = json.loads(res_path.read_text())
+        runner.used(res["commit"])
+        runner.note(what, True)
+        return res
+    out, summ = base / f"est_{stem}.lcmlog", base / f"summary_{stem}.json"
+    cmd = [str(runner.bin / "impactobs-lcm"), "replay", "--input", str(log), "--output", str(out), "--model", str(model),
+           "--observer", kind, "--dt", f"{dt:g}", "--summary", str(summ), "--quiet"] + (["--decimate", decimate] if decimate else [])
+    t = time.time()
+    r = runner.run(cmd)
+    res = {"command": cmd, "commit": runner.commit, "exit": r.returncode, "stderr": r.stderr[-1500:]}
+    if r.returncode == 2 or not out.exists():
+        res["refused"] = (r.stderr.strip().splitlines() or ["?"])[-1]
+    else:
+        truth = np.load(base / "truth_1ms.npy")
+        n = (truth.shape[1] - 1) // 2
+        est = read_estimate_log(out)
+        res.update(evaluate_estimates(est, truth[:, 0], truth[:, 1:1 + n], truth[:, 1 + n:], dt))
+        res["resets"] = int(est["resets"].max()) if len(est["resets"]) else 0
+        res["startup"] = next((l for l in r.stderr.splitlines() if "observer, dt" in l), "")
+        if summ.exists():
+            res["summary"] = json.loads(summ.read_text())
+        out.unlink()
+    res["seconds"] = time.time() - t
+    res_path.write_text(json.dumps(res, indent=1))
+    runner.used(runner.commit)
+    runner.note(what, False, res["seconds"])
+    return res
+
+
+def parts_bc(runner: Runner, args, pool, parts: str) -> dict:
+    """Per (truth, output): compare at --dts and the node's replays."""
+    outputs = [(o, BC_OUTPUTS[o]) for o in args.bc_outputs]
+    truths = [(name, flags) for key, name, flags in TRUTHS if ("b" in parts and key in args.truths) or key == "nominal"]
+    cases = []
+    for tname, flags in truths:
+        for oname, row in outputs:
+            for seed in args.bc_seeds:
+                kinds = []
+                if "b" in parts:
+                    kinds += [(k, dt, None) for dt in args.dts for k in ("simulation",) + PASSIVITY_TYPE]
+                if "c" in parts and tname == "nominal":
+                    # The node's default decimation, and `last` (the sample
+                    # at t_k, as compare's recording) to tell why they differ.
+                    kinds += [(k, GRID_DT, d) for d in (None, "last") for k in ALL_KINDS if (k, GRID_DT, d) not in kinds]
+                cases.append((tname, flags, oname, row, seed, kinds))
+                runner.add(2 + len(kinds))
+
+    def one(case):
+        tname, flags, oname, row, seed, kinds = case
+        model = model_file(runner.out / "models", oname, row)
+        base = runner.out / f"d{args.duration:g}" / "bc" / slug(tname) / oname / f"seed{seed}"
+        what = f"{tname}, y = {oname}, seed {seed}"
+        table = runner.compare(base / "compare", model, seed, args.dts, flags, None, f"b/c compare {what}")
+        log = None
+        reps = {}
+        for kind, dt, dec in kinds:
+            if not (base / f"replay_{replay_stem(kind, dt, dec)}.json").exists() and log is None:
+                log = truth_log(runner, base, model, seed, flags, what)
+            reps[(kind, dt, dec)] = replay(runner, base, log or base / "measurements_20khz.lcmlog", model, kind, dt,
+                                           f"replay {kind} at {dt:g} s{' --decimate ' + dec if dec else ''}, {what}", dec)
+        if log is not None and not args.keep_logs:
+            log.unlink()
+        return (tname, oname, seed), {"table": table, "replays": reps}
+
+    results = dict(pool.map(one, cases))
+    return results
+
+
+def summarize_b(res: dict, args, objective: str) -> tuple[str, list]:
+    lines, lose = [], []
+    for seed in args.bc_seeds:
+        for dt in args.dts:
+            for window, key in (("whole run", "e_u_rel"), ("t ≥ 1 s", "e_u_rel_after_transient")):
+                rk = "whole" if key == "e_u_rel" else "after"
+                lines.append(f"\n**Δt = {dt:g} s, e_u^rel [%], {window}, seed {seed}**: compare / `impactobs-lcm replay` (the node's defaults)\n")
+                head = ["truth", "y", "open loop", f"passivity, default ({objective})", f"extended, default ({objective})", "best chapter-6 row in compare", "loses to open loop"]
+                lines.append("| " + " | ".join(head) + " |")
+                lines.append("|" + "---|" * len(head))
+                for _, tname, _ in TRUTHS:
+                    for oname in ("q", "q1"):
+                        c = res.get((tname, oname, seed))
+                        if c is None:
+                            continue
+                        t, reps = c["table"], c["replays"]
+                        ol_c = row_of(t, "simulation", dt)[key]
+                        ol_r = reps.get(("simulation", dt, None), {}).get(rk, {}).get("e_u_rel", float("nan"))
+                        cells = [tname, oname, f"{pct(ol_c)} / {pct(ol_r)}"]
+                        flags = []
+                        d = default_rows(t, dt, objective)
+                        for kind, short in (("passivity", "P"), ("extended-passivity", "E")):
+                            rc = d.get(kind)
+                            vc = rc[key] if rc else float("nan")
+                            rr = reps.get((kind, dt, None), {})
+                            vr = rr.get(rk, {}).get("e_u_rel", float("nan"))
+                            extra = f", {rr['resets']} restarts" if rr.get("resets") else ""
+                            cells.append(f"{pct(vc)} / {pct(vr)}{extra}" if "refused" not in rr else f"{pct(vc)} / refused")
+                            for via, v, o in (("compare", vc, ol_c), ("replay", vr, ol_r)):
+                                if not (math.isfinite(v) and v < o):
+                                    flags.append(f"**{short}** ({via})")
+                                    lose.append((tname, oname, seed, dt, key, short, via))
+                        b = best_chapter6(t, dt, key)
+                        cells.append(f"{label(b)} {pct(b[key])}" if b else "—")
+                        cells.append(", ".join(flags) if flags else "no")
+                        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines), lose
+
+
+def summarize_c(res: dict, args, objective: str) -> tuple[str, list]:
+    lines, off = [], []
+    for seed in args.bc_seeds:
+        for oname in ("q", "q1"):
+            c = res.get(("nominal", oname, seed))
+            if c is None:
+                continue
+            t, reps = c["table"], c["replays"]
+            lines.append(f"\n**y = {oname}, seed {seed}, Δt = 1 ms, e_u^rel [%] (whole run / t ≥ 1 s)**: compare's row "
+                         f"(chapter-6: the {objective} design) against the node's replay of the 20 kHz stream (its defaults)\n")
+            lines.append("| observer | compare | replay (default decimation) | relative difference | within 2 % | replay `--decimate last` | relative difference |")
+            lines.append("|---|---|---|---|---|---|---|")
+            for kind in ALL_KINDS:
+                rr, rl = reps.get((kind, GRID_DT, None)), reps.get((kind, GRID_DT, "last"))
+                if rr is None:
+                    continue
+                rc = row_of(t, kind, GRID_DT, objective if kind in PASSIVITY_TYPE else None)
+                if rc is None and "refused" in rr:
+                    lines.append(f"| {kind} | not run | refused | — | — | — | — |")
+                    continue
+                if rc is None or "refused" in rr:
+                    nr = next((r["reason"] for r in t["not_run"] if r["observer"] == kind and r["dt"] == GRID_DT), "")
+                    lines.append(f"| {kind} | {'not run: ' + nr[:60] if rc is None else pct(rc['e_u_rel'])} | "
+                                 f"{rr.get('refused', '')[:80] or pct(rr['whole']['e_u_rel'])} | — | **no** | — | — |")
+                    off.append((oname, seed, kind, float("nan")))
+                    continue
+
+                def rel(r):
+                    return ((r["whole"]["e_u_rel"] - rc["e_u_rel"]) / rc["e_u_rel"],
+                            (r["after"]["e_u_rel"] - rc["e_u_rel_after_transient"]) / rc["e_u_rel_after_transient"])
+
+                def both(r):
+                    return f"{pct(r['whole']['e_u_rel'])} / {pct(r['after']['e_u_rel'])}"
+
+                w, a = rel(rr)
+                ok = abs(w) <= 0.02 and abs(a) <= 0.02
+                if not ok:
+                    off.append((oname, seed, kind, w))
+                last = f"{both(rl)} | {100 * rel(rl)[0]:+.1f} % / {100 * rel(rl)[1]:+.1f} %" if rl and "whole" in rl else "— | —"
+                lines.append(f"| {kind} | {pct(rc['e_u_rel'])} / {pct(rc['e_u_rel_after_transient'])} | {both(rr)} | "
+                             f"{100 * w:+.1f} % / {100 * a:+.1f} % | {'yes' if ok else '**no**'} | {last} |")
+    return "\n".join(lines), off
+
+
+def parse_seeds(s: str) -> list[int]:
+    out = []
+    for part in s.split(","):
+        if "-" in part:
+            a, b = part.split("-")
+            out.extend(range(int(a), int(b) + 1))
+        elif part:
+            out.append(int(part))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--parts", default="a,b,c", help="which sweeps: a (measurements), b (truths off the model), c (node vs compare)")
+    ap.add_argument("--seeds", default="1-5", help="noise seeds of part a, e.g. 1-5 or 1,3")
+    ap.add_argument("--bc-seeds", default="1", help="noise seeds of parts b and c")
+    ap.add_argument("--outputs", type=int, default=20, help="random measurement rows [a, b, 0, 0] in part a")
+    ap.add_argument("--fixed", default=",".join(k for k, _, _ in FIXED), help="the fixed measurements of part a: " + ", ".join(k for k, _, _ in FIXED))
+    ap.add_argument("--bc-outputs", default="q,q1", help="measurements of parts b and c: q, q1")
+    ap.add_argument("--truths", default=",".join(k for k, _, _ in TRUTHS[1:]), help="the truths of part b (nominal always): " + ", ".join(k for k, _, _ in TRUTHS[1:]))
+    ap.add_argument("--draw-seed", type=int, default=17, help="seed of the random rows' draws")
+    ap.add_argument("--duration", type=float, default=100.0, help="simulated seconds per run")
+    ap.add_argument("--dts", default="1e-3,1e-4", help="observer steps (compare --dt): every row at each")
+    ap.add_argument("--jobs", type=int, default=1, help="runs at a time")
+    ap.add_argument("--bin-dir", default=str(REPO / os.environ.get("CARGO_TARGET_DIR", "target") / "release"))
+    ap.add_argument("--out", default=str(REPO / "out" / "sweeps"), help="cache and output directory")
+    ap.add_argument("--markdown", help="write the tables here (markdown)")
+    ap.add_argument("--keep-logs", action="store_true", help="keep the 20 kHz measurement logs")
+    args = ap.parse_args(argv)
+    args.seeds, args.bc_seeds = parse_seeds(args.seeds), parse_seeds(args.bc_seeds)
+    args.dts = [float(x) for x in args.dts.split(",")]
+    args.fixed, args.bc_outputs, args.truths = (x.split(",") if x else [] for x in (args.fixed, args.bc_outputs, args.truths))
+    for what, got, known in (("--fixed", args.fixed, [k for k, _, _ in FIXED]), ("--bc-outputs", args.bc_outputs, list(BC_OUTPUTS)),
+                             ("--truths", args.truths, [k for k, _, _ in TRUTHS[1:]])):
+        if any(g not in known for g in got):
+            ap.error(f"{what} takes names from {', '.join(known)}, not {','.join(got)}")
+    parts = set(args.parts.replace(" ", "").split(","))
+    if not parts <= {"a", "b", "c"} or not args.seeds or not args.bc_seeds:
+        ap.error("--parts is a list of a, b, c; --seeds and --bc-seeds name at least one seed")
+    if GRID_DT not in args.dts and "c" in parts:
+        ap.error("part c compares at 1 ms: --dts must include 1e-3")
+
+    runner = Runner(args)
+    objective = node_default_objective(runner)
+    print(f"sweep: parts {','.join(sorted(parts))}, {args.duration:g} s per run, Δt {args.dts}, jobs {args.jobs}, "
+          f"commit {runner.commit}, default objective {objective}", flush=True)
+
+    md = [f"<!-- made by: .venv/bin/python scripts/sweep_estimation.py {' '.join(argv if argv is not None else sys.argv[1:])} -->",
+          None]  # the header, once the commits of the runs are known
+    claims = {}
+    with cf.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        if "a" in parts:
+            ra = part_a(runner, args, pool)
+            text, claims["a"] = summarize_a(ra, args, objective)
+            md.append(f"### a. Measurements (seeds {args.seeds[0]}–{args.seeds[-1]}, {len(ra['measurements'])} measurements, "
+                      f"{len(ra['skipped'])} random draws skipped by the observability test)\n")
+            md.append("Random rows: [a, b, 0, 0] with a, b uniform in [−1, 1] scaled to max(|a|, |b|) = 1 "
+                      f"(draw seed {args.draw_seed}).")
+            if ra["skipped"]:
+                md.append("Skipped: " + "; ".join(ra["skipped"]))
+            md.append(text)
+        if parts & {"b", "c"}:
+            rbc = parts_bc(runner, args, pool, "".join(parts))
+            if "b" in parts:
+                text, claims["b"] = summarize_b(rbc, args, objective)
+                md.append("\n### b. Truths that differ from the model (y = q and y = q1)\n")
+                md.append("compare's rows and the node's replays of a 20 kHz measurement log of the same truth "
+                          "(compare --dump at 5e-5 s, its own noise draws); flags: " +
+                          "; ".join(f"{n}: `{' '.join(f)}`" for _, n, f in TRUTHS[1:]))
+                md.append(text)
+            if "c" in parts:
+                text, claims["c"] = summarize_c(rbc, args, objective)
+                md.append("\n### c. The node at 1 ms on a 20 kHz stream against compare at 1 ms\n")
+                md.append(text)
+    md[1] = (f"\nRuns made at commit {', '.join(sorted(runner.commits)) or runner.commit}; {args.duration:g} s per run; "
+             "e_u^rel (7.7) on the 1 ms grid, every row at its Δt (equal Δt within a table). Default chapter-6 design: "
+             f"the rows table.json marks \"default\", else the node's `--objective` default (`{objective}`).\n")
+    out_md = "\n".join(md) + "\n"
+    (runner.out / "claims.json").write_text(json.dumps(claims, indent=1, default=str))
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(out_md)
+        print(f"wrote {args.markdown}")
+    else:
+        print(out_md)
+    for part, c in claims.items():
+        if part == "a":
+            print(f"part a: {len(c['lose'])} (measurement, Δt, window, row) cases lose to open loop; "
+                  f"{len(c['fail'])} with diverged/non-finite designs")
+        else:
+            print(f"part {part}: {len(c)} cases off (b: lose to open loop; c: more than 2 % from compare)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
