@@ -448,22 +448,31 @@ def replay_stem(kind: str, dt: float, decimate: str | None) -> str:
     return f"{kind}_dt{dt:g}" + (f"_{decimate}" if decimate else "")
 
 
+def replay_cached(runner: Runner, base: Path, kind: str, dt: float, decimate: str | None) -> bool:
+    p = base / f"replay_{replay_stem(kind, dt, decimate)}.json"
+    return p.exists() and json.loads(p.read_text()).get("node_objective") == node_default_objective(runner)
+
+
 def replay(runner: Runner, base: Path, log: Path, model: Path, kind: str, dt: float, what: str, decimate: str | None = None) -> dict:
     """`impactobs-lcm replay` of the log with the node's defaults (or another
     --decimate, for the diagnosis of part c); its errors (cached)."""
     stem = replay_stem(kind, dt, decimate)
     res_path = base / f"replay_{stem}.json"
+    objective = node_default_objective(runner)
     if res_path.exists():
         res = json.loads(res_path.read_text())
-        runner.used(res["commit"])
-        runner.note(what, True)
-        return res
+        # The node's defaults are what is measured: a cached run made with
+        # another default design is stale.
+        if res.get("node_objective") == objective:
+            runner.used(res["commit"])
+            runner.note(what, True)
+            return res
     out, summ = base / f"est_{stem}.lcmlog", base / f"summary_{stem}.json"
     cmd = [str(runner.bin / "impactobs-lcm"), "replay", "--input", str(log), "--output", str(out), "--model", str(model),
            "--observer", kind, "--dt", f"{dt:g}", "--summary", str(summ), "--quiet"] + (["--decimate", decimate] if decimate else [])
     t = time.time()
     r = runner.run(cmd)
-    res = {"command": cmd, "commit": runner.commit, "exit": r.returncode, "stderr": r.stderr[-1500:]}
+    res = {"command": cmd, "commit": runner.commit, "node_objective": objective, "exit": r.returncode, "stderr": r.stderr[-1500:]}
     if r.returncode == 2 or not out.exists():
         res["refused"] = (r.stderr.strip().splitlines() or ["?"])[-1]
     else:
@@ -510,7 +519,7 @@ def parts_bc(runner: Runner, args, pool, parts: str) -> dict:
         log = None
         reps = {}
         for kind, dt, dec in kinds:
-            if not (base / f"replay_{replay_stem(kind, dt, dec)}.json").exists() and log is None:
+            if log is None and not replay_cached(runner, base, kind, dt, dec):
                 log = truth_log(runner, base, model, seed, flags, what)
             reps[(kind, dt, dec)] = replay(runner, base, log or base / "measurements_20khz.lcmlog", model, kind, dt,
                                            f"replay {kind} at {dt:g} s{' --decimate ' + dec if dec else ''}, {what}", dec)
