@@ -349,7 +349,13 @@ def part_a(runner: Runner, args, pool) -> dict:
         for seed in args.seeds:
             out = runner.out / f"d{args.duration:g}" / "a" / slug(name) / f"seed{seed}"
             futs[(name, seed)] = pool.submit(runner.compare, out, model, seed, args.dts, [], observers, f"a {name} seed {seed}")
-    tables = {k: f.result() for k, f in futs.items()}
+    tables = {}
+    for k, f in futs.items():
+        try:
+            tables[k] = f.result()
+        except RuntimeError as e:  # a compare that failed as a whole: a result too
+            print(f"FAILED: {e}", flush=True)
+            tables[k] = {"error": str(e).splitlines()[-1], "rows": [], "not_run": []}
     return {"measurements": meas, "skipped": skipped, "tables": tables}
 
 
@@ -366,6 +372,11 @@ def summarize_a(res: dict, args, objective: str) -> tuple[str, dict]:
             lines.append("|" + "---|" * len(head))
             for name, _ in res["measurements"]:
                 tabs = [res["tables"][(name, s)] for s in args.seeds]
+                errs = [t["error"] for t in tabs if "error" in t]
+                if errs:
+                    lines.append(f"| {name} | **compare failed** ({len(errs)} of {len(tabs)} seeds): {errs[0][:120]} |" + " |" * (len(head) - 2))
+                    claims["fail"].append((name, dt, errs))
+                    continue
                 ol = [row_of(t, "simulation", dt)[key] for t in tabs]
 
                 def cell(kind, obj=None, use_default=False):
@@ -614,6 +625,98 @@ def summarize_c(res: dict, args, objective: str) -> tuple[str, list]:
     return "\n".join(lines), off
 
 
+# --- diagnosis of one case: where the error is made -------------------------------------
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    head = path.open().readline().strip().split(",")
+    return head, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+def diagnose(runner: Runner, args) -> str:
+    """One case through `compare --dump` (open loop and the named rows at one
+    Δt): e_u on the 1 ms grid split by phase — the transient (t < 1 s), the
+    steps around a contact, the ringing after it, free flight — plus the mean
+    velocity error (a bias) in free flight and the delay that best aligns
+    the estimate with the truth."""
+    key = args.diagnose
+    known = {k: (n, g) for k, n, g in FIXED}
+    if key in known:
+        name, row = known[key]
+    else:
+        ab = [float(x) for x in key.split(",")]
+        name, row = f"[{ab[0]:+.4f}, {ab[1]:+.4f}]", [[ab[0], ab[1], 0, 0]]
+    model = model_file(runner.out / "models", "diag-" + slug(name), row)
+    dt, seed = args.diagnose_dt, args.diagnose_seed
+    flags = next(f for k, _, f in TRUTHS if k == args.diagnose_truth)
+    base = runner.out / f"d{args.duration:g}" / "diagnose" / slug(name) / args.diagnose_truth / f"dt{dt:g}_seed{seed}"
+    dump = base / "dump"
+    rows = args.diagnose_rows.split(",")
+    runner.add(1)
+    if not (dump / f"truth_dt{rust_e(GRID_DT)}.csv").exists():
+        shutil.rmtree(base / "compare", ignore_errors=True)
+    runner.compare(base / "compare", model, seed, sorted({GRID_DT, dt}, reverse=True), flags + ["--dump", str(dump)], rows,
+                   f"diagnose y = {name}, Δt {dt:g}, seed {seed}, truth {args.diagnose_truth}")
+    _, truth = read_csv(dump / f"truth_dt{rust_e(GRID_DT)}.csv")
+    mh, meas = read_csv(dump / f"measurements_dt{rust_e(GRID_DT)}.csv")
+    n = (truth.shape[1] - 1) // 2
+    t, tu = truth[:, 0], truth[:, 1 + n:]
+    contact = meas[:, [i for i, h in enumerate(mh) if h.startswith("contact")]].any(axis=1)
+    # Steps since the last contact step (large before the first).
+    idx = np.where(contact, np.arange(len(t)), -10**9)
+    since = np.arange(len(t)) - np.maximum.accumulate(idx)
+    until = np.full(len(t), 10**9)
+    nxt = 10**9
+    for k in range(len(t) - 1, -1, -1):
+        nxt = k if contact[k] else nxt
+        until[k] = nxt - k
+    late = t >= TRANSIENT_END - 0.5 * GRID_DT
+    phases = [("t < 1 s", ~late),
+              ("≤ 2 ms from a contact step", late & ((since <= 2) | (until <= 2))),
+              ("3–20 ms after a contact", late & (since > 2) & (since <= 20) & (until > 2)),
+              ("free flight (rest)", late & (since > 20) & (until > 2))]
+    lines = [f"\n**Diagnosis: y = {name}, Δt = {dt:g} s, seed {seed}, truth {args.diagnose_truth}** "
+             f"(e_u on the 1 ms grid; share = that phase's part of Σ‖ũ‖ over t ≥ 1 s)\n"]
+    head = ["row", "e_u^rel whole / t ≥ 1 s [%]"] + [f"{p}: mean ‖ũ‖ [mm/s] (share)" for p, _ in phases] + ["free-flight mean ũ [mm/s]", "best delay [steps]"]
+    lines.append("| " + " | ".join(head) + " |")
+    lines.append("|" + "---|" * len(head))
+    frac = " / ".join(f"{100 * m.mean():.1f} %" for _, m in phases)
+    files = [("simulation", dump / f"estimates_simulation_dt{rust_e(dt)}.csv")]
+    for r in rows:
+        kind, _, obj = r.partition(":")
+        files.append((r, dump / f"estimates_{kind}{'_' + obj if obj else ''}_dt{rust_e(dt)}.csv"))
+    norm_u = np.linalg.norm(tu, axis=1)
+    for label_, path in files:
+        if not path.exists():
+            lines.append(f"| {label_} | not run | " + " | ".join("—" for _ in head[2:]) + " |")
+            continue
+        _, est = read_csv(path)
+        k = np.rint(est[:, 0] / GRID_DT).astype(np.int64)
+        keep = (np.abs(est[:, 0] - k * GRID_DT) < 1e-7) & (k >= 0) & (k < len(t))
+        k, eu = k[keep], est[keep][:, 1 + n:1 + 2 * n]
+        err = np.full((len(t), n), np.nan)
+        err[k] = tu[k] - eu
+        e = np.linalg.norm(err, axis=1)
+        have = np.isfinite(e)
+        whole = np.nanmean(e) / norm_u[have].max()
+        after = np.nanmean(e[late]) / norm_u[late & have].max()
+        total = np.nansum(e[late])
+        cells = [label_, f"{pct(whole)} / {pct(after)}"]
+        for _, m in phases:
+            mm = m & have
+            share = np.nansum(e[mm]) / total if m is not phases[0][1] else float("nan")
+            cells.append(f"{1e3 * np.nanmean(e[mm]):.2f}" + (f" ({100 * share:.0f} %)" if math.isfinite(share) else ""))
+        ff = phases[-1][1] & have
+        cells.append("(" + ", ".join(f"{1e3 * np.mean(err[ff, i]):+.2f}" for i in range(n)) + ")")
+        # the shift s (in 1 ms steps, |s| <= 3) minimising the free-flight error against u(t_k + s)
+        best = min(range(-3, 4), key=lambda s_: np.nanmean(np.linalg.norm(
+            tu[np.clip(np.arange(len(t)) + s_, 0, len(t) - 1)][ff] - (tu[ff] - err[ff]), axis=1)))
+        cells.append(f"{best:+d}")
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append(f"\nTime in each phase: {frac} (of the whole run). Command: `{' '.join(json.loads((base / 'compare' / 'command.json').read_text())['command'][1:])}`")
+    if not args.keep_logs:
+        shutil.rmtree(dump, ignore_errors=True)
+    return "\n".join(lines)
+
+
 def parse_seeds(s: str) -> list[int]:
     out = []
     for part in s.split(","):
@@ -641,7 +744,13 @@ def main(argv=None) -> int:
     ap.add_argument("--bin-dir", default=str(REPO / os.environ.get("CARGO_TARGET_DIR", "target") / "release"))
     ap.add_argument("--out", default=str(REPO / "out" / "sweeps"), help="cache and output directory")
     ap.add_argument("--markdown", help="write the tables here (markdown)")
-    ap.add_argument("--keep-logs", action="store_true", help="keep the 20 kHz measurement logs")
+    ap.add_argument("--keep-logs", action="store_true", help="keep the 20 kHz measurement logs (and --diagnose's dump)")
+    ap.add_argument("--diagnose", help="instead of the sweeps: where one case's error comes from; a --fixed key or A,B for [A, B, 0, 0]")
+    ap.add_argument("--diagnose-dt", type=float, default=1e-4, help="Δt of the diagnosis")
+    ap.add_argument("--diagnose-seed", type=int, default=1)
+    ap.add_argument("--diagnose-truth", default="nominal", help="a truth of part b (key), default nominal")
+    ap.add_argument("--diagnose-rows", default="passivity:kalman,extended-passivity:kalman,passivity:small-gains",
+                    help="compare --observers entries to diagnose (open loop always)")
     args = ap.parse_args(argv)
     args.seeds, args.bc_seeds = parse_seeds(args.seeds), parse_seeds(args.bc_seeds)
     args.dts = [float(x) for x in args.dts.split(",")]
@@ -658,6 +767,13 @@ def main(argv=None) -> int:
 
     runner = Runner(args)
     objective = node_default_objective(runner)
+    if args.diagnose:
+        text = diagnose(runner, args)
+        if args.markdown:
+            Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.markdown).write_text(text + "\n")
+        print(text)
+        return 0
     print(f"sweep: parts {','.join(sorted(parts))}, {args.duration:g} s per run, Δt {args.dts}, jobs {args.jobs}, "
           f"commit {runner.commit}, default objective {objective}", flush=True)
 

@@ -184,12 +184,22 @@ pub fn run(args: Args) -> Result<(), String> {
         }
     }
     let mut tuned: Vec<(f64, f64)> = Vec::new();
+    // Δt where no level passed: their Kalman rows are refused with the
+    // reason, the other rows run (one measurement without stable Kalman
+    // gains is no reason to compare nothing).
+    let mut untuned: Vec<(f64, String)> = Vec::new();
     if args.model_error.is_none() {
         // Only where a Kalman row runs (--observers may leave them out).
         let kalman_at = |dt: f64| jobs.iter().any(|(_, j)| j.dt == dt && j.objective == Some(Objective::Kalman));
         for &dt in dts6.iter().filter(|&&dt| kalman_at(dt)) {
-            let (t, seed) = design::tune::tune_on_separate_run(&model, &truth, &plant, dt)
-                .map_err(|e| format!("tuning the Kalman levels at dt = {:e}: {}", dt, e))?;
+            let (t, seed) = match design::tune::tune_on_separate_run(&model, &truth, &plant, dt) {
+                Ok(x) => x,
+                Err(e) => {
+                    println!("Kalman model error at dt = {:e} s: not tuned ({}); the Kalman rows at this step are not run", dt, e);
+                    untuned.push((dt, e.to_string()));
+                    continue;
+                }
+            };
             println!(
                 "Kalman model error at dt = {:e} s tuned on a separate run (seed {:#x}, {:.0} s, {} samples): sigma_w = {:.3e} N (NIS {:.3})",
                 dt,
@@ -226,6 +236,11 @@ pub fn run(args: Args) -> Result<(), String> {
             i + 1,
             jobs.len()
         ));
+        let refused = untuned.iter().find(|(dt, _)| job.objective == Some(Objective::Kalman) && *dt == job.dt);
+        if let Some((_, why)) = refused {
+            not_run.push(NotRun { job, reason: format!("tuning the Kalman level on a separate run: {}", why) });
+            continue;
+        }
         match make(&model, job, noise_for(&job), contact_threshold) {
             Ok(obs) => {
                 let trace = (stream == 0 && !is_chapter6(job.kind)).then(|| traces.add_row(job.kind));

@@ -561,3 +561,26 @@ fn observers_flag_runs_only_the_named_rows_with_the_numbers_of_a_full_run() {
         assert!(!out.status.success() && err.contains("--observers") && !err.contains("panicked"), "{}: {}", bad, err);
     }
 }
+
+/// A measurement for which no Kalman level passes the contact-mode
+/// stability test at 1 ms (y = 0.4377 q1 − q2, one of the sweep's random
+/// rows, docs/sweeps.md): compare refuses those rows with the reason and
+/// runs the others, instead of failing as a whole.
+#[test]
+fn kalman_rows_that_cannot_be_tuned_are_refused_and_the_rest_runs() {
+    let base = out_dir("compare-untunable");
+    std::fs::create_dir_all(&base).unwrap();
+    let m = base.join("r02.toml");
+    std::fs::write(&m, ORACLE_MODEL.replace("output = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]", "output = [[0.4377, -1.0, 0.0, 0.0]]")).unwrap();
+    let d = base.join("out");
+    let out = run(&["--model", m.to_str().unwrap(), "--duration", "2", "--dt", "1e-3", "--out", d.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = table(&d);
+    discrete_rows_or_reasons(&t);
+    for kind in ["passivity", "extended-passivity"] {
+        let r = t["not_run"].as_array().unwrap().iter().find(|r| r["observer"] == kind && r["objective"] == "kalman").expect("kalman refused");
+        assert!(r["reason"].as_str().unwrap().contains("tuning"), "{}", r["reason"]);
+    }
+    assert!(num(row(&t, "simulation"), "e_u_rel").is_finite());
+    assert!(t["rows"].as_array().unwrap().iter().any(|r| r["observer"] == "passivity"), "the other designs run");
+}
