@@ -68,6 +68,9 @@ TRUTHS = [
                             "--truth-restitution-scale", "2", "--noise-scale", "2.5"]),
 ]
 
+# docs/sweeps.md's generated part lies between these lines (--update-doc).
+BEGIN, END = "<!-- sweep tables: begin -->", "<!-- sweep tables: end -->"
+
 # --- LCM wire format (lcm-bridge/lcmtypes, the lcm-logger file format) -------
 # lcm-gen's fingerprints of impactobs.measurement_t and state_estimate_t (the
 # node drops messages with another one as `fingerprint`, so a wrong constant
@@ -418,11 +421,49 @@ def summarize_a(res: dict, args, objective: str) -> tuple[str, dict]:
                 if tot["diverged"] or tot["non_finite"]:
                     claims["fail"].append((name, dt, [n for f in fl for n in f["diverged_names"]]))
                 lines.append("| " + " | ".join(cells) + " |")
+    lines[:0] = overview_a(res, args, objective)
     lines.append("")
     lines.append("P, E: the passivity (6.34) and extended (6.42) observers with the default design; "
                  "\"loses\": seeds on which that row is not below open loop (or did not run). "
                  "Restarts: the divergence guard's (compare's `resets`), summed over the designs and seeds.")
     return "\n".join(lines), claims
+
+
+def overview_a(res: dict, args, objective: str) -> list[str]:
+    """Per Δt and window: on how many measurements a row loses to open loop on
+    some seed (not below it, or not run), naming them when few."""
+    meas = [n for n, _ in res["measurements"]]
+    cols = [("passivity, default", "passivity", None), ("extended, default", "extended-passivity", None),
+            ("passivity, kalman", "passivity", "kalman"), ("extended, kalman", "extended-passivity", "kalman"),
+            ("every chapter-6 design", None, None)]
+    out = [f"\n**Overview**: measurements (of {len(meas)}) on which the row is not below open loop on at least one of "
+           f"{len(args.seeds)} seed(s) (or did not run); the default design is `{objective}`\n",
+           "| Δt, window | " + " | ".join(c[0] for c in cols) + " |", "|---|" + "---|" * len(cols)]
+    for dt in args.dts:
+        for wname, key in (("whole run", "e_u_rel"), ("t ≥ 1 s", "e_u_rel_after_transient")):
+            cells = [f"{dt:g} s, {wname}"]
+            for _, kind, obj in cols:
+                losers = []
+                for name in meas:
+                    for seed in args.seeds:
+                        t = res["tables"][(name, seed)]
+                        if "error" in t:
+                            losers.append(name)
+                            break
+                        ol = row_of(t, "simulation", dt)[key]
+                        if kind is None:
+                            b = best_chapter6(t, dt, key)
+                            r = b
+                        elif obj is None:
+                            r = default_rows(t, dt, objective).get(kind)
+                        else:
+                            r = row_of(t, kind, dt, obj)
+                        if r is None or not r[key] < ol:
+                            losers.append(name)
+                            break
+                cells.append(f"{len(losers)}" + (f": {', '.join(l.split(' [')[0] for l in losers)}" if 0 < len(losers) <= 8 else ""))
+            out.append("| " + " | ".join(cells) + " |")
+    return out
 
 
 # --- parts b and c: compare and the node on the same truth -----------------------------
@@ -631,13 +672,26 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
     return head, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
 
 
-def diagnose(runner: Runner, args) -> str:
+# Part d: the cases docs/sweeps.md diagnoses (measurement key or "a,b", Δt, truth, rows).
+DIAGNOSES = [
+    ("q", 1e-3, "nominal", "passivity:kalman,extended-passivity:kalman,passivity:small-gains"),
+    ("0.4377,-1.0", 1e-3, "nominal", "passivity:feasibility,extended-passivity:small-gains,passivity:small-gains"),
+    ("q2", 1e-4, "nominal", "passivity:kalman,extended-passivity:kalman,passivity:small-gains"),
+    ("q1", 1e-3, "mass", "passivity:kalman,extended-passivity:kalman"),
+    ("q", 1e-3, "mass", "passivity:kalman,extended-passivity:kalman"),
+]
+
+
+def diagnose(runner: Runner, args, key=None, dt=None, truth=None, rows=None) -> str:
     """One case through `compare --dump` (open loop and the named rows at one
     Δt): e_u on the 1 ms grid split by phase — the transient (t < 1 s), the
     steps around a contact, the ringing after it, free flight — plus the mean
     velocity error (a bias) in free flight and the delay that best aligns
     the estimate with the truth."""
-    key = args.diagnose
+    key = key or args.diagnose
+    dt = dt or args.diagnose_dt
+    truth = truth or args.diagnose_truth
+    rows = (rows or args.diagnose_rows).split(",")
     known = {k: (n, g) for k, n, g in FIXED}
     if key in known:
         name, row = known[key]
@@ -645,20 +699,23 @@ def diagnose(runner: Runner, args) -> str:
         ab = [float(x) for x in key.split(",")]
         name, row = f"[{ab[0]:+.4f}, {ab[1]:+.4f}]", [[ab[0], ab[1], 0, 0]]
     model = model_file(runner.out / "models", "diag-" + slug(name), row)
-    dt, seed = args.diagnose_dt, args.diagnose_seed
-    flags = next(f for k, _, f in TRUTHS if k == args.diagnose_truth)
-    base = runner.out / f"d{args.duration:g}" / "diagnose" / slug(name) / args.diagnose_truth / f"dt{dt:g}_seed{seed}"
+    seed = args.diagnose_seed
+    flags = next(f for k, _, f in TRUTHS if k == truth)
+    base = runner.out / f"d{args.duration:g}" / "diagnose" / slug(name) / truth / f"dt{dt:g}_seed{seed}"
     dump = base / "dump"
-    rows = args.diagnose_rows.split(",")
     runner.add(1)
-    if not (dump / f"truth_dt{rust_e(GRID_DT)}.csv").exists():
-        shutil.rmtree(base / "compare", ignore_errors=True)
+    cached = base / "diagnosis.md"
+    if cached.exists():
+        runner.used(json.loads((base / "compare" / "command.json").read_text())["commit"])
+        runner.note(f"diagnose y = {name}, Δt {dt:g}, truth {truth}", True)
+        return cached.read_text()
+    shutil.rmtree(base / "compare", ignore_errors=True)  # its dump is gone
     runner.compare(base / "compare", model, seed, sorted({GRID_DT, dt}, reverse=True), flags + ["--dump", str(dump)], rows,
-                   f"diagnose y = {name}, Δt {dt:g}, seed {seed}, truth {args.diagnose_truth}")
-    _, truth = read_csv(dump / f"truth_dt{rust_e(GRID_DT)}.csv")
+                   f"diagnose y = {name}, Δt {dt:g}, seed {seed}, truth {truth}")
+    _, tr = read_csv(dump / f"truth_dt{rust_e(GRID_DT)}.csv")
     mh, meas = read_csv(dump / f"measurements_dt{rust_e(GRID_DT)}.csv")
-    n = (truth.shape[1] - 1) // 2
-    t, tu = truth[:, 0], truth[:, 1 + n:]
+    n = (tr.shape[1] - 1) // 2
+    t, tu = tr[:, 0], tr[:, 1 + n:]
     contact = meas[:, [i for i, h in enumerate(mh) if h.startswith("contact")]].any(axis=1)
     # Steps since the last contact step (large before the first).
     idx = np.where(contact, np.arange(len(t)), -10**9)
@@ -673,7 +730,7 @@ def diagnose(runner: Runner, args) -> str:
               ("≤ 2 ms from a contact step", late & ((since <= 2) | (until <= 2))),
               ("3–20 ms after a contact", late & (since > 2) & (since <= 20) & (until > 2)),
               ("free flight (rest)", late & (since > 20) & (until > 2))]
-    lines = [f"\n**Diagnosis: y = {name}, Δt = {dt:g} s, seed {seed}, truth {args.diagnose_truth}** "
+    lines = [f"\n**Diagnosis: y = {name}, Δt = {dt:g} s, seed {seed}, truth {truth}** "
              f"(e_u on the 1 ms grid; share = that phase's part of Σ‖ũ‖ over t ≥ 1 s)\n"]
     head = ["row", "e_u^rel whole / t ≥ 1 s [%]"] + [f"{p}: mean ‖ũ‖ [mm/s] (share)" for p, _ in phases] + ["free-flight mean ũ [mm/s]", "best delay [steps]"]
     lines.append("| " + " | ".join(head) + " |")
@@ -684,6 +741,7 @@ def diagnose(runner: Runner, args) -> str:
         kind, _, obj = r.partition(":")
         files.append((r, dump / f"estimates_{kind}{'_' + obj if obj else ''}_dt{rust_e(dt)}.csv"))
     norm_u = np.linalg.norm(tu, axis=1)
+    numbers = {}
     for label_, path in files:
         if not path.exists():
             lines.append(f"| {label_} | not run | " + " | ".join("—" for _ in head[2:]) + " |")
@@ -700,9 +758,12 @@ def diagnose(runner: Runner, args) -> str:
         after = np.nanmean(e[late]) / norm_u[late & have].max()
         total = np.nansum(e[late])
         cells = [label_, f"{pct(whole)} / {pct(after)}"]
+        numbers[label_] = {"e_u_rel": float(whole), "e_u_rel_after_transient": float(after), "shares": []}
         for _, m in phases:
             mm = m & have
             share = np.nansum(e[mm]) / total if m is not phases[0][1] else float("nan")
+            if math.isfinite(share):
+                numbers[label_]["shares"].append(float(share))
             cells.append(f"{1e3 * np.nanmean(e[mm]):.2f}" + (f" ({100 * share:.0f} %)" if math.isfinite(share) else ""))
         ff = phases[-1][1] & have
         cells.append("(" + ", ".join(f"{1e3 * np.mean(err[ff, i]):+.2f}" for i in range(n)) + ")")
@@ -711,9 +772,11 @@ def diagnose(runner: Runner, args) -> str:
             tu[np.clip(np.arange(len(t)) + s_, 0, len(t) - 1)][ff] - (tu[ff] - err[ff]), axis=1)))
         cells.append(f"{best:+d}")
         lines.append("| " + " | ".join(cells) + " |")
-    lines.append(f"\nTime in each phase: {frac} (of the whole run). Command: `{' '.join(json.loads((base / 'compare' / 'command.json').read_text())['command'][1:])}`")
+    lines.append(f"\nTime in each phase: {frac} (of the whole run). Command: `{' '.join(json.loads((base / 'compare' / 'command.json').read_text())['command'][1:]).replace(str(REPO) + '/', '')}`")
     if not args.keep_logs:
         shutil.rmtree(dump, ignore_errors=True)
+    (base / "diagnosis.json").write_text(json.dumps(numbers, indent=1))
+    cached.write_text("\n".join(lines))
     return "\n".join(lines)
 
 
@@ -730,7 +793,7 @@ def parse_seeds(s: str) -> list[int]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--parts", default="a,b,c", help="which sweeps: a (measurements), b (truths off the model), c (node vs compare)")
+    ap.add_argument("--parts", default="a,b,c,d", help="which sweeps: a (measurements), b (truths off the model), c (node vs compare), d (the diagnoses of docs/sweeps.md)")
     ap.add_argument("--seeds", default="1-5", help="noise seeds of part a, e.g. 1-5 or 1,3")
     ap.add_argument("--bc-seeds", default="1", help="noise seeds of parts b and c")
     ap.add_argument("--outputs", type=int, default=20, help="random measurement rows [a, b, 0, 0] in part a")
@@ -744,6 +807,7 @@ def main(argv=None) -> int:
     ap.add_argument("--bin-dir", default=str(REPO / os.environ.get("CARGO_TARGET_DIR", "target") / "release"))
     ap.add_argument("--out", default=str(REPO / "out" / "sweeps"), help="cache and output directory")
     ap.add_argument("--markdown", help="write the tables here (markdown)")
+    ap.add_argument("--update-doc", help=f"put the tables into this document between {BEGIN!r} and {END!r} (e.g. docs/sweeps.md)")
     ap.add_argument("--keep-logs", action="store_true", help="keep the 20 kHz measurement logs (and --diagnose's dump)")
     ap.add_argument("--diagnose", help="instead of the sweeps: where one case's error comes from; a --fixed key or A,B for [A, B, 0, 0]")
     ap.add_argument("--diagnose-dt", type=float, default=1e-4, help="Δt of the diagnosis")
@@ -760,8 +824,8 @@ def main(argv=None) -> int:
         if any(g not in known for g in got):
             ap.error(f"{what} takes names from {', '.join(known)}, not {','.join(got)}")
     parts = set(args.parts.replace(" ", "").split(","))
-    if not parts <= {"a", "b", "c"} or not args.seeds or not args.bc_seeds:
-        ap.error("--parts is a list of a, b, c; --seeds and --bc-seeds name at least one seed")
+    if not parts <= {"a", "b", "c", "d"} or not args.seeds or not args.bc_seeds:
+        ap.error("--parts is a list of a, b, c, d; --seeds and --bc-seeds name at least one seed")
     if GRID_DT not in args.dts and "c" in parts:
         ap.error("part c compares at 1 ms: --dts must include 1e-3")
 
@@ -804,6 +868,10 @@ def main(argv=None) -> int:
                 text, claims["c"] = summarize_c(rbc, args, objective)
                 md.append("\n### c. The node at 1 ms on a 20 kHz stream against compare at 1 ms\n")
                 md.append(text)
+        if "d" in parts:
+            md.append("\n### d. Diagnoses: where single cases make their error\n")
+            for key, dt, truth, rows in DIAGNOSES:
+                md.append(diagnose(runner, args, key, dt, truth, rows))
     md[1] = (f"\nRuns made at commit {', '.join(sorted(runner.commits)) or runner.commit}; {args.duration:g} s per run; "
              "e_u^rel (7.7) on the 1 ms grid, every row at its Δt (equal Δt within a table). Default chapter-6 design: "
              f"the rows table.json marks \"default\", else the node's `--objective` default (`{objective}`).\n")
@@ -813,7 +881,15 @@ def main(argv=None) -> int:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(out_md)
         print(f"wrote {args.markdown}")
-    else:
+    if args.update_doc:
+        doc = Path(args.update_doc)
+        text = doc.read_text()
+        if text.count(BEGIN) != 1 or text.count(END) != 1 or text.index(BEGIN) > text.index(END):
+            raise SystemExit(f"{doc}: needs one {BEGIN} line followed by one {END} line")
+        head, rest = text.split(BEGIN)
+        doc.write_text(head + BEGIN + "\n" + out_md + rest[rest.index(END):])
+        print(f"updated {doc}")
+    if not (args.markdown or args.update_doc):
         print(out_md)
     for part, c in claims.items():
         if part == "a":

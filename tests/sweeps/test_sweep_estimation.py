@@ -139,3 +139,21 @@ def test_log_writer_and_reader_round_trip(tmp_path):
     assert len(data) == 5 * (28 + 21 + 53)
     assert data[:4] == bytes.fromhex("EDA1DA01") and data[49:57] == bytes.fromhex("9AC80966620A44C3")
     assert sweep.rust_e(5e-5) == "5e-5" and sweep.rust_e(2.5e-4) == "2.5e-4" and sweep.rust_e(1e-3) == "1e-3"
+
+
+def test_diagnosis_recomputes_compares_metric_from_the_dump(tmp_path):
+    # --diagnose's (7.7) from the dumped truth and estimates equals compare's
+    # own numbers for the same rows; the phases of t >= 1 s share all of it.
+    r = subprocess.run([sys.executable, str(SCRIPT), "--diagnose", "q", "--diagnose-dt", "1e-3", "--duration", "3",
+                        "--diagnose-rows", "passivity:kalman", "--bin-dir", str(BIN), "--out", str(tmp_path)],
+                       capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    base = tmp_path / "d3" / "diagnose" / "q" / "nominal" / "dt0.001_seed1"
+    numbers = json.loads((base / "diagnosis.json").read_text())
+    table = json.loads((base / "compare" / "table.json").read_text())
+    for label, kind, obj in [("simulation", "simulation", None), ("passivity:kalman", "passivity", "kalman")]:
+        row = sweep.row_of(table, kind, 1e-3, obj)
+        for key in ["e_u_rel", "e_u_rel_after_transient"]:
+            assert abs(numbers[label][key] - row[key]) <= 1e-9 * row[key], (label, key, numbers[label][key], row[key])
+        assert abs(sum(numbers[label]["shares"]) - 1.0) < 1e-9, numbers[label]
+    assert not (base / "dump").exists(), "the dump is removed after the diagnosis"
