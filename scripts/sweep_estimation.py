@@ -12,15 +12,18 @@ docs/sweeps.md from the runs' own output:
   b  truths that differ from the model (compare's --truth-*-scale and
      --noise-scale), y = q and y = q1, through compare and through
      impactobs-lcm replay of a 20 kHz measurement log of the same truth;
-  c  the 20 kHz stream replayed at 1 ms with the node's defaults against
-     compare at 1 ms, every observer.
+  c  the 20 kHz stream replayed at 1 ms with the node's defaults (and
+     with --decimate last) against compare at 1 ms, every observer;
+  d  the diagnoses of docs/sweeps.md: single cases through compare --dump,
+     their velocity error split by phase (--diagnose runs one such case).
 
 Every run's output is cached under --out (a rerun skips what is done:
-compare's table.json, the replays' result.json). Standard library and
-numpy only.
+compare's table.json, the replays' replay_*.json, the diagnoses'
+diagnosis.md); the tables name the commits the runs were made at.
+Standard library and numpy only.
 
-  .venv/bin/python scripts/sweep_estimation.py --parts a,b,c --seeds 1-5 \
-      --outputs 20 --duration 100 --jobs 2 --markdown out/sweeps/tables.md
+  .venv/bin/python scripts/sweep_estimation.py --parts a,b,c,d --seeds 1-5 \
+      --outputs 20 --duration 100 --jobs 2 --update-doc docs/sweeps.md
 """
 
 from __future__ import annotations
@@ -732,7 +735,7 @@ def diagnose(runner: Runner, args, key=None, dt=None, truth=None, rows=None) -> 
               ("free flight (rest)", late & (since > 20) & (until > 2))]
     lines = [f"\n**Diagnosis: y = {name}, Δt = {dt:g} s, seed {seed}, truth {truth}** "
              f"(e_u on the 1 ms grid; share = that phase's part of Σ‖ũ‖ over t ≥ 1 s)\n"]
-    head = ["row", "e_u^rel whole / t ≥ 1 s [%]"] + [f"{p}: mean ‖ũ‖ [mm/s] (share)" for p, _ in phases] + ["free-flight mean ũ [mm/s]", "best delay [steps]"]
+    head = ["row", "e_u^rel whole / t ≥ 1 s [%]"] + [f"{p}: mean ‖ũ‖ [mm/s] (share)" for p, _ in phases] + ["free-flight mean of u − û [mm/s]", "best shift s: û(t_k) ≈ u(t_k + s ms)"]
     lines.append("| " + " | ".join(head) + " |")
     lines.append("|" + "---|" * len(head))
     frac = " / ".join(f"{100 * m.mean():.1f} %" for _, m in phases)
