@@ -307,16 +307,58 @@ def closed_loop(plant, observers, duration, dt, substeps, force, noise=None, on_
     return truth, ests
 
 
-def estimate_errors(truth, est, dt, n):
+# The kinds whose `u_hat` is u(t_k) by the half-step output map (E1) of
+# docs/estimate-instant.md rather than the scheme's mean velocity.
+INSTANT_KINDS = ("passivity", "extended-passivity", "deadbeat")
+
+
+def system_matrices(obs):
+    """M, D, K (n×n) and force_input B (n×s) from the observer FMU's `system.*` parameters."""
+    import numpy as np
+
+    n, s = obs.count("q_hat"), obs.count("f")
+
+    def mat(name, rows, cols):
+        return np.array([[float(obs.vars[f"system.{name}[{i + 1},{j + 1}]"].start) for j in range(cols)] for i in range(rows)])
+
+    return mat("mass", n, n), mat("damping", n, n), mat("stiffness", n, n), mat("force_input", n, s)
+
+
+def instant_reference(obs, kind, dt, force):
+    """Maps a plant state x_j = (q_j, u_j) at t_j to what an exact estimate of
+    `kind` outputs: x_j itself, or for INSTANT_KINDS (q_j, u(t_j)) with
+    u(t_j) = u_j + (dt/2) M⁻¹(B f − D u_j − K q_j), eq. (E1), computed here
+    from the plant's state independently of the observer's code. f is the
+    newest sample's force: f(t_j), but f(t_{j−1}) for the predictor (6.34)
+    (passivity), whose estimate of t_j comes from the sample at t_{j−1}."""
+    import numpy as np
+
+    if kind not in INSTANT_KINDS:
+        return None
+    M, D, K, B = system_matrices(obs)
+    minv = np.linalg.inv(M)
+    n = M.shape[0]
+    lag = 1 if kind == "passivity" else 0
+
+    def ref(j, x):
+        q, u = np.array(x[:n]), np.array(x[n:2 * n])
+        acc = minv @ (B @ np.array(force((j - lag) * dt)) - D @ u - K @ q)
+        return list(q) + list(u + 0.5 * dt * acc)
+
+    return ref
+
+
+def estimate_errors(truth, est, dt, n, reference=None):
     """(time, |q_hat - q|, |u_hat - u|) for each estimate whose time has a
-    true state (the estimate's own time, from `estimate_time`)."""
+    true state (the estimate's own time, from `estimate_time`); `reference`
+    (from instant_reference) maps the true state to the exact estimate."""
     import math
 
     rows = []
     for e in est:
         j = int(round(e[-1] / dt))
         if 0 <= j < len(truth):
-            x = truth[j]
+            x = truth[j] if reference is None else reference(j, truth[j])
             eq = math.sqrt(sum((e[i] - x[i]) ** 2 for i in range(n)))
             eu = math.sqrt(sum((e[n + i] - x[n + i]) ** 2 for i in range(n)))
             rows.append((e[-1], eq, eu))
@@ -328,13 +370,13 @@ def two_mass_force(t):
     return [10.0 * math.sin(5.25 * 2.0 * math.pi * t)]
 
 
-def assert_converges_exactly(truth, est, dt, n, after=2.5):
+def assert_converges_exactly(truth, est, dt, n, reference=None, after=2.5):
     """A noise-free loop of the same model on a shared grid: the estimate
     starts off (error > 10 % of the largest |q|) and from `after` seconds on
-    equals the plant state to 1e-9 of the largest |q| and |u|."""
+    equals the plant state (through `reference`) to 1e-9 of the largest |q| and |u|."""
     import numpy as np
 
-    err = np.array(estimate_errors(truth, est, dt, n))
+    err = np.array(estimate_errors(truth, est, dt, n, reference))
     x = np.array(truth)
     qmax = np.linalg.norm(x[:, :n], axis=1).max()
     umax = np.linalg.norm(x[:, n:], axis=1).max()

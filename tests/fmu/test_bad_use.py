@@ -176,8 +176,9 @@ def test_invalid_parameters(make_fmu, default_fmus):
 
 
 def test_failed_step_leaves_an_error_state_that_reset_and_set_state_recover(make_fmu, default_fmus):
+    # A kind without the divergence guard (which would restart instead of failing).
     o = make_fmu(default_fmus["observer"])
-    o.init({"observer": OBSERVERS["passivity"], "dt": 1e-3})
+    o.init({"observer": OBSERVERS["tanwani-reduced"], "dt": 1e-3})
     o.slave.doStep(0.0, 1e-3)
     good = o.slave.getFMUstate()
     est = o.get(["q_hat[1]", "u_hat[2]"])
@@ -192,7 +193,7 @@ def test_failed_step_leaves_an_error_state_that_reset_and_set_state_recover(make
     o.set({"y[1]": 1e308, "y[2]": -1e308})
     assert o.status(o.slave.doStep, 2e-3, 1e-3) == ERROR
     o.slave.reset()
-    o.init({"observer": OBSERVERS["passivity"], "dt": 1e-3})
+    o.init({"observer": OBSERVERS["tanwani-reduced"], "dt": 1e-3})
     o.slave.doStep(0.0, 1e-3)
     o.slave.freeFMUstate(good)
 
@@ -320,13 +321,20 @@ EVERY_KIND = [("default_fmus", k) for k in ("simulation", "baumann-leine", "tanw
 ]
 
 
+# The chapter-6 observers run behind the core's divergence guard
+# (docs/estimate-instant.md §4): a far-off estimate restarts them.
+GUARDED = ("passivity", "extended-passivity", "deadbeat")
+
+
 @pytest.mark.parametrize("fixture,kind", EVERY_KIND, ids=[k for _, k in EVERY_KIND])
 def test_overflowing_inputs_fail_the_step_that_overflows(request, make_fmu, fixture, kind):
     """Issue 10 item 9: y[1] = 1e308 (finite, so accepted) used to give
     fmi2OK with u_hat = NaN for the Tanwani observers, step after step.
     Now no doStep returns fmi2OK with a non-finite output: the one that
-    overflows fails (fmi2Error, logged reason) and leaves the error state."""
-    o = make_fmu(request.getfixturevalue(fixture)["observer"], name=kind)
+    overflows fails (fmi2Error, logged reason) and leaves the error state,
+    or, for the guarded kinds, the guard restarts the observer at that very
+    step (a logged warning) and the outputs stay finite."""
+    o = make_fmu(request.getfixturevalue(fixture)["observer"], name=kind, logging_on=True)
     o.init({"observer": OBSERVERS[kind], "dt": 1e-3})
     outs = [o.vr(v) for v in o.names("q_hat", 2) + o.names("u_hat", 2) + ["estimate_time"]]
     for k in range(5):
@@ -343,6 +351,12 @@ def test_overflowing_inputs_fail_the_step_that_overflows(request, make_fmu, fixt
             failed_at = k
             break
         assert all(math.isfinite(x) for x in o.slave.getReal(outs)), (kind, k)
+    if failed_at is None and kind in GUARDED:
+        restarts = [m for _, _, m in o.log.messages if "divergence guard" in m]
+        assert restarts and f"t = {5 * 1e-3}" in restarts[0], o.log.messages
+        o.set({"y[1]": 0.0, "y[2]": 0.0, "f[1]": 0.0})
+        assert o.status(o.slave.doStep, 2000 * 1e-3, 1e-3) != ERROR
+        return
     if failed_at is None:
         assert max(abs(x) for x in o.slave.getReal(outs[:4])) > 1e300, kind
         return

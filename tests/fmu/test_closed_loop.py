@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from fmuharness import OBSERVERS, closed_loop, estimate_errors, two_mass_force
+from fmuharness import OBSERVERS, closed_loop, estimate_errors, instant_reference, two_mass_force
 
 
 def chapter7_force(t):
@@ -34,7 +34,7 @@ def run(make_fmu, fmus, kind, duration, dt, substeps, force, x0):
     obs.init({"observer": OBSERVERS[kind], "dt": dt})
     truth, (est,) = closed_loop(plant, [obs], duration, dt, substeps, force)
     n = plant.count("q")
-    err = np.array(estimate_errors(truth, est, dt, n))
+    err = np.array(estimate_errors(truth, est, dt, n, instant_reference(obs, kind, dt, force)))
     x = np.array(truth)
     qmax = np.linalg.norm(x[:, :n], axis=1).max()
     umax = np.linalg.norm(x[:, n:], axis=1).max()

@@ -10,7 +10,7 @@ import zipfile
 
 import pytest
 
-from fmuharness import OBSERVERS, REPO, assert_converges_exactly, closed_loop, impactobs_bin, two_mass_force
+from fmuharness import OBSERVERS, REPO, assert_converges_exactly, closed_loop, instant_reference, impactobs_bin, two_mass_force
 
 MODEL = REPO / "core/models/two-mass-friction.toml"
 
@@ -57,5 +57,5 @@ def test_friction_observers_converge_exactly_in_closed_loop(friction_fmus, make_
     obs.init({"observer": OBSERVERS[kind], "dt": dt})
     assert not obs.log.errors(), obs.log.errors()
     truth, (est,) = closed_loop(plant, [obs], 3.0, dt, 1, two_mass_force)
-    assert_converges_exactly(truth, est, dt, 2)
+    assert_converges_exactly(truth, est, dt, 2, instant_reference(obs, kind, dt, two_mass_force))
     assert any("gains certified" in m for _, _, m in obs.log.messages), obs.log.messages

@@ -9,7 +9,7 @@ import json
 import zipfile
 
 from conftest import bundle
-from fmuharness import OBSERVERS, REPO, assert_converges_exactly, closed_loop, two_mass_force
+from fmuharness import OBSERVERS, REPO, assert_converges_exactly, closed_loop, instant_reference, two_mass_force
 
 
 def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
@@ -28,4 +28,4 @@ def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
     obs.init({"observer": OBSERVERS["passivity"], "dt": dt})
     assert any("gains UNCERTIFIED" in m for _, _, m in obs.log.messages), obs.log.messages
     truth, (est,) = closed_loop(plant, [obs], 3.0, dt, 1, two_mass_force)
-    assert_converges_exactly(truth, est, dt, 2)
+    assert_converges_exactly(truth, est, dt, 2, instant_reference(obs, "passivity", dt, two_mass_force))

@@ -61,7 +61,8 @@ impl Guarded {
         let (n, p) = (model.dof(), model.num_outputs());
         let g = model.output.clone();
         let reinit = model.output_is_position_only().then(|| g.columns(0, n).into_owned()).and_then(|gq| {
-            let svd = gq.clone().svd(true, true);
+            // Bounded (core::linalg): a model too ill-scaled for it gets no restart map.
+            let svd = crate::linalg::bounded_svd(&gq, true, true).ok()?;
             let smax = svd.singular_values.max();
             let rank = svd.singular_values.iter().filter(|&&s| s > 1e-10 * smax).count();
             (rank == n).then(|| svd.pseudo_inverse(1e-10 * smax).ok()).flatten()
