@@ -32,6 +32,7 @@
 
 use impactobs_core::analysis::{self, PMatrixTest};
 use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective, Outcome};
+use impactobs_design::defaults::Objectives;
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
 use nalgebra::DMatrix;
@@ -70,9 +71,12 @@ pub struct DesignFlags {
     /// Gain design: feasibility (largest LMI margin), small-gains (LMI,
     /// smallest gain entries), kalman (steady-state Kalman gains for the
     /// noise flags; certified only if an LMI certificate P is found for
-    /// them) or robust (certified, smallest ℓ2 gain from noise to velocity error).
-    #[arg(long, default_value = "small-gains")]
-    pub objective: String,
+    /// them, refused if a contact mode's error map expands) or robust
+    /// (certified, smallest ℓ2 gain from noise to velocity error).
+    /// Default: small-gains for `design` (the seed's §6.5); for `fmu`
+    /// kalman, and small-gains where the Kalman gains are refused.
+    #[arg(long)]
+    pub objective: Option<String>,
     /// Output noise σ (unit of y, m for positions); default: the virtual
     /// chapter-7 experiment's 2 µm.
     #[arg(long, default_value_t = NoiseLevels::default().sigma_y)]
@@ -87,14 +91,39 @@ pub struct DesignFlags {
 }
 
 impl DesignFlags {
+    /// The options of `design`: the named objective, small-gains if none.
     pub fn options(&self) -> Result<DesignOptions, String> {
-        let objective = Objective::from_name(&self.objective).ok_or_else(|| {
-            let names: Vec<&str> = Objective::ALL.iter().map(|o| o.name()).collect();
-            format!("--objective must be one of {}, not {:?}", names.join(", "), self.objective)
-        })?;
+        let noise = self.noise()?;
+        let objective = self.named()?.unwrap_or(Objective::SmallGains);
+        Ok(DesignOptions { objective, noise, ..DesignOptions::default() })
+    }
+
+    /// What `fmu` designs: the named objective, else the default design
+    /// (impactobs_design::defaults::default_design).
+    pub fn objectives(&self) -> Result<Objectives, String> {
+        let noise = self.noise()?;
+        Ok(match self.named()? {
+            Some(objective) => Objectives::Named(DesignOptions { objective, noise, ..DesignOptions::default() }),
+            None => Objectives::Default(noise),
+        })
+    }
+
+    fn named(&self) -> Result<Option<Objective>, String> {
+        self.objective
+            .as_deref()
+            .map(|name| {
+                Objective::from_name(name).ok_or_else(|| {
+                    let names: Vec<&str> = Objective::ALL.iter().map(|o| o.name()).collect();
+                    format!("--objective must be one of {}, not {:?}", names.join(", "), name)
+                })
+            })
+            .transpose()
+    }
+
+    fn noise(&self) -> Result<NoiseLevels, String> {
         let noise = NoiseLevels { sigma_y: self.sigma_y, sigma_f: self.sigma_f, model_error: self.model_error };
         noise.validate().map_err(|e| format!("noise flags: {}", e))?;
-        Ok(DesignOptions { objective, noise, ..DesignOptions::default() })
+        Ok(noise)
     }
 }
 

@@ -92,8 +92,10 @@ fn default_so() -> Result<PathBuf, String> {
 /// gains must be certified, then the core builds the observer).
 fn observer_runs(model: &Model, gains: &GainsFile, kind: ObserverKind) -> Result<(), String> {
     if kind.is_passivity_type() {
+        // Certified gains, or gains without P that passed the contact-mode
+        // test (the engine re-runs it at initialisation).
         match gains.entry(kind) {
-            Some(e) if e.certified => {}
+            Some(e) if e.certified || e.L1.is_some() => {}
             Some(e) => return Err(format!("no certified gains ({})", e.note.as_deref().unwrap_or("LMI not feasible"))),
             None => return Err("no certified gains".into()),
         }
@@ -131,7 +133,7 @@ pub fn run(args: Args) -> Result<(), String> {
     };
     let so_bytes = impactobs_core::model::read_file_bytes(&so, FMU_LIBRARY_MAX_BYTES, "the FMU library")?;
     check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
-    let opts = args.design.options()?;
+    let opts = args.design.objectives()?;
     let gains = default_gains_with(&model, args.dt, default_observer, &opts);
     let chosen = ObserverKind::from_name(&gains.default_observer).ok_or("internal: unknown default observer")?;
     // Never write an FMU whose default observer cannot initialise.
@@ -157,12 +159,19 @@ pub fn run(args: Args) -> Result<(), String> {
     }
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+        let objective = |e: &impactobs_model_description::gains::GainEntry| e.objective.clone().unwrap_or_default();
         match gains.entry(kind) {
-            Some(e) if e.certified => println!("  {}: certified {} gains embedded (dt = {})", kind, opts.objective.name(), num(args.dt)),
+            Some(e) if e.certified => println!(
+                "  {}: certified {} gains embedded (dt = {}){}",
+                kind,
+                objective(e),
+                num(args.dt),
+                e.note.as_deref().map(|n| format!("; {}", n)).unwrap_or_default()
+            ),
             Some(e) if e.L1.is_some() => println!(
                 "  {}: UNCERTIFIED {} gains embedded (dt = {}; {})",
                 kind,
-                opts.objective.name(),
+                objective(e),
                 num(args.dt),
                 e.note.as_deref().unwrap_or("no certificate P")
             ),

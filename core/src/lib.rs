@@ -7,7 +7,7 @@
 #![deny(missing_docs)]
 
 pub mod gains;
-mod linalg;
+pub mod linalg;
 pub mod model;
 pub mod lcs;
 pub mod lcp;

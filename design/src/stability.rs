@@ -37,23 +37,18 @@
 
 use crate::error::DesignError;
 use crate::lmi::assembly::{Conic, Lmi, Vars};
-use impactobs_core::analysis::{self, ErrorDynamics};
+use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::{Gains, ObserverKind};
 use nalgebra::DMatrix;
 
-/// Most channels the test enumerates (2^k modes).
-pub const MAX_MODE_CHANNELS: usize = 10;
+pub use impactobs_core::analysis::{mode_channels, mode_maps, spectral_radius, MAX_MODE_CHANNELS, NEUTRAL_TOL};
 
 /// The common-Lyapunov LMI (dense in P) is tried up to this many states.
 pub const CQLF_MAX_STATES: usize = 20;
 
 /// Upper bound κ of P (with P ⪰ I) in the common-Lyapunov LMI.
 pub const LYAPUNOV_P_CAP: f64 = 1e6;
-
-/// A mode map with ρ ≤ 1 + this counts as not expanding (a neutral mode:
-/// both friction contacts sticking freeze an unmeasured position error).
-pub const NEUTRAL_TOL: f64 = 1e-9;
 
 /// A certified contraction factor must be below 1 − this.
 pub const CONTRACTION_MARGIN: f64 = 1e-9;
@@ -79,52 +74,6 @@ pub struct ModeStability {
     pub reason: Option<String>,
 }
 
-/// The active channels of mode `mask` as a list.
-pub fn mode_channels(mask: u32, channels: usize) -> Vec<usize> {
-    (0..channels).filter(|i| mask >> i & 1 == 1).collect()
-}
-
-/// A_α of the module docs for every mode, or why D̄ has a singular principal block.
-/// Active sets whose principal block of D̄ is singular are left out (returned second).
-pub fn mode_maps(err: &ErrorDynamics) -> Result<(Vec<(u32, DMatrix<f64>)>, Vec<u32>), String> {
-    let m = err.d_cl.nrows();
-    if m > MAX_MODE_CHANNELS {
-        return Err(format!("{} contact channels: 2^{} modes is too many for the mode-wise test (at most {})", m, m, MAX_MODE_CHANNELS));
-    }
-    let mut out = Vec::with_capacity(1 << m);
-    let mut skipped = Vec::new();
-    for mask in 0..(1u32 << m) {
-        let act = mode_channels(mask, m);
-        let mut a = err.a_cl.clone();
-        if !act.is_empty() {
-            let k = act.len();
-            let daa = DMatrix::from_fn(k, k, |i, j| err.d_cl[(act[i], act[j])]);
-            let ca = DMatrix::from_fn(k, err.c_cl.ncols(), |i, j| err.c_cl[(act[i], j)]);
-            let ba = DMatrix::from_fn(err.b_cl.nrows(), k, |i, j| err.b_cl[(i, act[j])]);
-            let sv = daa.singular_values();
-            if !(sv.min() > 1e-12 * sv.max()) {
-                // Dependent channels (a stop and a friction contact on the
-                // same direction): no piece of the solution map has this
-                // active set; the state update is that of a smaller one.
-                skipped.push(mask);
-                continue;
-            }
-            let sol = daa.lu().solve(&ca).ok_or("singular principal block of D̄")?;
-            a -= ba * sol;
-        }
-        out.push((mask, a));
-    }
-    if out.is_empty() {
-        return Err("no contact mode with a regular principal block of D̄".into());
-    }
-    Ok((out, skipped))
-}
-
-/// Spectral radius of a square matrix.
-pub fn spectral_radius(a: &DMatrix<f64>) -> f64 {
-    a.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
-}
-
 /// §6.5 state scaling T = diag(I, Δt I) applied to a map: T A T⁻¹.
 fn scaled(a: &DMatrix<f64>, dt: f64) -> DMatrix<f64> {
     let n = a.nrows() / 2;
@@ -140,36 +89,34 @@ pub fn contraction_factor(maps: &[DMatrix<f64>], p: &DMatrix<f64>) -> Option<f64
     let r = nalgebra::Cholesky::new(p.clone())?.l();
     let rt = r.transpose();
     let rt_inv = rt.clone().try_inverse()?;
-    Some(maps.iter().map(|a| (&rt * a * &rt_inv).singular_values().max()).fold(0.0, f64::max))
+    let mut worst = 0.0f64;
+    for a in maps {
+        worst = worst.max(impactobs_core::linalg::bounded_svd(&(&rt * a * &rt_inv), false, false).ok()?.singular_values.max());
+    }
+    Some(worst)
 }
 
-/// The mode-wise test of the module docs for `gains` on `lcs`.
+/// The mode-wise test of the module docs for `gains` on `lcs`
+/// (core's [`impactobs_core::analysis::mode_radii`]), and the common
+/// quadratic Lyapunov function where the modes allow one.
 pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Result<ModeStability, DesignError> {
-    let err = analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
-    let (maps, skipped) = mode_maps(&err).map_err(DesignError::Invalid)?;
-    let radii: Vec<(u32, f64)> = maps.iter().map(|(m, a)| (*m, spectral_radius(a))).collect();
-    let (worst_mode, max_rho) = radii.iter().copied().fold((0, 0.0), |acc, (m, r)| if r > acc.1 || r.is_nan() { (m, r) } else { acc });
+    let (radii, maps) = analysis::mode_radii(lcs, kind, gains).map_err(DesignError::Invalid)?;
+    let reason = radii.reason(lcs.channels());
     let mut out = ModeStability {
-        spectral_radius: radii,
-        max_spectral_radius: max_rho,
-        worst_mode,
-        modes_skipped: skipped,
+        stable: radii.stable(),
+        spectral_radius: radii.spectral_radius,
+        max_spectral_radius: radii.max_spectral_radius,
+        worst_mode: radii.worst_mode,
+        modes_skipped: radii.modes_skipped,
         common_lyapunov: false,
         contraction: None,
-        stable: false,
-        reason: None,
+        reason,
     };
-    let chan = |mask: u32| {
-        let act = mode_channels(mask, lcs.channels());
-        if act.is_empty() { "free flight".to_string() } else { format!("channels {:?} active", act) }
-    };
-    if !(max_rho <= 1.0 + NEUTRAL_TOL) {
-        out.reason = Some(format!("the error map of mode {} ({}) has spectral radius {:.6}: the estimate diverges while that mode lasts", worst_mode, chan(worst_mode), max_rho));
+    if !out.stable {
         return Ok(out);
     }
-    out.stable = true;
-    let scaled_maps: Vec<DMatrix<f64>> = maps.iter().map(|(_, a)| scaled(a, lcs.dt)).collect();
-    if max_rho < 1.0 && lcs.states() <= CQLF_MAX_STATES {
+    let scaled_maps: Vec<DMatrix<f64>> = maps.iter().map(|a| scaled(a, lcs.dt)).collect();
+    if out.max_spectral_radius < 1.0 && lcs.states() <= CQLF_MAX_STATES {
         if let Some(c) = common_lyapunov(&scaled_maps)?.and_then(|p| contraction_factor(&scaled_maps, &p)) {
             out.common_lyapunov = c < 1.0 - CONTRACTION_MARGIN;
             out.contraction = Some(c);

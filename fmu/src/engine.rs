@@ -150,9 +150,22 @@ impl ObserverEngine {
         let nonzero = |m: &[f64]| m.iter().any(|&x| x != 0.0);
         let any_gain = [&gains.l1, &gains.l2, &gains.l3, &gains.l4, &gains.l5, &gains.l6].into_iter().any(|m| nonzero(m.as_slice()));
         if kind.is_passivity_type() && any_gain && !nonzero(gains.p.as_slice()) {
-            // P = 0 marks gains without certificate (e.g. `impactobs fmu
-            // --objective kalman`): they run uncertified.
+            // P = 0 marks gains without certificate (e.g. Kalman gains):
+            // they run uncertified only if the contact-mode test
+            // (docs/divergence.md) passes for the current parameters.
             gains.p.resize_mut(0, 0, 0.0);
+            let lcs = DiscreteLcs::for_gains(&p.model, p.dt, &gains);
+            let (radii, _) = analysis::mode_radii(&lcs, kind, &gains)
+                .map_err(|e| format!("the {} observer's uncertified gains could not be checked (dt = {}): {}", kind, p.dt, e))?;
+            if let Some(why) = radii.reason(lcs.channels()) {
+                return Err(format!(
+                    "the {} observer's gains are not certified and fail the contact-mode stability test for the current parameters (dt = {}): {}; {}",
+                    kind,
+                    p.dt,
+                    why,
+                    certify_hint(kind, p, gains_file)
+                ));
+            }
         } else if kind.is_passivity_type() {
             // The LCS the observer runs on (with the friction channels when
             // the gains were designed on them), as core's passivity observer.
@@ -214,7 +227,11 @@ impl ObserverEngine {
     pub fn status_line(&self) -> String {
         match self.obs.certified() {
             Some(true) => format!("{} observer, dt = {} s: gains certified (P of (6.40) checked)", self.obs.kind(), self.obs.dt()),
-            Some(false) => format!("{} observer, dt = {} s: gains UNCERTIFIED (no certificate P; convergence not guaranteed)", self.obs.kind(), self.obs.dt()),
+            Some(false) => format!(
+                "{} observer, dt = {} s: gains UNCERTIFIED (no certificate P; they pass the contact-mode stability test, which is necessary, not sufficient, for convergence)",
+                self.obs.kind(),
+                self.obs.dt()
+            ),
             None => format!("{} observer, dt = {} s", self.obs.kind(), self.obs.dt()),
         }
     }

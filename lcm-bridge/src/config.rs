@@ -52,9 +52,12 @@ pub struct ObserverArgs {
 #[derive(clap::Args, Clone, Debug)]
 pub struct DesignArgs {
     /// feasibility, small-gains, kalman or robust, as in `impactobs design
-    /// --objective`. Kalman gains may be uncertified.
-    #[arg(long, value_name = "OBJECTIVE", default_value = "small-gains")]
-    pub objective: String,
+    /// --objective`. Kalman gains may be uncertified (they then passed the
+    /// contact-mode stability test). Default: kalman, and the certified
+    /// small-gains design where the Kalman gains are refused
+    /// (impactobs_design::defaults::default_design).
+    #[arg(long, value_name = "OBJECTIVE")]
+    pub objective: Option<String>,
     /// Output noise σ for --objective kalman/robust (unit of y).
     #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().sigma_y)]
     pub sigma_y: f64,
@@ -69,21 +72,39 @@ pub struct DesignArgs {
 impl Default for DesignArgs {
     fn default() -> Self {
         let n = NoiseLevels::default();
-        DesignArgs { objective: "small-gains".into(), sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
+        DesignArgs { objective: None, sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
     }
 }
 
 /// Designs passivity-type gains for `cfg` with the objective and noise of `a`.
 fn design_gains(a: &DesignArgs, model: &Model, cfg: &mut ObserverConfig) -> Result<(), String> {
-    let objective = Objective::from_name(&a.objective).ok_or_else(|| {
-        let names: Vec<&str> = Objective::ALL.iter().map(|o| o.name()).collect();
-        format!("--objective must be one of {}, not `{}`", names.join(", "), a.objective)
-    })?;
+    let objective = a
+        .objective
+        .as_deref()
+        .map(|name| {
+            Objective::from_name(name).ok_or_else(|| {
+                let names: Vec<&str> = Objective::ALL.iter().map(|o| o.name()).collect();
+                format!("--objective must be one of {}, not `{}`", names.join(", "), name)
+            })
+        })
+        .transpose()?;
     let noise = NoiseLevels { sigma_y: a.sigma_y, sigma_f: a.sigma_f, model_error: a.model_error };
     noise.validate()?;
-    let opts = DesignOptions { objective, noise, ..DesignOptions::default() };
     // With the model's friction contacts as LCS channels where that works.
-    let (d, _) = design::design_for_model(model, cfg.dt, cfg.kind, &opts).map_err(|e| e.to_string())?;
+    let d = match objective {
+        Some(objective) => {
+            let opts = DesignOptions { objective, noise, ..DesignOptions::default() };
+            design::design_for_model(model, cfg.dt, cfg.kind, &opts).map_err(|e| e.to_string())?.0
+        }
+        None => {
+            let (d, _, fallback) = design::defaults::default_design(model, cfg.dt, cfg.kind, &noise).map_err(|e| e.to_string())?;
+            if let Some(why) = fallback {
+                eprintln!("impactobs-lcm: {} at dt = {}: {}", cfg.kind, num(cfg.dt), why);
+            }
+            d
+        }
+    };
+    let objective = d.objective;
     match d.gains {
         Some(g) if d.feasible() => {
             cfg.gains = g;
@@ -327,7 +348,7 @@ mod tests {
         let model = dir.path().join("m.toml");
         std::fs::write(&model, impactobs_core::model::TWO_MASS_TOML).unwrap();
         let args = ObserverArgs {
-            design: DesignArgs { objective: "kalman".into(), ..DesignArgs::default() },
+            design: DesignArgs { objective: Some("kalman".into()), ..DesignArgs::default() },
             ..ObserverArgs::new(model, "passivity", 1e-3)
         };
         let (m, c) = args.build().unwrap();
@@ -335,7 +356,7 @@ mod tests {
         let k = impactobs_core::kalman::kalman_gains(&lcs, ObserverKind::Passivity, &NoiseLevels::default(), c.gains.mu).unwrap();
         assert_eq!(c.gains.l1, k.gains.l1);
         assert!(c.gains.p.is_empty());
-        let bad = ObserverArgs { design: DesignArgs { objective: "best".into(), ..DesignArgs::default() }, ..args };
+        let bad = ObserverArgs { design: DesignArgs { objective: Some("best".into()), ..DesignArgs::default() }, ..args };
         assert!(bad.build().unwrap_err().contains("--objective"));
         let p = write(dir.path(), r#"{"observer": "passivity", "dt": 0.001, "feasible": true, "certified": false,
             "gains": {"L1": [[1, 2], [3, 4], [5, 6], [7, 8]], "L2": [[0.5, -0.5]], "P": null}, "mu": 1e-5}"#);

@@ -29,3 +29,25 @@ def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
     assert any("gains UNCERTIFIED" in m for _, _, m in obs.log.messages), obs.log.messages
     truth, (est,) = closed_loop(plant, [obs], 3.0, dt, 1, two_mass_force)
     assert_converges_exactly(truth, est, dt, 2, instant_reference(obs, "passivity", dt, two_mass_force))
+
+
+def test_uncertified_gains_that_fail_the_contact_mode_test_are_refused(make_fmu, default_fmus):
+    """Gains without P run only if the contact-mode stability test
+    (docs/divergence.md) passes for the FMU's current parameters: a position
+    gain of 1e3 per step makes the free-flight error map expand
+    (ρ ≈ 1e3), so initialisation is refused, naming the test and the mode."""
+    obs = make_fmu(default_fmus["observer"], logging_on=True)
+    obs.slave.setupExperiment(startTime=0.0)
+    p_names = [n for n in obs.vars if n.startswith("passivity.P[")]
+    l11 = float(obs.vars["passivity.L1[1,1]"].start)
+    obs.set({"observer": OBSERVERS["passivity"], **{n: 0.0 for n in p_names}, "passivity.L1[1,1]": 1e3})
+    obs.slave.enterInitializationMode()
+    assert obs.status(obs.slave.exitInitializationMode) == 3
+    (msg,) = [m for s, c, m in obs.log.errors()]
+    assert "contact-mode stability test" in msg and "spectral radius" in msg and "free flight" in msg, msg
+    # The embedded gains without their P pass and run, labelled uncertified.
+    obs.log.clear()
+    obs.set({"passivity.L1[1,1]": l11})
+    obs.slave.exitInitializationMode()
+    assert any("UNCERTIFIED" in m and "contact-mode" in m for _, _, m in obs.log.messages), obs.log.messages
+    obs.slave.doStep(0.0, 1e-3)
