@@ -101,10 +101,15 @@ fn observer_runs(model: &Model, gains: &GainsFile, kind: ObserverKind) -> Result
         }
     }
     let p = Parameters::new(model, gains)?;
+    let mut g = p.gains[kind as usize].clone();
+    if kind.is_passivity_type() && !gains.entry(kind).is_some_and(|e| e.certified) {
+        // Gains without P run uncertified (as the FMU engine takes them).
+        g.p.resize_mut(0, 0, 0.0);
+    }
     let cfg = ObserverConfig {
         kind,
         dt: p.dt,
-        gains: p.gains[kind as usize].clone(),
+        gains: g,
         q0_hat: p.q0_hat.clone(),
         u0_hat: p.u0_hat.clone(),
         contact_threshold: p.contact_threshold,

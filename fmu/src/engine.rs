@@ -122,6 +122,11 @@ fn certify_hint(kind: ObserverKind, p: &Parameters, gains_file: &GainsFile) -> S
         .collect();
     let bundled = match gains_file.entry(kind) {
         Some(e) if e.certified => format!("the gains embedded in this FMU were certified for dt = {} and the model in resources/model.toml; ", gains_file.dt),
+        Some(e) if e.L1.is_some() => format!(
+            "the {} gains embedded in this FMU are uncertified ({}); ",
+            e.objective.as_deref().unwrap_or("embedded"),
+            e.note.as_deref().unwrap_or("no certificate P")
+        ),
         Some(e) => format!(
             "this FMU was built without {} gains ({}); ",
             kind,

@@ -57,14 +57,17 @@ def two_mass_fmus(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def friction_fmus(tmp_path_factory):
-    """§6.5 two-mass example with a Coulomb contact on mass 1 (y = q)."""
-    return bundle(tmp_path_factory.mktemp("fmu_friction"), REPO / "core/models/two-mass-friction.toml")
+    """§6.5 two-mass example with a Coulomb contact on mass 1 (y = q); the
+    seed's small-gains objective named, so the gains are certified ones
+    (the default is Kalman gains, test_kalman_gains.py)."""
+    return bundle(tmp_path_factory.mktemp("fmu_friction"), REPO / "core/models/two-mass-friction.toml", ["--objective", "small-gains"])
 
 
 @pytest.fixture(scope="session")
 def case2_fmus(tmp_path_factory):
-    """§6.5 two-mass example, case II (y = q1 only)."""
-    return bundle(tmp_path_factory.mktemp("fmu_case2"), REPO / "core/models/two-mass-case2.toml")
+    """§6.5 two-mass example, case II (y = q1 only), with the seed's
+    small-gains objective named (§6.5: the basic LMI is infeasible there)."""
+    return bundle(tmp_path_factory.mktemp("fmu_case2"), REPO / "core/models/two-mass-case2.toml", ["--objective", "small-gains"])
 
 
 @pytest.fixture

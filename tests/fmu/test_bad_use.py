@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from conftest import bundle
 from fmuharness import OBSERVERS
 
 ERROR = 3
@@ -139,7 +140,7 @@ def test_stop_time_is_enforced(make_fmu, default_fmus):
     refused(p, p.slave.doStep, 2e-4, 1e-4, says="stopTime")
 
 
-def test_invalid_parameters(make_fmu, default_fmus):
+def test_invalid_parameters(make_fmu, default_fmus, tmp_path):
     p = make_fmu(default_fmus["plant"])
     p.slave.setupExperiment(startTime=0.0)
     refused(p, p.slave.setReal, [p.vr("constraint[1].restitution")], [1.5], says="outside [0, 1]")
@@ -160,7 +161,11 @@ def test_invalid_parameters(make_fmu, default_fmus):
     assert p.get("system.mass[1,2]") == 0.3
     p.slave.doStep(0.0, 5e-5)
 
-    o = make_fmu(default_fmus["observer"])
+    # Certified gains (the seed's small-gains objective, named; the default
+    # Kalman gains carry no P and are re-checked by the contact-mode test,
+    # test_kalman_gains.py).
+    certified = bundle(tmp_path, None, ["--objective", "small-gains"])
+    o = make_fmu(certified["observer"])
     o.slave.setupExperiment(startTime=0.0)
     refused(o, o.slave.setReal, [o.vr("dt")], [-1e-3], says="must be positive")
     refused(o, o.slave.setInteger, [o.vr("observer")], [max(OBSERVERS.values()) + 1], says="observer must be one of")

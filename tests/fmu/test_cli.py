@@ -46,7 +46,8 @@ def test_refuses_a_default_observer_that_cannot_initialise(tmp_path):
     from fmuharness import REPO
 
     out = tmp_path / "o"
-    r = run("--model", str(REPO / "core/models/two-mass-case2.toml"), "--observer", "passivity", "--out", str(out))
+    # The seed's objective by name: its LMI is infeasible in case II (§6.5).
+    r = run("--model", str(REPO / "core/models/two-mass-case2.toml"), "--observer", "passivity", "--objective", "small-gains", "--out", str(out))
     assert r.returncode != 0
     msg = r.stderr
     assert "the passivity observer cannot run on model" in msg and "infeasible" in msg, msg
@@ -54,6 +55,11 @@ def test_refuses_a_default_observer_that_cannot_initialise(tmp_path):
     assert "--observer" in msg
     assert not (out / "impactobs_observer.fmu").exists()
     # A kind that runs is accepted.
-    r = run("--model", str(REPO / "core/models/two-mass-case2.toml"), "--observer", "deadbeat", "--out", str(out))
+    r = run("--model", str(REPO / "core/models/two-mass-case2.toml"), "--observer", "deadbeat", "--objective", "small-gains", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert "default observer: deadbeat" in r.stdout
+    # With the default design (Kalman gains that pass the contact-mode test)
+    # the basic observer runs in case II, labelled uncertified.
+    r = run("--model", str(REPO / "core/models/two-mass-case2.toml"), "--observer", "passivity", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "passivity: UNCERTIFIED kalman gains embedded" in r.stdout and "default observer: passivity" in r.stdout, r.stdout

@@ -83,7 +83,8 @@ def test_discrete_observers_converge_exactly_on_the_two_mass_example(make_fmu, t
     so the error dynamics (6.35)/(6.44) or the deadbeat window are exact."""
     x0 = {"q0[1]": 0.01, "q0[2]": 0.0, "u0[1]": 0.0, "u0[2]": 0.0}
     err, qmax, umax = run(make_fmu, two_mass_fmus, kind, 3.0, 1e-3, 1, two_mass_force, x0)
-    assert err[0, 1] > 0.1 * qmax
+    # Still off after the first step (Kalman gains pull q hard towards y = q).
+    assert err[0, 1] > 0.05 * qmax
     eq, eu, eq_max, eu_max = window(err, 2.5, 3.0)
     assert eq_max < rel * qmax, (eq_max, qmax)
     assert eu_max < rel * umax, (eu_max, umax)

@@ -34,8 +34,7 @@ def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
 def test_uncertified_gains_that_fail_the_contact_mode_test_are_refused(make_fmu, default_fmus):
     """Gains without P run only if the contact-mode stability test
     (docs/divergence.md) passes for the FMU's current parameters: a position
-    gain of 1e3 per step makes the free-flight error map expand
-    (ρ ≈ 1e3), so initialisation is refused, naming the test and the mode."""
+    gain of 1e3 per step makes the error maps expand (ρ ≈ 1e3), so initialisation is refused, naming the test and the mode."""
     obs = make_fmu(default_fmus["observer"], logging_on=True)
     obs.slave.setupExperiment(startTime=0.0)
     p_names = [n for n in obs.vars if n.startswith("passivity.P[")]
@@ -44,7 +43,7 @@ def test_uncertified_gains_that_fail_the_contact_mode_test_are_refused(make_fmu,
     obs.slave.enterInitializationMode()
     assert obs.status(obs.slave.exitInitializationMode) == 3
     (msg,) = [m for s, c, m in obs.log.errors()]
-    assert "contact-mode stability test" in msg and "spectral radius" in msg and "free flight" in msg, msg
+    assert "contact-mode stability test" in msg and "spectral radius 999" in msg and "uncertified" in msg, msg
     # The embedded gains without their P pass and run, labelled uncertified.
     obs.log.clear()
     obs.set({"passivity.L1[1,1]": l11})
