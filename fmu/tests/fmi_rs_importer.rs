@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{chapter7_force, fmus, THREE_DOF};
+use common::{chapter7_force, fmus, fmus_with, THREE_DOF};
 use fmi_rs::fmi2::builder::FMU2Builder;
 use fmi_rs::fmi2::types::{fmi2False, fmi2Status, fmi2True};
 use fmi_rs::fmi2::{FMU2, CS};
@@ -168,13 +168,18 @@ fn observer_fmu_equals_the_core_observer_for_every_kind() {
     let mut ran = Vec::new();
     for kind in ObserverKind::ALL {
         // The reference: the core observer with the core's own defaults; the
-        // passivity types get gains designed afresh in-process, as
-        // `impactobs design` designs them (the oscillator's friction contact
-        // as an LCS channel where that LMI is feasible).
+        // passivity types get gains designed afresh in-process by the
+        // default design the bundler uses (Kalman gains, or small-gains where
+        // refused; the oscillator's friction contact as an LCS channel
+        // where that works), without P when uncertified as the FMU runs them.
         let mut cfg = ObserverConfig::new(&model, kind, dt);
         if kind.is_passivity_type() {
-            let (d, _) = impactobs_design::design_for_model(&model, dt, kind, &Default::default()).unwrap();
-            cfg.gains = d.gains.expect("feasible for the oscillator at 1 ms");
+            let (d, _, _) = impactobs_design::defaults::default_design(&model, dt, kind, &Default::default()).unwrap();
+            let certified = d.certified();
+            cfg.gains = d.gains.expect("gains for the oscillator at 1 ms");
+            if !certified {
+                cfg.gains.p.resize_mut(0, 0, 0.0);
+            }
         }
         let Ok(mut reference) = observer::build(&model, &cfg) else {
             // Not applicable to this model (deadbeat): the FMU must refuse too.
@@ -211,7 +216,8 @@ fn observer_fmu_equals_the_core_observer_for_every_kind() {
 #[test]
 fn case_ii_closed_loop_through_fmi_rs() {
     let model = Model::from_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../core/models/two-mass-case2.toml")).unwrap();
-    let b = fmus(&model, "case2");
+    // The seed's §6.5 objective by name (the default is Kalman gains).
+    let b = fmus_with(&model, "case2", &impactobs_design::defaults::Objectives::Named(Default::default()));
     let (obs_path, plant_path) = (&b.observer, &b.plant);
     let gains = GainsFile::from_json(&unzip_text(obs_path, "resources/gains.json")).unwrap();
     assert!(!gains.entry(ObserverKind::Passivity).unwrap().certified, "§6.5: basic LMI infeasible in case II");

@@ -3,7 +3,6 @@
 
 use impactobs_core::Model;
 use impactobs_model_description::bundle::bundle;
-use impactobs_design::defaults::default_gains;
 use std::path::PathBuf;
 
 /// libimpactobs_fmu.so of this build (cargo puts it in deps/ next to the
@@ -41,7 +40,13 @@ impl Drop for Bundle {
 
 /// Both FMUs for `model` with default gains at dt = 1 ms.
 pub fn fmus(model: &Model, name: &str) -> Bundle {
-    let gains = default_gains(model, 1e-3, None);
+    fmus_with(model, name, &impactobs_design::defaults::Objectives::Default(Default::default()))
+}
+
+/// Both FMUs for `model` with passivity-type gains designed by `opts` at dt = 1 ms.
+#[allow(dead_code)]
+pub fn fmus_with(model: &Model, name: &str, opts: &impactobs_design::defaults::Objectives) -> Bundle {
+    let gains = impactobs_design::defaults::default_gains_with(model, 1e-3, None, opts);
     let dir = temp_dir(name);
     let (observer, plant) = bundle(model, &gains, &so_path(), &dir).expect("bundle");
     Bundle { dir, observer, plant }
