@@ -34,8 +34,6 @@ use impactobs_core::analysis::{self, PMatrixTest};
 use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective, Outcome};
 use impactobs_core::observer::ObserverKind;
 use impactobs_core::{DiscreteLcs, Model};
-use nalgebra::DMatrix;
-use serde_json::{json, Value};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -98,10 +96,6 @@ impl DesignFlags {
     }
 }
 
-fn rows(m: &DMatrix<f64>) -> Value {
-    Value::Array((0..m.nrows()).map(|i| json!(m.row(i).iter().copied().collect::<Vec<f64>>())).collect())
-}
-
 pub fn run(args: Args) -> Result<(), String> {
     let kind = ObserverKind::from_name(&args.observer)
         .filter(|k| k.is_passivity_type())
@@ -153,60 +147,15 @@ pub fn run(args: Args) -> Result<(), String> {
     let feasible = d.outcome == Outcome::Feasible;
     let certified = d.certified();
     if args.json {
-        let gains = match (&d.gains, feasible) {
-            (Some(g), true) => {
-                let mut m = serde_json::Map::new();
-                m.insert("L1".into(), rows(&g.l1));
-                m.insert("L2".into(), rows(&g.l2));
-                if kind == ObserverKind::ExtendedPassivity {
-                    m.insert("L3".into(), rows(&g.l3));
-                    m.insert("L4".into(), rows(&g.l4));
-                    m.insert("L5".into(), rows(&g.l5));
-                    m.insert("L6".into(), rows(&g.l6));
-                }
-                m.insert("P".into(), if certified { rows(&g.p) } else { Value::Null });
-                Value::Object(m)
-            }
-            _ => Value::Null,
+        let from = args.tune_from.as_ref().map(|p| p.display().to_string());
+        let report = design::report::DesignReport {
+            design: &d,
+            opts: &opts,
+            lcs: &lcs,
+            observability: obs.as_ref(),
+            tuning: tuning.as_ref().zip(from.as_deref()).map(|(tuned, from)| design::report::TuningSource { from, tuned }),
         };
-        let mut certificate = json!({
-            "holds": certified,
-            "margin_t": if d.margin_t.is_finite() { json!(d.margin_t) } else { Value::Null },
-            "max_eig": d.certificate.as_ref().filter(|c| c.max_eig.is_finite()).map(|c| c.max_eig),
-            "p_min_eig": d.certificate.as_ref().filter(|c| c.p_min_eig.is_finite()).map(|c| c.p_min_eig),
-            "lcp_p_matrix": d.certificate.as_ref().map(|c| c.lcp_p_matrix),
-            "reason": if certified { None } else { d.note.clone().or_else(|| d.certificate.as_ref().and_then(|c| c.reason.clone())) },
-        });
-        if let Some(gamma) = d.gamma {
-            certificate["gamma"] = json!(gamma);
-        }
-        let doc = json!({
-            "observer": kind.name(),
-            "dt": args.dt,
-            "objective": opts.objective.name(),
-            "feasible": feasible,
-            "certified": certified,
-            "certificate": certificate,
-            "noise": {"sigma_y": opts.noise.sigma_y, "sigma_f": opts.noise.sigma_f, "model_error": opts.noise.model_error},
-            "observability": obs.as_ref().map(|obs| json!({
-                "rank": obs.rank,
-                "states": obs.states,
-                "p_matrix": obs.p_matrix == PMatrixTest::Yes,
-            })),
-            "gains": gains,
-            "stability": stability_json(&d),
-            "tuning": tuning.as_ref().map(|t| json!({
-                "from": args.tune_from.as_ref().map(|p| p.display().to_string()),
-                "method": "maximum likelihood of the innovations",
-                "samples": t.samples,
-                "model_error": t.noise.model_error,
-                "nis": t.nis,
-                "nll_per_sample": t.nll,
-                "candidates": t.candidates.len(),
-            })),
-            "mu": d.gains.as_ref().map(|g| g.mu).unwrap_or(opts.mu),
-            "friction_channels": lcs.friction(),
-        });
+        let doc = report.to_json();
         return emit(&format!("{}\n", doc));
     }
     let mut out = String::new();
@@ -267,10 +216,7 @@ pub fn run(args: Args) -> Result<(), String> {
     out += &format!("gains: {}\n", if certified { "certified" } else if feasible { "uncertified" } else { "none" });
     if let (Some(g), true) = (&d.gains, feasible) {
         out += &format!("mu = {:e}, largest gain entry {:.4e} (scaled system of §6.5: {:.4e})\n", g.mu, design::max_gain_entry(g), d.scaled_gains.as_ref().map(design::max_gain_entry).unwrap_or(f64::NAN));
-        let mut named = vec![("L1", &g.l1), ("L2", &g.l2)];
-        if kind == ObserverKind::ExtendedPassivity {
-            named.extend([("L3", &g.l3), ("L4", &g.l4), ("L5", &g.l5), ("L6", &g.l6)]);
-        }
+        let mut named: Vec<_> = design::report::named_gains(kind, g).collect();
         if certified {
             named.push(("P", &g.p));
         }
@@ -284,26 +230,6 @@ pub fn run(args: Args) -> Result<(), String> {
         }
     }
     emit(&out)
-}
-
-/// How the gains are known not to diverge: the (6.40) certificate, the
-/// mode-wise test of `design::stability`, or neither (refused or none).
-fn stability_json(d: &design::Design) -> Value {
-    if d.certified() {
-        return json!({"test": "certificate (6.40)", "stable": true});
-    }
-    match &d.stability {
-        Some(st) => json!({
-            "test": "mode-wise spectral radius of the error maps (docs/divergence.md)",
-            "stable": st.stable,
-            "max_spectral_radius": st.max_spectral_radius,
-            "worst_mode_active_channels": design::stability::mode_channels(st.worst_mode, 32),
-            "modes": st.spectral_radius.iter().map(|(m, r)| json!({"active": design::stability::mode_channels(*m, 32), "spectral_radius": r})).collect::<Vec<_>>(),
-            "common_lyapunov": st.common_lyapunov,
-            "reason": st.reason,
-        }),
-        None => Value::Null,
-    }
 }
 
 /// A recorded run for `--tune-from` (see `Args::tune_from`).
@@ -356,24 +282,8 @@ fn read_run(path: &std::path::Path, model: &Model) -> Result<design::tune::RunDa
     Ok(data)
 }
 
-/// Largest window size (outputs or constraints) × states for which the
-/// deadbeat-window observability analysis (6.16)–(6.24) runs: its
-/// matrices are (p·2n) × (m·2n) and larger, and the P-matrix test of an
-/// (m·2n)-square matrix; beyond this they take GBs and minutes (a 200-DOF
-/// model with 200 constraints: 80000-square).
-const OBSERVABILITY_WINDOW_MAX: usize = 2000;
-
 fn observability_if_small(lcs: &DiscreteLcs) -> Option<analysis::Observability> {
-    let w = lcs.g.nrows().max(lcs.b.ncols()) * lcs.states();
-    if w > OBSERVABILITY_WINDOW_MAX {
-        eprintln!(
-            "impactobs design: observability analysis skipped: its window matrices would have {} rows (limit {}); \
-             \"observability\" is null",
-            w, OBSERVABILITY_WINDOW_MAX
-        );
-        return None;
-    }
-    analysis::observability(lcs).map_err(|e| eprintln!("impactobs design: observability analysis failed: {}; \"observability\" is null", e)).ok()
+    design::report::observability_if_small(lcs).map_err(|note| eprintln!("impactobs design: {}", note)).ok()
 }
 
 /// Progress on stderr once the design has run for an interval (a second;

@@ -12,7 +12,8 @@
 //! `lmi::assembly` the sparse triplets, `lmi::scaled` the scaling of
 //! §6.5, `lmi::groups` the exact split), `fixed` (the certificate of given
 //! gains, the Kalman objective), `robust` (the ℓ2-gain objective),
-//! `limits` (what is refused up front), `error`. [`design`] dispatches on
+//! `limits` (what is refused up front), `error`, `report` (the JSON
+//! report of `impactobs design --json` and the Python `Design`). [`design`] dispatches on
 //! the objective.
 
 #![deny(missing_docs)]
@@ -23,6 +24,7 @@ mod error;
 mod fixed;
 mod limits;
 mod lmi;
+pub mod report;
 mod robust;
 pub mod stability;
 pub mod tune;

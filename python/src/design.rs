@@ -7,28 +7,15 @@
 
 use crate::arrays::{matrix, to_matrix};
 use crate::model::PyModel;
-use impactobs_core::analysis::{self, PMatrixTest};
 use impactobs_core::observer::{Gains, ObserverKind};
 use impactobs_core::{DiscreteLcs, Model};
-use impactobs_design::{self as synthesis, DesignOptions, NoiseLevels, Objective, Outcome};
+use impactobs_design::report::{gain_names, named_gains};
+use impactobs_design::{self as synthesis, DesignOptions, NoiseLevels, Objective};
 use nalgebra::DMatrix;
 use pyo3::exceptions::{PyKeyError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
-use serde_json::{json, Value};
-
-/// Largest deadbeat window (rows × states) analysed for the report, as
-/// the CLI: beyond it the matrices take GBs ("observability" is None).
-const OBSERVABILITY_WINDOW_MAX: usize = 2000;
-
-/// The gain names of a kind's report, in order.
-fn gain_names(kind: ObserverKind) -> &'static [&'static str] {
-    if kind == ObserverKind::ExtendedPassivity {
-        &["L1", "L2", "L3", "L4", "L5", "L6"]
-    } else {
-        &["L1", "L2"]
-    }
-}
+use serde_json::Value;
 
 fn gain_field<'a>(g: &'a mut Gains, name: &str) -> &'a mut DMatrix<f64> {
     match name {
@@ -40,10 +27,6 @@ fn gain_field<'a>(g: &'a mut Gains, name: &str) -> &'a mut DMatrix<f64> {
         "L6" => &mut g.l6,
         _ => &mut g.p,
     }
-}
-
-fn rows(m: &DMatrix<f64>) -> Value {
-    Value::Array((0..m.nrows()).map(|i| json!(m.row(i).iter().copied().collect::<Vec<f64>>())).collect())
 }
 
 /// A gain design: `report` is what `impactobs design --json` prints
@@ -114,9 +97,8 @@ impl PyDesign {
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         if let Some(g) = &self.gains {
-            let mut g = g.clone();
-            for &n in gain_names(self.kind) {
-                d.set_item(n, matrix(py, gain_field(&mut g, n)))?;
+            for (n, m) in named_gains(self.kind, g) {
+                d.set_item(n, matrix(py, m))?;
             }
         }
         Ok(d)
@@ -204,75 +186,11 @@ pub fn design(
     PyDesign::from_report_dict(json.cast::<PyDict>()?)
 }
 
-/// The design and its report, keyed as `impactobs design --json`.
+/// The design and its report, the one `impactobs design --json` prints
+/// (without the notes it writes to stderr).
 fn report(model: &Model, kind: ObserverKind, dt: f64, opts: &DesignOptions) -> Result<Value, String> {
     let (d, lcs) = synthesis::design_for_model(model, dt, kind, opts).map_err(|e| e.to_string())?;
-    let plain = DiscreteLcs::new(model, dt);
-    let window = plain.g.nrows().max(plain.b.ncols()) * plain.states();
-    let obs = (window <= OBSERVABILITY_WINDOW_MAX).then(|| analysis::observability(&plain).ok()).flatten();
-    let feasible = d.outcome == Outcome::Feasible;
-    let certified = d.certified();
-    let gains = match (&d.gains, feasible) {
-        (Some(g), true) => {
-            let mut g = g.clone();
-            let mut m = serde_json::Map::new();
-            for &n in gain_names(kind) {
-                m.insert(n.into(), rows(gain_field(&mut g, n)));
-            }
-            m.insert("P".into(), if certified { rows(&g.p) } else { Value::Null });
-            Value::Object(m)
-        }
-        _ => Value::Null,
-    };
-    let mut certificate = json!({
-        "holds": certified,
-        "margin_t": if d.margin_t.is_finite() { json!(d.margin_t) } else { Value::Null },
-        "max_eig": d.certificate.as_ref().filter(|c| c.max_eig.is_finite()).map(|c| c.max_eig),
-        "p_min_eig": d.certificate.as_ref().filter(|c| c.p_min_eig.is_finite()).map(|c| c.p_min_eig),
-        "lcp_p_matrix": d.certificate.as_ref().map(|c| c.lcp_p_matrix),
-        "reason": if certified { None } else { d.note.clone().or_else(|| d.certificate.as_ref().and_then(|c| c.reason.clone())) },
-    });
-    if let Some(gamma) = d.gamma {
-        certificate["gamma"] = json!(gamma);
-    }
-    Ok(json!({
-        "observer": kind.name(),
-        "dt": dt,
-        "objective": opts.objective.name(),
-        "feasible": feasible,
-        "certified": certified,
-        "certificate": certificate,
-        "noise": {"sigma_y": opts.noise.sigma_y, "sigma_f": opts.noise.sigma_f, "model_error": opts.noise.model_error},
-        "observability": obs.as_ref().map(|obs| json!({
-            "rank": obs.rank,
-            "states": obs.states,
-            "p_matrix": obs.p_matrix == PMatrixTest::Yes,
-        })),
-        "gains": gains,
-        "mu": d.gains.as_ref().map(|g| g.mu).unwrap_or(opts.mu),
-        "friction_channels": lcs.friction(),
-        "stability": stability_json(&d),
-        // Levels tuned from a recorded run (`design --tune-from`): not offered here.
-        "tuning": serde_json::Value::Null,
-    }))
-}
-
-/// As `impactobs design --json` says it: the (6.40) certificate, the
-/// mode-wise test of `impactobs_design::stability`, or neither.
-fn stability_json(d: &impactobs_design::Design) -> serde_json::Value {
-    if d.certified() {
-        return json!({"test": "certificate (6.40)", "stable": true});
-    }
-    match &d.stability {
-        Some(st) => json!({
-            "test": "mode-wise spectral radius of the error maps (docs/divergence.md)",
-            "stable": st.stable,
-            "max_spectral_radius": st.max_spectral_radius,
-            "worst_mode_active_channels": impactobs_design::stability::mode_channels(st.worst_mode, 32),
-            "modes": st.spectral_radius.iter().map(|(m, r)| json!({"active": impactobs_design::stability::mode_channels(*m, 32), "spectral_radius": r})).collect::<Vec<_>>(),
-            "common_lyapunov": st.common_lyapunov,
-            "reason": st.reason,
-        }),
-        None => serde_json::Value::Null,
-    }
+    let obs = synthesis::report::observability_if_small(&DiscreteLcs::new(model, dt)).ok();
+    // Levels tuned from a recorded run (`design --tune-from`) are not offered here.
+    Ok(synthesis::report::DesignReport { design: &d, opts, lcs: &lcs, observability: obs.as_ref(), tuning: None }.to_json())
 }
