@@ -17,9 +17,8 @@
 //! rows × columns written <= [`MAX_VALUES`].
 
 use impactobs_core::excitation::Chapter7Excitation;
-use impactobs_core::moreau::Moreau;
-use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::model::num;
+use impactobs_core::stepper::{self, StepFailure, Stepper};
 use impactobs_core::Model;
 use crate::csv_pipeline::{default_formatters, CsvPipeline, CHUNK_ROWS};
 use crate::output::{self, Staged};
@@ -33,10 +32,6 @@ pub const MAX_STEPS: u64 = 10_000_000_000;
 /// Largest number of values written (rows × columns): 8 GB as .npy,
 /// up to about 25 GB as CSV.
 pub const MAX_VALUES: u64 = 1_000_000_000;
-/// A state entry beyond this magnitude ends the run as diverged: no
-/// mechanical quantity in SI units gets there, and squares of it (energies,
-/// norms) would overflow.
-pub const STATE_LIMIT: f64 = 1e100;
 /// Output buffer: flushed in chunks of this size.
 const CHUNK: usize = 1 << 20;
 
@@ -46,6 +41,16 @@ pub enum Scheme {
     PaoliSchatzman,
     /// Moreau's midpoint scheme (3.59–3.62); forces at t_k + H/2.
     Moreau,
+}
+
+impl Scheme {
+    /// The core's scheme (the flag's values and help are the CLI's).
+    fn core(self) -> stepper::Scheme {
+        match self {
+            Scheme::PaoliSchatzman => stepper::Scheme::PaoliSchatzman,
+            Scheme::Moreau => stepper::Scheme::Moreau,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -107,46 +112,6 @@ fn parse_list(flag: &str, s: &str, expected: usize, what: &str) -> Result<Vec<f6
         return Err(format!("{} needs {} comma-separated numbers ({}), got {}", flag, expected, what, parts.len()));
     }
     parts.iter().map(|p| parse_f64(flag, p)).collect()
-}
-
-/// Both schemes behind the few calls the command needs.
-enum Stepper {
-    Ps(PaoliSchatzman),
-    Mo(Moreau),
-}
-
-impl Stepper {
-    fn step(&mut self, f: &[f64]) -> Result<(), String> {
-        match self {
-            Stepper::Ps(s) => s.step(f),
-            Stepper::Mo(s) => s.step(f),
-        }
-        .map_err(|e| e.to_string())
-    }
-    fn q(&self) -> &[f64] {
-        match self {
-            Stepper::Ps(s) => s.q(),
-            Stepper::Mo(s) => s.q(),
-        }
-    }
-    fn u(&self) -> &[f64] {
-        match self {
-            Stepper::Ps(s) => s.u(),
-            Stepper::Mo(s) => s.u(),
-        }
-    }
-    fn gaps(&self) -> &[f64] {
-        match self {
-            Stepper::Ps(s) => s.gaps(),
-            Stepper::Mo(s) => s.gaps(),
-        }
-    }
-    fn percussion(&self) -> &[f64] {
-        match self {
-            Stepper::Ps(s) => s.percussion(),
-            Stepper::Mo(s) => s.percussion(),
-        }
-    }
 }
 
 pub fn run(a: Args) -> Result<(), String> {
@@ -220,18 +185,9 @@ pub fn run(a: Args) -> Result<(), String> {
     };
     let chapter7 = a.excitation.map(|Excitation::Chapter7| Chapter7Excitation::default());
 
-    let (mut stepper, t_shift) = match a.scheme {
-        Scheme::PaoliSchatzman => {
-            let mut st = PaoliSchatzman::new(&model, dt).map_err(|e| e.to_string())?;
-            st.set_state(&x0[..n], &x0[n..]).map_err(|e| e.to_string())?;
-            (Stepper::Ps(st), 0.0)
-        }
-        Scheme::Moreau => {
-            let mut st = Moreau::new(&model, dt).map_err(|e| e.to_string())?;
-            st.set_state(&x0[..n], &x0[n..]).map_err(|e| e.to_string())?;
-            (Stepper::Mo(st), 0.5 * dt)
-        }
-    };
+    let mut stepper = Stepper::new(&model, a.scheme.core(), dt).map_err(|e| e.to_string())?;
+    stepper.set_state(&x0[..n], &x0[n..]).map_err(|e| e.to_string())?;
+    let t_shift = a.scheme.core().input_offset(dt);
 
     let mut header = String::from("t");
     for (prefix, count) in [("q", n), ("u", n), ("g", m), ("p", m)] {
@@ -277,18 +233,10 @@ pub fn run(a: Args) -> Result<(), String> {
             if let Some(ex) = &chapter7 {
                 f[0] += ex.force(t);
             }
-            stepper.step(&f).map_err(|e| format!("step {} (t = {} s): {}", k, num((k - 1) as f64 * dt), e))?;
-            if let Some(x) = stepper.q().iter().chain(stepper.u()).find(|x| x.is_nan() || x.abs() > STATE_LIMIT) {
-                return Err(format!(
-                    "the simulation diverged at step {} (t = {} s): a state entry reached {} (limit ±{}); \
-                     try a smaller --dt; {} was not written",
-                    k,
-                    num(k as f64 * dt),
-                    num(*x),
-                    num(STATE_LIMIT),
-                    a.out.display()
-                ));
-            }
+            stepper.advance(&f).map_err(|e| match e {
+                StepFailure::Diverged { .. } => format!("{}; try a smaller --dt; {} was not written", e, a.out.display()),
+                StepFailure::Step { .. } => e.to_string(),
+            })?;
         }
         if k % every == 0 {
             row[0] = k as f64 * dt;
@@ -493,16 +441,9 @@ fn stability_warning(model: &Model, scheme: Scheme, dt: f64) -> Result<Option<St
     for c in 0..2 * n {
         let mut x0 = vec![0.0; 2 * n];
         x0[c] = 1.0;
-        let mut st = match scheme {
-            Scheme::PaoliSchatzman => Stepper::Ps(PaoliSchatzman::new(&free, dt).map_err(|e| e.to_string())?),
-            Scheme::Moreau => Stepper::Mo(Moreau::new(&free, dt).map_err(|e| e.to_string())?),
-        };
-        match &mut st {
-            Stepper::Ps(s) => s.set_state(&x0[..n], &x0[n..]),
-            Stepper::Mo(s) => s.set_state(&x0[..n], &x0[n..]),
-        }
-        .map_err(|e| e.to_string())?;
-        st.step(&zeros)?;
+        let mut st = Stepper::new(&free, scheme.core(), dt).map_err(|e| e.to_string())?;
+        st.set_state(&x0[..n], &x0[n..]).map_err(|e| e.to_string())?;
+        st.step(&zeros).map_err(|e| e.to_string())?;
         for (r, &x) in st.q().iter().chain(st.u()).enumerate() {
             phi[(r, c)] = x;
         }

@@ -15,6 +15,7 @@ pub mod contact;
 pub mod excitation;
 pub mod paoli_schatzman;
 pub mod moreau;
+pub mod stepper;
 pub mod transforms;
 pub mod observer;
 pub mod analysis;

@@ -7,39 +7,13 @@
 use crate::arrays::{f64_1d, f64_2d, to_1d, to_2d};
 use crate::model::PyModel;
 use numpy::PyArrayMethods;
-use impactobs_core::model::num;
-use impactobs_core::moreau::Moreau;
-use impactobs_core::paoli_schatzman::PaoliSchatzman;
+use impactobs_core::stepper::{Scheme, StepFailure, Stepper};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 /// Largest number of values returned (rows × columns, 8 GB), as the CLI.
 pub const MAX_VALUES: u64 = 1_000_000_000;
-/// A state entry beyond this magnitude ends the run as diverged (as the CLI).
-pub const STATE_LIMIT: f64 = 1e100;
-
-enum Stepper {
-    Ps(PaoliSchatzman),
-    Mo(Moreau),
-}
-
-impl Stepper {
-    fn step(&mut self, f: &[f64]) -> Result<(), String> {
-        match self {
-            Stepper::Ps(s) => s.step(f),
-            Stepper::Mo(s) => s.step(f),
-        }
-        .map_err(|e| e.to_string())
-    }
-    fn parts(&self) -> [&[f64]; 4] {
-        match self {
-            Stepper::Ps(s) => [s.q(), s.u(), s.gaps(), s.percussion()],
-            Stepper::Mo(s) => [s.q(), s.u(), s.gaps(), s.percussion()],
-        }
-    }
-}
-
 /// The force rows: one constant row, or one row per step.
 enum Force<'a> {
     Const(Vec<f64>),
@@ -122,19 +96,10 @@ pub fn simulate<'py>(
             }
         }
     };
-    let mut stepper = match scheme {
-        "paoli-schatzman" => {
-            let mut st = PaoliSchatzman::new(model, dt).map_err(|e| PyValueError::new_err(e.to_string()))?;
-            st.set_state(&x0[..n], &x0[n..]).map_err(|e| PyValueError::new_err(e.to_string()))?;
-            Stepper::Ps(st)
-        }
-        "moreau" => {
-            let mut st = Moreau::new(model, dt).map_err(|e| PyValueError::new_err(e.to_string()))?;
-            st.set_state(&x0[..n], &x0[n..]).map_err(|e| PyValueError::new_err(e.to_string()))?;
-            Stepper::Mo(st)
-        }
-        other => return Err(PyValueError::new_err(format!("scheme must be \"paoli-schatzman\" or \"moreau\", not {:?}", other))),
-    };
+    let scheme = Scheme::from_name(scheme)
+        .ok_or_else(|| PyValueError::new_err(format!("scheme must be \"paoli-schatzman\" or \"moreau\", not {:?}", scheme)))?;
+    let mut stepper = Stepper::new(model, scheme, dt).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    stepper.set_state(&x0[..n], &x0[n..]).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let r = rows as usize;
     let mut out = Columns { t: Vec::with_capacity(r), parts: [n, n, m, m].map(|w| Vec::with_capacity(r * w)) };
     let result = py.detach(|| run(&mut stepper, &force, s, dt, steps, every, &mut out));
@@ -161,21 +126,14 @@ fn run(st: &mut Stepper, force: &Force, s: usize, dt: f64, steps: u64, every: u6
                 let i = (k - 1) as usize * s;
                 f.copy_from_slice(&rows[i..i + s]);
             }
-            st.step(&f).map_err(|e| format!("step {} (t = {} s): {}", k, num((k - 1) as f64 * dt), e))?;
-            let [q, u, _, _] = st.parts();
-            if let Some(x) = q.iter().chain(u).find(|x| x.is_nan() || x.abs() > STATE_LIMIT) {
-                return Err(format!(
-                    "the simulation diverged at step {} (t = {} s): a state entry reached {} (limit ±{}); try a smaller dt",
-                    k,
-                    num(k as f64 * dt),
-                    num(*x),
-                    num(STATE_LIMIT)
-                ));
-            }
+            st.advance(&f).map_err(|e| match e {
+                StepFailure::Diverged { .. } => format!("{}; try a smaller dt", e),
+                StepFailure::Step { .. } => e.to_string(),
+            })?;
         }
         if k % every == 0 {
             out.t.push(k as f64 * dt);
-            for (dst, src) in out.parts.iter_mut().zip(st.parts()) {
+            for (dst, src) in out.parts.iter_mut().zip([st.q(), st.u(), st.gaps(), st.percussion()]) {
                 dst.extend_from_slice(src);
             }
         }
