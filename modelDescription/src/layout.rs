@@ -49,6 +49,17 @@ pub enum VarType {
     Boolean,
 }
 
+impl VarType {
+    /// The element name in modelDescription.xml.
+    pub fn name(self) -> &'static str {
+        match self {
+            VarType::Real => "Real",
+            VarType::Integer => "Integer",
+            VarType::Boolean => "Boolean",
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 /// FMI 2.0 causality.
 pub enum Causality {
@@ -60,6 +71,17 @@ pub enum Causality {
     Parameter,
 }
 
+impl Causality {
+    /// The attribute value in modelDescription.xml (both versions).
+    pub fn name(self) -> &'static str {
+        match self {
+            Causality::Input => "input",
+            Causality::Output => "output",
+            Causality::Parameter => "parameter",
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 /// FMI 2.0 variability.
 pub enum Variability {
@@ -69,6 +91,17 @@ pub enum Variability {
     Discrete,
     /// `continuous`.
     Continuous,
+}
+
+impl Variability {
+    /// The attribute value in modelDescription.xml (both versions).
+    pub fn name(self) -> &'static str {
+        match self {
+            Variability::Fixed => "fixed",
+            Variability::Discrete => "discrete",
+            Variability::Continuous => "continuous",
+        }
+    }
 }
 
 /// What a parameter stands for (indices 0-based).

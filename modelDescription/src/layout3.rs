@@ -5,7 +5,7 @@
 //! variables through the same instance code as the FMI 2.0 ones.
 
 use crate::gain_fields::{gain_prefix, GainField};
-use crate::layout::{Causality, FmuKind, Layout, Param, Role, VarType, Variability};
+use crate::layout::{Causality, FmuKind, Layout, Param, Role, VarType};
 use impactobs_core::observer::ObserverKind;
 
 /// FMI 3.0 variable type.
@@ -245,22 +245,6 @@ fn array_description(name: &str, first: &str) -> String {
     }
 }
 
-fn causality(c: Causality) -> &'static str {
-    match c {
-        Causality::Input => "input",
-        Causality::Output => "output",
-        Causality::Parameter => "parameter",
-    }
-}
-
-fn variability(v: Variability) -> &'static str {
-    match v {
-        Variability::Fixed => "fixed",
-        Variability::Discrete => "discrete",
-        Variability::Continuous => "continuous",
-    }
-}
-
 impl Layout3 {
     /// The FMI 3.0 layout of an FMI 2.0 layout (same FMU, same parameters).
     pub fn new(layout: &Layout) -> Layout3 {
@@ -343,8 +327,8 @@ impl Layout3 {
                 name: a.name,
                 vr,
                 ty,
-                causality: causality(v2.causality),
-                variability: variability(v2.variability),
+                causality: v2.causality.name(),
+                variability: v2.variability.name(),
                 dims,
                 content: Content::Scalars(elems),
                 start,

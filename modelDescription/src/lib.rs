@@ -12,6 +12,7 @@ pub mod layout;
 pub mod layout3;
 pub mod xml;
 pub mod xml3;
+mod xml_writer;
 #[cfg(feature = "bundle")]
 pub mod bundle;
 

@@ -1,8 +1,8 @@
 //! modelDescription.xml (FMI 2.0 Co-Simulation) for a [`Layout`].
 
-use crate::layout::{Causality, FmuKind, Layout, Param, Role, VarType, Variability};
-use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
-use quick_xml::Writer;
+use crate::layout::{Causality, FmuKind, Layout, Param, Role};
+use crate::xml_writer::{self, XmlDoc};
+use quick_xml::events::BytesStart;
 
 /// Log categories understood by `fmi2SetDebugLogging` (see the fmu crate).
 pub const LOG_CATEGORIES: [(&str, &str); 7] = [
@@ -30,22 +30,6 @@ pub fn fmt_real(x: f64) -> String {
     }
 }
 
-fn causality(c: Causality) -> &'static str {
-    match c {
-        Causality::Input => "input",
-        Causality::Output => "output",
-        Causality::Parameter => "parameter",
-    }
-}
-
-fn variability(v: Variability) -> &'static str {
-    match v {
-        Variability::Fixed => "fixed",
-        Variability::Discrete => "discrete",
-        Variability::Continuous => "continuous",
-    }
-}
-
 /// Knowns an output depends on during initialisation (1-based indices):
 /// the initial values it is computed from.
 fn initial_dependencies(layout: &Layout, role: &Role) -> Vec<usize> {
@@ -65,32 +49,16 @@ fn initial_dependencies(layout: &Layout, role: &Role) -> Vec<usize> {
     }
 }
 
-fn join(v: &[usize]) -> String {
-    v.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(" ")
-}
-
 /// The XML text. `guid` in braces; `model_name` is the model's name.
 pub fn model_description_xml(layout: &Layout, guid: &str, model_name: &str) -> String {
-    let mut w = Writer::new_with_indent(Vec::new(), b' ', 2);
-    let ev = |w: &mut Writer<Vec<u8>>, e: Event| w.write_event(e).expect("writing to memory");
-    ev(&mut w, Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None)));
-
-    let (title, step) = match layout.kind {
-        FmuKind::Plant => ("Paoli-Schatzman plant", layout_start(layout, Param::H)),
-        FmuKind::Observer => ("state observer", layout_start(layout, Param::Dt)),
+    let mut doc = XmlDoc::new();
+    let step = match layout.kind {
+        FmuKind::Plant => layout_start(layout, Param::H),
+        FmuKind::Observer => layout_start(layout, Param::Dt),
     };
-    let model_name_attr = format!("{} ({})", layout.kind.model_identifier(), model_name);
-    let description = format!("impactobs {} for the model `{}`", title, model_name);
-    let tool = format!("impactobs {}", env!("CARGO_PKG_VERSION"));
-    let mut root = BytesStart::new("fmiModelDescription");
-    root.push_attribute(("fmiVersion", "2.0"));
-    root.push_attribute(("modelName", model_name_attr.as_str()));
-    root.push_attribute(("guid", guid));
-    root.push_attribute(("description", description.as_str()));
-    root.push_attribute(("generationTool", tool.as_str()));
-    root.push_attribute(("variableNamingConvention", "structured"));
+    let mut root = xml_writer::root(layout.kind, "2.0", ("guid", guid), model_name, "");
     root.push_attribute(("numberOfEventIndicators", "0"));
-    ev(&mut w, Event::Start(root));
+    doc.start(root);
 
     let mut cs = BytesStart::new("CoSimulation");
     // Both FMUs take any whole multiple of their internal step (h or dt)
@@ -113,57 +81,23 @@ pub fn model_description_xml(layout: &Layout, guid: &str, model_name: &str) -> S
     ] {
         cs.push_attribute((k, v));
     }
-    ev(&mut w, Event::Empty(cs));
+    doc.empty(cs);
+    xml_writer::log_categories(&mut doc, "fmi2");
+    xml_writer::default_experiment(&mut doc, &fmt_real(step));
 
-    ev(&mut w, Event::Start(BytesStart::new("LogCategories")));
-    for (name, desc) in LOG_CATEGORIES {
-        let mut c = BytesStart::new("Category");
-        c.push_attribute(("name", name));
-        c.push_attribute(("description", desc));
-        ev(&mut w, Event::Empty(c));
-    }
-    ev(&mut w, Event::End(BytesEnd::new("LogCategories")));
-
-    // stopTime/500 (what FMUComplianceChecker and PyFMI step by unless told)
-    // is 20 ms, a whole multiple of both default internal steps. The FMUs
-    // are fixed-step schemes and ignore `tolerance`; it is given because
-    // FMI Library based importers warn without one.
-    let mut de = BytesStart::new("DefaultExperiment");
-    de.push_attribute(("startTime", "0.0"));
-    de.push_attribute(("stopTime", fmt_real(DEFAULT_STOP_TIME).as_str()));
-    de.push_attribute(("tolerance", fmt_real(DEFAULT_TOLERANCE).as_str()));
-    let step_s = fmt_real(step);
-    de.push_attribute(("stepSize", step_s.as_str()));
-    ev(&mut w, Event::Empty(de));
-
-    ev(&mut w, Event::Start(BytesStart::new("ModelVariables")));
+    doc.open("ModelVariables");
     for v in &layout.variables {
-        let mut sv = BytesStart::new("ScalarVariable");
-        let vr = v.vr.to_string();
-        sv.push_attribute(("name", v.name.as_str()));
-        sv.push_attribute(("valueReference", vr.as_str()));
-        sv.push_attribute(("description", v.description.as_str()));
-        sv.push_attribute(("causality", causality(v.causality)));
-        sv.push_attribute(("variability", variability(v.variability)));
-        if v.causality == Causality::Output {
-            sv.push_attribute(("initial", "calculated"));
+        doc.start(xml_writer::variable("ScalarVariable", &v.name, v.vr, &v.description, v.causality.name(), v.variability.name()));
+        let mut t = BytesStart::new(v.ty.name());
+        if let Some(x) = v.start {
+            t.push_attribute(("start", xml_writer::start_value(v.ty, x).as_str()));
         }
-        ev(&mut w, Event::Start(sv));
-        let (tag, start) = match v.ty {
-            VarType::Real => ("Real", v.start.map(fmt_real)),
-            VarType::Integer => ("Integer", v.start.map(|x| format!("{}", x as i64))),
-            VarType::Boolean => ("Boolean", v.start.map(|x| if x != 0.0 { "true".to_string() } else { "false".to_string() })),
-        };
-        let mut t = BytesStart::new(tag);
-        if let Some(s) = &start {
-            t.push_attribute(("start", s.as_str()));
-        }
-        ev(&mut w, Event::Empty(t));
-        ev(&mut w, Event::End(BytesEnd::new("ScalarVariable")));
+        doc.empty(t);
+        doc.end("ScalarVariable");
     }
-    ev(&mut w, Event::End(BytesEnd::new("ModelVariables")));
+    doc.end("ModelVariables");
 
-    ev(&mut w, Event::Start(BytesStart::new("ModelStructure")));
+    doc.open("ModelStructure");
     let outputs: Vec<(usize, &Role)> = layout
         .variables
         .iter()
@@ -180,30 +114,19 @@ pub fn model_description_xml(layout: &Layout, guid: &str, model_name: &str) -> S
     // (fmu/README.md, "Timing of outputs and inputs"). Listing the inputs
     // would declare a direct feedthrough and an algebraic loop in every
     // closed loop plant -> observer -> controller -> plant.
-    ev(&mut w, Event::Start(BytesStart::new("Outputs")));
+    doc.open("Outputs");
     for (index, _) in &outputs {
-        let mut u = BytesStart::new("Unknown");
-        let idx = index.to_string();
-        u.push_attribute(("index", idx.as_str()));
-        u.push_attribute(("dependencies", ""));
-        ev(&mut w, Event::Empty(u));
+        xml_writer::dependencies::<usize>(&mut doc, "Unknown", ("index", *index), &[]);
     }
-    ev(&mut w, Event::End(BytesEnd::new("Outputs")));
-    ev(&mut w, Event::Start(BytesStart::new("InitialUnknowns")));
+    doc.end("Outputs");
+    doc.open("InitialUnknowns");
     for (index, role) in &outputs {
-        let mut u = BytesStart::new("Unknown");
-        let idx = index.to_string();
-        let deps = join(&initial_dependencies(layout, role));
-        u.push_attribute(("index", idx.as_str()));
-        u.push_attribute(("dependencies", deps.as_str()));
-        ev(&mut w, Event::Empty(u));
+        xml_writer::dependencies(&mut doc, "Unknown", ("index", *index), &initial_dependencies(layout, role));
     }
-    ev(&mut w, Event::End(BytesEnd::new("InitialUnknowns")));
-    ev(&mut w, Event::End(BytesEnd::new("ModelStructure")));
-    ev(&mut w, Event::End(BytesEnd::new("fmiModelDescription")));
-    let mut text = String::from_utf8(w.into_inner()).expect("XML is UTF-8");
-    text.push('\n');
-    text
+    doc.end("InitialUnknowns");
+    doc.end("ModelStructure");
+    doc.end("fmiModelDescription");
+    doc.finish()
 }
 
 fn layout_start(layout: &Layout, p: Param) -> f64 {

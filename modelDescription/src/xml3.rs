@@ -1,11 +1,13 @@
-//! modelDescription.xml (FMI 3.0 Co-Simulation) for a [`Layout3`]. The
-//! FMI 2.0 writer (xml.rs) is untouched: its XML and GUIDs stay as they were.
+//! modelDescription.xml (FMI 3.0 Co-Simulation) for a [`Layout3`]. What
+//! it writes as the FMI 2.0 writer (xml.rs) does comes from xml_writer.rs,
+//! which keeps the FMI 2.0 XML and GUIDs as they were.
 
 use crate::layout::FmuKind;
 use crate::layout3::{Content, Layout3, Type3};
-use crate::xml::{fmt_real, DEFAULT_STOP_TIME, DEFAULT_TOLERANCE, LOG_CATEGORIES};
-use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
-use quick_xml::Writer;
+use crate::layout::VarType;
+use crate::xml::fmt_real;
+use crate::xml_writer::{self, XmlDoc};
+use quick_xml::events::BytesStart;
 
 /// The units the arrays use, as SI base-unit exponents (kg, m, s).
 const UNITS: [(&str, i32, i32, i32); 8] = [
@@ -20,16 +22,13 @@ const UNITS: [(&str, i32, i32, i32); 8] = [
 ];
 
 fn start_text(ty: Type3, xs: &[f64]) -> String {
-    let one = |x: f64| match ty {
-        Type3::Float64 => fmt_real(x),
-        Type3::Int32 | Type3::UInt64 => format!("{}", x as i64),
-        Type3::Boolean => (if x != 0.0 { "true" } else { "false" }).to_string(),
-    };
-    xs.iter().map(|&x| one(x)).collect::<Vec<_>>().join(" ")
+    // The sizes (UInt64) are written as integers.
+    let ty = ty.scalar().unwrap_or(VarType::Integer);
+    xs.iter().map(|&x| xml_writer::start_value(ty, x)).collect::<Vec<_>>().join(" ")
 }
 
-/// Value references (as text) of the variables an initial unknown is computed from.
-fn initial_dependencies(l: &Layout3, name: &str) -> String {
+/// Value references of the variables an initial unknown is computed from.
+fn initial_dependencies(l: &Layout3, name: &str) -> Vec<u32> {
     let names: &[&str] = match name {
         "q" => &["q0"],
         "u" => &["u0"],
@@ -37,30 +36,18 @@ fn initial_dependencies(l: &Layout3, name: &str) -> String {
         "q_hat" | "u_hat" => &["q0_hat", "u0_hat"],
         _ => &[],
     };
-    names.iter().filter_map(|n| l.by_name(n)).map(|v| v.vr.to_string()).collect::<Vec<_>>().join(" ")
+    names.iter().filter_map(|n| l.by_name(n)).map(|v| v.vr).collect()
 }
 
 /// The XML text; `token` is the instantiationToken (in braces).
 pub fn model_description_xml3(l: &Layout3, token: &str, model_name: &str) -> String {
-    let mut w = Writer::new_with_indent(Vec::new(), b' ', 2);
-    let ev = |w: &mut Writer<Vec<u8>>, e: Event| w.write_event(e).expect("writing to memory");
-    ev(&mut w, Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None)));
-    let (title, step_name) = match l.kind {
-        FmuKind::Plant => ("Paoli-Schatzman plant", "h"),
-        FmuKind::Observer => ("state observer", "dt"),
+    let mut doc = XmlDoc::new();
+    let step_name = match l.kind {
+        FmuKind::Plant => "h",
+        FmuKind::Observer => "dt",
     };
     let step = l.by_name(step_name).and_then(|v| v.start.first().copied()).unwrap_or(f64::NAN);
-    let model_name_attr = format!("{} ({})", l.kind.model_identifier(), model_name);
-    let description = format!("impactobs {} for the model `{}` (FMI 3.0)", title, model_name);
-    let tool = format!("impactobs {}", env!("CARGO_PKG_VERSION"));
-    let mut root = BytesStart::new("fmiModelDescription");
-    root.push_attribute(("fmiVersion", "3.0"));
-    root.push_attribute(("modelName", model_name_attr.as_str()));
-    root.push_attribute(("instantiationToken", token));
-    root.push_attribute(("description", description.as_str()));
-    root.push_attribute(("generationTool", tool.as_str()));
-    root.push_attribute(("variableNamingConvention", "structured"));
-    ev(&mut w, Event::Start(root));
+    doc.start(xml_writer::root(l.kind, "3.0", ("instantiationToken", token), model_name, " (FMI 3.0)"));
 
     let mut cs = BytesStart::new("CoSimulation");
     let step_s = fmt_real(step);
@@ -88,13 +75,13 @@ pub fn model_description_xml3(l: &Layout3, token: &str, model_name: &str) -> Str
     ] {
         cs.push_attribute((k, v));
     }
-    ev(&mut w, Event::Empty(cs));
+    doc.empty(cs);
 
-    ev(&mut w, Event::Start(BytesStart::new("UnitDefinitions")));
+    doc.open("UnitDefinitions");
     for (name, kg, m, s) in UNITS.iter().filter(|u| l.variables.iter().any(|v| v.unit == Some(u.0))) {
         let mut u = BytesStart::new("Unit");
         u.push_attribute(("name", *name));
-        ev(&mut w, Event::Start(u));
+        doc.start(u);
         let mut b = BytesStart::new("BaseUnit");
         let (kg, m, s) = (kg.to_string(), m.to_string(), s.to_string());
         for (k, v) in [("kg", &kg), ("m", &m), ("s", &s)] {
@@ -102,40 +89,18 @@ pub fn model_description_xml3(l: &Layout3, token: &str, model_name: &str) -> Str
                 b.push_attribute((k, v.as_str()));
             }
         }
-        ev(&mut w, Event::Empty(b));
-        ev(&mut w, Event::End(BytesEnd::new("Unit")));
+        doc.empty(b);
+        doc.end("Unit");
     }
-    ev(&mut w, Event::End(BytesEnd::new("UnitDefinitions")));
+    doc.end("UnitDefinitions");
 
-    ev(&mut w, Event::Start(BytesStart::new("LogCategories")));
-    for (name, desc) in LOG_CATEGORIES {
-        let mut c = BytesStart::new("Category");
-        c.push_attribute(("name", name));
-        c.push_attribute(("description", desc.replace("fmi2", "fmi3").as_str()));
-        ev(&mut w, Event::Empty(c));
-    }
-    ev(&mut w, Event::End(BytesEnd::new("LogCategories")));
+    xml_writer::log_categories(&mut doc, "fmi3");
+    // The same DefaultExperiment as the FMI 2.0 FMUs.
+    xml_writer::default_experiment(&mut doc, &step_s);
 
-    // The same DefaultExperiment as the FMI 2.0 FMUs (xml.rs says why).
-    let mut de = BytesStart::new("DefaultExperiment");
-    de.push_attribute(("startTime", "0.0"));
-    de.push_attribute(("stopTime", fmt_real(DEFAULT_STOP_TIME).as_str()));
-    de.push_attribute(("tolerance", fmt_real(DEFAULT_TOLERANCE).as_str()));
-    de.push_attribute(("stepSize", step_s.as_str()));
-    ev(&mut w, Event::Empty(de));
-
-    ev(&mut w, Event::Start(BytesStart::new("ModelVariables")));
+    doc.open("ModelVariables");
     for v in &l.variables {
-        let mut e = BytesStart::new(v.ty.tag());
-        let vr = v.vr.to_string();
-        e.push_attribute(("name", v.name.as_str()));
-        e.push_attribute(("valueReference", vr.as_str()));
-        e.push_attribute(("description", v.description.as_str()));
-        e.push_attribute(("causality", v.causality));
-        e.push_attribute(("variability", v.variability));
-        if v.causality == "output" {
-            e.push_attribute(("initial", "calculated"));
-        }
+        let mut e = xml_writer::variable(v.ty.tag(), &v.name, v.vr, &v.description, v.causality, v.variability);
         if let Some(u) = v.unit {
             e.push_attribute(("unit", u));
         }
@@ -144,39 +109,33 @@ pub fn model_description_xml3(l: &Layout3, token: &str, model_name: &str) -> Str
             e.push_attribute(("start", start.as_str()));
         }
         if v.dims.is_empty() {
-            ev(&mut w, Event::Empty(e));
+            doc.empty(e);
             continue;
         }
-        ev(&mut w, Event::Start(e));
+        doc.start(e);
         for d in &v.dims {
             let mut dim = BytesStart::new("Dimension");
             let d = d.to_string();
             dim.push_attribute(("valueReference", d.as_str()));
-            ev(&mut w, Event::Empty(dim));
+            doc.empty(dim);
         }
-        ev(&mut w, Event::End(BytesEnd::new(v.ty.tag())));
+        doc.end(v.ty.tag());
     }
-    ev(&mut w, Event::End(BytesEnd::new("ModelVariables")));
+    doc.end("ModelVariables");
 
     // Outputs at a communication point are what the last doStep computed,
     // a function of no input set at that point: dependencies="" (as in
     // FMI 2.0, xml.rs says why). Initial unknowns: the initial state or
     // estimate they start from.
-    ev(&mut w, Event::Start(BytesStart::new("ModelStructure")));
+    doc.open("ModelStructure");
     let outputs: Vec<_> = l.variables.iter().filter(|v| v.causality == "output" && matches!(v.content, Content::Scalars(_))).collect();
     for (tag, deps) in [("Output", false), ("InitialUnknown", true)] {
         for v in &outputs {
-            let mut u = BytesStart::new(tag);
-            let vr = v.vr.to_string();
-            let d = if deps { initial_dependencies(l, &v.name) } else { String::new() };
-            u.push_attribute(("valueReference", vr.as_str()));
-            u.push_attribute(("dependencies", d.as_str()));
-            ev(&mut w, Event::Empty(u));
+            let d = if deps { initial_dependencies(l, &v.name) } else { Vec::new() };
+            xml_writer::dependencies(&mut doc, tag, ("valueReference", v.vr as usize), &d);
         }
     }
-    ev(&mut w, Event::End(BytesEnd::new("ModelStructure")));
-    ev(&mut w, Event::End(BytesEnd::new("fmiModelDescription")));
-    let mut text = String::from_utf8(w.into_inner()).expect("XML is UTF-8");
-    text.push('\n');
-    text
+    doc.end("ModelStructure");
+    doc.end("fmiModelDescription");
+    doc.finish()
 }
