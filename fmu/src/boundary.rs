@@ -1,6 +1,8 @@
 //! The rules of the FMI boundary in one place: the Co-Simulation states,
 //! the table of the states each `fmi2*` function may be called in, the
-//! check that enforces it, and the one way a call can fail.
+//! check that enforces it, and the one way a call can fail. The table's
+//! machinery ([`States`], [`Rule`], `table!`, [`check`]) serves the FMI 3.0
+//! table (fmi3/boundary.rs) too, through [`Standard`].
 //!
 //! The table has a column for each state of the FMI 2.0 Co-Simulation
 //! state machine (FMI 2.0.4, section 4.2.4), as Reference-FMUs'
@@ -11,6 +13,7 @@
 //! Their columns are kept so the table reads like the standard's.
 
 use crate::ffi::{fmi2Error, fmi2Status};
+use std::marker::PhantomData;
 
 /// The states this FMU enters. The numbers are those of the serialized
 /// FMU state (fmu/src/state.rs); 3 was `step failed` and is never written.
@@ -25,22 +28,6 @@ pub enum Mode {
 }
 
 impl Mode {
-    pub fn name(self) -> &'static str {
-        self.state().name()
-    }
-
-    /// The column of this mode in the table.
-    pub fn state(self) -> States {
-        match self {
-            Mode::Instantiated => INSTANTIATED,
-            Mode::InitializationMode => INITIALIZATION_MODE,
-            Mode::StepComplete => STEP_COMPLETE,
-            Mode::Terminated => TERMINATED,
-            Mode::Error => ERROR,
-            Mode::Fatal => FATAL,
-        }
-    }
-
     /// A mode read back from a serialized FMU state (never `Error` or `Fatal`).
     pub fn from_u8(b: u8) -> Option<Mode> {
         Some(match b {
@@ -53,78 +40,152 @@ impl Mode {
     }
 }
 
-/// A set of FMI 2.0 Co-Simulation states (one bit each).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct States(u16);
+// ------------------------------------------- the table of either version
 
-pub const INSTANTIATED: States = States(1 << 0);
-pub const INITIALIZATION_MODE: States = States(1 << 1);
-pub const STEP_COMPLETE: States = States(1 << 2);
-pub const STEP_IN_PROGRESS: States = States(1 << 3);
-pub const STEP_FAILED: States = States(1 << 4);
-pub const STEP_CANCELED: States = States(1 << 5);
-pub const TERMINATED: States = States(1 << 6);
-pub const ERROR: States = States(1 << 7);
-pub const FATAL: States = States(1 << 8);
-
-const NAMES: [&str; 9] =
-    ["instantiated", "initialization mode", "step complete", "step in progress", "step failed", "step canceled", "terminated", "error", "fatal"];
-
-impl States {
-    pub const fn or(self, other: States) -> States {
-        States(self.0 | other.0)
-    }
-    pub const fn contains(self, other: States) -> bool {
-        self.0 & other.0 == other.0
-    }
-    /// Name of a single state.
-    fn name(self) -> &'static str {
-        NAMES[self.0.trailing_zeros() as usize]
-    }
-    /// The states of the set that this FMU enters, by name.
-    fn entered_names(self) -> Vec<&'static str> {
-        let entered = INSTANTIATED.or(INITIALIZATION_MODE).or(STEP_COMPLETE).or(TERMINATED).or(ERROR);
-        (0..NAMES.len()).filter(|&i| self.0 & entered.0 & (1 << i) != 0).map(|i| NAMES[i]).collect()
+/// One FMI version's Co-Simulation state machine as the table sees it:
+/// the names of its states (one bit each, in order) and which of them
+/// each instance [`Mode`] is. Declared by `standard!`.
+pub trait Standard: Copy + 'static {
+    /// Names of the states, bit i = `NAMES[i]`.
+    const NAMES: &'static [&'static str];
+    /// The state of an instance mode.
+    fn state(mode: Mode) -> States<Self>;
+    /// The states this FMU enters: those of its modes (refusals list only these).
+    fn entered() -> States<Self> {
+        let modes = [Mode::Instantiated, Mode::InitializationMode, Mode::StepComplete, Mode::Terminated, Mode::Error, Mode::Fatal];
+        modes.into_iter().fold(States(0, PhantomData), |set, m| set.or(Self::state(m)))
     }
 }
 
-/// Every state but `fatal`: after a fatal error only fmi2FreeInstance is allowed.
-const ANY: States = INSTANTIATED
-    .or(INITIALIZATION_MODE)
-    .or(STEP_COMPLETE)
-    .or(STEP_IN_PROGRESS)
-    .or(STEP_FAILED)
-    .or(STEP_CANCELED)
-    .or(TERMINATED)
-    .or(ERROR);
-/// Where outputs (and all variables) can be read.
-const GET: States = INITIALIZATION_MODE.or(STEP_COMPLETE).or(STEP_FAILED).or(STEP_CANCELED).or(TERMINATED).or(ERROR);
-/// Where inputs (and, before exit of initialization, parameters) can be set.
-const SET: States = INSTANTIATED.or(INITIALIZATION_MODE).or(STEP_COMPLETE);
-/// Where the fmi2Get*Status functions may be called.
-const STATUS: States = STEP_COMPLETE.or(STEP_IN_PROGRESS).or(STEP_FAILED).or(STEP_CANCELED).or(TERMINATED).or(ERROR);
-
-/// One exported function that takes an instance: its name and where it may be called.
-#[derive(Clone, Copy, Debug)]
-pub struct Rule {
-    pub name: &'static str,
-    pub allowed: States,
-}
-
-macro_rules! table {
-    ($($f:ident: $allowed:expr;)*) => {
-        /// The table: one [`Rule`] per exported function that takes an
-        /// instance (fmi2Instantiate, fmi2FreeInstance, fmi2GetVersion
-        /// and fmi2GetTypesPlatform have no state to check).
-        pub mod rules {
-            use super::*;
-            $(pub const $f: Rule = Rule { name: stringify!($f), allowed: $allowed };)*
-            /// Every rule (the tests check the table as a whole).
-            #[cfg(test)]
-            pub const ALL: &[Rule] = &[$($f),*];
+/// Declares one FMI version's states: its type, a constant per state (bit
+/// i for the i-th) with the standard's name, and the state of each
+/// [`Mode`] (`step complete` names the version's state after a step).
+macro_rules! standard {
+    ($(#[$doc:meta])* $v:ident { $($(#[$cdoc:meta])* $c:ident = $name:literal,)* } step complete = $step:ident) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        pub enum $v {}
+        pub(crate) type Version = $v;
+        /// The states in order: their bit numbers.
+        #[allow(non_camel_case_types, clippy::upper_case_acronyms, dead_code)]
+        #[repr(u32)]
+        enum Bit {
+            $($c,)*
+        }
+        // Every state of the standard, also those no rule names.
+        $($(#[$cdoc])* #[allow(dead_code)] pub const $c: States<$v> = States::bit(Bit::$c as u32);)*
+        impl Standard for $v {
+            const NAMES: &'static [&'static str] = &[$($name),*];
+            fn state(mode: Mode) -> States<$v> {
+                match mode {
+                    Mode::Instantiated => INSTANTIATED,
+                    Mode::InitializationMode => INITIALIZATION_MODE,
+                    Mode::StepComplete => $step,
+                    Mode::Terminated => TERMINATED,
+                    Mode::Error => ERROR,
+                    Mode::Fatal => FATAL,
+                }
+            }
         }
     };
 }
+pub(crate) use standard;
+
+/// A set of states of the version `S` (one bit each).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct States<S>(u16, PhantomData<S>);
+
+impl<S: Standard> States<S> {
+    /// The state of bit `i` alone.
+    pub const fn bit(i: u32) -> States<S> {
+        States(1 << i, PhantomData)
+    }
+    pub const fn or(self, other: States<S>) -> States<S> {
+        States(self.0 | other.0, PhantomData)
+    }
+    /// Every state of the version not in this set.
+    pub const fn others(self) -> States<S> {
+        States(((1u32 << S::NAMES.len()) - 1) as u16 & !self.0, PhantomData)
+    }
+    pub const fn contains(self, other: States<S>) -> bool {
+        self.0 & other.0 == other.0
+    }
+    /// Name of a single state.
+    pub(crate) fn name(self) -> &'static str {
+        S::NAMES[self.0.trailing_zeros() as usize]
+    }
+    /// The states of the set that this FMU enters, by name.
+    pub(crate) fn entered_names(self) -> Vec<&'static str> {
+        let entered = S::entered().0;
+        (0..S::NAMES.len()).filter(|&i| self.0 & entered & (1 << i) != 0).map(|i| S::NAMES[i]).collect()
+    }
+}
+
+/// One exported function that takes an instance: its name and where it may be called.
+#[derive(Clone, Copy, Debug)]
+pub struct Rule<S> {
+    pub name: &'static str,
+    pub allowed: States<S>,
+}
+
+/// The table of one version: `table! { fname: STATES; ... }` makes a
+/// module `rules` with one [`Rule`] constant per function (and `ALL` for
+/// the tests), in the module that invokes it.
+macro_rules! table {
+    ($($f:ident: $allowed:expr;)*) => {
+        /// The table: one [`Rule`] per exported function that takes an
+        /// instance (instantiation, free and the version queries have no
+        /// state to check).
+        pub mod rules {
+            use super::*;
+            $(pub const $f: Rule<Version> = Rule { name: stringify!($f), allowed: $allowed };)*
+            /// Every rule (the tests check the table as a whole).
+            #[cfg(test)]
+            pub const ALL: &[Rule<Version>] = &[$($f),*];
+        }
+    };
+}
+pub(crate) use table;
+
+/// The refusal of `rule`'s function in `mode`.
+pub fn not_allowed<S: Standard>(rule: Rule<S>, mode: Mode) -> Failure {
+    Failure::Refused(format!(
+        "{} is not allowed in state `{}` (allowed in: {})",
+        rule.name,
+        S::state(mode).name(),
+        rule.allowed.entered_names().join(", ")
+    ))
+}
+
+/// The one place the table is enforced.
+pub fn check<S: Standard>(rule: Rule<S>, mode: Mode) -> R {
+    if rule.allowed.contains(S::state(mode)) {
+        Ok(())
+    } else {
+        Err(not_allowed(rule, mode))
+    }
+}
+
+// ------------------------------------------------------------- FMI 2.0
+
+standard! {
+    /// FMI 2.0 (the type of its table).
+    Fmi2 {
+        INSTANTIATED = "instantiated", INITIALIZATION_MODE = "initialization mode", STEP_COMPLETE = "step complete",
+        STEP_IN_PROGRESS = "step in progress", STEP_FAILED = "step failed", STEP_CANCELED = "step canceled",
+        TERMINATED = "terminated", ERROR = "error", FATAL = "fatal",
+    }
+    step complete = STEP_COMPLETE
+}
+
+/// Every state but `fatal`: after a fatal error only fmi2FreeInstance is allowed.
+const ANY: States<Fmi2> = FATAL.others();
+/// Where outputs (and all variables) can be read.
+const GET: States<Fmi2> = INITIALIZATION_MODE.or(STEP_COMPLETE).or(STEP_FAILED).or(STEP_CANCELED).or(TERMINATED).or(ERROR);
+/// Where inputs (and, before exit of initialization, parameters) can be set.
+const SET: States<Fmi2> = INSTANTIATED.or(INITIALIZATION_MODE).or(STEP_COMPLETE);
+/// Where the fmi2Get*Status functions may be called.
+const STATUS: States<Fmi2> = STEP_COMPLETE.or(STEP_IN_PROGRESS).or(STEP_FAILED).or(STEP_CANCELED).or(TERMINATED).or(ERROR);
 
 table! {
     fmi2SetDebugLogging: ANY;
@@ -185,25 +246,6 @@ impl Failure {
 }
 
 pub type R<T = ()> = Result<T, Failure>;
-
-/// The refusal of `rule`'s function in `mode`.
-pub fn not_allowed(rule: Rule, mode: Mode) -> Failure {
-    Failure::Refused(format!(
-        "{} is not allowed in state `{}` (allowed in: {})",
-        rule.name,
-        mode.name(),
-        rule.allowed.entered_names().join(", ")
-    ))
-}
-
-/// The one place the table is enforced.
-pub fn check(rule: Rule, mode: Mode) -> R {
-    if rule.allowed.contains(mode.state()) {
-        Ok(())
-    } else {
-        Err(not_allowed(rule, mode))
-    }
-}
 
 #[cfg(test)]
 mod tests {

@@ -27,7 +27,7 @@ mod instance;
 mod log;
 mod state;
 
-use boundary::{check, rules, Failure, Mode, Rule, R};
+use boundary::{check, rules, Failure, Fmi2, Mode, Rule, Standard, R};
 use ffi::*;
 use impactobs_model_description::layout::VarType;
 use instance::Instance;
@@ -81,35 +81,73 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
-/// Runs `f` on the instance behind `c`: null check, panic barrier, the
-/// state check of [`boundary::check`], logging of failures with their
-/// status, and the move to the error state when the computation failed.
+/// What the entry points of one FMI version run on: the shared
+/// [`Instance`] itself (FMI 2.0) or a wrapper around it (FMI 3.0's
+/// `Instance3`), with that version's state table.
+trait Entry: Sized {
+    /// The version whose table [`call`] checks.
+    type Version: Standard;
+    /// The version's fmi*FreeInstance (after a fatal error the only call allowed).
+    const FREE_INSTANCE: &'static str;
+    /// The shared instance.
+    fn instance(&mut self) -> &mut Instance;
+    /// Whether `p` (not NULL) points at a live one, as far as can be told
+    /// ([`Instance::is_live`]).
+    ///
+    /// # Safety
+    /// `p` was handed out by this library's instantiate function.
+    unsafe fn is_live(p: *const Self) -> bool;
+}
+
+impl Entry for Instance {
+    type Version = Fmi2;
+    const FREE_INSTANCE: &'static str = "fmi2FreeInstance";
+    fn instance(&mut self) -> &mut Instance {
+        self
+    }
+    unsafe fn is_live(p: *const Instance) -> bool {
+        Instance::is_live(p)
+    }
+}
+
+// `call` answers with the FMI 2.0 status numbers for both versions: FMI 3.0
+// numbers OK, Error and Fatal the same.
+const _: () = assert!(fmi2OK == fmi3::ffi::fmi3OK && fmi2Error == fmi3::ffi::fmi3Error && fmi2Fatal == fmi3::ffi::fmi3Fatal);
+
+/// Runs `f` on the instance behind `c`: null check (and, for a freed
+/// instance, no use after free: there is no logger left to tell), panic
+/// barrier, the state check of [`boundary::check`], logging of the call
+/// and of failures with their status, and the move to the error state when
+/// the computation failed. The one wrapper of every fmi2* and fmi3*
+/// function that takes an instance.
 ///
 /// # Safety
-/// `c` is NULL or a component from fmi2Instantiate not yet freed, and no
-/// other call on it runs at the same time (FMI 2.0: an importer calls an
-/// instance from one thread at a time).
-unsafe fn call(c: fmi2Component, rule: Rule, f: impl FnOnce(&mut Instance) -> R) -> fmi2Status {
+/// `c` is NULL or an instance of type `E` from this library's instantiate
+/// function not yet freed, and no other call on it runs at the same time
+/// (FMI: an importer calls an instance from one thread at a time).
+unsafe fn call<E: Entry>(c: *mut std::ffi::c_void, rule: Rule<E::Version>, f: impl FnOnce(&mut E) -> R) -> fmi2Status {
     if c.is_null() {
         return fmi2Error;
     }
-    let ptr = c as *mut Instance;
-    // A freed component: no logger left to tell, but no use after free either.
-    if !Instance::is_live(ptr) {
+    let ptr = c as *mut E;
+    if !E::is_live(ptr) {
         return fmi2Error;
     }
     let result = catch_unwind(AssertUnwindSafe(|| {
-        let inst = &mut *ptr;
+        let entry = &mut *ptr;
+        let inst = entry.instance();
         if inst.mode == Mode::Fatal {
-            inst.log.status(fmi2Fatal, &format!("{}: the instance had a fatal error; only fmi2FreeInstance is allowed", rule.name));
+            inst.log.status(fmi2Fatal, &format!("{}: the instance had a fatal error; only {} is allowed", rule.name, E::FREE_INSTANCE));
             return fmi2Fatal;
         }
         if inst.debug_calls() {
             inst.log.log(fmi2OK, Category::Calls, rule.name);
         }
-        match check(rule, inst.mode).and_then(|()| f(inst)) {
+        let mode = inst.mode;
+        match check(rule, mode).and_then(|()| f(entry)) {
             Ok(()) => fmi2OK,
             Err(fail) => {
+                let inst = entry.instance();
                 inst.log.status(fail.status(), &format!("{}: {}", rule.name, fail.message()));
                 if let Failure::Failed(_) = fail {
                     inst.mode = Mode::Error;
@@ -119,11 +157,55 @@ unsafe fn call(c: fmi2Component, rule: Rule, f: impl FnOnce(&mut Instance) -> R)
         }
     }));
     result.unwrap_or_else(|p| {
-        let inst = &mut *ptr;
+        let inst = (*ptr).instance();
         inst.mode = Mode::Fatal;
         inst.log.status(fmi2Fatal, &format!("{}: internal error: {}", rule.name, panic_text(p.as_ref())));
         fmi2Fatal
     })
+}
+
+/// An instantiate function's body behind the panic barrier: a panic
+/// returns NULL (no instance).
+fn null_on_panic<T>(f: impl FnOnce() -> *mut T) -> *mut T {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or(std::ptr::null_mut())
+}
+
+/// fmi2FreeInstance / fmi3FreeInstance: NULL and an instance freed before
+/// (a double free, as far as [`Entry::is_live`] tells) are ignored.
+///
+/// # Safety
+/// `c` is NULL or an instance of type `E` from this library.
+unsafe fn free_instance<E: Entry>(c: *mut std::ffi::c_void) {
+    if c.is_null() || !E::is_live(c as *const E) {
+        return;
+    }
+    let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(c as *mut E))));
+}
+
+/// fmi2SetDebugLogging / fmi3SetDebugLogging on `log`: the category names
+/// (each must be UTF-8), then the logger's rules.
+///
+/// # Safety
+/// `categories` is NULL or holds `n` NULL or NUL-terminated strings.
+unsafe fn set_debug_logging(log: &mut Logger, on: bool, n: usize, categories: *const *const c_char) -> R {
+    let cats = slice(categories, n, "categories")?;
+    let mut names = Vec::with_capacity(cats.len());
+    for &p in cats {
+        names.push(cstr(p).ok_or_else(|| Failure::Refused("a category name is NULL or not UTF-8".into()))?);
+    }
+    log.set_debug_logging(on, &names).map_err(Failure::Refused)
+}
+
+/// Get or set of a variable type the FMU has none of (`tname`): an empty
+/// list passes, any value reference is refused. `what` names the list.
+///
+/// # Safety
+/// `vr` is NULL or holds `nvr` value references.
+unsafe fn none_of(vr: *const fmi2ValueReference, nvr: usize, what: &str, tname: &str) -> R {
+    match slice(vr, nvr, what)?.first() {
+        None => Ok(()),
+        Some(v) => Err(Failure::Refused(format!("value reference {} is not a {} variable (this FMU has none)", v, tname))),
+    }
 }
 
 /// Exports `$name` under its C name. The unit-test build checks at compile
@@ -152,7 +234,7 @@ macro_rules! on_instance {
         export!(fn $name: $ty(c: fmi2Component $(, $arg: $at)*) -> fmi2Status {
             // SAFETY: `c` is passed on under the precondition of `export!`,
             // which is what `call` needs.
-            call(c, rules::$name, |$inst| $body)
+            call::<Instance>(c, rules::$name, |$inst| $body)
         });
     };
 }
@@ -179,17 +261,9 @@ macro_rules! get_set {
         });
     };
     (strings $get:ident: $gty:ident, $set:ident: $sty:ident) => {
-        on_instance!(fn $get: $gty(c, vr: *const fmi2ValueReference, nvr: usize, _value: *mut fmi2String) |_inst| no_strings(vr, nvr));
-        on_instance!(fn $set: $sty(c, vr: *const fmi2ValueReference, nvr: usize, _value: *const fmi2String) |_inst| no_strings(vr, nvr));
+        on_instance!(fn $get: $gty(c, vr: *const fmi2ValueReference, nvr: usize, _value: *mut fmi2String) |_inst| none_of(vr, nvr, "vr", "String"));
+        on_instance!(fn $set: $sty(c, vr: *const fmi2ValueReference, nvr: usize, _value: *const fmi2String) |_inst| none_of(vr, nvr, "vr", "String"));
     };
-}
-
-/// The FMU has no String variables: any value reference is refused.
-unsafe fn no_strings(vr: *const fmi2ValueReference, nvr: usize) -> R {
-    match slice(vr, nvr, "vr")?.first() {
-        None => Ok(()),
-        Some(v) => Err(Failure::Refused(format!("value reference {} is not a String variable (this FMU has none)", v))),
-    }
 }
 
 // ------------------------------------------------------------------ common
@@ -203,12 +277,7 @@ export!(fn fmi2GetVersion: fmi2GetVersionTYPE() -> *const c_char {
 });
 
 on_instance!(fn fmi2SetDebugLogging: fmi2SetDebugLoggingTYPE(c, loggingOn: fmi2Boolean, nCategories: usize, categories: *const fmi2String) |inst| {
-    let cats = slice(categories, nCategories, "categories")?;
-    let mut names = Vec::with_capacity(cats.len());
-    for &p in cats {
-        names.push(cstr(p).ok_or_else(|| Failure::Refused("a category name is NULL or not UTF-8".into()))?);
-    }
-    inst.log.set_debug_logging(loggingOn != fmi2False, &names).map_err(Failure::Refused)
+    set_debug_logging(&mut inst.log, loggingOn != fmi2False, nCategories, categories)
 });
 
 export!(fn fmi2Instantiate: fmi2InstantiateTYPE(
@@ -220,7 +289,7 @@ export!(fn fmi2Instantiate: fmi2InstantiateTYPE(
     _visible: fmi2Boolean,
     loggingOn: fmi2Boolean,
 ) -> fmi2Component {
-    let r = catch_unwind(AssertUnwindSafe(|| {
+    null_on_panic(|| {
         let callbacks = functions.as_ref().copied();
         let name = cstr(instanceName).unwrap_or("");
         let err_log = Logger::new(callbacks.as_ref(), name, loggingOn != fmi2False);
@@ -236,16 +305,11 @@ export!(fn fmi2Instantiate: fmi2InstantiateTYPE(
                 std::ptr::null_mut()
             }
         }
-    }));
-    r.unwrap_or(std::ptr::null_mut())
+    })
 });
 
 export!(fn fmi2FreeInstance: fmi2FreeInstanceTYPE(c: fmi2Component) {
-    // Freed before (a double free): ignored, there is nothing left to free.
-    if c.is_null() || !Instance::is_live(c as *const Instance) {
-        return;
-    }
-    let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(c as *mut Instance))));
+    free_instance::<Instance>(c)
 });
 
 on_instance!(fn fmi2SetupExperiment: fmi2SetupExperimentTYPE(
@@ -492,7 +556,7 @@ mod tests {
         // SAFETY: `c` is a live instance until fmi2FreeInstance.
         unsafe {
         assert_eq!(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
-        assert_eq!(call(c, rules::fmi2Reset, |_| panic!("injected")), fmi2Fatal);
+        assert_eq!(call::<Instance>(c, rules::fmi2Reset, |_| panic!("injected")), fmi2Fatal);
         assert_eq!((*(c as *const Instance)).mode, Mode::Fatal);
         assert_eq!(fmi2EnterInitializationMode(c), fmi2Fatal);
         assert_eq!(fmi2Reset(c), fmi2Fatal);

@@ -6,15 +6,14 @@
 
 use super::boundary::{rules, unsupported};
 use super::ffi::*;
-use super::{call3, resource_uri, Instance3};
+use super::{resource_uri, Instance3};
 use crate::boundary::{Failure, R};
 use crate::instance::Instance;
 use crate::log::Logger;
 use crate::state::{self, Snapshot};
-use crate::{cstr, slice, slice_mut};
+use crate::{call, cstr, none_of, free_instance, null_on_panic, set_debug_logging, slice, slice_mut};
 use impactobs_model_description::layout3::Type3;
 use std::os::raw::c_char;
-use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// Exports `$name` under its C name; the unit-test build checks at compile
 /// time that it has the type of the header's typedef `$ty` (fmi-sys).
@@ -34,12 +33,12 @@ macro_rules! export3 {
     };
 }
 
-/// A function on one instance, run through [`call3`] under `$rule`.
+/// A function on one instance, run through [`call`] under `$rule`.
 macro_rules! on3 {
     (fn $name:ident: $ty:ident (c $(, $arg:ident: $at:ty)* $(,)?) $rule:expr, |$w:pat_param| $body:expr) => {
         export3!(fn $name: $ty(c: fmi3Instance $(, $arg: $at)*) -> fmi3Status {
             // SAFETY: `c` is passed on under the precondition of `export3!`.
-            call3(c, $rule, |$w| $body)
+            call::<Instance3>(c, $rule, |$w| $body)
         });
     };
 }
@@ -75,18 +74,9 @@ macro_rules! get_set3 {
 /// Get and set of a variable type this FMU has none of: only an empty list passes.
 macro_rules! no_type3 {
     ($($get:ident: $gty:ident, $set:ident: $sty:ident, $c:ty, $tname:expr;)*) => {$(
-        on3!(fn $get: $gty(c, vr: *const fmi3ValueReference, nvr: usize, _values: *mut $c, _nValues: usize) unsupported(stringify!($get)), |_| none_of(vr, nvr, $tname));
-        on3!(fn $set: $sty(c, vr: *const fmi3ValueReference, nvr: usize, _values: *const $c, _nValues: usize) unsupported(stringify!($set)), |_| none_of(vr, nvr, $tname));
+        on3!(fn $get: $gty(c, vr: *const fmi3ValueReference, nvr: usize, _values: *mut $c, _nValues: usize) unsupported(stringify!($get)), |_| none_of(vr, nvr, "valueReferences", $tname));
+        on3!(fn $set: $sty(c, vr: *const fmi3ValueReference, nvr: usize, _values: *const $c, _nValues: usize) unsupported(stringify!($set)), |_| none_of(vr, nvr, "valueReferences", $tname));
     )*};
-}
-
-/// # Safety
-/// `vr` is NULL or holds `nvr` value references.
-unsafe fn none_of(vr: *const fmi3ValueReference, nvr: usize, tname: &str) -> R {
-    match slice(vr, nvr, "valueReferences")?.first() {
-        None => Ok(()),
-        Some(v) => Err(Failure::Refused(format!("value reference {} is not a {} variable (this FMU has none)", v, tname))),
-    }
 }
 
 // ------------------------------------------------------------------ common
@@ -96,12 +86,7 @@ export3!(fn fmi3GetVersion: fmi3GetVersionTYPE() -> *const c_char {
 });
 
 on3!(fn fmi3SetDebugLogging: fmi3SetDebugLoggingTYPE(c, loggingOn: fmi3Boolean, nCategories: usize, categories: *const fmi3String) rules::fmi3SetDebugLogging, |w| {
-    let cats = slice(categories, nCategories, "categories")?;
-    let mut names = Vec::with_capacity(cats.len());
-    for &p in cats {
-        names.push(cstr(p).ok_or_else(|| Failure::Refused("a category name is NULL or not UTF-8".into()))?);
-    }
-    w.inst.log.set_debug_logging(loggingOn, &names).map_err(Failure::Refused)
+    set_debug_logging(&mut w.inst.log, loggingOn, nCategories, categories)
 });
 
 export3!(fn fmi3InstantiateCoSimulation: fmi3InstantiateCoSimulationTYPE(
@@ -118,7 +103,7 @@ export3!(fn fmi3InstantiateCoSimulation: fmi3InstantiateCoSimulationTYPE(
     logMessage: fmi3LogMessageCallback,
     _intermediateUpdate: fmi3IntermediateUpdateCallback,
 ) -> fmi3Instance {
-    let r = catch_unwind(AssertUnwindSafe(|| {
+    null_on_panic(|| {
         let name = cstr(instanceName).unwrap_or("");
         let log = || Logger::new_fmi3(logMessage, instanceEnvironment, name, loggingOn);
         let fail = |m: &str| {
@@ -140,8 +125,7 @@ export3!(fn fmi3InstantiateCoSimulation: fmi3InstantiateCoSimulationTYPE(
             }
             Err(e) => fail(&e.replace("fmuResourceLocation", "resourcePath").replace("GUID", "instantiationToken")),
         }
-    }));
-    r.unwrap_or(std::ptr::null_mut())
+    })
 });
 
 export3!(fn fmi3InstantiateModelExchange: fmi3InstantiateModelExchangeTYPE(
@@ -178,10 +162,7 @@ export3!(fn fmi3InstantiateScheduledExecution: fmi3InstantiateScheduledExecution
 });
 
 export3!(fn fmi3FreeInstance: fmi3FreeInstanceTYPE(instance: fmi3Instance) {
-    if instance.is_null() {
-        return;
-    }
-    let _ = catch_unwind(AssertUnwindSafe(|| drop(Box::from_raw(instance as *mut Instance3))));
+    free_instance::<Instance3>(instance)
 });
 
 on3!(fn fmi3EnterInitializationMode: fmi3EnterInitializationModeTYPE(
@@ -221,13 +202,13 @@ no_type3! {
     fmi3GetString: fmi3GetStringTYPE, fmi3SetString: fmi3SetStringTYPE, fmi3String, "String";
 }
 on3!(fn fmi3GetBinary: fmi3GetBinaryTYPE(c, vr: *const fmi3ValueReference, nvr: usize, _sizes: *mut usize, _values: *mut fmi3Binary, _n: usize)
-    unsupported("fmi3GetBinary"), |_| none_of(vr, nvr, "Binary"));
+    unsupported("fmi3GetBinary"), |_| none_of(vr, nvr, "valueReferences", "Binary"));
 on3!(fn fmi3SetBinary: fmi3SetBinaryTYPE(c, vr: *const fmi3ValueReference, nvr: usize, _sizes: *const usize, _values: *const fmi3Binary, _n: usize)
-    unsupported("fmi3SetBinary"), |_| none_of(vr, nvr, "Binary"));
+    unsupported("fmi3SetBinary"), |_| none_of(vr, nvr, "valueReferences", "Binary"));
 on3!(fn fmi3GetClock: fmi3GetClockTYPE(c, vr: *const fmi3ValueReference, nvr: usize, _values: *mut fmi3Clock)
-    unsupported("fmi3GetClock"), |_| none_of(vr, nvr, "Clock"));
+    unsupported("fmi3GetClock"), |_| none_of(vr, nvr, "valueReferences", "Clock"));
 on3!(fn fmi3SetClock: fmi3SetClockTYPE(c, vr: *const fmi3ValueReference, nvr: usize, _values: *const fmi3Clock)
-    unsupported("fmi3SetClock"), |_| none_of(vr, nvr, "Clock"));
+    unsupported("fmi3SetClock"), |_| none_of(vr, nvr, "valueReferences", "Clock"));
 
 // --------------------------------------------------------------- FMU state
 

@@ -14,13 +14,11 @@ mod boundary;
 pub mod exports;
 pub mod ffi;
 
-use crate::boundary::{Failure, Mode, R};
+use crate::boundary::{Failure, R};
 use crate::instance::Instance;
 use crate::log::Category;
-use boundary::{check, Rule};
 use ffi::*;
 use impactobs_model_description::layout3::{Content, Layout3, Type3};
-use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// One FMI 3.0 instance: the shared instance and its array view.
 pub struct Instance3 {
@@ -125,44 +123,16 @@ impl Instance3 {
     }
 }
 
-/// Runs `f` on the FMI 3.0 instance behind `c`: null check, panic barrier,
-/// the state check of [`boundary::check`], logging of failures, and the
-/// move to the error state when the computation failed (as crate::call).
-///
-/// # Safety
-/// `c` is NULL or an instance from fmi3InstantiateCoSimulation not yet
-/// freed, called from one thread at a time.
-unsafe fn call3(c: fmi3Instance, rule: Rule, f: impl FnOnce(&mut Instance3) -> R) -> fmi3Status {
-    if c.is_null() {
-        return fmi3Error;
+impl crate::Entry for Instance3 {
+    type Version = boundary::Fmi3;
+    const FREE_INSTANCE: &'static str = "fmi3FreeInstance";
+    fn instance(&mut self) -> &mut Instance {
+        &mut self.inst
     }
-    let ptr = c as *mut Instance3;
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        let w = &mut *ptr;
-        if w.inst.mode == Mode::Fatal {
-            w.inst.log.status(fmi3Fatal, &format!("{}: the instance had a fatal error; only fmi3FreeInstance is allowed", rule.name));
-            return fmi3Fatal;
-        }
-        if w.inst.debug_calls() {
-            w.inst.log.log(fmi3OK, Category::Calls, rule.name);
-        }
-        match check(rule, w.inst.mode).and_then(|()| f(w)) {
-            Ok(()) => fmi3OK,
-            Err(fail) => {
-                w.inst.log.status(fail.status(), &format!("{}: {}", rule.name, fail.message()));
-                if let Failure::Failed(_) = fail {
-                    w.inst.mode = Mode::Error;
-                }
-                fail.status()
-            }
-        }
-    }));
-    result.unwrap_or_else(|p| {
-        let w = &mut *ptr;
-        w.inst.mode = Mode::Fatal;
-        w.inst.log.status(fmi3Fatal, &format!("{}: internal error: {}", rule.name, crate::panic_text(p.as_ref())));
-        fmi3Fatal
-    })
+    /// Not checked for FMI 3.0 (the FMI 2.0 glue's tag check is not used here).
+    unsafe fn is_live(_: *const Instance3) -> bool {
+        true
+    }
 }
 
 /// fmi3InstantiateCoSimulation's resourcePath (a directory path) as the
@@ -173,4 +143,49 @@ fn resource_uri(path: &str) -> String {
     // character needs escaping.
     const SET: &AsciiSet = &CONTROLS.add(b'%').add(b' ').add(b'#').add(b'?');
     format!("file://{}", utf8_percent_encode(path, SET))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exports::{fmi3FreeInstance, fmi3InstantiateCoSimulation, fmi3Reset};
+    use super::*;
+    use impactobs_model_description::{guid, FmuKind, MODEL_RESOURCE};
+    use std::ffi::{CStr, CString};
+
+    type Log = Vec<(fmi3Status, String)>;
+
+    unsafe extern "C" fn collect(env: fmi3InstanceEnvironment, status: fmi3Status, _category: fmi3String, message: fmi3String) {
+        let log = &mut *(env as *mut Log);
+        log.push((status, CStr::from_ptr(message).to_string_lossy().into_owned()));
+    }
+
+    /// The shared `crate::call` under FMI 3.0: a panic is fmi3Fatal, logged
+    /// with the function's name, and afterwards only fmi3FreeInstance is
+    /// allowed (as the FMI 2.0 test in lib.rs checks for fmi2*).
+    #[test]
+    fn a_panic_becomes_fmi3fatal_and_names_fmi3_free_instance() {
+        let text = impactobs_core::Model::thesis_oscillator().to_toml_string();
+        let dir = std::env::temp_dir().join(format!("impactobs-fmu3-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(MODEL_RESOURCE), &text).unwrap();
+        let token = CString::new(guid(FmuKind::Plant, &text, None)).unwrap();
+        let path = CString::new(dir.to_str().unwrap()).unwrap();
+        let mut log: Log = Vec::new();
+        // SAFETY: valid strings and callback; `c` is live until fmi3FreeInstance,
+        // `log` outlives it.
+        unsafe {
+            let env = &mut log as *mut Log as fmi3InstanceEnvironment;
+            let c = fmi3InstantiateCoSimulation(
+                c"unit".as_ptr(), token.as_ptr(), path.as_ptr(), false, false, false, false, std::ptr::null(), 0, env, Some(collect), None,
+            );
+            let _ = std::fs::remove_dir_all(&dir);
+            assert!(!c.is_null());
+            assert_eq!(crate::call::<Instance3>(c, boundary::rules::fmi3Reset, |_| panic!("injected")), fmi3Fatal);
+            assert_eq!(fmi3Reset(c), fmi3Fatal);
+            fmi3FreeInstance(c);
+        }
+        let said = |m: &str| log.iter().any(|(s, t)| *s == fmi3Fatal && t == m);
+        assert!(said("fmi3Reset: internal error: injected"), "{log:?}");
+        assert!(said("fmi3Reset: the instance had a fatal error; only fmi3FreeInstance is allowed"), "{log:?}");
+    }
 }
