@@ -57,6 +57,9 @@ pub struct Args {
     /// Gap below which a constraint counts as closed (m).
     #[arg(long, value_name = "M", default_value = "1e-5")]
     pub gap_tol: String,
+    /// Skip the output-error refinement (keep the equation-error estimates).
+    #[arg(long)]
+    pub no_refine: bool,
 }
 
 fn number(flag: &str, s: &str) -> Result<f64, String> {
@@ -109,6 +112,8 @@ pub fn run(a: Args) -> Result<(), String> {
     let gap_tol = positive("--gap-tol", &a.gap_tol)?;
     opt.linear.gap_tol = gap_tol;
     opt.restitution.gap_tol = gap_tol;
+    opt.refine.gap_tol = gap_tol;
+    opt.refine.enabled = !a.no_refine;
     if let Some(r) = &a.restitution_range {
         let v = list("--restitution-range", r, 2, "VMIN,VMAX in m/s")?;
         if !(0.0 <= v[0] && v[0] < v[1]) {
@@ -217,7 +222,8 @@ fn report(a: &Args, id: &Identification, sim_rms: Option<&Vec<f64>>, opt: &Ident
         .iter()
         .map(|e| {
             json!({"name": e.param.name(), "template": e.template, "estimate": e.value, "std_error": e.std_error,
-                   "determined": e.undetermined.is_none(), "reason": e.undetermined})
+                   "determined": e.undetermined.is_none(), "reason": e.undetermined,
+                   "equation_error": e.equation_error.map(|(v, se)| json!({"estimate": v, "std_error": se}))})
         })
         .collect();
     let impacts: Vec<Value> = id
@@ -229,15 +235,22 @@ fn report(a: &Args, id: &Identification, sim_rms: Option<&Vec<f64>>, opt: &Ident
         })
         .collect();
     let lin = &id.linear;
+    let oe = id.refinement.as_ref().map(|r| {
+        json!({"segments": r.segments, "seconds": r.seconds, "rows": r.rows, "stride": r.stride,
+               "start_rms": r.start_rms, "residual_rms": r.residual_rms, "evaluations": r.evaluations,
+               "converged": r.converged.is_ok(), "stopped": r.converged.as_ref().err()})
+    });
     json!({
         "template": a.template.display().to_string(),
         "data": a.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "model": id.model.as_ref().map(|_| a.out.display().to_string()),
         "parameters": params,
-        "fit": {"method": "equation error, weak form (kernel (1-(t/T)^2)^4)", "window": opt.linear.window,
+        "fit": {"method": "equation error, weak form (kernel (1-(t/T)^2)^4), then output error (Paoli-Schatzman simulation, Levenberg-Marquardt)",
+                "window": opt.linear.window,
                 "rows_used": lin.rows_used, "rows_total": lin.rows_total,
                 "residual_rms": lin.residual_rms, "response_rms": lin.response_rms,
-                "relative_residual": lin.residual_rms / lin.response_rms.max(f64::MIN_POSITIVE)},
+                "relative_residual": lin.residual_rms / lin.response_rms.max(f64::MIN_POSITIVE),
+                "output_error": oe, "output_error_note": id.refinement_note},
         "noise": id.noise,
         "restitution": {"range": opt.restitution.range.map(|(lo, hi)| vec![lo, hi]), "impacts_used": id.impacts_used, "impacts": impacts},
         "simulation": sim_rms.map(|r| json!({"run": 1, "duration": SIM_SECONDS, "rms_q": r})),

@@ -4,6 +4,7 @@
 
 use super::data::Recording;
 use super::linear::{fit_linear, half_width, Estimate, LinearFit, LinearOptions};
+use super::refine::{refine, RefineOptions, Refinement};
 use super::restitution::{constant, impacts, Impact, RestitutionOptions, MIN_IMPACTS};
 use super::spec::{FreeGroups, Param};
 use super::weak::noise_level;
@@ -14,6 +15,8 @@ use crate::model::{num, Model};
 pub struct IdentifyOptions {
     /// Equation-error fit.
     pub linear: LinearOptions,
+    /// Output-error refinement.
+    pub refine: RefineOptions,
     /// Impact fits.
     pub restitution: RestitutionOptions,
 }
@@ -30,6 +33,11 @@ pub struct Identification {
     pub impacts_used: Vec<usize>,
     /// The equation-error fit's statistics.
     pub linear: LinearFit,
+    /// The output-error refinement, when it ran.
+    pub refinement: Option<Refinement>,
+    /// Why the refinement's result was not taken (the equation-error
+    /// estimates stand).
+    pub refinement_note: Option<String>,
     /// Position noise level of each degree of freedom (m), from the data.
     pub noise: Vec<f64>,
     /// The identified model (validated), None when a parameter is
@@ -91,12 +99,57 @@ pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: 
     let params = groups.linear_params(template);
     let linear = fit_linear(template, &params, runs, &opt.linear);
     let mut estimates = linear.estimates.clone();
-    let imp = impacts(template, runs, &opt.restitution);
+    // Stage 2: the determined parameters refined by simulation.
+    let det: Vec<usize> = (0..estimates.len()).filter(|&p| estimates[p].value.is_some()).collect();
+    let det_params: Vec<(Param, bool)> = det.iter().map(|&p| (estimates[p].param, estimates[p].tied)).collect();
+    let det_values: Vec<f64> = det.iter().map(|&p| estimates[p].value.expect("determined")).collect();
+    let mut refinement_note = None;
+    let refinement = if opt.refine.enabled && !det.is_empty() {
+        let r = refine(template, &det_params, &det_values, runs, &opt.refine);
+        if r.is_none() {
+            refinement_note = Some("no contact-free stretch long enough to simulate".into());
+        }
+        r
+    } else {
+        None
+    };
+    if let Some(r) = &refinement {
+        match (&r.converged, &r.std_errors) {
+            (Ok(()), Some(se)) => {
+                for (a, &p) in det.iter().enumerate() {
+                    let e = &mut estimates[p];
+                    e.equation_error = Some((e.value.expect("determined"), e.std_error.unwrap_or(f64::NAN)));
+                    if se[a] <= 0.5 * r.values[a].abs() {
+                        e.value = Some(r.values[a]);
+                        e.std_error = Some(se[a]);
+                    } else {
+                        e.value = None;
+                        e.std_error = None;
+                        e.undetermined = Some(format!(
+                            "its output-error standard error {} exceeds half the fitted value {}",
+                            num(se[a]),
+                            num(r.values[a])
+                        ));
+                    }
+                }
+            }
+            (Err(why), _) => refinement_note = Some(format!("did not converge ({}); the equation-error estimates stand", why)),
+            (_, None) => refinement_note = Some("singular Jacobian; the equation-error estimates stand".into()),
+        }
+    }
+    // The smooth model the impacts are fitted with.
+    let mut smooth = template.clone();
+    for e in &estimates {
+        if let Some(v) = e.value {
+            e.param.set(&mut smooth, v, e.tied);
+        }
+    }
+    let imp = impacts(&smooth, runs, &opt.restitution);
     let mut impacts_used = vec![0; template.num_constraints()];
     if groups.restitution {
         for j in 0..template.num_constraints() {
             let param = Param::Restitution(j);
-            let mut e = Estimate { param, tied: false, template: param.get(template), value: None, std_error: None, undetermined: None };
+            let mut e = Estimate { param, tied: false, template: param.get(template), value: None, std_error: None, undetermined: None, equation_error: None };
             match constant(&imp, j, opt.restitution.range) {
                 Some((x, se, count)) => {
                     e.value = Some(x);
@@ -136,5 +189,5 @@ pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: 
             Err(e) => model_error = Some(format!("the identified model is not valid: {}", e)),
         }
     }
-    Ok(Identification { estimates, impacts: imp, impacts_used, linear, noise, model, model_error })
+    Ok(Identification { estimates, impacts: imp, impacts_used, linear, refinement, refinement_note, noise, model, model_error })
 }

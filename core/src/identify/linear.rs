@@ -14,6 +14,7 @@ use super::data::Recording;
 use super::spec::Param;
 use super::weak::{long_runs, window_clear, Kernel};
 use crate::model::{num, Model};
+use crate::transforms::sgn;
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
 
 /// Settings of the equation-error fit.
@@ -50,6 +51,9 @@ pub struct Estimate {
     pub std_error: Option<f64>,
     /// Why it is not determined.
     pub undetermined: Option<String>,
+    /// The equation-error estimate and its standard error, when the
+    /// output-error refinement replaced it.
+    pub equation_error: Option<(f64, f64)>,
 }
 
 /// Result of the equation-error fit.
@@ -77,16 +81,6 @@ struct Rows {
 /// Kernel half-width in samples for a run.
 pub fn half_width(opt: &LinearOptions, dt: f64) -> usize {
     ((0.5 * opt.window / dt).round() as usize).max(4)
-}
-
-fn sign(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
 }
 
 fn collect_rows(model: &Model, params: &[(Param, bool)], runs: &[Recording], opt: &LinearOptions) -> Rows {
@@ -128,7 +122,7 @@ fn collect_rows(model: &Model, params: &[(Param, bool)], runs: &[Recording], opt
             .map(|c| window_clear(&(0..len).map(|k| proj(&c.w, &run.q, k) + c.offset < opt.gap_tol).collect::<Vec<_>>(), half))
             .collect();
         let min_run = ((opt.stick_time / run.dt).round() as usize).max(1);
-        let slip_sign: Vec<Vec<f64>> = model.friction.iter().map(|c| (0..len).map(|k| sign(proj(&c.w, &us, k))).collect()).collect();
+        let slip_sign: Vec<Vec<f64>> = model.friction.iter().map(|c| (0..len).map(|k| sgn(proj(&c.w, &us, k))).collect()).collect();
         let slip_clear: Vec<Vec<bool>> = model
             .friction
             .iter()
@@ -216,7 +210,7 @@ pub fn fit_linear(model: &Model, params: &[(Param, bool)], runs: &[Recording], o
     let np = params.len();
     let mut est: Vec<Estimate> = params
         .iter()
-        .map(|&(param, tied)| Estimate { param, tied, template: param.get(model), value: None, std_error: None, undetermined: None })
+        .map(|&(param, tied)| Estimate { param, tied, template: param.get(model), value: None, std_error: None, undetermined: None, equation_error: None })
         .collect();
     let mut h = DMatrix::<f64>::zeros(np, np);
     let mut b = DVector::<f64>::zeros(np);

@@ -8,7 +8,10 @@
 
 mod data;
 mod fit;
+mod impact;
 mod linear;
+mod lsq;
+mod refine;
 mod restitution;
 mod spec;
 mod weak;
@@ -16,6 +19,7 @@ mod weak;
 pub use data::{Recording, RUN_FILE_MAX_BYTES};
 pub use fit::{identify, Identification, IdentifyOptions};
 pub use linear::{Estimate, LinearFit, LinearOptions};
+pub use refine::{RefineOptions, Refinement};
 pub use restitution::{Impact, RestitutionOptions};
 pub use spec::{read_template, FreeGroups, Param, GROUPS};
 pub use weak::Kernel;

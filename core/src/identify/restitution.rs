@@ -22,18 +22,24 @@ use nalgebra::{SMatrix, SVector};
 pub struct RestitutionOptions {
     /// A gap below this (m) counts as contact.
     pub gap_tol: f64,
-    /// Longest one-sided flight fitted (s).
+    /// Free-flight window of the start value (s).
     pub window: f64,
+    /// Measured stretch before a contact fitted by simulation (s).
+    pub pre: f64,
+    /// ... and after it (s).
+    pub post: f64,
+    /// Shortest stretch on either side (s).
+    pub min_flight: f64,
     /// Pre-impact speed range |γ⁻| (m/s) of the constant ε; None: all.
     pub range: Option<(f64, f64)>,
-    /// Longest time between the two flights' zero crossings (s): beyond
-    /// it, a resting contact rather than an impact.
+    /// Longest run of contact samples (s): beyond it, a resting contact
+    /// rather than an impact.
     pub max_contact: f64,
 }
 
 impl Default for RestitutionOptions {
     fn default() -> Self {
-        RestitutionOptions { gap_tol: 1e-5, window: 3e-3, range: None, max_contact: 1e-3 }
+        RestitutionOptions { gap_tol: 1e-5, window: 3e-3, pre: 5e-3, post: 8e-3, min_flight: 1e-3, range: None, max_contact: 5e-3 }
     }
 }
 
@@ -65,6 +71,9 @@ const DEGREE: usize = 3;
 /// noise levels is not resolved, and the few noise-made "impacts" left
 /// then must not pass for a measurement.
 pub const MIN_IMPACTS: usize = 10;
+
+/// Impacts whose ε has a larger standard error are not resolved.
+const MAX_STD_ERROR: f64 = 0.1;
 
 /// Contact runs fewer than this many samples apart are one contact.
 const MERGE_GAP: usize = 4;
@@ -107,12 +116,18 @@ fn flight(pts: &[(f64, f64)], scale: f64) -> Option<(f64, f64, f64)> {
     Some((x * scale, v / scale, var / (scale * scale)))
 }
 
-/// Every resolved impact on every constraint of `model` in `runs`.
+/// Every resolved impact on every constraint of `model` (the smooth
+/// parameters already identified) in `runs`: each contact's neighbourhood
+/// fitted by simulation ([`super::impact::fit`]), started from the
+/// free-flight estimate of [`flight`] where that one resolves.
 pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> Vec<Impact> {
     let mut out = Vec::new();
     for (ri, run) in runs.iter().enumerate() {
         let len = run.len();
         let nw = ((opt.window / run.dt).round() as usize).max(6);
+        let (npre, npost) = (((opt.pre / run.dt).round() as usize).max(8), ((opt.post / run.dt).round() as usize).max(8));
+        let nmin = ((opt.min_flight / run.dt).round() as usize).max(6);
+        let max_run = ((opt.max_contact / run.dt).round() as usize).max(1);
         for (j, c) in model.constraints.iter().enumerate() {
             let g: Vec<f64> = (0..len).map(|k| c.offset + (0..model.dof()).map(|i| c.w[i] * run.q[i][k]).sum::<f64>()).collect();
             // Contact runs [a, b] of samples below the tolerance.
@@ -135,34 +150,40 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
                 }
             }
             for (ci, &(a, b)) in contact.iter().enumerate() {
+                if b + 1 - a > max_run || a == 0 {
+                    continue;
+                }
                 let prev_end = if ci == 0 { None } else { Some(contact[ci - 1].1) };
                 let next_start = contact.get(ci + 1).map_or(len, |x| x.0);
-                let pre_lo = prev_end.map_or(0, |e| e + 1).max(a.saturating_sub(nw));
-                let post_hi = (next_start).min(b + 1 + nw);
-                if a < pre_lo + 8 || post_hi < b + 1 + 6 || a == 0 {
+                let pre_lo = prev_end.map_or(0, |e| e + 1 + MERGE_GAP).max(a.saturating_sub(npre));
+                let post_hi = next_start.saturating_sub(MERGE_GAP).min(b + 1 + npost).min(len);
+                if a < pre_lo + nmin || post_hi < b + 1 + nmin {
                     continue;
                 }
+                // Start value of ε: the free flights' velocity ratio (a
+                // short window each side) when it resolves, else the template's.
                 let time = |k: usize| run.t0 + k as f64 * run.dt;
-                let pre: Vec<(f64, f64)> = (pre_lo..a).map(|k| (time(k), g[k])).collect();
-                let post: Vec<(f64, f64)> = (b + 1..post_hi).map(|k| (time(k), g[k])).collect();
                 let scale = nw as f64 * run.dt;
-                // Each side in its own time origin: its sample next to the contact.
                 let (ta, tb) = (time(a - 1), time(b + 1));
-                let pre: Vec<(f64, f64)> = pre.iter().map(|&(t, g)| (t - ta, g)).collect();
-                let post: Vec<(f64, f64)> = post.iter().map(|&(t, g)| (t - tb, g)).collect();
-                let (Some((tm, vm, var_m)), Some((tp, vp, var_p))) = (flight(&pre, scale), flight(&post, scale)) else {
-                    continue;
+                let pre: Vec<(f64, f64)> = (a.saturating_sub(nw).max(pre_lo)..a).map(|k| (time(k) - ta, g[k])).collect();
+                let post: Vec<(f64, f64)> = (b + 1..(b + 1 + nw).min(post_hi)).map(|k| (time(k) - tb, g[k])).collect();
+                let eps0 = match (flight(&pre, scale), flight(&post, scale)) {
+                    (Some((_, vm, _)), Some((_, vp, _))) if vm < 0.0 && vp > 0.0 && -vp / vm < 1.0 => -vp / vm,
+                    _ => c.restitution,
                 };
-                let (tm, tp) = (tm + ta, tp + tb);
-                // An approach, a rebound, and a short contact between the
-                // crossings (else a resting contact, not an impact).
-                if !(vm < 0.0 && vp > 0.0) || !(tp - tm <= opt.max_contact) || tm < time(pre_lo) || tp > time(post_hi - 1) {
-                    continue;
+                if let Some(fit) = super::impact::fit(model, run, j, pre_lo, post_hi, eps0) {
+                    if fit.pre < 0.0 && fit.std_error <= MAX_STD_ERROR {
+                        out.push(Impact {
+                            constraint: j,
+                            run: ri,
+                            time: fit.time,
+                            pre: fit.pre,
+                            post: -fit.restitution * fit.pre,
+                            restitution: fit.restitution,
+                            std_error: fit.std_error,
+                        });
+                    }
                 }
-                let eps = -vp / vm;
-                let se = ((var_p + eps * eps * var_m) / (vm * vm)).sqrt();
-                let tc = 0.5 * (tm + tp);
-                out.push(Impact { constraint: j, run: ri, time: tc, pre: vm, post: vp, restitution: eps, std_error: se });
             }
         }
     }
