@@ -60,6 +60,9 @@ pub struct Args {
     /// Skip the output-error refinement (keep the equation-error estimates).
     #[arg(long)]
     pub no_refine: bool,
+    /// Longest contact-free segment of the output-error refinement (s).
+    #[arg(long, value_name = "S", default_value = "0.1")]
+    pub segment: String,
 }
 
 fn number(flag: &str, s: &str) -> Result<f64, String> {
@@ -114,6 +117,8 @@ pub fn run(a: Args) -> Result<(), String> {
     opt.restitution.gap_tol = gap_tol;
     opt.refine.gap_tol = gap_tol;
     opt.refine.enabled = !a.no_refine;
+    opt.refine.segment = positive("--segment", &a.segment)?;
+    opt.refine.min_segment = opt.refine.min_segment.min(opt.refine.segment);
     if let Some(r) = &a.restitution_range {
         let v = list("--restitution-range", r, 2, "VMIN,VMAX in m/s")?;
         if !(0.0 <= v[0] && v[0] < v[1]) {
@@ -250,7 +255,9 @@ fn report(a: &Args, id: &Identification, sim_rms: Option<&Vec<f64>>, opt: &Ident
                 "rows_used": lin.rows_used, "rows_total": lin.rows_total,
                 "residual_rms": lin.residual_rms, "response_rms": lin.response_rms,
                 "relative_residual": lin.residual_rms / lin.response_rms.max(f64::MIN_POSITIVE),
-                "output_error": oe, "output_error_note": id.refinement_note},
+                "output_error": oe, "output_error_adopted": oe.is_some() && id.refinement_note.is_none(),
+                "output_error_note": id.refinement_note,
+                "force_noise": id.force_noise, "force_noise_position": id.input_noise},
         "noise": id.noise,
         "restitution": {"range": opt.restitution.range.map(|(lo, hi)| vec![lo, hi]), "impacts_used": id.impacts_used, "impacts": impacts},
         "simulation": sim_rms.map(|r| json!({"run": 1, "duration": SIM_SECONDS, "rms_q": r})),

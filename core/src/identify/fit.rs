@@ -38,6 +38,11 @@ pub struct Identification {
     /// Why the refinement's result was not taken (the equation-error
     /// estimates stand).
     pub refinement_note: Option<String>,
+    /// Force noise level per input (N), from the data.
+    pub force_noise: Vec<f64>,
+    /// Position error per DOF (m) that force noise causes in a simulated
+    /// segment (the bound the refinement is adopted under).
+    pub input_noise: Vec<f64>,
     /// Position noise level of each degree of freedom (m), from the data.
     pub noise: Vec<f64>,
     /// The identified model (validated), None when a parameter is
@@ -52,6 +57,11 @@ impl Identification {
     pub fn undetermined(&self) -> Vec<String> {
         self.estimates.iter().filter_map(|e| e.undetermined.as_ref().map(|r| format!("{}: {}", e.param.name(), r))).collect()
     }
+}
+
+/// force_input entry (j, r) as estimated so far (the template's when fixed).
+fn smooth_b(template: &Model, estimates: &[Estimate], j: usize, r: usize) -> f64 {
+    estimates.iter().find(|e| e.param == Param::ForceInput(j, r)).and_then(|e| e.value).unwrap_or(template.force_input[(j, r)])
 }
 
 /// Identifies the parameters of `template` that `groups` frees from
@@ -113,7 +123,42 @@ pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: 
     } else {
         None
     };
-    if let Some(r) = &refinement {
+    // Output error takes the measured force as exact; its noise drives
+    // the simulation like an unknown input and biases the fit (errors in
+    // variables: D 1.3 % low on the chapter-7 oscillator with the rig's
+    // 0.05 N). So the refinement replaces the equation-error estimates only
+    // where that input moves the simulated positions by less than their
+    // own noise over a segment: a velocity random walk of Δt·M⁻¹B σ_f per
+    // step, √(Δt T³/3)·|M⁻¹B σ_f| in position after T (no spring: an upper bound).
+    let minv = template.mass.clone().try_inverse().unwrap_or_else(|| nalgebra::DMatrix::zeros(n, n));
+    let mut sigma_f = vec![0.0f64; template.num_inputs()];
+    for run in runs {
+        for (r, col) in run.f.as_ref().expect("checked").iter().enumerate() {
+            sigma_f[r] = sigma_f[r].max(noise_level(col));
+        }
+    }
+    let dt = runs.iter().map(|r| r.dt).fold(0.0, f64::max);
+    let mut input_noise = vec![0.0; n];
+    for (i, v) in input_noise.iter_mut().enumerate() {
+        let a: f64 = (0..template.num_inputs())
+            .map(|r| ((0..n).map(|j| minv[(i, j)] * smooth_b(template, &estimates, j, r)).sum::<f64>() * sigma_f[r]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        *v = a * (dt * opt.refine.segment.powi(3) / 3.0).sqrt();
+    }
+    let clean = (0..n).all(|i| input_noise[i] <= noise[i]);
+    if let (Some(r), false) = (&refinement, clean) {
+        if r.converged.is_ok() {
+            refinement_note = Some(format!(
+                "not adopted: the force noise ({} N) moves the simulated positions by up to {} m over a {} s segment, more than their noise ({} m), which biases output error; the equation-error estimates stand",
+                sigma_f.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", "),
+                input_noise.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", "),
+                num(opt.refine.segment),
+                noise.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", ")
+            ));
+        }
+    }
+    if let (Some(r), true) = (&refinement, clean) {
         match (&r.converged, &r.std_errors) {
             (Ok(()), Some(se)) => {
                 for (a, &p) in det.iter().enumerate() {
@@ -189,5 +234,5 @@ pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: 
             Err(e) => model_error = Some(format!("the identified model is not valid: {}", e)),
         }
     }
-    Ok(Identification { estimates, impacts: imp, impacts_used, linear, refinement, refinement_note, noise, model, model_error })
+    Ok(Identification { estimates, impacts: imp, impacts_used, linear, refinement, refinement_note, force_noise: sigma_f, input_noise, noise, model, model_error })
 }

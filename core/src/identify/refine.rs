@@ -31,7 +31,7 @@ pub struct RefineOptions {
     pub margin: f64,
     /// Most segments (spread evenly over the runs).
     pub max_segments: usize,
-    /// Most residual rows (samples are thinned to stay below).
+    /// Most residual rows (samples are averaged in bins to stay below).
     pub max_rows: usize,
     /// A gap below this (m) counts as contact.
     pub gap_tol: f64,
@@ -52,7 +52,7 @@ pub struct Refinement {
     pub seconds: f64,
     /// Residual rows (positions compared).
     pub rows: usize,
-    /// Every `stride`-th sample is compared.
+    /// Samples per residual row (bin means).
     pub stride: usize,
     /// RMS position residual (m) of the equation-error estimates (each
     /// segment's initial state fitted alone).
@@ -115,23 +115,26 @@ fn segments(model: &Model, runs: &[Recording], opt: &RefineOptions) -> Vec<Segme
 }
 
 /// Simulates `len` samples of `run` from sample k0 with state (q0, u0)
-/// and writes q_sim − q_meas at every `stride`-th sample.
-fn residual(ps: &mut PaoliSchatzman, run: &Recording, k0: usize, len: usize, stride: usize, state: &[f64], out: &mut [f64]) -> bool {
+/// and writes q_sim − q_meas averaged over bins of `bin` samples, times
+/// √bin (so the residual keeps the per-sample noise scale). Bin means
+/// keep what the samples say about the smooth motion at a fraction of
+/// the rows (the motion is flat over a bin, the noise is not).
+fn residual(ps: &mut PaoliSchatzman, run: &Recording, k0: usize, len: usize, bin: usize, state: &[f64], out: &mut [f64]) -> bool {
     let n = run.q.len();
     let f = run.f.as_ref().expect("force set before fitting");
     if ps.set_state(&state[..n], &state[n..2 * n]).is_err() {
         return false;
     }
+    let bins = len / bin;
+    let scale = 1.0 / (bin as f64).sqrt();
+    out.fill(0.0);
     let mut fk = vec![0.0; f.len()];
-    let mut row = 0;
-    for k in 0..len {
-        if k % stride == 0 {
-            for i in 0..n {
-                out[row] = ps.q()[i] - run.q[i][k0 + k];
-                row += 1;
-            }
+    for k in 0..bins * bin {
+        let row = (k / bin) * n;
+        for i in 0..n {
+            out[row + i] += (ps.q()[i] - run.q[i][k0 + k]) * scale;
         }
-        if k + 1 < len {
+        if k + 1 < bins * bin {
             for (r, x) in fk.iter_mut().enumerate() {
                 *x = f[r][k0 + k];
             }
@@ -140,7 +143,7 @@ fn residual(ps: &mut PaoliSchatzman, run: &Recording, k0: usize, len: usize, str
             }
         }
     }
-    row == out.len() && out.iter().all(|x| x.is_finite())
+    out.len() == bins * n && out.iter().all(|x| x.is_finite())
 }
 
 /// Initial state of a segment: a quadratic through its first 2 ms.
@@ -205,7 +208,7 @@ impl Blocks for Problem<'_> {
         self.segs.len()
     }
     fn rows(&self, b: usize) -> usize {
-        self.model.dof() * self.segs[b].len.div_ceil(self.stride)
+        self.model.dof() * (self.segs[b].len / self.stride)
     }
     fn local(&self, b: usize) -> Range<usize> {
         let (g, n2) = (self.globals_len(), 2 * self.model.dof());
