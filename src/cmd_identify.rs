@@ -27,7 +27,9 @@ pub struct Args {
     /// (default stiffness, damping, friction, restitution).
     #[arg(long, value_name = "MODEL.toml")]
     pub template: PathBuf,
-    /// A recorded run (CSV or .npy in the `simulate` column layout); repeat for several.
+    /// A recorded run: CSV or .npy in the `simulate` column layout (q1..qn,
+    /// or outputs y1..yp when G measures positions only), or an LCM log of
+    /// measurement_t; repeat for several.
     #[arg(long, value_name = "RUN", required = true)]
     pub data: Vec<PathBuf>,
     /// Where to write the identified model.
@@ -57,6 +59,9 @@ pub struct Args {
     /// Gap below which a constraint counts as closed (m).
     #[arg(long, value_name = "M", default_value = "1e-5")]
     pub gap_tol: String,
+    /// LCM channel of the measurement_t events in an LCM log.
+    #[arg(long, value_name = "CHANNEL", default_value = "IMPACTOBS_MEASUREMENT")]
+    pub channel: String,
     /// Skip the output-error refinement (keep the equation-error estimates).
     #[arg(long)]
     pub no_refine: bool,
@@ -102,6 +107,80 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), String> {
     })
 }
 
+/// A run file: an LCM log (its first bytes are the event sync word) or
+/// a CSV/.npy.
+fn read_run(path: &Path, model: &Model, channel: &str) -> Result<Recording, String> {
+    let mut head = [0u8; 4];
+    let is_lcm = std::fs::File::open(path)
+        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
+        .is_ok_and(|_| u32::from_be_bytes(head) == impactobs_lcm::logfile::SYNC);
+    if is_lcm {
+        read_lcm(path, model, channel)
+    } else {
+        Recording::read(path, model)
+    }
+}
+
+/// The measurement_t events of `channel` in an LCM log as columns t
+/// (utime), y1..yp, f1..fs, through impactobs-lcm's log reader and codec.
+/// A damaged stretch the reader skips is a gap in the time grid, refused
+/// as such by [`Recording::from_columns`].
+fn read_lcm(path: &Path, model: &Model, channel: &str) -> Result<Recording, String> {
+    use impactobs_lcm::logfile::{Item, LogReader};
+    use impactobs_lcm::types::Measurement;
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {}: {}", path.display(), e))?;
+    if meta.len() > impactobs_core::identify::RUN_FILE_MAX_BYTES {
+        return Err(format!("{}: {} bytes, more than the {} accepted", path.display(), meta.len(), impactobs_core::identify::RUN_FILE_MAX_BYTES));
+    }
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read {}: {}", path.display(), e))?;
+    let mut reader = LogReader::new(std::io::BufReader::with_capacity(1 << 16, file));
+    let (p, s) = (model.num_outputs(), model.num_inputs());
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); 1 + p + s];
+    let (mut other, mut skipped) = (0usize, 0u64);
+    let mut msg = Measurement::default();
+    while let Some(item) = reader.next_item() {
+        match item {
+            Item::Event(ev) if ev.channel == channel.as_bytes() => {
+                let k = cols[0].len();
+                msg.decode_into(ev.data).map_err(|e| format!("{}: event {} (offset {}): not a measurement_t: {}", path.display(), k + 1, ev.offset, e))?;
+                if msg.y.len() != p || msg.f.len() != s {
+                    return Err(format!(
+                        "{}: event {} has {} outputs and {} inputs; the template has {} and {}",
+                        path.display(),
+                        k + 1,
+                        msg.y.len(),
+                        msg.f.len(),
+                        p,
+                        s
+                    ));
+                }
+                cols[0].push(msg.utime as f64 * 1e-6);
+                for r in 0..p {
+                    cols[1 + r].push(msg.y[r]);
+                }
+                for r in 0..s {
+                    cols[1 + p + r].push(msg.f[r]);
+                }
+            }
+            Item::Event(_) => other += 1,
+            Item::Skipped(x) => skipped += x.len,
+        }
+    }
+    if let Some(e) = reader.read_error() {
+        return Err(format!("cannot read {}: {}", path.display(), e));
+    }
+    if cols[0].is_empty() {
+        return Err(format!("{}: no measurement_t event on channel {:?} ({} event(s) on other channels; see --channel)", path.display(), channel, other));
+    }
+    if skipped > 0 {
+        eprintln!("impactobs identify: {}: skipped {} damaged byte(s)", path.display(), skipped);
+    }
+    let mut header = vec!["t".to_string()];
+    header.extend((1..=p).map(|r| format!("y{}", r)));
+    header.extend((1..=s).map(|r| format!("f{}", r)));
+    Recording::from_columns(&path.display().to_string(), &header, cols, model)
+}
+
 pub fn run(a: Args) -> Result<(), String> {
     let text = read_text_file(&a.template, MODEL_FILE_MAX_BYTES, "template")?;
     let (template, mut groups) = read_template(&text).map_err(|e| format!("{}: {}", a.template.display(), e))?;
@@ -139,7 +218,7 @@ pub fn run(a: Args) -> Result<(), String> {
     };
     let mut runs = Vec::new();
     for path in &a.data {
-        let mut r = Recording::read(path, n, s)?;
+        let mut r = read_run(path, &template, &a.channel)?;
         if r.f.is_none() && (sine.is_some() || a.force_const.is_some()) {
             r.set_force(&constant, sine);
         } else if r.f.is_some() && (sine.is_some() || a.force_const.is_some()) {

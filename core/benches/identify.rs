@@ -29,7 +29,7 @@ fn recording(seconds: f64, dt: f64) -> Recording {
         ps.step(&[f]).unwrap();
     }
     let header: Vec<String> = ["t", "q1", "q2", "f1"].iter().map(|s| s.to_string()).collect();
-    Recording::from_columns("bench", &header, cols, 2, 1).unwrap()
+    Recording::from_columns("bench", &header, cols, &Model::thesis_oscillator()).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

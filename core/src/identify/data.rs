@@ -1,10 +1,13 @@
 //! Recorded runs: what a rig measures (sample times, positions q, force
 //! inputs f), read from the `simulate` CSV/.npy column layout of DESIGN.md
-//! (`t,q1..qn,…`; columns `f1..fs` when present). Velocity, gap and
+//! (`t,q1..qn,…`; columns `f1..fs` when present), or from outputs
+//! `y1..yp` (compare's measurement dump, an LCM log of measurement_t)
+//! when the template's G measures positions only. Velocity, gap and
 //! percussion columns are ignored: the identification uses only what a
 //! rig's sensors give.
 
-use crate::model::num;
+use crate::model::{num, Model};
+use nalgebra::DMatrix;
 use std::path::Path;
 
 /// Largest file read (a 100 s run at 20 kHz with 9 columns is ~60 MB of CSV).
@@ -56,11 +59,16 @@ impl Recording {
     }
 
     /// Builds a recording from columns named by `header`, checking every
-    /// value and the time grid. `n` positions are required, `s` forces
-    /// are taken when all of `f1..fs` are present.
-    pub fn from_columns(source: &str, header: &[String], cols: Vec<Vec<f64>>, n: usize, s: usize) -> Result<Recording, String> {
+    /// value and the time grid. The model's n positions are required
+    /// (`q1..qn`, or its p outputs `y1..yp` when they measure positions
+    /// only), its s forces are taken when all of `f1..fs` are present.
+    pub fn from_columns(source: &str, header: &[String], cols: Vec<Vec<f64>>, model: &Model) -> Result<Recording, String> {
+        let (n, s) = (model.dof(), model.num_inputs());
         let find = |name: &str| header.iter().position(|h| h.trim() == name);
         let t_col = find("t").ok_or_else(|| format!("{}: no `t` column (header: {})", source, header.join(",")))?;
+        if find("q1").is_none() && find("y1").is_some() {
+            return Recording::from_outputs(source, header, cols, model);
+        }
         let mut q_idx = Vec::with_capacity(n);
         for i in 1..=n {
             let name = format!("q{}", i);
@@ -112,13 +120,61 @@ impl Recording {
         })
     }
 
+    /// Outputs y1..yp turned into positions q = P y, P the least-squares
+    /// inverse of G's position block (G must not see velocities).
+    fn from_outputs(source: &str, header: &[String], cols: Vec<Vec<f64>>, model: &Model) -> Result<Recording, String> {
+        let (n, p) = (model.dof(), model.num_outputs());
+        let map = position_map(&model.output, n).map_err(|e| format!("{}: the run has outputs y1..y{} instead of q1..q{}, but {}", source, p, n, e))?;
+        let find = |name: &str| header.iter().position(|h| h.trim() == name);
+        let mut y_idx = Vec::with_capacity(p);
+        for r in 1..=p {
+            y_idx.push(find(&format!("y{}", r)).ok_or_else(|| {
+                format!("{}: no `y{}` column; the template has {} outputs (header: {})", source, r, p, header.join(","))
+            })?);
+        }
+        let rows = cols.first().map_or(0, |c| c.len());
+        let mut h: Vec<String> = header.iter().filter(|x| !x.trim().starts_with('q') && !x.trim().starts_with('y')).cloned().collect();
+        let mut c: Vec<Vec<f64>> =
+            header.iter().zip(&cols).filter(|(x, _)| !x.trim().starts_with('q') && !x.trim().starts_with('y')).map(|(_, c)| c.clone()).collect();
+        for &yi in &y_idx {
+            if let Some(k) = cols[yi].iter().position(|x| !x.is_finite()) {
+                return Err(format!("{}: row {} column `{}` is {} (only finite numbers are accepted)", source, k + 1, header[yi], cols[yi][k]));
+            }
+        }
+        for i in 0..n {
+            h.push(format!("q{}", i + 1));
+            c.push((0..rows).map(|k| (0..p).map(|r| map[(i, r)] * cols[y_idx[r]][k]).sum()).collect());
+        }
+        Recording::from_columns(source, &h, c, model)
+    }
+
     /// Reads a `simulate` CSV, or a `.npy` with its `X.npy.columns` header file.
-    pub fn read(path: &Path, n: usize, s: usize) -> Result<Recording, String> {
+    pub fn read(path: &Path, model: &Model) -> Result<Recording, String> {
         let source = path.display().to_string();
         let is_npy = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy"));
         let (header, cols) = if is_npy { read_npy(path)? } else { read_csv(path)? };
-        Recording::from_columns(&source, &header, cols, n, s)
+        Recording::from_columns(&source, &header, cols, model)
     }
+}
+
+/// P with q = P y for outputs y = G x = G_q q (G's velocity block zero,
+/// G_q of rank n): P = (G_qᵀG_q)⁻¹G_qᵀ.
+pub fn position_map(g: &DMatrix<f64>, n: usize) -> Result<DMatrix<f64>, String> {
+    if g.ncols() != 2 * n {
+        return Err(format!("G has {} columns, not 2n = {}", g.ncols(), 2 * n));
+    }
+    if g.columns(n, n).iter().any(|&x| x != 0.0) {
+        return Err("the template's outputs (measurement.output) see velocities; identify needs positions".into());
+    }
+    let gq = g.columns(0, n).into_owned();
+    let gtg = gq.transpose() * &gq;
+    let svd = gtg.clone().svd(false, false);
+    let (smax, smin) = (svd.singular_values.max(), svd.singular_values.min());
+    if !(smin > 1e-12 * smax) {
+        return Err("the template's outputs do not determine every position (G's position block has rank < n)".into());
+    }
+    let inv = gtg.try_inverse().ok_or("G's position block is singular")?;
+    Ok(inv * gq.transpose())
 }
 
 fn check_size(path: &Path) -> Result<(), String> {

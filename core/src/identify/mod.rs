@@ -16,7 +16,7 @@ mod restitution;
 mod spec;
 mod weak;
 
-pub use data::{Recording, RUN_FILE_MAX_BYTES};
+pub use data::{position_map, Recording, RUN_FILE_MAX_BYTES};
 pub use fit::{identify, Identification, IdentifyOptions};
 pub use linear::{Estimate, LinearFit, LinearOptions};
 pub use refine::{RefineOptions, Refinement};
