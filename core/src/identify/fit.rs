@@ -1,6 +1,6 @@
 //! The identification: checks on the data, stage 1 (equation error,
-//! [`super::linear`]), the restitution fits ([`super::restitution`]) and the
-//! identified model.
+//! [`super::linear`]), stage 2 (output error, [`super::refine`]), the
+//! restitution fits ([`super::restitution`]) and the identified model.
 
 use super::data::Recording;
 use super::linear::{fit_linear, half_width, Estimate, LinearFit, LinearOptions};
@@ -114,22 +114,13 @@ pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: 
     let det_params: Vec<(Param, bool)> = det.iter().map(|&p| (estimates[p].param, estimates[p].tied)).collect();
     let det_values: Vec<f64> = det.iter().map(|&p| estimates[p].value.expect("determined")).collect();
     let mut refinement_note = None;
-    let refinement = if opt.refine.enabled && !det.is_empty() {
-        let r = refine(template, &det_params, &det_values, runs, &opt.refine);
-        if r.is_none() {
-            refinement_note = Some("no contact-free stretch long enough to simulate".into());
-        }
-        r
-    } else {
-        None
-    };
     // Output error takes the measured force as exact; its noise drives
     // the simulation like an unknown input and biases the fit (errors in
     // variables: D 1.3 % low on the chapter-7 oscillator with the rig's
-    // 0.05 N). So the refinement replaces the equation-error estimates only
-    // where that input moves the simulated positions by less than their
-    // own noise over a segment: a velocity random walk of Δt·M⁻¹B σ_f per
-    // step, √(Δt T³/3)·|M⁻¹B σ_f| in position after T (no spring: an upper bound).
+    // 0.05 N). So the refinement runs only where that input moves the
+    // simulated positions by less than their own noise over a segment: a
+    // velocity random walk of Δt·M⁻¹B σ_f per step, √(Δt T³/3)·|M⁻¹B σ_f|
+    // in position after T (no spring: an upper bound).
     let minv = template.mass.clone().try_inverse().unwrap_or_else(|| nalgebra::DMatrix::zeros(n, n));
     let mut sigma_f = vec![0.0f64; template.num_inputs()];
     for run in runs {
@@ -147,18 +138,25 @@ pub fn identify(template: &Model, groups: &FreeGroups, runs: &[Recording], opt: 
         *v = a * (dt * opt.refine.segment.powi(3) / 3.0).sqrt();
     }
     let clean = (0..n).all(|i| input_noise[i] <= noise[i]);
-    if let (Some(r), false) = (&refinement, clean) {
-        if r.converged.is_ok() {
-            refinement_note = Some(format!(
-                "not adopted: the force noise ({} N) moves the simulated positions by up to {} m over a {} s segment, more than their noise ({} m), which biases output error; the equation-error estimates stand",
-                sigma_f.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", "),
-                input_noise.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", "),
-                num(opt.refine.segment),
-                noise.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", ")
-            ));
-        }
+    if !clean && opt.refine.enabled {
+        refinement_note = Some(format!(
+            "not run: the force noise ({} N) moves simulated positions by up to {} m over a {} s segment, more than their noise ({} m), which biases output error (errors in variables); the equation-error estimates stand",
+            sigma_f.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", "),
+            input_noise.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", "),
+            num(opt.refine.segment),
+            noise.iter().map(|&x| num(x)).collect::<Vec<_>>().join(", ")
+        ));
     }
-    if let (Some(r), true) = (&refinement, clean) {
+    let refinement = if opt.refine.enabled && clean && !det.is_empty() {
+        let r = refine(template, &det_params, &det_values, runs, &opt.refine);
+        if r.is_none() {
+            refinement_note = Some("no contact-free stretch long enough to simulate".into());
+        }
+        r
+    } else {
+        None
+    };
+    if let Some(r) = &refinement {
         match (&r.converged, &r.std_errors) {
             (Ok(()), Some(se)) => {
                 for (a, &p) in det.iter().enumerate() {

@@ -2,7 +2,11 @@
 //! template's free stiffness, damping, force-input entries and friction
 //! coefficients by equation-error least squares in weak form on the
 //! contact-free, slipping stretches (`linear.rs`, kernels in `weak.rs`),
-//! restitution per impact and as a constant (`restitution.rs`, Fig. 7.5);
+//! refined by output error on contact-free segments simulated with
+//! Paoli–Schatzman (`refine.rs`) when the force is clean enough not to
+//! bias it; restitution per impact by output error through each contact
+//! and as a constant (`impact.rs`, `restitution.rs`, Fig. 7.5); `lsq.rs`
+//! hands the output-error problems to the levenberg-marquardt crate;
 //! `data.rs` reads runs, `spec.rs` the template's free groups, `fit.rs`
 //! puts the stages together. Method and limits: docs/identify.md.
 

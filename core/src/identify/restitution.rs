@@ -1,17 +1,13 @@
-//! Restitution per impact, as in Fig. 7.5: ε_i = −γ⁺/γ⁻ from the normal
-//! velocities just before and after impact i, and a constant ε over a
-//! range of pre-impact speeds (§7.2 took the mean over |γ⁻| ∈ [0.2, 0.5] m/s).
+//! Restitution per impact, as in Fig. 7.5: ε_i = −γ⁺/γ⁻ of impact i, and
+//! a constant ε over a range of pre-impact speeds (§7.2 took the mean over
+//! |γ⁻| ∈ [0.2, 0.5] m/s).
 //!
-//! With positions only, each side of an impact is fitted with a free
-//! flight, a quadratic in time (friction and damping change the
-//! acceleration at impact, so each side has its own): the flight before
-//! over the samples since the previous contact, the flight after up to the
-//! next one (each at most `window` long), leaving out the samples with g
-//! below the gap tolerance. γ⁻ and γ⁺ are the slopes where the fits cross
-//! g = 0, each at its own crossing: an impact takes time (two steps of the
-//! Paoli–Schatzman scheme, a finite contact on a rig), and forcing one
-//! common crossing biases γ⁺. Crossings more than `max_contact` apart are
-//! a resting contact, not an impact, and are skipped.
+//! Impacts are found as short runs of samples with the gap below the
+//! tolerance (longer runs are resting contacts). Each is fitted by
+//! simulation through it ([`super::impact`]): the identified smooth model
+//! carries the flights on both sides, ε is the one unknown besides the
+//! window's initial state. The start value of ε comes from free flights
+//! (cubics in time on each side, their slopes where each crosses g = 0).
 
 use super::data::Recording;
 use crate::model::Model;
