@@ -49,6 +49,8 @@ use impactobs_design::{self as design, DesignOptions, NoiseLevels, Objective};
 use progress::Progress;
 use report::ImpactStats;
 use rows::{is_chapter6, Job, NotRun, Row};
+use crate::output::{self, Staged};
+use std::path::Path;
 
 /// Gain designs tried for the passivity-type observers, today's default first.
 const OBJECTIVES: [Objective; 4] = [Objective::SmallGains, Objective::Feasibility, Objective::Kalman, Objective::Robust];
@@ -87,6 +89,9 @@ struct Sink<'a> {
 
 impl PlantSink for Sink<'_> {
     fn sample(&mut self, s: &StreamSample) -> Result<(), String> {
+        if s.k & SIGNAL_CHECK_MASK == 0 {
+            stop_if_interrupted()?;
+        }
         let grid = self.grid[s.stream];
         if s.stream == self.trace_stream && s.k % grid == 0 {
             self.traces.truth(s.k / grid, s.t, s.q, s.u);
@@ -120,6 +125,74 @@ impl PlantSink for Sink<'_> {
     fn progress(&mut self, f: f64) {
         self.progress.fraction(f, self.duration);
     }
+}
+
+/// Samples between checks for SIGINT/SIGTERM (a power of two minus one).
+const SIGNAL_CHECK_MASK: usize = (1 << 12) - 1;
+
+fn stop_if_interrupted() -> Result<(), String> {
+    match output::interrupted() {
+        Some(sig) => Err(output::interrupted_message(sig)),
+        None => Ok(()),
+    }
+}
+
+/// Every (stream, job) to run: at each Δt the observers that apply there,
+/// the passivity-type ones once per gain design.
+fn jobs(rates: &[setup::Rate]) -> Vec<(usize, Job)> {
+    let mut jobs = Vec::new();
+    for (si, r) in rates.iter().enumerate() {
+        for kind in ORDER {
+            if !(if is_chapter6(kind) { r.chapter6 } else { r.chapter5 }) {
+                continue;
+            }
+            if kind.is_passivity_type() {
+                jobs.extend(OBJECTIVES.iter().map(|&o| (si, Job { kind, objective: Some(o), dt: r.dt })));
+            } else {
+                jobs.push((si, Job { kind, objective: None, dt: r.dt }));
+            }
+        }
+    }
+    jobs
+}
+
+fn truth_stem(dt: f64) -> String {
+    format!("truth_dt{:e}", dt)
+}
+
+fn measurements_stem(dt: f64) -> String {
+    format!("measurements_dt{:e}", dt)
+}
+
+/// Registers every file of the run with the output policy (crate::output)
+/// before any work: table.json and the figures in `--out`, and with
+/// `--dump` the truth, measurements and estimates of every job (a job
+/// that is not run has its file discarded). None may replace `--model` or
+/// `--truth-model`; nothing existing is touched before the run succeeded.
+fn stage(args: &Args, dts: &[f64], jobs: &[(usize, Job)]) -> Result<Staged, String> {
+    let inputs: Vec<(&str, &Path)> = [("--model", &args.model), ("--truth-model", &args.truth_model)]
+        .into_iter()
+        .filter_map(|(flag, p)| p.as_deref().map(|p| (flag, p)))
+        .collect();
+    let mut staged = Staged::new(&inputs);
+    for name in std::iter::once("table.json").chain(figures::FIGURES).chain([figures::GAP_FIGURE]) {
+        staged.add("--out", &args.out.join(name))?;
+    }
+    if let Some(d) = &args.dump {
+        for &dt in dts {
+            staged.add("--dump", &d.join(Csv::file_name(&truth_stem(dt))))?;
+            staged.add("--dump", &d.join(Csv::file_name(&measurements_stem(dt))))?;
+        }
+        for (_, job) in jobs {
+            staged.add("--dump", &d.join(Csv::file_name(&job.stem())))?;
+        }
+    }
+    Ok(staged)
+}
+
+fn create_dump(staged: &Staged, dir: &Path, stem: &str, header: &[String]) -> Result<Csv, String> {
+    let shown = dir.join(Csv::file_name(stem));
+    Csv::create(&staged.write_path(&shown)?, shown, header)
 }
 
 /// Designs (passivity type) and builds the observer of `job`.
@@ -157,8 +230,10 @@ pub fn run(args: Args) -> Result<(), String> {
     let rates = setup::rates(&args, &plant)?;
     let dts: Vec<f64> = rates.iter().map(|r| r.dt).collect();
     let dts6: Vec<f64> = rates.iter().filter(|r| r.chapter6).map(|r| r.dt).collect();
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {}", args.out.display(), e))?;
     let n = model.dof();
+    let jobs = jobs(&rates);
+    let mut staged = stage(&args, &dts, &jobs)?;
+    output::watch_signals();
 
     // The observers' designs keep the nominal noise levels and model.
     // Without --model-error, the Kalman level of each chapter-6 Δt is tuned
@@ -190,29 +265,15 @@ pub fn run(args: Args) -> Result<(), String> {
     };
     let contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * CHAPTER7_SIGMA_Q);
 
-    let mut jobs = Vec::new();
-    for (si, r) in rates.iter().enumerate() {
-        for kind in ORDER {
-            if !(if is_chapter6(kind) { r.chapter6 } else { r.chapter5 }) {
-                continue;
-            }
-            if kind.is_passivity_type() {
-                jobs.extend(OBJECTIVES.iter().map(|&o| (si, Job { kind, objective: Some(o), dt: r.dt })));
-            } else {
-                jobs.push((si, Job { kind, objective: None, dt: r.dt }));
-            }
-        }
-    }
+    stop_if_interrupted()?;
     let mut progress = Progress::new(args.progress_every);
     let grid: Vec<usize> = dts.iter().map(|&dt| (plant.dt / dt).round() as usize).collect();
     let grid_len = stream_samples(&plant, plant.dt);
     let mut traces = Traces::new(plant.dt, grid_len);
     let mut active = Vec::new();
     let mut not_run = Vec::new();
-    if let Some(d) = &args.dump {
-        std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {}", d.display(), e))?;
-    }
     for (i, &(stream, job)) in jobs.iter().enumerate() {
+        stop_if_interrupted()?;
         progress.note(&format!(
             "building {}{} at Δt = {:e} s ({} of {})",
             job.kind.name(),
@@ -225,12 +286,17 @@ pub fn run(args: Args) -> Result<(), String> {
             Ok(obs) => {
                 let trace = (stream == 0 && !is_chapter6(job.kind)).then(|| traces.add_row(job.kind));
                 let dump = match &args.dump {
-                    Some(d) => Some(Csv::create(d, &job.stem(), &dump::estimate_header(n))?),
+                    Some(d) => Some(create_dump(&staged, d, &job.stem(), &dump::estimate_header(n))?),
                     None => None,
                 };
                 active.push(Active { job, stream, run: StreamingRun::new(obs, n, grid[stream], TRANSIENT_END), trace, dump });
             }
-            Err(reason) => not_run.push(NotRun { job, reason }),
+            Err(reason) => {
+                if let Some(d) = &args.dump {
+                    staged.discard_path(&d.join(Csv::file_name(&job.stem())));
+                }
+                not_run.push(NotRun { job, reason })
+            }
         }
     }
     let mut truth_dump = Vec::new();
@@ -240,7 +306,7 @@ pub fn run(args: Args) -> Result<(), String> {
             th.extend(dump::names("q", n).into_iter().chain(dump::names("u", n)));
             let mut mh = vec!["t".to_string()];
             mh.extend(dump::names("y", model.num_outputs()).into_iter().chain(dump::names("f", model.num_inputs())).chain(dump::names("contact", model.num_constraints())));
-            truth_dump.push((Csv::create(d, &format!("truth_dt{:e}", dt), &th)?, Csv::create(d, &format!("measurements_dt{:e}", dt), &mh)?));
+            truth_dump.push((create_dump(&staged, d, &truth_stem(dt), &th)?, create_dump(&staged, d, &measurements_stem(dt), &mh)?));
         }
     }
 
@@ -279,14 +345,19 @@ pub fn run(args: Args) -> Result<(), String> {
     report::print_table(&rows, &not_run, &dts, &plant, &impacts, differs);
     let split = report::tanwani_split(&rows, &model, dts[0]);
     let restitution = report::restitution_report(&impacts, &model);
-    figures::figures(&args.out, &traces, &model)?;
-    let gap_fig = figures::gap_figure(&args.out, &model, dts[0], &split)?;
+    let at = |name: &str| staged.write_path(&args.out.join(name));
+    figures::figures(&at, &traces, &model)?;
+    let gap_fig = figures::gap_figure(&at, &model, dts[0], &split)?;
     let dump_info = match &args.dump {
         Some(d) => serde_json::json!({"dir": d.display().to_string(), "files": dumped}),
         None => serde_json::Value::Null,
     };
     let setup = report::Setup { args: &args, plant: &plant, dts: &dts, dts6: &dts6, truth: truth_info, impacts: &impacts, samples: grid_len, dump: dump_info, model_error: default_error, tuned: &tuned };
-    report::write_json(&setup, &rows, &not_run, restitution, split)?;
+    report::write_json(&staged.write_path(&args.out.join("table.json"))?, &setup, &rows, &not_run, restitution, split)?;
+    if !gap_fig {
+        staged.discard_path(&args.out.join(figures::GAP_FIGURE));
+    }
+    staged.commit()?;
     println!(
         "wrote {}/table.json and figures fig_7_5_restitution.png, fig_7_6_transient.png, fig_7_6_converged.png, fig_7_8_moving_window.png{}{}",
         args.out.display(),

@@ -24,16 +24,15 @@
 use impactobs_core::observer::{self, ObserverConfig, ObserverKind};
 use impactobs_core::model::num;
 use impactobs_core::Model;
-use impactobs_model_description::bundle::{bundle, bundle_fmi3, check_c_runtime_only};
+use impactobs_model_description::bundle::{check_c_runtime_only, fmu_file_name, write_fmu_version, FmiVersion, FMU_LIBRARY_MAX_BYTES};
+use impactobs_model_description::layout::FmuKind;
 use impactobs_design::defaults::default_gains_with;
 use impactobs_model_description::layout::DEFAULT_OBSERVER_DT;
 use impactobs_model_description::{GainsFile, Parameters};
-use std::path::PathBuf;
+use crate::output::{self, Staged};
+use std::path::{Path, PathBuf};
 
 pub const SO_NAME: &str = "libimpactobs_fmu.so";
-/// Largest FMU library read (the real one is a few MB): `--so /dev/zero`
-/// or a huge file is refused instead of read until memory runs out.
-pub const FMU_LIBRARY_MAX_BYTES: u64 = 256 << 20;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -129,6 +128,27 @@ pub fn run(args: Args) -> Result<(), String> {
         Some(p) => p.clone(),
         None => default_so()?,
     };
+    // The output policy (crate::output) before any work: no archive may
+    // replace the model or the library read, and each is written to a
+    // temporary that replaces an existing FMU only once all are written.
+    let versions: &[FmiVersion] = match args.fmi_version.as_str() {
+        "2" => &[FmiVersion::V2],
+        "3" => &[FmiVersion::V3],
+        _ => &[FmiVersion::V2, FmiVersion::V3],
+    };
+    let mut inputs: Vec<(&str, &Path)> = vec![("--so", so.as_path())];
+    if let Some(m) = &args.model {
+        inputs.push(("--model", m.as_path()));
+    }
+    let mut staged = Staged::new(&inputs);
+    let mut outputs = Vec::new();
+    for &version in versions {
+        for kind in [FmuKind::Observer, FmuKind::Plant] {
+            let target = args.out.join(fmu_file_name(kind, version));
+            let write_to = staged.add("--out", &target)?;
+            outputs.push((kind, version, write_to, target));
+        }
+    }
     let so_bytes = impactobs_core::model::read_file_bytes(&so, FMU_LIBRARY_MAX_BYTES, "the FMU library")?;
     check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
     let opts = args.design.options()?;
@@ -146,15 +166,18 @@ pub fn run(args: Args) -> Result<(), String> {
             if runs.is_empty() { "none".to_string() } else { runs.join(", ") }
         ));
     }
-    let mut written = Vec::new();
-    if args.fmi_version != "3" {
-        let (obs, plant) = bundle(&model, &gains, &so, &args.out)?;
-        written.extend([obs, plant]);
+    // From here on a signal stops the run at the next archive and removes
+    // the temporaries (before, nothing had been written).
+    output::watch_signals();
+    let model_toml = model.to_toml_string();
+    for (kind, version, write_to, _) in &outputs {
+        if let Some(sig) = output::interrupted() {
+            return Err(output::interrupted_message(sig));
+        }
+        write_fmu_version(write_to, *kind, *version, &model_toml, &gains, &so_bytes)?;
     }
-    if args.fmi_version != "2" {
-        let (obs, plant) = bundle_fmi3(&model, &gains, &so, &args.out)?;
-        written.extend([obs, plant]);
-    }
+    staged.commit()?;
+    let written: Vec<&PathBuf> = outputs.iter().map(|(_, _, _, target)| target).collect();
     println!("model `{}`: n = {}, m = {}, inputs = {}, outputs = {}", model.name, model.dof(), model.num_constraints(), model.num_inputs(), model.num_outputs());
     for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
         match gains.entry(kind) {

@@ -15,6 +15,7 @@ use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::Model;
 use impactobs_plot::{save_png, Panel, Series};
 use serde_json::{json, Value};
+use crate::output::{self, Staged};
 use std::path::{Path, PathBuf};
 
 /// Length of the measured-vs-simulated comparison (s).
@@ -83,20 +84,42 @@ fn positive(flag: &str, s: &str) -> Result<f64, String> {
     }
 }
 
-/// Writes beside the target and renames, so a failure leaves no partial file.
-fn write_atomic(path: &Path, text: &str) -> Result<(), String> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
-    }
-    let tmp = PathBuf::from(format!("{}.tmp{}", path.display(), std::process::id()));
-    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {}", tmp.display(), e))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {}", path.display(), e)
-    })
+/// The outputs, registered with the output policy (crate::output) before
+/// any work: none may replace the template or a run, and none touches an
+/// existing file before it is committed.
+struct Outputs {
+    staged: Staged,
+    /// (index, path to write) of the model, the report and the two figures.
+    model: (usize, PathBuf),
+    json: Option<(usize, PathBuf)>,
+    figures: Option<[(usize, PathBuf); 2]>,
+}
+
+fn stage(a: &Args) -> Result<Outputs, String> {
+    let mut inputs: Vec<(&str, &Path)> = vec![("--template", a.template.as_path())];
+    inputs.extend(a.data.iter().map(|p| ("--data", p.as_path())));
+    let mut staged = Staged::new(&inputs);
+    let mut next = 0;
+    let mut add = |staged: &mut Staged, flag: &str, p: &Path| -> Result<(usize, PathBuf), String> {
+        let w = staged.add(flag, p)?;
+        next += 1;
+        Ok((next - 1, w))
+    };
+    let model = add(&mut staged, "--out", &a.out)?;
+    let json = a.json.as_deref().map(|p| add(&mut staged, "--json", p)).transpose()?;
+    let figures = match &a.figures {
+        Some(dir) => Some([add(&mut staged, "--figures", &dir.join("fit.png"))?, add(&mut staged, "--figures", &dir.join("restitution.png"))?]),
+        None => None,
+    };
+    Ok(Outputs { staged, model, json, figures })
+}
+
+fn write_text(path: &Path, shown: &Path, text: &str) -> Result<(), String> {
+    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {}", shown.display(), e))
 }
 
 pub fn run(a: Args) -> Result<(), String> {
+    let mut out = stage(&a)?;
     let text = read_text_file(&a.template, MODEL_FILE_MAX_BYTES, "template")?;
     let (template, mut groups) = read_template(&text).map_err(|e| format!("{}: {}", a.template.display(), e))?;
     if let Some(f) = &a.free {
@@ -139,12 +162,18 @@ pub fn run(a: Args) -> Result<(), String> {
     }
     let id = identify(&template, &groups, &runs, &opt)?;
     let sim = id.model.as_ref().map(|m| simulate_against(m, &runs[0]));
-    if let Some(path) = &a.json {
+    output::watch_signals();
+    if let (Some(path), Some((_, write_to))) = (&a.json, &out.json) {
         let report = report(&a, &id, sim.as_ref().map(|s| &s.1), &opt);
-        write_atomic(path, &(serde_json::to_string_pretty(&report).expect("JSON") + "\n"))?;
+        write_text(write_to, path, &(serde_json::to_string_pretty(&report).expect("JSON") + "\n"))?;
     }
-    if let Some(dir) = &a.figures {
-        figures(dir, &id, sim.as_ref(), n)?;
+    if let Some(files) = &out.figures {
+        let made = figures(files, &id, sim.as_ref(), n)?;
+        for (made, (index, _)) in made.iter().zip(files) {
+            if !made {
+                out.staged.discard(*index);
+            }
+        }
     }
     for e in &id.estimates {
         eprintln!(
@@ -156,20 +185,33 @@ pub fn run(a: Args) -> Result<(), String> {
             e.undetermined.as_ref().map_or(String::new(), |r| format!(": {}", r))
         );
     }
-    if let Some(e) = &id.model_error {
-        return Err(format!("{}; no model was written", e));
-    }
-    let missing = id.undetermined();
-    let Some(model) = &id.model else {
-        return Err(format!(
+    // Without a model the report and figures (which say why) are still
+    // written; the model file is left as it was.
+    let no_model = if let Some(e) = &id.model_error {
+        Some(format!("{}; no model was written", e))
+    } else if id.model.is_none() {
+        let missing = id.undetermined();
+        Some(format!(
             "the data do not determine {} parameter(s), so no model was written:\n  {}\n(fix them in the template's [identify] free list, or record runs that excite them)",
             missing.len(),
             missing.join("\n  ")
-        ));
+        ))
+    } else {
+        None
     };
-    let mut named = model.clone();
-    named.name = format!("{} (identified)", template.name);
-    write_atomic(&a.out, &named.to_toml_string())
+    match (no_model, &id.model) {
+        (None, Some(model)) => {
+            let mut named = model.clone();
+            named.name = format!("{} (identified)", template.name);
+            write_text(&out.model.1, &a.out, &named.to_toml_string())?;
+            out.staged.commit()
+        }
+        (why, _) => {
+            out.staged.discard(out.model.0);
+            out.staged.commit()?;
+            Err(why.unwrap_or_else(|| "internal: no model".into()))
+        }
+    }
 }
 
 /// Measured positions and the identified model simulated from the run's
@@ -244,8 +286,10 @@ fn report(a: &Args, id: &Identification, sim_rms: Option<&Vec<f64>>, opt: &Ident
     })
 }
 
-fn figures(dir: &Path, id: &Identification, sim: Option<&SimCompare>, n: usize) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
+/// Writes fit.png and restitution.png to the paths given; says which were
+/// made (none without a simulation or impacts to show).
+fn figures(files: &[(usize, PathBuf); 2], id: &Identification, sim: Option<&SimCompare>, n: usize) -> Result<[bool; 2], String> {
+    let mut made = [false; 2];
     if let Some(((t, meas, simu), _)) = sim {
         let panels: Vec<Panel> = (0..n)
             .map(|i| {
@@ -254,13 +298,15 @@ fn figures(dir: &Path, id: &Identification, sim: Option<&SimCompare>, n: usize) 
                     .with(Series::dashed("identified model", t.clone(), simu[i].clone()))
             })
             .collect();
-        save_png(&dir.join("fit.png"), "measured vs identified model (run 1, open loop)", "t (s)", &panels, 1000, 250 * n as u32 + 100)?;
+        save_png(&files[0].1, "measured vs identified model (run 1, open loop)", "t (s)", &panels, 1000, 250 * n as u32 + 100)?;
+        made[0] = true;
     }
     if !id.impacts.is_empty() {
         let speed: Vec<f64> = id.impacts.iter().map(|i| -i.pre).collect();
         let eps: Vec<f64> = id.impacts.iter().map(|i| i.restitution).collect();
         let panel = Panel::new("restitution ε = −γ⁺/γ⁻").with(Series::points("impacts", speed, eps));
-        save_png(&dir.join("restitution.png"), "restitution per impact (cf. Fig. 7.5)", "|γ⁻| (m/s)", &[panel], 900, 500)?;
+        save_png(&files[1].1, "restitution per impact (cf. Fig. 7.5)", "|γ⁻| (m/s)", &[panel], 900, 500)?;
+        made[1] = true;
     }
-    Ok(())
+    Ok(made)
 }

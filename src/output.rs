@@ -25,8 +25,12 @@ const MAX_LINK_DEPTH: usize = 40;
 struct StagedFile {
     /// The temporary written to; None for a device or FIFO (written directly).
     tmp: Option<PathBuf>,
+    /// The path as given (for [`Staged::write_path`]).
+    given: PathBuf,
     /// The resolved target.
     target: PathBuf,
+    /// Not produced after all ([`Staged::discard`]).
+    discarded: bool,
 }
 
 /// The outputs of one command run (module docs).
@@ -98,7 +102,7 @@ impl Staged {
             let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
             std::fs::canonicalize(dir).map(|d| d.join(p.file_name().unwrap_or_default())).unwrap_or_else(|_| p.to_path_buf())
         };
-        if !direct && self.files.iter().any(|f| key(&f.target) == key(&target)) {
+        if !direct && self.files.iter().any(|f| !f.discarded && key(&f.target) == key(&target)) {
             return Err(format!("{} {} is also another output of this command", flag, shown));
         }
         if let Some(dir) = target.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -109,7 +113,7 @@ impl Staged {
         }
         let tmp = if direct { None } else { Some(temp_beside(&target)) };
         let write_to = tmp.clone().unwrap_or_else(|| target.clone());
-        self.files.push(StagedFile { tmp, target });
+        self.files.push(StagedFile { tmp, given: path.to_path_buf(), target, discarded: false });
         Ok(write_to)
     }
 
@@ -124,12 +128,41 @@ impl Staged {
         &self.files[index].target
     }
 
+    /// Where to write the output registered as `given` (the path passed to
+    /// [`Staged::add`]).
+    pub fn write_path(&self, given: &Path) -> Result<PathBuf, String> {
+        self.files
+            .iter()
+            .find(|f| f.given == given && !f.discarded)
+            .map(|f| f.tmp.clone().unwrap_or_else(|| f.target.clone()))
+            .ok_or_else(|| format!("internal: the output {} was not registered", given.display()))
+    }
+
+    /// [`Staged::discard`] of the output registered as `given`.
+    pub fn discard_path(&mut self, given: &Path) {
+        if let Some(i) = self.files.iter().position(|f| f.given == given) {
+            self.discard(i);
+        }
+    }
+
+    /// Output `index` is not produced by this run after all (e.g. a figure
+    /// with nothing to show): its temporary, if any, is removed now and
+    /// [`Staged::commit`] leaves its target alone.
+    pub fn discard(&mut self, index: usize) {
+        if let Some(f) = self.files.get_mut(index) {
+            if let Some(tmp) = f.tmp.take() {
+                let _ = std::fs::remove_file(tmp);
+            }
+            f.discarded = true;
+        }
+    }
+
     /// Renames every temporary into place (unless a signal arrived first).
     pub fn commit(mut self) -> Result<(), String> {
         if let Some(sig) = interrupted() {
             return Err(interrupted_message(sig));
         }
-        for f in &self.files {
+        for f in self.files.iter().filter(|f| !f.discarded) {
             if let Some(tmp) = &f.tmp {
                 std::fs::rename(tmp, &f.target).map_err(|e| format!("cannot write {}: {}", f.target.display(), e))?;
             }

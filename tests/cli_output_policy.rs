@@ -1,9 +1,12 @@
-//! The output-file policy of `simulate` (issue 22, items 3, 4, 5, 15, 17,
-//! 18): no output replaces an input or an existing file before the run has
-//! succeeded, nothing non-finite is written, signals remove temporaries,
-//! devices get no side files, long runs report progress.
+//! The output-file policy (src/output.rs) of every command that writes
+//! files — `simulate` (issue 22, items 3, 4, 5, 15, 17, 18), `fmu`,
+//! `identify` and `compare`: no output replaces an input or an existing
+//! file before the run has succeeded, nothing non-finite is written,
+//! signals remove temporaries, devices get no side files, long runs report
+//! progress.
 
 use std::io::Read as _;
+use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -152,4 +155,144 @@ fn long_runs_report_progress_and_signals_remove_their_temporaries() {
             assert_eq!(std::fs::read_to_string(d.join(out)).unwrap(), "precious\n");
         }
     }
+}
+
+const THESIS: &str = include_str!("../core/models/thesis-oscillator.toml");
+
+/// `impactobs ARGS` with files limited to `max_bytes` (RLIMIT_FSIZE, SIGXFSZ
+/// ignored): writes beyond it fail with EFBIG, as on a full disk, but
+/// deterministically at that size.
+fn impactobs_file_limit(args: &[&str], max_bytes: u64) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_impactobs"));
+    cmd.args(args);
+    // SAFETY: only async-signal-safe calls between fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            let lim = libc::rlimit { rlim_cur: max_bytes as libc::rlim_t, rlim_max: max_bytes as libc::rlim_t };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd.output().expect("run impactobs")
+}
+
+#[test]
+fn fmu_never_replaces_its_inputs_nor_an_existing_fmu_before_all_are_written() {
+    let d = dir("fmu");
+    let model = d.join("m.toml");
+    std::fs::write(&model, THESIS).unwrap();
+    let out = d.join("out");
+    std::fs::create_dir(&out).unwrap();
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    // An FMU name that is (a link to) the model.
+    std::os::unix::fs::symlink("../m.toml", out.join("impactobs_plant.fmu")).unwrap();
+    let o = impactobs(&["fmu", "--model", &s(&model), "--out", &s(&out)]);
+    refused(&o, &["--out", "impactobs_plant.fmu", "--model", "refusing to overwrite an input"]);
+    assert_eq!(std::fs::read_to_string(&model).unwrap(), THESIS);
+    std::fs::remove_file(out.join("impactobs_plant.fmu")).unwrap();
+    // The library bundled, at the place of an FMU to write.
+    let so = PathBuf::from(env!("CARGO_BIN_EXE_impactobs")).with_file_name("libimpactobs_fmu.so");
+    let lib = out.join("impactobs_observer_fmi3.fmu");
+    std::fs::copy(&so, &lib).unwrap();
+    let o = impactobs(&["fmu", "--model", &s(&model), "--out", &s(&out), "--fmi-version", "both", "--so", &s(&lib)]);
+    refused(&o, &["--out", "impactobs_observer_fmi3.fmu", "--so", "refusing to overwrite an input"]);
+    assert_eq!(std::fs::read(&lib).unwrap(), std::fs::read(&so).unwrap());
+    std::fs::remove_file(&lib).unwrap();
+    // --out a file: named as such, not "File exists".
+    let err = refused(&impactobs(&["fmu", "--out", &s(&model)]), &["is a file, not a directory"]);
+    assert!(!err.contains("File exists"), "{err}");
+
+    // A write that fails part-way (files limited below an FMU's size, as a
+    // full disk): the existing FMU is untouched, no partial archive or
+    // temporary is left.
+    std::fs::write(out.join("impactobs_observer.fmu"), "old").unwrap();
+    let o = impactobs_file_limit(&["fmu", "--model", &s(&model), "--out", &s(&out)], 200_000);
+    refused(&o, &["impactobs_observer.fmu", "File too large"]);
+    assert_eq!(std::fs::read_to_string(out.join("impactobs_observer.fmu")).unwrap(), "old");
+    assert_eq!(listing(&out), ["impactobs_observer.fmu"]);
+    // A run that succeeds replaces it.
+    let o = impactobs(&["fmu", "--model", &s(&model), "--out", &s(&out)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(listing(&out), ["impactobs_observer.fmu", "impactobs_plant.fmu"]);
+    assert!(std::fs::read(out.join("impactobs_observer.fmu")).unwrap().starts_with(b"PK"), "not a zip archive");
+}
+
+#[test]
+fn identify_never_replaces_its_inputs_and_keeps_the_model_when_it_writes_none() {
+    let d = dir("identify");
+    let model = d.join("m.toml");
+    std::fs::write(&model, THESIS).unwrap();
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    // A free oscillation without force or impact: most parameters undetermined.
+    let run = d.join("run.csv");
+    let o = impactobs(&["simulate", "--model", &s(&model), "--dt", "5e-5", "--steps", "4000", "--x0", "0.001,0,0,0", "--out", &s(&run)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run_text = std::fs::read_to_string(&run).unwrap();
+    let base = ["identify", "--template", &s(&model), "--data", &s(&run), "--force-const", "0"].map(String::from);
+    let with = |extra: &[&str]| -> Output {
+        let mut a: Vec<String> = base.to_vec();
+        a.extend(extra.iter().map(|x| x.to_string()));
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        impactobs(&a)
+    };
+    refused(&with(&["--out", &s(&model)]), &["--out", "--template", "refusing to overwrite an input"]);
+    refused(&with(&["--out", &s(&d.join("new.toml")), "--json", &s(&run)]), &["--json", "--data", "refusing to overwrite an input"]);
+    std::os::unix::fs::symlink("../run.csv", d.join("figs-link")).unwrap();
+    std::fs::create_dir(d.join("figs")).unwrap();
+    std::os::unix::fs::symlink("../run.csv", d.join("figs/fit.png")).unwrap();
+    refused(&with(&["--out", &s(&d.join("new.toml")), "--figures", &s(&d.join("figs"))]), &["--figures", "--data"]);
+    std::fs::remove_file(d.join("figs/fit.png")).unwrap();
+    assert_eq!(std::fs::read_to_string(&model).unwrap(), THESIS);
+    assert_eq!(std::fs::read_to_string(&run).unwrap(), run_text);
+
+    // Undetermined parameters: the report (with the reasons) is written,
+    // an existing model file is left as it was, no temporary remains.
+    let out = d.join("out.toml");
+    std::fs::write(&out, "keep\n").unwrap();
+    let o = with(&["--out", &s(&out), "--json", &s(&d.join("r.json")), "--figures", &s(&d.join("figs"))]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("no model was written"), "{err}");
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "keep\n");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("r.json")).unwrap()).unwrap();
+    assert!(report["parameters"].as_array().unwrap().iter().any(|p| p["determined"] == false), "{report}");
+    assert_eq!(listing(&d), ["figs", "figs-link", "m.toml", "out.toml", "r.json", "run.csv"]);
+    assert!(listing(&d.join("figs")).iter().all(|n| !n.contains(".tmp-")), "{:?}", listing(&d.join("figs")));
+}
+
+#[test]
+fn compare_never_replaces_its_inputs_and_a_failed_run_leaves_existing_results() {
+    let d = dir("compare");
+    let model = d.join("m.toml");
+    std::fs::write(&model, THESIS).unwrap();
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let (out, dump) = (d.join("out"), d.join("dump"));
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::create_dir_all(&dump).unwrap();
+    // table.json or a dump file that is the model: refused before any work.
+    std::os::unix::fs::symlink("../m.toml", out.join("table.json")).unwrap();
+    refused(&impactobs(&["compare", "--model", &s(&model), "--out", &s(&out), "--duration", "2"]), &["--out", "table.json", "--model"]);
+    std::fs::remove_file(out.join("table.json")).unwrap();
+    std::os::unix::fs::symlink("../m.toml", dump.join("truth_dt1e-3.csv")).unwrap();
+    let o = impactobs(&["compare", "--truth-model", &s(&model), "--out", &s(&out), "--dump", &s(&dump), "--duration", "2"]);
+    refused(&o, &["--dump", "truth_dt1e-3.csv", "--truth-model"]);
+    std::fs::remove_file(dump.join("truth_dt1e-3.csv")).unwrap();
+    assert_eq!(std::fs::read_to_string(&model).unwrap(), THESIS);
+    // --out a file: named as such, not "File exists".
+    let err = refused(&impactobs(&["compare", "--out", &s(&model), "--duration", "2"]), &["is a file, not a directory"]);
+    assert!(!err.contains("File exists"), "{err}");
+
+    // A run that fails part-way (a dump file reaches the file size limit):
+    // the earlier results are untouched, no temporary remains.
+    std::fs::write(out.join("table.json"), "old table").unwrap();
+    std::fs::write(dump.join("truth_dt1e-3.csv"), "old truth").unwrap();
+    let o = impactobs_file_limit(&["compare", "--model", &s(&model), "--out", &s(&out), "--dump", &s(&dump), "--duration", "2"], 50_000);
+    refused(&o, &["File too large"]);
+    assert_eq!(std::fs::read_to_string(out.join("table.json")).unwrap(), "old table");
+    assert_eq!(std::fs::read_to_string(dump.join("truth_dt1e-3.csv")).unwrap(), "old truth");
+    assert_eq!(listing(&out), ["table.json"]);
+    assert_eq!(listing(&dump), ["truth_dt1e-3.csv"]);
 }

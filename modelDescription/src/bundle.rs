@@ -123,35 +123,62 @@ fn write_archive(path: &Path, platform: &str, kind: FmuKind, texts: &FmuTexts, s
     Ok(())
 }
 
-/// Writes both FMUs into `out`; returns their paths (observer, plant).
-pub fn bundle(model: &Model, gains: &GainsFile, so: &Path, out: &Path) -> Result<(PathBuf, PathBuf), String> {
-    let so_bytes = std::fs::read(so).map_err(|e| format!("cannot read {}: {}", so.display(), e))?;
+/// Largest FMU library read (the real one is a few MB): a device
+/// (`/dev/zero`) or a huge file is refused instead of read until memory
+/// runs out.
+pub const FMU_LIBRARY_MAX_BYTES: u64 = 256 << 20;
+
+/// The FMI standard an archive follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FmiVersion {
+    /// FMI 2.0 Co-Simulation: `<modelIdentifier>.fmu`.
+    V2,
+    /// FMI 3.0 Co-Simulation: `<modelIdentifier>_fmi3.fmu`.
+    V3,
+}
+
+/// File name of the `kind` FMU of `version`.
+pub fn fmu_file_name(kind: FmuKind, version: FmiVersion) -> String {
+    match version {
+        FmiVersion::V2 => format!("{}.fmu", kind.model_identifier()),
+        FmiVersion::V3 => format!("{}_fmi3.fmu", kind.model_identifier()),
+    }
+}
+
+/// Writes the `kind` FMU of `version` for the exact model text
+/// `model_toml` to `path` (any name: the CLI writes a temporary beside the
+/// target and renames it on success).
+pub fn write_fmu_version(path: &Path, kind: FmuKind, version: FmiVersion, model_toml: &str, gains: &GainsFile, so: &[u8]) -> Result<(), String> {
+    match version {
+        FmiVersion::V2 => write_archive(path, PLATFORM, kind, &fmu_texts(kind, model_toml, gains)?, so),
+        FmiVersion::V3 => write_archive(path, PLATFORM3, kind, &fmu_texts3(kind, model_toml, gains)?, so),
+    }
+}
+
+fn bundle_version(model: &Model, gains: &GainsFile, so: &Path, out: &Path, version: FmiVersion) -> Result<(PathBuf, PathBuf), String> {
+    let so_bytes = impactobs_core::model::read_file_bytes(so, FMU_LIBRARY_MAX_BYTES, "the FMU library")?;
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {}", out.display(), e))?;
     let model_toml = model.to_toml_string();
     let mut paths = Vec::new();
     for kind in [FmuKind::Observer, FmuKind::Plant] {
-        let texts = fmu_texts(kind, &model_toml, gains)?;
-        let path = out.join(format!("{}.fmu", kind.model_identifier()));
-        write_fmu(&path, kind, &texts, &so_bytes)?;
+        let path = out.join(fmu_file_name(kind, version));
+        write_fmu_version(&path, kind, version, &model_toml, gains, &so_bytes)?;
         paths.push(path);
     }
     Ok((paths[0].clone(), paths[1].clone()))
 }
 
-/// Writes the FMI 3.0 FMUs `<modelIdentifier>_fmi3.fmu` into `out`;
-/// returns their paths (observer, plant).
+/// Writes both FMUs into `out` in place (tests and tools; `impactobs fmu`
+/// goes through the CLI's output policy instead); returns their paths
+/// (observer, plant).
+pub fn bundle(model: &Model, gains: &GainsFile, so: &Path, out: &Path) -> Result<(PathBuf, PathBuf), String> {
+    bundle_version(model, gains, so, out, FmiVersion::V2)
+}
+
+/// Writes the FMI 3.0 FMUs `<modelIdentifier>_fmi3.fmu` into `out` as
+/// [`bundle`]; returns their paths (observer, plant).
 pub fn bundle_fmi3(model: &Model, gains: &GainsFile, so: &Path, out: &Path) -> Result<(PathBuf, PathBuf), String> {
-    let so_bytes = std::fs::read(so).map_err(|e| format!("cannot read {}: {}", so.display(), e))?;
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {}", out.display(), e))?;
-    let model_toml = model.to_toml_string();
-    let mut paths = Vec::new();
-    for kind in [FmuKind::Observer, FmuKind::Plant] {
-        let texts = fmu_texts3(kind, &model_toml, gains)?;
-        let path = out.join(format!("{}_fmi3.fmu", kind.model_identifier()));
-        write_archive(&path, PLATFORM3, kind, &texts, &so_bytes)?;
-        paths.push(path);
-    }
-    Ok((paths[0].clone(), paths[1].clone()))
+    bundle_version(model, gains, so, out, FmiVersion::V3)
 }
 
 #[cfg(test)]

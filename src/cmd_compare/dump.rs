@@ -20,9 +20,15 @@ pub struct Csv {
 }
 
 impl Csv {
-    pub fn create(dir: &Path, stem: &str, header: &[String]) -> Result<Csv, String> {
-        let path = dir.join(format!("{}.csv", stem));
-        let f = File::create(&path).map_err(|e| format!("cannot create {}: {}", path.display(), e))?;
+    /// The file name of the dump `stem`.
+    pub fn file_name(stem: &str) -> String {
+        format!("{}.csv", stem)
+    }
+
+    /// Writes to `write_to` (a temporary of the output policy) the dump
+    /// shown as `path`.
+    pub fn create(write_to: &Path, path: PathBuf, header: &[String]) -> Result<Csv, String> {
+        let f = File::create(write_to).map_err(|e| format!("cannot create {}: {}", path.display(), e))?;
         let mut c = Csv { w: BufWriter::new(f), fmt: zmij::Buffer::new(), path };
         c.w.write_all(header.join(",").as_bytes()).and_then(|_| c.w.write_all(b"\n")).map_err(|e| c.err(e))?;
         Ok(c)

@@ -8,7 +8,7 @@ use impactobs_core::metrics::{error_norm, MovingWindowMean};
 use impactobs_core::observer::{tanwani, ObserverConfig, ObserverKind};
 use impactobs_core::Model;
 use impactobs_plot::{save_png, Panel, Series};
-use std::path::Path;
+use std::path::PathBuf;
 
 /// Impacts kept for Fig. 7.5 (the first ones of a long run).
 pub const MAX_FIGURE_IMPACTS: usize = 20_000;
@@ -153,9 +153,15 @@ fn state_panels(tr: &Traces, which_window: usize, model: &Model) -> Vec<Panel> {
     panels
 }
 
-pub fn figures(out: &Path, tr: &Traces, model: &Model) -> Result<(), String> {
-    save_png(&out.join("fig_7_6_transient.png"), "Transient (cf. Fig. 7.6, left)", "t [s]", &state_panels(tr, 0, model), 1200, 1000)?;
-    save_png(&out.join("fig_7_6_converged.png"), "Converged estimates (cf. Fig. 7.6, right)", "t [s]", &state_panels(tr, 1, model), 1200, 1000)?;
+/// The figures' file names under `--out`.
+pub const FIGURES: [&str; 4] = ["fig_7_6_transient.png", "fig_7_6_converged.png", "fig_7_8_moving_window.png", "fig_7_5_restitution.png"];
+/// The optional figure of the Tanwani gap.
+pub const GAP_FIGURE: &str = "fig_tanwani_gap.png";
+
+/// Draws [`FIGURES`], each to the path `at` gives for its name.
+pub fn figures(at: &dyn Fn(&str) -> Result<PathBuf, String>, tr: &Traces, model: &Model) -> Result<(), String> {
+    save_png(&at("fig_7_6_transient.png")?, "Transient (cf. Fig. 7.6, left)", "t [s]", &state_panels(tr, 0, model), 1200, 1000)?;
+    save_png(&at("fig_7_6_converged.png")?, "Converged estimates (cf. Fig. 7.6, right)", "t [s]", &state_panels(tr, 1, model), 1200, 1000)?;
 
     let mut pq = Panel::new("e_q^mov [mm]");
     let mut pu = Panel::new("e_u^mov [m/s]");
@@ -173,7 +179,7 @@ pub fn figures(out: &Path, tr: &Traces, model: &Model) -> Result<(), String> {
         }
     }
     save_png(
-        &out.join("fig_7_8_moving_window.png"),
+        &at("fig_7_8_moving_window.png")?,
         &format!("Moving-window mean error norms (7.8), window {} samples (cf. Fig. 7.8)", tr.window_len),
         "t [s]",
         &[pq, pu],
@@ -188,13 +194,13 @@ pub fn figures(out: &Path, tr: &Traces, model: &Model) -> Result<(), String> {
     p = p.with(Series::line("truth law ε(|γ⁻|)", g.clone(), g.iter().map(|&v| restitution_chapter7(v)).collect()));
     let nominal = model.constraints.first().map(|c| c.restitution).unwrap_or(0.0);
     p = p.with(Series::dashed("nominal ε of the observers", vec![-0.6, 0.0], vec![nominal, nominal]));
-    save_png(&out.join("fig_7_5_restitution.png"), "Restitution per impact (cf. Fig. 7.5)", "pre-impact velocity γ⁻ [m/s]", &[p], 1000, 600)?;
+    save_png(&at("fig_7_5_restitution.png")?, "Restitution per impact (cf. Fig. 7.5)", "pre-impact velocity γ⁻ [m/s]", &[p], 1000, 600)?;
     Ok(())
 }
 
 /// σ_max(G(jω)) of the Tanwani structural gap over frequency, with the
 /// measured and the seed's split for scale.
-pub fn gap_figure(out: &Path, model: &Model, dt: f64, split: &serde_json::Value) -> Result<bool, String> {
+pub fn gap_figure(at: &dyn Fn(&str) -> Result<PathBuf, String>, model: &Model, dt: f64, split: &serde_json::Value) -> Result<bool, String> {
     let (Some(measured), Some(seed)) = (split["measured"].as_f64(), split["seed"].as_f64()) else {
         return Ok(false);
     };
@@ -208,7 +214,7 @@ pub fn gap_figure(out: &Path, model: &Model, dt: f64, split: &serde_json::Value)
         .with(Series::dashed(format!("measured |e_u,full/e_u,red − 1| = {:.3} %", 100.0 * measured.abs()), hz.clone(), flat(measured.abs())))
         .with(Series::dashed(format!("seed's Table 7.2: {:.1} %", 100.0 * seed), hz.clone(), flat(seed)));
     save_png(
-        &out.join("fig_tanwani_gap.png"),
+        &at("fig_tanwani_gap.png")?,
         &format!("Tanwani full vs reduced: how far their velocity errors can differ (L = {}, L1 = L2 = {} I)", g.l, g.l2[(0, 0)]),
         "frequency of the model-error force [Hz]",
         &[panel],

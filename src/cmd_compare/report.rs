@@ -204,7 +204,7 @@ pub struct Setup<'a> {
     pub tuned: &'a [(f64, f64)],
 }
 
-pub fn write_json(s: &Setup, rows: &[Row], not_run: &[NotRun], restitution: serde_json::Value, tanwani_split: serde_json::Value) -> Result<(), String> {
+pub fn write_json(write_to: &std::path::Path, s: &Setup, rows: &[Row], not_run: &[NotRun], restitution: serde_json::Value, tanwani_split: serde_json::Value) -> Result<(), String> {
     let (args, plant) = (s.args, s.plant);
     let doc = json!({
         "rows": rows.iter().map(|r| {
@@ -257,5 +257,5 @@ pub fn write_json(s: &Setup, rows: &[Row], not_run: &[NotRun], restitution: serd
     });
     let path = args.out.join("table.json");
     let text = serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())?;
-    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {}", path.display(), e))
+    std::fs::write(write_to, text).map_err(|e| format!("cannot write {}: {}", path.display(), e))
 }
