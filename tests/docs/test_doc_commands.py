@@ -1,6 +1,7 @@
 """Every command README.md and the user guide show runs, with the output
 they show where it is deterministic (tests/docs/doccmd.py has the format)."""
 
+import re
 import subprocess
 from pathlib import Path
 
@@ -105,3 +106,62 @@ def test_flag_check_catches_a_renamed_flag():
     bad = ok.replace("--dt6", "--dt-six")
     assert any("--dt-six" in p for p in doccmd.check_flags(bad))
     assert doccmd.check_flags("```sh\nimpactobs frobnicate --x 1\n```\n")
+
+
+def _first_flag_command(text: str) -> tuple[str, str]:
+    """The document up to the end of its first console block that runs
+    impactobs with a flag, and that flag."""
+    lines = text.splitlines(keepends=True)
+    end = 0
+    for b in doccmd.parse(text):
+        if b.kind != "console":
+            continue
+        for c in b.commands:
+            if "||" in c.text:  # a command that is expected to fail
+                continue
+            m = re.search(r"\bimpactobs(?:-lcm)?\b.*?\s(--[a-z][a-z0-9-]*)", c.text, re.S)
+            if m:
+                # the block's closing fence: the first fence line after the command
+                end = next(i for i in range(c.line, len(lines)) if lines[i].lstrip().startswith("```"))
+                return "".join(lines[: end + 1]), m.group(1)
+    raise AssertionError("no console command with an impactobs flag")
+
+
+@pytest.mark.parametrize("name", ["README.md", "docs/own-rig.md"])
+def test_a_flag_renamed_in_a_copy_of_a_real_document_fails(tmp_path, name):
+    # Not a toy document: the real README and guide chapter, cut after
+    # their first impactobs command with a flag. The copy passes as it is
+    # and fails, naming the flag and the line, once that flag is renamed.
+    head, flag = _first_flag_command((doccmd.REPO / name).read_text())
+    good, bad = tmp_path / "good.md", tmp_path / "bad.md"
+    good.write_text(head)
+    renamed = flag + "-renamed"
+    bad.write_text(head.replace(flag + " ", renamed + " ", 1).replace(flag + "=", renamed + "=", 1))
+    assert renamed in bad.read_text()
+    assert doccmd.run_document(good) == []
+    failures = doccmd.run_document(bad)
+    assert len(failures) == 1 and renamed in failures[0], failures
+    assert "bad.md:" in failures[0], failures
+
+
+def test_the_flag_check_of_the_long_runs_catches_a_renamed_flag_in_a_real_document():
+    # The sh blocks (long runs, not executed) of the guide: the first one
+    # with an impactobs flag, renamed in a copy, must be reported.
+    found = None
+    for d in DOCS:
+        text = d.read_text()
+        for line, cmd in doccmd.sh_commands(text):
+            m = re.search(r"(?:impactobs\S*|\$B)\s.*?\s(--[a-z][a-z0-9-]*)", cmd)
+            if m:
+                found = (d, text, line, m.group(1))
+                break
+        if found:
+            break
+    assert found, "some document should show long impactobs runs in sh blocks"
+    doc, text, line, flag = found
+    assert doccmd.check_flags(text) == [], doc
+    lines = text.splitlines(keepends=True)
+    at = next(i for i in range(line - 1, len(lines)) if flag in lines[i])  # on the command or its continuation
+    lines[at] = lines[at].replace(flag, flag + "-renamed", 1)
+    problems = doccmd.check_flags("".join(lines))
+    assert any(f"line {line}:" in p and flag + "-renamed" in p for p in problems), (doc, problems)
