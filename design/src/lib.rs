@@ -14,6 +14,96 @@
 //! gains, the Kalman objective), `robust` (the ℓ2-gain objective),
 //! `limits` (what is refused up front), `error`. [`design`] dispatches on
 //! the objective.
+//!
+//! # Example: design gains, check the certificate yourself, run the observer
+//!
+//! The seed's §6.5 two-mass oscillator, y = q, Δt = 2 ms. Every objective
+//! gives certified gains for the basic observer (6.34); the example
+//! rebuilds the matrix of (6.40) from A, B, C, D, the gains and P and
+//! checks H ⪯ 0 and P ≻ 0 by eigenvalues, independently of the solver
+//! and of [`analysis::certify`](impactobs_core::analysis::certify). The
+//! Kalman gains are certified afterwards by an LMI in P alone
+//! ([`certify_fixed_gains`]). With y = q1 the basic LMI is infeasible and
+//! the extended one feasible, as in the seed. Finally [`build_observer`]
+//! designs gains itself, and on a same-model plant the estimate converges
+//! to the state.
+//!
+//! ```
+//! use impactobs_core::observer::{Gains, ObserverConfig, ObserverKind, Sample};
+//! use impactobs_core::paoli_schatzman::PaoliSchatzman;
+//! use impactobs_core::{analysis, DiscreteLcs, Model};
+//! use impactobs_design::{self as design, certify_fixed_gains, DesignOptions, Objective, Outcome};
+//! use nalgebra::DMatrix;
+//!
+//! /// Symmetric H of (6.40): [AᵀPA − (1 − μ)P, AᵀPB − Cᵀ; ·, BᵀPB − (D + Dᵀ)]
+//! /// with A = A − L1 G, C = C − L2 G.
+//! fn h_640(lcs: &DiscreteLcs, g: &Gains, p: &DMatrix<f64>) -> DMatrix<f64> {
+//!     let (a, b, c, d) = (&lcs.a - &g.l1 * &lcs.g, &lcs.b, &lcs.c - &g.l2 * &lcs.g, &lcs.d);
+//!     let top_right = a.transpose() * p * b - c.transpose();
+//!     let (nx, m) = (a.nrows(), b.ncols());
+//!     let mut h = DMatrix::zeros(nx + m, nx + m);
+//!     h.view_mut((0, 0), (nx, nx)).copy_from(&(a.transpose() * p * &a - p * (1.0 - g.mu)));
+//!     h.view_mut((0, nx), (nx, m)).copy_from(&top_right);
+//!     h.view_mut((nx, 0), (m, nx)).copy_from(&top_right.transpose());
+//!     h.view_mut((nx, nx), (m, m)).copy_from(&(b.transpose() * p * b - (d + d.transpose())));
+//!     (&h + h.transpose()) * 0.5
+//! }
+//! /// Largest eigenvalue after scaling to unit diagonal (H's entries span
+//! /// many decades).
+//! fn max_eig_scaled(h: &DMatrix<f64>) -> f64 {
+//!     let s: Vec<f64> = (0..h.nrows()).map(|i| 1.0 / h[(i, i)].abs().sqrt()).collect();
+//!     DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(i, j)] * s[i] * s[j]).symmetric_eigenvalues().max()
+//! }
+//! let certified_by_hand = |lcs: &DiscreteLcs, g: &Gains, p: &DMatrix<f64>| {
+//!     max_eig_scaled(&h_640(lcs, g, p)) <= 1e-9 && p.clone().symmetric_eigenvalues().min() > 0.0
+//! };
+//!
+//! let dt = 2e-3;
+//! let lcs = DiscreteLcs::new(&Model::two_mass(None), dt);
+//! let basic = ObserverKind::Passivity;
+//! for objective in [Objective::Feasibility, Objective::SmallGains, Objective::Robust] {
+//!     let d = design::design(&lcs, basic, &DesignOptions { objective, ..DesignOptions::default() })?;
+//!     assert!(d.certified(), "{objective:?}: {:?}", d.note);
+//!     let g = d.gains.as_ref().unwrap();
+//!     assert!(certified_by_hand(&lcs, g, &g.p), "{objective:?}");
+//!     assert!(analysis::certify(&lcs, basic, g).holds);
+//! }
+//!
+//! // Kalman gains for the noise levels of `DesignOptions::noise`; their
+//! // free-flight error map A − L1 G is stable by construction.
+//! let opts = DesignOptions { objective: Objective::Kalman, ..DesignOptions::default() };
+//! let g = design::design(&lcs, basic, &opts)?.gains.unwrap();
+//! let a_err = &lcs.a - &g.l1 * &lcs.g;
+//! assert!(a_err.complex_eigenvalues().iter().all(|z| z.norm() < 1.0));
+//! let fixed = certify_fixed_gains(&lcs, basic, &g, design::DEFAULT_MU)?;
+//! assert_eq!(fixed.outcome, Outcome::Feasible);
+//! assert!(certified_by_hand(&lcs, &Gains { mu: design::DEFAULT_MU, ..g }, fixed.p.as_ref().unwrap()));
+//!
+//! // §6.5 case II, y = q1.
+//! let y_q1 = Model::two_mass(Some(DMatrix::from_row_slice(1, 4, &[1.0, 0.0, 0.0, 0.0])));
+//! let lcs_q1 = DiscreteLcs::new(&y_q1, dt);
+//! assert_eq!(design::design(&lcs_q1, basic, &DesignOptions::default())?.outcome, Outcome::Infeasible);
+//! let ext = ObserverKind::ExtendedPassivity;
+//! assert!(design::design(&lcs_q1, ext, &DesignOptions::default())?.certified());
+//!
+//! // An observer with gains designed on the spot, on a same-model plant
+//! // from a wrong initial estimate.
+//! let model = Model::two_mass(None);
+//! let mut obs = design::build_observer(&model, &ObserverConfig::new(&model, basic, dt))?;
+//! assert_eq!((obs.certified(), obs.estimate_offset()), (Some(true), 1));
+//! let mut plant = PaoliSchatzman::new(&model, dt)?;
+//! plant.set_state(&[0.0, -0.01], &[0.5, 1.0])?;
+//! let mut err = f64::NAN;
+//! for k in 0..2000 {
+//!     let f = [10.0 * (2.0 * std::f64::consts::PI * 5.0 * k as f64 * dt).sin()];
+//!     let (q, contact) = (plant.q().to_vec(), [plant.contact(0)]);
+//!     obs.step(&Sample { y: &q, f: &f, contact: &contact })?;
+//!     plant.step(&f)?; // the estimate is for t_{k+1} (offset +1)
+//!     err = obs.q_hat().iter().chain(obs.u_hat()).zip(plant.q().iter().chain(plant.u())).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+//! }
+//! assert!(err < 1e-9, "error after 4 s: {err:e}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 #![deny(missing_docs)]
 

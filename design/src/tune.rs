@@ -22,6 +22,48 @@
 //! second σ_w refinement. The mean normalised innovation
 //! NIS = mean(νᵀS⁻¹ν)/p is returned as a consistency figure (1 for a
 //! consistent filter).
+//!
+//! # Example
+//!
+//! A run whose model error is known: the §6.5 two-mass plant driven by
+//! the measured force plus a white generalised force of σ_w = 0.05 N per
+//! DOF and step (the noise model of `impactobs_core::kalman`), positions
+//! measured with 1 µm noise. The likelihood must find σ_w again (within
+//! 30 %), starting from 1 N, and the innovations must be consistent:
+//!
+//! ```
+//! use impactobs_core::kalman::NoiseLevels;
+//! use impactobs_core::paoli_schatzman::PaoliSchatzman;
+//! use impactobs_core::Model;
+//! use impactobs_design::tune::{tune_noise, RunData, TuneOptions};
+//! use rand::SeedableRng;
+//! use rand_distr::{Distribution, Normal};
+//!
+//! let model = Model::two_mass(None); // force on mass 1, y = q, a stop on mass 2
+//! let (dt, sigma_w, sigma_y) = (1e-3, 0.05, 1e-6);
+//! // The plant takes the generalised force on each DOF as an input.
+//! let mut plant_model = model.clone();
+//! plant_model.force_input = nalgebra::DMatrix::identity(2, 2);
+//! let mut plant = PaoliSchatzman::new(&plant_model, dt)?;
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+//! let (w, v) = (Normal::new(0.0, sigma_w)?, Normal::new(0.0, sigma_y)?);
+//! let mut run = RunData { dt, dims: (2, 1, 1), y: Vec::new(), f: Vec::new(), contact: Vec::new() };
+//! for k in 0..5000 {
+//!     let f = 20.0 * (2.0 * std::f64::consts::PI * 5.0 * k as f64 * dt).sin();
+//!     run.y.extend(plant.q().iter().map(|q| q + v.sample(&mut rng)));
+//!     run.f.push(f);
+//!     run.contact.push(k > 0 && plant.contact(0));
+//!     plant.step(&[f + w.sample(&mut rng), w.sample(&mut rng)])?;
+//! }
+//! assert!(run.contact.iter().filter(|&&c| c).count() > 50, "the run must hit the stop");
+//!
+//! let start = NoiseLevels { sigma_y, sigma_f: 1e-9, model_error: 1.0 };
+//! let tuned = tune_noise(&model, &run, &start, &TuneOptions::default())?;
+//! let found = tuned.noise.model_error;
+//! assert!((found / sigma_w - 1.0).abs() < 0.3, "σ_w = {found}");
+//! assert!((tuned.nis - 1.0).abs() < 0.1, "NIS = {}", tuned.nis);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 use crate::error::DesignError;
 use impactobs_core::experiment::Recording;

@@ -19,7 +19,7 @@ pub fn rank_tolerance(rows: usize, cols: usize, sigma_max: f64) -> f64 {
 }
 
 /// Singular values (descending) of `m`; empty for an empty matrix. Bounded
-/// iteration ([`crate::linalg::bounded_svd`]): an error for non-finite
+/// iteration (the crate-private `linalg::bounded_svd`): an error for non-finite
 /// data or no convergence, never a hang (issue 22 item 11).
 pub fn singular_values(m: &DMatrix<f64>) -> Result<Vec<f64>, String> {
     if m.is_empty() {

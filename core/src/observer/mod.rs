@@ -31,6 +31,64 @@
 //! observer's variables. `load_state` checks header and length and
 //! rejects non-finite numbers, so a state can only be restored into an
 //! observer of the same kind and dimensions.
+//!
+//! # Example
+//!
+//! The chapter-7 oscillator after the §7.5 kick, simulated at 0.1 ms and
+//! sampled every 1 ms (y = q noise-free, the force, the contact flag of
+//! each interval), observed from a zero initial estimate. The velocity
+//! error over the last 2 s (rms over the largest velocity) of Tanwani's
+//! full observer with the seed's gains must be small, and far below that
+//! of open-loop simulation, which keeps the initial error; Baumann &
+//! Leine, which reads only f and the contact flags, lies in between.
+//! Passivity-type observers need gains from `impactobs-design`.
+//!
+//! ```
+//! use impactobs_core::observer::{self, ObserverConfig, ObserverKind, Sample};
+//! use impactobs_core::paoli_schatzman::PaoliSchatzman;
+//! use impactobs_core::Model;
+//!
+//! let model = Model::thesis_oscillator();
+//! let (h, every) = (1e-4, 10);
+//! let dt = h * every as f64;
+//! let mut plant = PaoliSchatzman::new(&model, h)?;
+//! plant.set_state(&[1.88e-3, -4.19e-3], &[0.26, 0.87])?;
+//! let kinds = [ObserverKind::TanwaniFull, ObserverKind::BaumannLeine, ObserverKind::Simulation];
+//! let mut observers = Vec::new();
+//! for kind in kinds {
+//!     observers.push(observer::build(&model, &ObserverConfig::new(&model, kind, dt))?);
+//! }
+//! let force = |t: f64| 25.0 * (17.0 * std::f64::consts::PI * t).sin();
+//! let (mut err2, mut u_max, mut samples) = ([0.0f64; 3], 0.0f64, 0);
+//! let mut contact = [false];
+//! for k in 0..3000 {
+//!     if k > 0 {
+//!         // Advance the plant to t_k; the flag covers (t_{k−1}, t_k].
+//!         contact[0] = false;
+//!         for j in 0..every {
+//!             plant.step(&[force(((k - 1) * every + j) as f64 * h)])?;
+//!             contact[0] |= plant.contact(0);
+//!         }
+//!     }
+//!     let (q, u) = (plant.q().to_vec(), plant.u().to_vec());
+//!     let sample = Sample { y: &q, f: &[force(k as f64 * dt)], contact: &contact };
+//!     for (i, obs) in observers.iter_mut().enumerate() {
+//!         obs.step(&sample)?;
+//!         assert_eq!(obs.estimate_offset(), 0); // the estimate is x̂(t_k)
+//!         if k >= 1000 {
+//!             err2[i] += obs.u_hat().iter().zip(&u).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+//!         }
+//!     }
+//!     if k >= 1000 {
+//!         u_max = u_max.max(u.iter().map(|x| x * x).sum::<f64>().sqrt());
+//!         samples += 1;
+//!     }
+//! }
+//! let [tanwani, baumann_leine, open_loop] = err2.map(|e| (e / samples as f64).sqrt() / u_max);
+//! assert!(tanwani < 0.015, "Tanwani full: {tanwani}");
+//! assert!(tanwani < open_loop / 5.0 && baumann_leine < open_loop, "{tanwani} {baumann_leine} {open_loop}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod simulation;
 pub mod baumann_leine;
