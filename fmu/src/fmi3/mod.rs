@@ -1,5 +1,5 @@
 //! The FMI 3.0 Co-Simulation glue: a thin adapter over the same
-//! [`Instance`] the FMI 2.0 glue drives (parameters, engine, step rules,
+//! `Instance` the FMI 2.0 glue drives (parameters, engine, step rules,
 //! FMU state, logging). What is FMI 3.0's own lives here: the array
 //! variables (each element one FMI 2.0 scalar of the instance, by the
 //! [`Layout3`] of impactobs-model-description), the state table
