@@ -15,6 +15,7 @@ use impactobs_core::paoli_schatzman::PaoliSchatzman;
 use impactobs_core::Model;
 use impactobs_plot::{save_png, Panel, Series};
 use serde_json::{json, Value};
+use crate::output::{self, Staged};
 use std::path::{Path, PathBuf};
 
 /// Length of the measured-vs-simulated comparison (s).
@@ -27,7 +28,9 @@ pub struct Args {
     /// (default stiffness, damping, friction, restitution).
     #[arg(long, value_name = "MODEL.toml")]
     pub template: PathBuf,
-    /// A recorded run (CSV or .npy in the `simulate` column layout); repeat for several.
+    /// A recorded run: CSV or .npy in the `simulate` column layout (q1..qn,
+    /// or outputs y1..yp when G measures positions only), or an LCM log of
+    /// measurement_t; repeat for several.
     #[arg(long, value_name = "RUN", required = true)]
     pub data: Vec<PathBuf>,
     /// Where to write the identified model.
@@ -57,6 +60,15 @@ pub struct Args {
     /// Gap below which a constraint counts as closed (m).
     #[arg(long, value_name = "M", default_value = "1e-5")]
     pub gap_tol: String,
+    /// LCM channel of the measurement_t events in an LCM log.
+    #[arg(long, value_name = "CHANNEL", default_value = "IMPACTOBS_MEASUREMENT")]
+    pub channel: String,
+    /// Skip the output-error refinement (keep the equation-error estimates).
+    #[arg(long)]
+    pub no_refine: bool,
+    /// Longest contact-free segment of the output-error refinement (s).
+    #[arg(long, value_name = "S", default_value = "0.1")]
+    pub segment: String,
 }
 
 fn number(flag: &str, s: &str) -> Result<f64, String> {
@@ -83,20 +95,116 @@ fn positive(flag: &str, s: &str) -> Result<f64, String> {
     }
 }
 
-/// Writes beside the target and renames, so a failure leaves no partial file.
-fn write_atomic(path: &Path, text: &str) -> Result<(), String> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
+/// The outputs, registered with the output policy (crate::output) before
+/// any work: none may replace the template or a run, and none touches an
+/// existing file before it is committed.
+struct Outputs {
+    staged: Staged,
+    /// (index, path to write) of the model, the report and the two figures.
+    model: (usize, PathBuf),
+    json: Option<(usize, PathBuf)>,
+    figures: Option<[(usize, PathBuf); 2]>,
+}
+
+fn stage(a: &Args) -> Result<Outputs, String> {
+    let mut inputs: Vec<(&str, &Path)> = vec![("--template", a.template.as_path())];
+    inputs.extend(a.data.iter().map(|p| ("--data", p.as_path())));
+    let mut staged = Staged::new(&inputs);
+    let mut next = 0;
+    let mut add = |staged: &mut Staged, flag: &str, p: &Path| -> Result<(usize, PathBuf), String> {
+        let w = staged.add(flag, p)?;
+        next += 1;
+        Ok((next - 1, w))
+    };
+    let model = add(&mut staged, "--out", &a.out)?;
+    let json = a.json.as_deref().map(|p| add(&mut staged, "--json", p)).transpose()?;
+    let figures = match &a.figures {
+        Some(dir) => Some([add(&mut staged, "--figures", &dir.join("fit.png"))?, add(&mut staged, "--figures", &dir.join("restitution.png"))?]),
+        None => None,
+    };
+    Ok(Outputs { staged, model, json, figures })
+}
+
+fn write_text(path: &Path, shown: &Path, text: &str) -> Result<(), String> {
+    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {}", shown.display(), e))
+}
+
+/// A run file: an LCM log (its first bytes are the event sync word) or
+/// a CSV/.npy.
+fn read_run(path: &Path, model: &Model, channel: &str) -> Result<Recording, String> {
+    let mut head = [0u8; 4];
+    let is_lcm = std::fs::File::open(path)
+        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
+        .is_ok_and(|_| u32::from_be_bytes(head) == impactobs_lcm::logfile::SYNC);
+    if is_lcm {
+        read_lcm(path, model, channel)
+    } else {
+        Recording::read(path, model)
     }
-    let tmp = PathBuf::from(format!("{}.tmp{}", path.display(), std::process::id()));
-    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {}", tmp.display(), e))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {}", path.display(), e)
-    })
+}
+
+/// The measurement_t events of `channel` in an LCM log as columns t
+/// (utime), y1..yp, f1..fs, through impactobs-lcm's log reader and codec.
+/// A damaged stretch the reader skips is a gap in the time grid, refused
+/// as such by [`Recording::from_columns`].
+fn read_lcm(path: &Path, model: &Model, channel: &str) -> Result<Recording, String> {
+    use impactobs_lcm::logfile::{Item, LogReader};
+    use impactobs_lcm::types::Measurement;
+    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read {}: {}", path.display(), e))?;
+    if meta.len() > impactobs_core::identify::RUN_FILE_MAX_BYTES {
+        return Err(format!("{}: {} bytes, more than the {} accepted", path.display(), meta.len(), impactobs_core::identify::RUN_FILE_MAX_BYTES));
+    }
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read {}: {}", path.display(), e))?;
+    let mut reader = LogReader::new(std::io::BufReader::with_capacity(1 << 16, file));
+    let (p, s) = (model.num_outputs(), model.num_inputs());
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); 1 + p + s];
+    let (mut other, mut skipped) = (0usize, 0u64);
+    let mut msg = Measurement::default();
+    while let Some(item) = reader.next_item() {
+        match item {
+            Item::Event(ev) if ev.channel == channel.as_bytes() => {
+                let k = cols[0].len();
+                msg.decode_into(ev.data).map_err(|e| format!("{}: event {} (offset {}): not a measurement_t: {}", path.display(), k + 1, ev.offset, e))?;
+                if msg.y.len() != p || msg.f.len() != s {
+                    return Err(format!(
+                        "{}: event {} has {} outputs and {} inputs; the template has {} and {}",
+                        path.display(),
+                        k + 1,
+                        msg.y.len(),
+                        msg.f.len(),
+                        p,
+                        s
+                    ));
+                }
+                cols[0].push(msg.utime as f64 * 1e-6);
+                for r in 0..p {
+                    cols[1 + r].push(msg.y[r]);
+                }
+                for r in 0..s {
+                    cols[1 + p + r].push(msg.f[r]);
+                }
+            }
+            Item::Event(_) => other += 1,
+            Item::Skipped(x) => skipped += x.len,
+        }
+    }
+    if let Some(e) = reader.read_error() {
+        return Err(format!("cannot read {}: {}", path.display(), e));
+    }
+    if cols[0].is_empty() {
+        return Err(format!("{}: no measurement_t event on channel {:?} ({} event(s) on other channels; see --channel)", path.display(), channel, other));
+    }
+    if skipped > 0 {
+        eprintln!("impactobs identify: {}: skipped {} damaged byte(s)", path.display(), skipped);
+    }
+    let mut header = vec!["t".to_string()];
+    header.extend((1..=p).map(|r| format!("y{}", r)));
+    header.extend((1..=s).map(|r| format!("f{}", r)));
+    Recording::from_columns(&path.display().to_string(), &header, cols, model)
 }
 
 pub fn run(a: Args) -> Result<(), String> {
+    let mut out = stage(&a)?;
     let text = read_text_file(&a.template, MODEL_FILE_MAX_BYTES, "template")?;
     let (template, mut groups) = read_template(&text).map_err(|e| format!("{}: {}", a.template.display(), e))?;
     if let Some(f) = &a.free {
@@ -109,6 +217,10 @@ pub fn run(a: Args) -> Result<(), String> {
     let gap_tol = positive("--gap-tol", &a.gap_tol)?;
     opt.linear.gap_tol = gap_tol;
     opt.restitution.gap_tol = gap_tol;
+    opt.refine.gap_tol = gap_tol;
+    opt.refine.enabled = !a.no_refine;
+    opt.refine.segment = positive("--segment", &a.segment)?;
+    opt.refine.min_segment = opt.refine.min_segment.min(opt.refine.segment);
     if let Some(r) = &a.restitution_range {
         let v = list("--restitution-range", r, 2, "VMIN,VMAX in m/s")?;
         if !(0.0 <= v[0] && v[0] < v[1]) {
@@ -129,7 +241,7 @@ pub fn run(a: Args) -> Result<(), String> {
     };
     let mut runs = Vec::new();
     for path in &a.data {
-        let mut r = Recording::read(path, n, s)?;
+        let mut r = read_run(path, &template, &a.channel)?;
         if r.f.is_none() && (sine.is_some() || a.force_const.is_some()) {
             r.set_force(&constant, sine);
         } else if r.f.is_some() && (sine.is_some() || a.force_const.is_some()) {
@@ -139,12 +251,18 @@ pub fn run(a: Args) -> Result<(), String> {
     }
     let id = identify(&template, &groups, &runs, &opt)?;
     let sim = id.model.as_ref().map(|m| simulate_against(m, &runs[0]));
-    if let Some(path) = &a.json {
+    output::watch_signals();
+    if let (Some(path), Some((_, write_to))) = (&a.json, &out.json) {
         let report = report(&a, &id, sim.as_ref().map(|s| &s.1), &opt);
-        write_atomic(path, &(serde_json::to_string_pretty(&report).expect("JSON") + "\n"))?;
+        write_text(write_to, path, &(serde_json::to_string_pretty(&report).expect("JSON") + "\n"))?;
     }
-    if let Some(dir) = &a.figures {
-        figures(dir, &id, sim.as_ref(), n)?;
+    if let Some(files) = &out.figures {
+        let made = figures(files, &id, sim.as_ref(), n)?;
+        for (made, (index, _)) in made.iter().zip(files) {
+            if !made {
+                out.staged.discard(*index);
+            }
+        }
     }
     for e in &id.estimates {
         eprintln!(
@@ -156,20 +274,33 @@ pub fn run(a: Args) -> Result<(), String> {
             e.undetermined.as_ref().map_or(String::new(), |r| format!(": {}", r))
         );
     }
-    if let Some(e) = &id.model_error {
-        return Err(format!("{}; no model was written", e));
-    }
-    let missing = id.undetermined();
-    let Some(model) = &id.model else {
-        return Err(format!(
+    // Without a model the report and figures (which say why) are still
+    // written; the model file is left as it was.
+    let no_model = if let Some(e) = &id.model_error {
+        Some(format!("{}; no model was written", e))
+    } else if id.model.is_none() {
+        let missing = id.undetermined();
+        Some(format!(
             "the data do not determine {} parameter(s), so no model was written:\n  {}\n(fix them in the template's [identify] free list, or record runs that excite them)",
             missing.len(),
             missing.join("\n  ")
-        ));
+        ))
+    } else {
+        None
     };
-    let mut named = model.clone();
-    named.name = format!("{} (identified)", template.name);
-    write_atomic(&a.out, &named.to_toml_string())
+    match (no_model, &id.model) {
+        (None, Some(model)) => {
+            let mut named = model.clone();
+            named.name = format!("{} (identified)", template.name);
+            write_text(&out.model.1, &a.out, &named.to_toml_string())?;
+            out.staged.commit()
+        }
+        (why, _) => {
+            out.staged.discard(out.model.0);
+            out.staged.commit()?;
+            Err(why.unwrap_or_else(|| "internal: no model".into()))
+        }
+    }
 }
 
 /// Measured positions and the identified model simulated from the run's
@@ -217,7 +348,8 @@ fn report(a: &Args, id: &Identification, sim_rms: Option<&Vec<f64>>, opt: &Ident
         .iter()
         .map(|e| {
             json!({"name": e.param.name(), "template": e.template, "estimate": e.value, "std_error": e.std_error,
-                   "determined": e.undetermined.is_none(), "reason": e.undetermined})
+                   "determined": e.undetermined.is_none(), "reason": e.undetermined,
+                   "equation_error": e.equation_error.map(|(v, se)| json!({"estimate": v, "std_error": se}))})
         })
         .collect();
     let impacts: Vec<Value> = id
@@ -229,23 +361,34 @@ fn report(a: &Args, id: &Identification, sim_rms: Option<&Vec<f64>>, opt: &Ident
         })
         .collect();
     let lin = &id.linear;
+    let oe = id.refinement.as_ref().map(|r| {
+        json!({"segments": r.segments, "seconds": r.seconds, "rows": r.rows, "stride": r.stride,
+               "start_rms": r.start_rms, "residual_rms": r.residual_rms, "evaluations": r.evaluations,
+               "converged": r.converged.is_ok(), "stopped": r.converged.as_ref().err()})
+    });
     json!({
         "template": a.template.display().to_string(),
         "data": a.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "model": id.model.as_ref().map(|_| a.out.display().to_string()),
         "parameters": params,
-        "fit": {"method": "equation error, weak form (kernel (1-(t/T)^2)^4)", "window": opt.linear.window,
+        "fit": {"method": "equation error, weak form (kernel (1-(t/T)^2)^4), then output error (Paoli-Schatzman simulation, Levenberg-Marquardt)",
+                "window": opt.linear.window,
                 "rows_used": lin.rows_used, "rows_total": lin.rows_total,
                 "residual_rms": lin.residual_rms, "response_rms": lin.response_rms,
-                "relative_residual": lin.residual_rms / lin.response_rms.max(f64::MIN_POSITIVE)},
+                "relative_residual": lin.residual_rms / lin.response_rms.max(f64::MIN_POSITIVE),
+                "output_error": oe, "output_error_adopted": oe.is_some() && id.refinement_note.is_none(),
+                "output_error_note": id.refinement_note,
+                "force_noise": id.force_noise, "force_noise_position": id.input_noise},
         "noise": id.noise,
         "restitution": {"range": opt.restitution.range.map(|(lo, hi)| vec![lo, hi]), "impacts_used": id.impacts_used, "impacts": impacts},
         "simulation": sim_rms.map(|r| json!({"run": 1, "duration": SIM_SECONDS, "rms_q": r})),
     })
 }
 
-fn figures(dir: &Path, id: &Identification, sim: Option<&SimCompare>, n: usize) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {}", dir.display(), e))?;
+/// Writes fit.png and restitution.png to the paths given; says which were
+/// made (none without a simulation or impacts to show).
+fn figures(files: &[(usize, PathBuf); 2], id: &Identification, sim: Option<&SimCompare>, n: usize) -> Result<[bool; 2], String> {
+    let mut made = [false; 2];
     if let Some(((t, meas, simu), _)) = sim {
         let panels: Vec<Panel> = (0..n)
             .map(|i| {
@@ -254,13 +397,15 @@ fn figures(dir: &Path, id: &Identification, sim: Option<&SimCompare>, n: usize) 
                     .with(Series::dashed("identified model", t.clone(), simu[i].clone()))
             })
             .collect();
-        save_png(&dir.join("fit.png"), "measured vs identified model (run 1, open loop)", "t (s)", &panels, 1000, 250 * n as u32 + 100)?;
+        save_png(&files[0].1, "measured vs identified model (run 1, open loop)", "t (s)", &panels, 1000, 250 * n as u32 + 100)?;
+        made[0] = true;
     }
     if !id.impacts.is_empty() {
         let speed: Vec<f64> = id.impacts.iter().map(|i| -i.pre).collect();
         let eps: Vec<f64> = id.impacts.iter().map(|i| i.restitution).collect();
         let panel = Panel::new("restitution ε = −γ⁺/γ⁻").with(Series::points("impacts", speed, eps));
-        save_png(&dir.join("restitution.png"), "restitution per impact (cf. Fig. 7.5)", "|γ⁻| (m/s)", &[panel], 900, 500)?;
+        save_png(&files[1].1, "restitution per impact (cf. Fig. 7.5)", "|γ⁻| (m/s)", &[panel], 900, 500)?;
+        made[1] = true;
     }
-    Ok(())
+    Ok(made)
 }
