@@ -283,12 +283,14 @@ def help_text(bin_dir: Path) -> str:
 
 
 def node_default_objective_from(node_help: str) -> str:
-    """The node's `--objective` default (from its help text): the design the
-    LCM node uses when none is named."""
-    m = re.search(r"--objective <OBJECTIVE>.*?\[default: ([a-z-]+)\]", node_help, flags=re.S)
-    if not m:
+    """The node's default design from its help text: the `--objective`
+    default ("[default: X]" from clap, or "Default: X" in the text)."""
+    m = re.search(r"--objective <OBJECTIVE>(.*?)(?=\n\s+-{1,2}[a-zA-Z]|\Z)", node_help, flags=re.S)
+    block = m.group(1) if m else ""
+    d = re.search(r"\[default: ([a-z-]+)\]", block) or re.search(r"Default: ([a-z-]+)", block)
+    if not d:
         raise RuntimeError("impactobs-lcm replay --help names no --objective default")
-    return m.group(1)
+    return d.group(1)
 
 
 def node_default_objective(runner: Runner) -> str:
@@ -298,12 +300,22 @@ def node_default_objective(runner: Runner) -> str:
 def default_rows(table: dict, dt: float, objective: str) -> dict:
     """The default chapter-6 design's rows at dt: rows table.json marks
     "default" if it does, else each passivity-type observer with the node's
-    default objective. {kind: row or None (refused / diverged)}."""
+    default objective — for kalman, the small-gains row where the Kalman
+    one was refused, as the node's default design falls back
+    (design::defaults::default_design). {kind: row or None}."""
     rows = [r for r in table["rows"] if r["dt"] == dt]
     marked = [r for r in rows if r.get("default") and r["observer"] in CHAPTER6]
     if marked:
         return {r["observer"]: r for r in marked}
-    return {k: next((r for r in rows if r["observer"] == k and r["objective"] == objective), None) for k in PASSIVITY_TYPE}
+    out = {}
+    for k in PASSIVITY_TYPE:
+        r = next((r for r in rows if r["observer"] == k and r["objective"] == objective), None)
+        refused = any(x["observer"] == k and x["objective"] == objective and x["dt"] == dt and not x["reason"].startswith("diverged")
+                      for x in table["not_run"])
+        if r is None and refused and objective == "kalman":
+            r = next((r for r in rows if r["observer"] == k and r["objective"] == "small-gains"), None)
+        out[k] = r
+    return out
 
 
 def failures(table: dict, dt: float) -> dict:
@@ -499,35 +511,40 @@ def truth_log(runner: Runner, base: Path, model: Path, seed: int, extra: list[st
     return log
 
 
-def replay_stem(kind: str, dt: float, decimate: str | None) -> str:
-    return f"{kind}_dt{dt:g}" + (f"_{decimate}" if decimate else "")
+def replay_stem(kind: str, dt: float, tag: str | None) -> str:
+    return f"{kind}_dt{dt:g}" + (f"_{tag}" if tag else "")
 
 
-def replay_cached(runner: Runner, base: Path, kind: str, dt: float, decimate: str | None) -> bool:
-    p = base / f"replay_{replay_stem(kind, dt, decimate)}.json"
-    return p.exists() and json.loads(p.read_text()).get("node_objective") == node_default_objective(runner)
+def replay_cached(runner: Runner, base: Path, kind: str, dt: float, tag: str | None, flags: list[str]) -> dict | None:
+    """The cached replay, if it was made with the node's current default
+    design and these flags (else it is stale)."""
+    p = base / f"replay_{replay_stem(kind, dt, tag)}.json"
+    if not p.exists():
+        return None
+    res = json.loads(p.read_text())
+    ok = res.get("node_objective") == node_default_objective(runner) and res.get("flags", []) == list(flags)
+    return res if ok else None
 
 
-def replay(runner: Runner, base: Path, log: Path, model: Path, kind: str, dt: float, what: str, decimate: str | None = None) -> dict:
-    """`impactobs-lcm replay` of the log with the node's defaults (or another
-    --decimate, for the diagnosis of part c); its errors (cached)."""
-    stem = replay_stem(kind, dt, decimate)
+def replay(runner: Runner, base: Path, log: Path, model: Path, kind: str, dt: float, what: str, tag: str | None = None,
+           flags: list[str] = ()) -> dict:
+    """`impactobs-lcm replay` of the log with the node's defaults (or with
+    `flags`, for the diagnosis of part c); its errors (cached)."""
+    stem = replay_stem(kind, dt, tag)
     res_path = base / f"replay_{stem}.json"
     objective = node_default_objective(runner)
-    if res_path.exists():
-        res = json.loads(res_path.read_text())
-        # The node's defaults are what is measured: a cached run made with
-        # another default design is stale.
-        if res.get("node_objective") == objective:
-            runner.used(res["commit"])
-            runner.note(what, True)
-            return res
+    res = replay_cached(runner, base, kind, dt, tag, list(flags))
+    if res is not None:
+        runner.used(res["commit"])
+        runner.note(what, True)
+        return res
     out, summ = base / f"est_{stem}.lcmlog", base / f"summary_{stem}.json"
     cmd = [str(runner.bin / "impactobs-lcm"), "replay", "--input", str(log), "--output", str(out), "--model", str(model),
-           "--observer", kind, "--dt", f"{dt:g}", "--summary", str(summ), "--quiet"] + (["--decimate", decimate] if decimate else [])
+           "--observer", kind, "--dt", f"{dt:g}", "--summary", str(summ), "--quiet"] + list(flags)
     t = time.time()
     r = runner.run(cmd)
-    res = {"command": cmd, "commit": runner.commit, "node_objective": objective, "exit": r.returncode, "stderr": r.stderr[-1500:]}
+    res = {"command": cmd, "commit": runner.commit, "node_objective": objective, "flags": list(flags), "exit": r.returncode,
+           "stderr": r.stderr[-1500:]}
     if r.returncode == 2 or not out.exists():
         res["refused"] = (r.stderr.strip().splitlines() or ["?"])[-1]
     else:
@@ -573,11 +590,20 @@ def parts_bc(runner: Runner, args, pool, parts: str) -> dict:
         table = runner.compare(base / "compare", model, seed, args.dts, flags, None, f"b/c compare {what}")
         log = None
         reps = {}
+        tuned = {x["dt"]: x["model_error"] for x in table["experiment"].get("model_error_tuned", [])}
+        objective = node_default_objective(runner)
         for kind, dt, dec in kinds:
-            if log is None and not replay_cached(runner, base, kind, dt, dec):
+            extra = ["--decimate", dec] if dec else []
+            # The diagnostic replay uses compare's sensor (the sample at t_k)
+            # and, for the Kalman default, compare's tuned level, so that only
+            # the noise draws differ from compare's row.
+            if dec and kind in PASSIVITY_TYPE and objective == "kalman" and dt in tuned:
+                extra += ["--model-error", f"{tuned[dt]:.6g}"]
+            tag = "_".join(x.lstrip("-") for x in extra) or None
+            if log is None and replay_cached(runner, base, kind, dt, tag, extra) is None:
                 log = truth_log(runner, base, model, seed, flags, what)
             reps[(kind, dt, dec)] = replay(runner, base, log or base / "measurements_20khz.lcmlog", model, kind, dt,
-                                           f"replay {kind} at {dt:g} s{' --decimate ' + dec if dec else ''}, {what}", dec)
+                                           f"replay {kind} at {dt:g} s {' '.join(extra)}, {what}", tag, extra)
         if log is not None and not args.keep_logs:
             log.unlink()
         return (tname, oname, seed), {"table": table, "replays": reps}
@@ -641,7 +667,7 @@ def summarize_c(res: dict, args, objective: str) -> tuple[str, list]:
                 rr, rl = reps.get((kind, GRID_DT, None)), reps.get((kind, GRID_DT, "last"))
                 if rr is None:
                     continue
-                rc = row_of(t, kind, GRID_DT, objective if kind in PASSIVITY_TYPE else None)
+                rc = default_rows(t, GRID_DT, objective)[kind] if kind in PASSIVITY_TYPE else row_of(t, kind, GRID_DT)
                 if rc is None and "refused" in rr:
                     lines.append(f"| {kind} | not run | refused | — | — | — | — |")
                     continue

@@ -139,9 +139,9 @@ fn stop_if_interrupted() -> Result<(), String> {
     }
 }
 
-/// Every (stream, job) to run: at each Δt the observers that apply there,
-/// the passivity-type ones once per gain design.
-fn jobs(rates: &[setup::Rate]) -> Vec<(usize, Job)> {
+/// Every (stream, job) to run: at each Δt the observers that apply there
+/// and `--observers` selects, the passivity-type ones once per gain design.
+fn jobs(rates: &[setup::Rate], selection: &Selection) -> Vec<(usize, Job)> {
     let mut jobs = Vec::new();
     for (si, r) in rates.iter().enumerate() {
         for kind in ORDER {
@@ -149,8 +149,8 @@ fn jobs(rates: &[setup::Rate]) -> Vec<(usize, Job)> {
                 continue;
             }
             if kind.is_passivity_type() {
-                jobs.extend(OBJECTIVES.iter().map(|&o| (si, Job { kind, objective: Some(o), dt: r.dt })));
-            } else {
+                jobs.extend(OBJECTIVES.iter().filter(|&&o| selection.wants(kind, Some(o))).map(|&o| (si, Job { kind, objective: Some(o), dt: r.dt })));
+            } else if selection.wants(kind, None) {
                 jobs.push((si, Job { kind, objective: None, dt: r.dt }));
             }
         }
@@ -233,7 +233,8 @@ pub fn run(args: Args) -> Result<(), String> {
     let dts: Vec<f64> = rates.iter().map(|r| r.dt).collect();
     let dts6: Vec<f64> = rates.iter().filter(|r| r.chapter6).map(|r| r.dt).collect();
     let n = model.dof();
-    let jobs = jobs(&rates);
+    let selection = Selection::parse(&args.observers)?;
+    let jobs = jobs(&rates, &selection);
     let mut staged = stage(&args, &dts, &jobs)?;
     output::watch_signals();
 
@@ -244,20 +245,6 @@ pub fn run(args: Args) -> Result<(), String> {
     let default_error = args.model_error.unwrap_or(NoiseLevels::default().model_error);
     let noise = NoiseLevels { sigma_y: CHAPTER7_SIGMA_Q, sigma_f: CHAPTER7_SIGMA_F, model_error: default_error };
     noise.validate().map_err(|e| format!("noise levels: {}", e))?;
-    let selection = Selection::parse(&args.observers)?;
-    let mut jobs = Vec::new();
-    for (si, r) in rates.iter().enumerate() {
-        for kind in ORDER {
-            if !(if is_chapter6(kind) { r.chapter6 } else { r.chapter5 }) {
-                continue;
-            }
-            if kind.is_passivity_type() {
-                jobs.extend(OBJECTIVES.iter().filter(|&&o| selection.wants(kind, Some(o))).map(|&o| (si, Job { kind, objective: Some(o), dt: r.dt })));
-            } else if selection.wants(kind, None) {
-                jobs.push((si, Job { kind, objective: None, dt: r.dt }));
-            }
-        }
-    }
     let mut tuned: Vec<(f64, f64)> = Vec::new();
     // Δt where no level passed: their Kalman rows are refused with the
     // reason, the other rows run (one measurement without stable Kalman

@@ -584,3 +584,18 @@ fn kalman_rows_that_cannot_be_tuned_are_refused_and_the_rest_runs() {
     assert!(num(row(&t, "simulation"), "e_u_rel").is_finite());
     assert!(t["rows"].as_array().unwrap().iter().any(|r| r["observer"] == "passivity"), "the other designs run");
 }
+
+/// `--observers` with `--dump` (the sweep's 20 kHz logs): the run writes the
+/// truth, the measurements and the estimates of the rows it ran, no others
+/// (the merge of main at b8380c7 staged a dump file for every row and failed at the
+/// end on the first row not run).
+#[test]
+fn observers_flag_with_dump_writes_the_rows_it_ran() {
+    let (d, dump) = (out_dir("compare-observers-dump"), out_dir("compare-observers-dump-files"));
+    let out = run(&["--duration", "2", "--observers", "passivity:kalman", "--dump", dump.to_str().unwrap(), "--out", d.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut files: Vec<String> = std::fs::read_dir(&dump).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    files.sort();
+    assert_eq!(files, ["estimates_passivity_kalman_dt1e-3.csv", "estimates_simulation_dt1e-3.csv", "measurements_dt1e-3.csv", "truth_dt1e-3.csv"]);
+    assert_eq!(table(&d)["experiment"]["dump"]["files"].as_array().unwrap().len(), 4);
+}

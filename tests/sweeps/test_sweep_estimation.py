@@ -11,7 +11,8 @@ writes the same tables; the node reads the script's measurement log
 (lcm-gen's fingerprint, every sample used) and the script's (7.7) of the
 node's estimates agrees with compare's own metric for the same observer
 on the same truth (--decimate last: the sample at t_k, as compare's
-recording; only the noise draws differ).
+recording, and for a Kalman default compare's tuned level; only the noise
+draws differ).
 """
 
 import json
@@ -115,13 +116,15 @@ def test_the_node_replays_the_scripts_log_as_compare_measures(swept):
     table = json.loads((base / "compare" / "table.json").read_text())
     checked = 0
     for kind in ["simulation", "baumann-leine", "tanwani-reduced", "tanwani-full", "extended-passivity"]:
-        res = json.loads((base / f"replay_{kind}_dt0.001_last.json").read_text())
+        (path,) = base.glob(f"replay_{kind}_dt0.001_decimate_last*.json")
+        res = json.loads(path.read_text())
         assert res["exit"] == 0, res["stderr"]
         s = res["summary"]
         # every sample of the 3 s log read and used: the fingerprint and layout are the node's
         assert s["received"] == s["used"] == 60001 and s["dropped_total"] == 0 and s["replay"]["complete"], s
         assert res["finite"] and res["instants"] >= 2999, res
-        row = sweep.row_of(table, kind, 1e-3, sweep.node_default_objective_from(sweep.help_text(BIN)) if kind in sweep.PASSIVITY_TYPE else None)
+        objective = sweep.node_default_objective_from(sweep.help_text(BIN))
+        row = sweep.default_rows(table, 1e-3, objective)[kind] if kind in sweep.PASSIVITY_TYPE else sweep.row_of(table, kind, 1e-3)
         rel = abs(res["whole"]["e_u_rel"] - row["e_u_rel"]) / row["e_u_rel"]
         # other noise draws of the same truth: a few per cent at most over 3 s
         assert rel < 0.05, (kind, res["whole"], row["e_u_rel"])
