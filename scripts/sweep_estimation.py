@@ -75,27 +75,7 @@ TRUTHS = [
 BEGIN, END = "<!-- sweep tables: begin -->", "<!-- sweep tables: end -->"
 
 # --- LCM wire format (lcm-bridge/lcmtypes, the lcm-logger file format) -------
-# lcm-gen's fingerprints of impactobs.measurement_t and state_estimate_t (the
-# node drops messages with another one as `fingerprint`, so a wrong constant
-# shows as a replay that uses nothing).
-MEASUREMENT_FINGERPRINT = 0x9AC80966620A44C3
 LOG_SYNC = 0xEDA1DA01
-MEAS_CHANNEL = b"IMPACTOBS_MEASUREMENT"
-
-
-def write_measurement_log(path: Path, t: np.ndarray, y: np.ndarray, f: np.ndarray, contact: np.ndarray) -> None:
-    """measurement_t events, one per sample (utime = t in µs), as lcm-logger writes them."""
-    n, p, s, m = len(t), y.shape[1], f.shape[1], contact.shape[1]
-    payload = [("fp", ">u8"), ("utime", ">i8"), ("p", ">i4"), ("y", ">f8", (p,)), ("s", ">i4"), ("f", ">f8", (s,)),
-               ("m", ">i4"), ("c", "i1", (m,))]
-    size = 8 + 8 + 4 + 8 * p + 4 + 8 * s + 4 + m
-    dt = np.dtype([("sync", ">u4"), ("ev", ">i8"), ("ts", ">i8"), ("chlen", ">i4"), ("dlen", ">i4"),
-                   ("ch", f"S{len(MEAS_CHANNEL)}")] + payload)
-    a = np.zeros(n, dtype=dt)
-    utime = np.rint(t * 1e6).astype(np.int64)
-    a["sync"], a["ev"], a["ts"], a["chlen"], a["dlen"], a["ch"] = LOG_SYNC, np.arange(n), utime, len(MEAS_CHANNEL), size, MEAS_CHANNEL
-    a["fp"], a["utime"], a["p"], a["y"], a["s"], a["f"], a["m"], a["c"] = MEASUREMENT_FINGERPRINT, utime, p, y, s, f, m, contact != 0
-    a.tofile(path)
 
 
 def read_estimate_log(path: Path) -> dict:
@@ -483,31 +463,23 @@ def overview_a(res: dict, args, objective: str) -> list[str]:
 
 # --- parts b and c: compare and the node on the same truth -----------------------------
 def truth_log(runner: Runner, base: Path, model: Path, seed: int, extra: list[str], what: str) -> Path:
-    """A 20 kHz measurement log and the 1 ms truth of the experiment compare
-    runs with these flags (compare --dt 1e-3,5e-5 --dump: the same 20 kHz
-    truth at both rates, own noise draws per rate)."""
-    log, truth = base / "measurements_20khz.lcmlog", base / "truth_1ms.npy"
+    """A 20 kHz measurement log (`compare --dt 5e-5 --dump-lcm`) and the
+    1 ms truth (`compare --dt 1e-3 --dump`) of the experiment compare runs
+    with these flags: the same 20 kHz truth, sampled at each rate with its
+    own noise draws."""
+    log, truth = base / f"measurements_dt{rust_e(FINE_DT)}.lcmlog", base / "truth_1ms.npy"
     if log.exists() and truth.exists():
         return log
-    dump = base / "dump"
-    shutil.rmtree(base / "dumprun", ignore_errors=True)  # its cached table has no dump
-    runner.compare(base / "dumprun", model, seed, [GRID_DT, FINE_DT], extra + ["--dump", str(dump)], ["simulation"], what + " (20 kHz dump)")
-    fine = np.loadtxt(dump / f"truth_dt{rust_e(FINE_DT)}.csv", delimiter=",", skiprows=1)
-    coarse = np.loadtxt(dump / f"truth_dt{rust_e(GRID_DT)}.csv", delimiter=",", skiprows=1)
-    # The same truth at both rates (compare's promise the replay relies on).
-    sub = fine[::round(GRID_DT / FINE_DT)]
-    if not (sub.shape == coarse.shape and np.array_equal(sub[:, 1:], coarse[:, 1:]) and np.allclose(sub[:, 0], coarse[:, 0], rtol=0, atol=1e-9)):
-        raise RuntimeError(f"{what}: the 20 kHz truth is not the 1 ms truth at the 1 ms instants")
-    del fine
-    np.save(truth, coarse)
-    mpath = dump / f"measurements_dt{rust_e(FINE_DT)}.csv"
-    head = mpath.open().readline().strip().split(",")
-    meas = np.loadtxt(mpath, delimiter=",", skiprows=1)
-    cols = lambda prefix: [i for i, h in enumerate(head) if re.fullmatch(prefix + r"\d+", h)]
-    tmp = log.with_suffix(".tmp")
-    write_measurement_log(tmp, meas[:, 0], meas[:, cols("y")], meas[:, cols("f")], meas[:, cols("contact")])
-    tmp.rename(log)
-    shutil.rmtree(dump)
+    if "--dump-lcm" not in runner.compare_help:
+        raise RuntimeError("this impactobs compare has no --dump-lcm: build the CLI of this checkout")
+    if not truth.exists():
+        dump = base / "dump"
+        shutil.rmtree(base / "truthrun", ignore_errors=True)  # its cached table has no dump
+        runner.compare(base / "truthrun", model, seed, [GRID_DT], extra + ["--dump", str(dump)], ["simulation"], what + " (1 ms truth)")
+        np.save(truth, read_csv(dump / f"truth_dt{rust_e(GRID_DT)}.csv")[1])
+        shutil.rmtree(dump)
+    shutil.rmtree(base / "lcmrun", ignore_errors=True)
+    runner.compare(base / "lcmrun", model, seed, [FINE_DT], extra + ["--dump-lcm", str(base)], ["simulation"], what + " (20 kHz log)")
     return log
 
 
@@ -552,6 +524,7 @@ def replay(runner: Runner, base: Path, log: Path, model: Path, kind: str, dt: fl
         n = (truth.shape[1] - 1) // 2
         est = read_estimate_log(out)
         res.update(evaluate_estimates(est, truth[:, 0], truth[:, 1:1 + n], truth[:, 1 + n:], dt))
+        res["estimates"] = int(len(est["utime"]))
         res["resets"] = int(est["resets"].max()) if len(est["resets"]) else 0
         res["startup"] = next((l for l in r.stderr.splitlines() if "observer, dt" in l), "")
         if summ.exists():
@@ -602,7 +575,7 @@ def parts_bc(runner: Runner, args, pool, parts: str) -> dict:
             tag = "_".join(x.lstrip("-") for x in extra) or None
             if log is None and replay_cached(runner, base, kind, dt, tag, extra) is None:
                 log = truth_log(runner, base, model, seed, flags, what)
-            reps[(kind, dt, dec)] = replay(runner, base, log or base / "measurements_20khz.lcmlog", model, kind, dt,
+            reps[(kind, dt, dec)] = replay(runner, base, log or base / f"measurements_dt{rust_e(FINE_DT)}.lcmlog", model, kind, dt,
                                            f"replay {kind} at {dt:g} s {' '.join(extra)}, {what}", tag, extra)
         if log is not None and not args.keep_logs:
             log.unlink()
@@ -890,7 +863,7 @@ def main(argv=None) -> int:
                 text, claims["b"] = summarize_b(rbc, args, objective)
                 md.append("\n### b. Truths that differ from the model (y = q and y = q1)\n")
                 md.append("compare's rows and the node's replays of a 20 kHz measurement log of the same truth "
-                          "(compare --dump at 5e-5 s, its own noise draws); flags: " +
+                          "(compare --dt 5e-5 --dump-lcm, its own noise draws); flags: " +
                           "; ".join(f"{n}: `{' '.join(f)}`" for _, n, f in TRUTHS[1:]))
                 md.append(text)
             if "c" in parts:

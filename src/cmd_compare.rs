@@ -41,7 +41,7 @@ mod setup;
 
 pub use args::Args;
 
-use dump::Csv;
+use dump::{Csv, LcmLog};
 use figures::Traces;
 use impactobs_core::experiment::{run_streams, CHAPTER7_SIGMA_F, CHAPTER7_SIGMA_Q, stream_samples, Evaluated, ImpactEstimate, PlantSink, StreamSample, StreamingRun};
 use impactobs_core::metrics::TRANSIENT_END;
@@ -85,6 +85,7 @@ struct Sink<'a> {
     trace_stream: usize,
     impacts: ImpactStats,
     truth_dump: Vec<(Csv, Csv)>,
+    lcm_dump: Vec<LcmLog>,
     progress: &'a mut Progress,
     duration: f64,
 }
@@ -101,6 +102,9 @@ impl PlantSink for Sink<'_> {
         if let Some((truth, meas)) = self.truth_dump.get_mut(s.stream) {
             truth.line(s.t, &[s.q, s.u])?;
             meas.line_flags(s.t, &[s.sample.y, s.sample.f], s.sample.contact)?;
+        }
+        if let Some(log) = self.lcm_dump.get_mut(s.stream) {
+            log.sample(s.t, s.sample.y, s.sample.f, s.sample.contact)?;
         }
         let traces = &mut self.traces;
         for a in self.active.iter_mut().filter(|a| a.stream == s.stream) {
@@ -179,6 +183,11 @@ fn stage(args: &Args, dts: &[f64], jobs: &[(usize, Job)]) -> Result<Staged, Stri
     let mut staged = Staged::new(&inputs);
     for name in std::iter::once("table.json").chain(figures::FIGURES).chain([figures::GAP_FIGURE]) {
         staged.add("--out", &args.out.join(name))?;
+    }
+    if let Some(d) = &args.dump_lcm {
+        for &dt in dts {
+            staged.add("--dump-lcm", &d.join(LcmLog::file_name(&measurements_stem(dt))))?;
+        }
     }
     if let Some(d) = &args.dump {
         for &dt in dts {
@@ -330,12 +339,21 @@ pub fn run(args: Args) -> Result<(), String> {
         }
     }
 
+    let mut lcm_dump = Vec::new();
+    if let Some(d) = &args.dump_lcm {
+        for &dt in &dts {
+            let shown = d.join(LcmLog::file_name(&measurements_stem(dt)));
+            lcm_dump.push(LcmLog::create(&staged.write_path(&shown)?, shown, model.num_outputs(), model.num_inputs(), model.num_constraints())?);
+        }
+    }
+
     progress.note("truth and observers");
-    let mut sink = Sink { active, grid, traces, trace_stream: 0, impacts: ImpactStats::default(), truth_dump, progress: &mut progress, duration: plant.duration };
+    let mut sink = Sink { active, grid, traces, trace_stream: 0, impacts: ImpactStats::default(), truth_dump, lcm_dump, progress: &mut progress, duration: plant.duration };
     run_streams(&truth, &model, &plant, &dts, &mut sink)?;
-    let Sink { active, traces, impacts, truth_dump, .. } = sink;
+    let Sink { active, traces, impacts, truth_dump, lcm_dump, .. } = sink;
     progress.finish();
 
+    let lcm_logs = lcm_dump.into_iter().map(LcmLog::finish).collect::<Result<Vec<_>, _>>()?;
     let mut dumped = Vec::new();
     for (t, m) in truth_dump {
         dumped.push(t.finish()?);
@@ -369,10 +387,19 @@ pub fn run(args: Args) -> Result<(), String> {
     let at = |name: &str| staged.write_path(&args.out.join(name));
     figures::figures(&at, &traces, &model)?;
     let gap_fig = figures::gap_figure(&at, &model, dts[0], &split)?;
-    let dump_info = match &args.dump {
+    let mut dump_info = match &args.dump {
         Some(d) => serde_json::json!({"dir": d.display().to_string(), "files": dumped}),
         None => serde_json::Value::Null,
     };
+    if let Some(d) = &args.dump_lcm {
+        let lcm = serde_json::json!({"dir": d.display().to_string(), "files": lcm_logs, "channel": dump::MEASUREMENT_CHANNEL});
+        match dump_info.as_object_mut() {
+            Some(o) => {
+                o.insert("lcm".into(), lcm);
+            }
+            None => dump_info = serde_json::json!({ "lcm": lcm }),
+        }
+    }
     let setup = report::Setup { args: &args, plant: &plant, dts: &dts, dts6: &dts6, truth: truth_info, impacts: &impacts, samples: grid_len, dump: dump_info, model_error: default_error, tuned: &tuned };
     report::write_json(&staged.write_path(&args.out.join("table.json"))?, &setup, &rows, &not_run, restitution, split)?;
     if !gap_fig {

@@ -599,3 +599,34 @@ fn observers_flag_with_dump_writes_the_rows_it_ran() {
     assert_eq!(files, ["estimates_passivity_kalman_dt1e-3.csv", "estimates_simulation_dt1e-3.csv", "measurements_dt1e-3.csv", "truth_dt1e-3.csv"]);
     assert_eq!(table(&d)["experiment"]["dump"]["files"].as_array().unwrap().len(), 4);
 }
+
+/// `--dump-lcm DIR`: every Δt's measurements as an LCM log of
+/// measurement_t (what `impactobs-lcm replay` reads), event for event the
+/// samples of the CSV dump: utime = t in µs, y, f and contact exactly.
+#[test]
+fn dump_lcm_writes_the_measurements_of_the_csv_dump_as_measurement_t() {
+    use impactobs_lcm::logfile::{Item, LogReader};
+    use impactobs_lcm::types::Measurement;
+    let (d, dump, lcm) = (out_dir("compare-dump-lcm"), out_dir("compare-dump-lcm-csv"), out_dir("compare-dump-lcm-logs"));
+    let out = run(&["--duration", "2", "--dt", "1e-3,5e-4", "--observers", "simulation", "--dump", dump.to_str().unwrap(), "--dump-lcm", lcm.to_str().unwrap(), "--out", d.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(table(&d)["experiment"]["dump"]["lcm"]["files"], serde_json::json!(["measurements_dt1e-3.lcmlog", "measurements_dt5e-4.lcmlog"]));
+    for dt in [1e-3f64, 5e-4] {
+        let (_, meas) = csv(&dump.join(format!("measurements_dt{:e}.csv", dt)));
+        let file = std::fs::File::open(lcm.join(format!("measurements_dt{:e}.lcmlog", dt))).unwrap();
+        let mut reader = LogReader::new(std::io::BufReader::new(file));
+        let mut k = 0;
+        while let Some(item) = reader.next_item() {
+            let Item::Event(ev) = item else { panic!("damaged stretch in the log") };
+            assert_eq!(ev.channel, b"IMPACTOBS_MEASUREMENT");
+            let m = Measurement::decode(ev.data).unwrap();
+            let row = &meas[k];
+            assert_eq!(m.utime, (row[0] * 1e6).round() as i64);
+            assert_eq!(ev.timestamp, m.utime);
+            assert_eq!((m.y.as_slice(), m.f.as_slice()), (&row[1..3], &row[3..4]));
+            assert_eq!(m.contact, [row[4] == 1.0]);
+            k += 1;
+        }
+        assert_eq!(k, meas.len(), "one event per sample at {}", dt);
+    }
+}

@@ -59,6 +59,11 @@ pub struct Args {
     /// Directory for the truth, the measurements and every row's estimates as CSV.
     #[arg(long)]
     pub dump: Option<PathBuf>,
+    /// Directory for the measurements of every Δt as LCM logs of
+    /// measurement_t (measurements_dt{Δt}.lcmlog, channel
+    /// IMPACTOBS_MEASUREMENT, utime = t in µs), for `impactobs-lcm replay`.
+    #[arg(long)]
+    pub dump_lcm: Option<PathBuf>,
     /// Run only these rows (comma separated): observer names (simulation,
     /// baumann-leine, tanwani-reduced, tanwani-full, passivity,
     /// extended-passivity, deadbeat), for the passivity type optionally

@@ -8,7 +8,14 @@
 //!   (contact 0/1: contact during (t_{k−1}, t_k]), what the observers read;
 //! - `estimates_{observer}[_{objective}]_dt{Δt}.csv`: `t,q_hat1..,u_hat1..`,
 //!   t the instant the estimate refers to (its estimate offset applied).
+//!
+//! `--dump-lcm DIR`: `measurements_dt{Δt}.lcmlog`, the same measurements
+//! as `measurement_t` events (lcm-logger format, channel
+//! IMPACTOBS_MEASUREMENT, utime and event time = t in µs), which
+//! `impactobs-lcm replay` reads.
 
+use impactobs_lcm::logfile::LogWriter;
+use impactobs_lcm::types::Measurement;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -78,4 +85,46 @@ pub fn estimate_header(n: usize) -> Vec<String> {
     h.extend(names("q_hat", n));
     h.extend(names("u_hat", n));
     h
+}
+
+/// The channel `impactobs-lcm` reads by default.
+pub const MEASUREMENT_CHANNEL: &str = "IMPACTOBS_MEASUREMENT";
+
+/// One stream's measurements as an LCM log of `measurement_t`.
+pub struct LcmLog {
+    w: LogWriter,
+    msg: Measurement,
+    buf: Vec<u8>,
+    path: PathBuf,
+}
+
+impl LcmLog {
+    /// The file name of the log of `stem`.
+    pub fn file_name(stem: &str) -> String {
+        format!("{}.lcmlog", stem)
+    }
+
+    /// Writes to `write_to` (a temporary of the output policy) the log shown as `path`.
+    pub fn create(write_to: &Path, path: PathBuf, p: usize, s: usize, m: usize) -> Result<LcmLog, String> {
+        let f = File::create(write_to).map_err(|e| format!("cannot create {}: {}", path.display(), e))?;
+        let w = LogWriter::new(f).map_err(|e| format!("cannot write {}: {}", path.display(), e))?;
+        let msg = Measurement { num_outputs: p as i32, y: vec![0.0; p], num_inputs: s as i32, f: vec![0.0; s], num_contacts: m as i32, contact: vec![false; m], ..Default::default() };
+        Ok(LcmLog { w, msg, buf: Vec::new(), path })
+    }
+
+    /// One sample taken at t (s).
+    pub fn sample(&mut self, t: f64, y: &[f64], f: &[f64], contact: &[bool]) -> Result<(), String> {
+        self.msg.utime = (t * 1e6).round() as i64;
+        self.msg.y.copy_from_slice(y);
+        self.msg.f.copy_from_slice(f);
+        self.msg.contact.copy_from_slice(contact);
+        self.buf.clear();
+        self.msg.encode_into(&mut self.buf).map_err(|e| format!("cannot encode a measurement for {}: {:?}", self.path.display(), e))?;
+        self.w.write_event(self.msg.utime, MEASUREMENT_CHANNEL.as_bytes(), &self.buf).map_err(|e| format!("cannot write {}: {}", self.path.display(), e))
+    }
+
+    pub fn finish(mut self) -> Result<String, String> {
+        self.w.finish().map_err(|e| format!("cannot write {}: {}", self.path.display(), e))?;
+        Ok(self.path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default())
+    }
 }

@@ -7,9 +7,9 @@ accuracy numbers of 100 s runs: every design compare offers runs without
 diverging or a non-finite estimate; the random row passes the
 observability test; every number of the markdown table is the one of the
 run it names (table.json); a rerun takes everything from the cache and
-writes the same tables; the node reads the script's measurement log
-(lcm-gen's fingerprint, every sample used) and the script's (7.7) of the
-node's estimates agrees with compare's own metric for the same observer
+writes the same tables; the node reads compare's measurement log
+(--dump-lcm, every sample used), the script reads every estimate the node
+wrote, and the script's (7.7) of the node's estimates agrees with compare's own metric for the same observer
 on the same truth (--decimate last: the sample at t_k, as compare's
 recording, and for a Kalman default compare's tuned level; only the noise
 draws differ).
@@ -122,6 +122,8 @@ def test_the_node_replays_the_scripts_log_as_compare_measures(swept):
         s = res["summary"]
         # every sample of the 3 s log read and used: the fingerprint and layout are the node's
         assert s["received"] == s["used"] == 60001 and s["dropped_total"] == 0 and s["replay"]["complete"], s
+        # the script read every estimate the node wrote
+        assert res["estimates"] == s["published"] == 3001, (res["estimates"], s["published"])
         assert res["finite"] and res["instants"] >= 2999, res
         objective = sweep.node_default_objective_from(sweep.help_text(BIN))
         row = sweep.default_rows(table, 1e-3, objective)[kind] if kind in sweep.PASSIVITY_TYPE else sweep.row_of(table, kind, 1e-3)
@@ -133,14 +135,8 @@ def test_the_node_replays_the_scripts_log_as_compare_measures(swept):
     assert "### c. The node at 1 ms" in md.read_text()
 
 
-def test_log_writer_and_reader_round_trip(tmp_path):
-    t = np.arange(5) * 5e-5
-    y, f, c = np.arange(10.0).reshape(5, 2), np.ones((5, 1)), np.array([[0], [1], [0], [0], [1]])
-    sweep.write_measurement_log(tmp_path / "m.lcmlog", t, y, f, c)
-    data = (tmp_path / "m.lcmlog").read_bytes()
-    # 28-byte event header + channel + 8 fingerprint + 8 + 4 + 16 + 4 + 8 + 4 + 1
-    assert len(data) == 5 * (28 + 21 + 53)
-    assert data[:4] == bytes.fromhex("EDA1DA01") and data[49:57] == bytes.fromhex("9AC80966620A44C3")
+def test_rust_float_names():
+    # compare's dump files are named with Rust's {:e}
     assert sweep.rust_e(5e-5) == "5e-5" and sweep.rust_e(2.5e-4) == "2.5e-4" and sweep.rust_e(1e-3) == "1e-3"
 
 
