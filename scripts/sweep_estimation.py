@@ -134,6 +134,8 @@ class Runner:
     def __init__(self, args):
         self.bin = Path(args.bin_dir).resolve()
         self.out = Path(args.out).resolve()
+        # Big transient files (20 kHz logs, replay outputs, diagnosis dumps).
+        self.scratch = Path(args.scratch).resolve() if args.scratch else self.out
         self.duration = args.duration
         self.lock = threading.Lock()
         self.done = 0
@@ -467,7 +469,9 @@ def truth_log(runner: Runner, base: Path, model: Path, seed: int, extra: list[st
     1 ms truth (`compare --dt 1e-3 --dump`) of the experiment compare runs
     with these flags: the same 20 kHz truth, sampled at each rate with its
     own noise draws."""
-    log, truth = base / f"measurements_dt{rust_e(FINE_DT)}.lcmlog", base / "truth_1ms.npy"
+    big = runner.scratch / base.relative_to(runner.out)
+    big.mkdir(parents=True, exist_ok=True)
+    log, truth = big / f"measurements_dt{rust_e(FINE_DT)}.lcmlog", base / "truth_1ms.npy"
     if log.exists() and truth.exists():
         return log
     if "--dump-lcm" not in runner.compare_help:
@@ -479,7 +483,7 @@ def truth_log(runner: Runner, base: Path, model: Path, seed: int, extra: list[st
         np.save(truth, read_csv(dump / f"truth_dt{rust_e(GRID_DT)}.csv")[1])
         shutil.rmtree(dump)
     shutil.rmtree(base / "lcmrun", ignore_errors=True)
-    runner.compare(base / "lcmrun", model, seed, [FINE_DT], extra + ["--dump-lcm", str(base)], ["simulation"], what + " (20 kHz log)")
+    runner.compare(base / "lcmrun", model, seed, [FINE_DT], extra + ["--dump-lcm", str(big)], ["simulation"], what + " (20 kHz log)")
     return log
 
 
@@ -498,7 +502,7 @@ def replay_cached(runner: Runner, base: Path, kind: str, dt: float, tag: str | N
     return res if ok else None
 
 
-def replay(runner: Runner, base: Path, log: Path, model: Path, kind: str, dt: float, what: str, tag: str | None = None,
+def replay(runner: Runner, base: Path, log: Path | None, model: Path, kind: str, dt: float, what: str, tag: str | None = None,
            flags: list[str] = ()) -> dict:
     """`impactobs-lcm replay` of the log with the node's defaults (or with
     `flags`, for the diagnosis of part c); its errors (cached)."""
@@ -510,7 +514,11 @@ def replay(runner: Runner, base: Path, log: Path, model: Path, kind: str, dt: fl
         runner.used(res["commit"])
         runner.note(what, True)
         return res
-    out, summ = base / f"est_{stem}.lcmlog", base / f"summary_{stem}.json"
+    if log is None:
+        raise RuntimeError(f"{what}: not cached and no measurement log")
+    big = runner.scratch / base.relative_to(runner.out)
+    big.mkdir(parents=True, exist_ok=True)
+    out, summ = big / f"est_{stem}.lcmlog", base / f"summary_{stem}.json"
     cmd = [str(runner.bin / "impactobs-lcm"), "replay", "--input", str(log), "--output", str(out), "--model", str(model),
            "--observer", kind, "--dt", f"{dt:g}", "--summary", str(summ), "--quiet"] + list(flags)
     t = time.time()
@@ -575,7 +583,7 @@ def parts_bc(runner: Runner, args, pool, parts: str) -> dict:
             tag = "_".join(x.lstrip("-") for x in extra) or None
             if log is None and replay_cached(runner, base, kind, dt, tag, extra) is None:
                 log = truth_log(runner, base, model, seed, flags, what)
-            reps[(kind, dt, dec)] = replay(runner, base, log or base / f"measurements_dt{rust_e(FINE_DT)}.lcmlog", model, kind, dt,
+            reps[(kind, dt, dec)] = replay(runner, base, log, model, kind, dt,
                                            f"replay {kind} at {dt:g} s {' '.join(extra)}, {what}", tag, extra)
         if log is not None and not args.keep_logs:
             log.unlink()
@@ -704,7 +712,7 @@ def diagnose(runner: Runner, args, key=None, dt=None, truth=None, rows=None) -> 
     seed = args.diagnose_seed
     flags = next(f for k, _, f in TRUTHS if k == truth)
     base = runner.out / f"d{args.duration:g}" / "diagnose" / slug(name) / truth / f"dt{dt:g}_seed{seed}"
-    dump = base / "dump"
+    dump = runner.scratch / base.relative_to(runner.out) / "dump"
     runner.add(1)
     cached = base / "diagnosis.md"
     if cached.exists():
@@ -810,6 +818,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(REPO / "out" / "sweeps"), help="cache and output directory")
     ap.add_argument("--markdown", help="write the tables here (markdown)")
     ap.add_argument("--update-doc", help=f"put the tables into this document between {BEGIN!r} and {END!r} (e.g. docs/sweeps.md)")
+    ap.add_argument("--scratch", help="directory for the big transient files (20 kHz logs of 200 MB, replay outputs, "
+                    "diagnosis dumps), e.g. /dev/shm/sweeps; default --out")
     ap.add_argument("--keep-logs", action="store_true", help="keep the 20 kHz measurement logs (and --diagnose's dump)")
     ap.add_argument("--diagnose", help="instead of the sweeps: where one case's error comes from; a --fixed key or A,B for [A, B, 0, 0]")
     ap.add_argument("--diagnose-dt", type=float, default=1e-4, help="Δt of the diagnosis")
