@@ -2,8 +2,9 @@
 //! a constant ε over a range of pre-impact speeds (§7.2 took the mean over
 //! |γ⁻| ∈ [0.2, 0.5] m/s).
 //!
-//! Impacts are found as short runs of samples with the gap below the
-//! tolerance (longer runs are resting contacts). Each is fitted by
+//! Impacts are found as runs of samples with the gap below the tolerance
+//! (runs less than 0.5 ms apart merged; runs over 40 ms are resting
+//! contacts). Each is fitted by
 //! simulation through it ([`super::impact`]): the identified smooth model
 //! carries the flights on both sides, ε is the one unknown besides the
 //! window's initial state. The start value of ε comes from free flights
@@ -31,11 +32,15 @@ pub struct RestitutionOptions {
     /// Longest run of contact samples (s): beyond it, a resting contact
     /// rather than an impact.
     pub max_contact: f64,
+    /// Slowest approach |γ⁻| (m/s) fitted: below it (the return of a low
+    /// rebound, a grazing touch) the rebound is a few noise levels high
+    /// and its ε more noise and model error than restitution.
+    pub min_speed: f64,
 }
 
 impl Default for RestitutionOptions {
     fn default() -> Self {
-        RestitutionOptions { gap_tol: 1e-5, window: 3e-3, pre: 5e-3, post: 8e-3, min_flight: 1e-3, range: None, max_contact: 5e-3 }
+        RestitutionOptions { gap_tol: 1e-5, window: 3e-3, pre: 5e-3, post: 8e-3, min_flight: 1e-3, range: None, max_contact: 40e-3, min_speed: 0.05 }
     }
 }
 
@@ -71,8 +76,10 @@ pub const MIN_IMPACTS: usize = 10;
 /// Impacts whose ε has a larger standard error are not resolved.
 const MAX_STD_ERROR: f64 = 0.1;
 
-/// Contact runs fewer than this many samples apart are one contact.
-const MERGE_GAP: usize = 4;
+/// Contact runs less than this apart (s) are one contact: noise
+/// flickering around the tolerance, or bounces too low to fit one by one
+/// (the simulation goes through them with the same ε).
+const MERGE_TIME: f64 = 5e-4;
 
 /// Least squares of g = Σ c_d x^d over `pts` (τ, g), x = τ/scale; at the
 /// zero crossing nearest τ = 0: (crossing τ, velocity, its variance).
@@ -124,6 +131,7 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
         let (npre, npost) = (((opt.pre / run.dt).round() as usize).max(8), ((opt.post / run.dt).round() as usize).max(8));
         let nmin = ((opt.min_flight / run.dt).round() as usize).max(6);
         let max_run = ((opt.max_contact / run.dt).round() as usize).max(1);
+        let merge = ((MERGE_TIME / run.dt).round() as usize).max(4);
         for (j, c) in model.constraints.iter().enumerate() {
             let g: Vec<f64> = (0..len).map(|k| c.offset + (0..model.dof()).map(|i| c.w[i] * run.q[i][k]).sum::<f64>()).collect();
             // Contact runs [a, b] of samples below the tolerance.
@@ -138,7 +146,7 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
                     // Noise flickering around the tolerance splits one
                     // contact into several: merge runs a few samples apart.
                     match contact.last_mut() {
-                        Some(last) if a <= last.1 + MERGE_GAP => last.1 = k - 1,
+                        Some(last) if a <= last.1 + merge => last.1 = k - 1,
                         _ => contact.push((a, k - 1)),
                     }
                 } else {
@@ -151,9 +159,12 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
                 }
                 let prev_end = if ci == 0 { None } else { Some(contact[ci - 1].1) };
                 let next_start = contact.get(ci + 1).map_or(len, |x| x.0);
-                let pre_lo = prev_end.map_or(0, |e| e + 1 + MERGE_GAP).max(a.saturating_sub(npre));
-                let post_hi = next_start.saturating_sub(MERGE_GAP).min(b + 1 + npost).min(len);
-                if a < pre_lo + nmin || post_hi < b + 1 + nmin {
+                let pre_lo = prev_end.map_or(0, |e| e + 1 + merge).max(a.saturating_sub(npre));
+                // The window runs through the whole contact run: a low
+                // rebound (and the bounces after it) may stay below the gap
+                // tolerance for tens of ms, and the simulation follows it.
+                let post_hi = next_start.saturating_sub(merge).min(b + 1 + npost).min(len);
+                if a < pre_lo + nmin || post_hi < a + 2 * nmin {
                     continue;
                 }
                 // Start value of ε: the free flights' velocity ratio (a
@@ -168,7 +179,7 @@ pub fn impacts(model: &Model, runs: &[Recording], opt: &RestitutionOptions) -> V
                     _ => c.restitution,
                 };
                 if let Some(fit) = super::impact::fit(model, run, j, pre_lo, post_hi, eps0) {
-                    if fit.pre < 0.0 && fit.std_error <= MAX_STD_ERROR {
+                    if -fit.pre >= opt.min_speed && fit.std_error <= MAX_STD_ERROR {
                         out.push(Impact {
                             constraint: j,
                             run: ri,
