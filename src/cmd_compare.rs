@@ -219,7 +219,7 @@ fn make(model: &Model, job: Job, noise: NoiseLevels, contact_threshold: f64) -> 
 pub fn run(args: Args) -> Result<(), String> {
     setup::check_duration(args.duration)?;
     if !(args.progress_every.is_finite() && args.progress_every > 0.0) {
-        return Err(format!("--progress-every must be a positive number of seconds, not {}", args.progress_every));
+        return Err(format!("--progress-every must be a positive number of seconds, not {}", impactobs_core::num(args.progress_every)));
     }
     let model = match &args.model {
         Some(p) => Model::from_file(p).map_err(|e| e.to_string())?,

@@ -102,12 +102,22 @@ fn rows(m: &DMatrix<f64>) -> Value {
     Value::Array((0..m.nrows()).map(|i| json!(m.row(i).iter().copied().collect::<Vec<f64>>())).collect())
 }
 
+/// "margin t* = …", or why there is none (the SDP was not solved: no NaN
+/// in the report).
+fn margin_text(t: f64) -> String {
+    if t.is_finite() {
+        format!("margin t* = {:.3e}", t)
+    } else {
+        "margin t* not computed: the SDP was not solved".into()
+    }
+}
+
 pub fn run(args: Args) -> Result<(), String> {
     let kind = ObserverKind::from_name(&args.observer)
         .filter(|k| k.is_passivity_type())
         .ok_or_else(|| format!("--observer must be passivity or extended-passivity, not {:?}", args.observer))?;
     if !(args.dt.is_finite() && args.dt > 0.0) {
-        return Err(format!("--dt must be a positive number, not {}", args.dt));
+        return Err(format!("--dt must be a positive number, not {}", impactobs_core::num(args.dt)));
     }
     let model = Model::from_file(&args.model).map_err(|e| format!("{}: {}", args.model.display(), e))?;
     if kind == ObserverKind::ExtendedPassivity && !analysis::output_is_position_only(&model.output) {
@@ -237,12 +247,12 @@ pub fn run(args: Args) -> Result<(), String> {
     }
     if opts.objective == Objective::Kalman {
         out += &format!(
-            "Kalman gains for sigma_y = {:e}, sigma_f = {:e} N, model error {:e} N per DOF: {} (LMI in P for these gains: t* = {:.3e})\n",
+            "Kalman gains for sigma_y = {:e}, sigma_f = {:e} N, model error {:e} N per DOF: {} (LMI in P for these gains: {})\n",
             opts.noise.sigma_y,
             opts.noise.sigma_f,
             opts.noise.model_error,
             if certified { "certified (P found, checked independently of the solver)" } else { "UNCERTIFIED (no certificate P of (6.40) found for them)" },
-            d.margin_t
+            margin_text(d.margin_t)
         );
     } else {
         let verdict = match d.outcome {
@@ -250,7 +260,7 @@ pub fn run(args: Args) -> Result<(), String> {
             Outcome::Infeasible => "infeasible",
             Outcome::Undetermined => "undetermined (treated as not feasible)",
         };
-        out += &format!("{} LMI ({}): {} (phase-1 margin t* = {:.3e})\n", kind.name(), opts.objective.name(), verdict, d.margin_t);
+        out += &format!("{} LMI ({}): {} (phase-1 {})\n", kind.name(), opts.objective.name(), verdict, margin_text(d.margin_t));
         if let Some(gamma) = d.gamma {
             out += &format!("l2-gain bound gamma = {:.4e}\n", gamma);
         }

@@ -510,7 +510,7 @@ fn stability_warning(model: &Model, scheme: Scheme, dt: f64) -> Result<Option<St
     if phi.iter().any(|x| !x.is_finite()) {
         return Ok(Some(format!("--dt {} overflows the one-step map of the scheme for this model; the run will diverge", num(dt))));
     }
-    let rho = phi.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0f64, f64::max);
+    let rho = impactobs_core::linalg::bounded_spectral_radius(&phi).map_err(|e| format!("the stability check of --dt {} (the scheme's one-step map): {}", num(dt), e))?;
     if rho <= 1.0 + 1e-9 {
         return Ok(None);
     }
@@ -518,7 +518,10 @@ fn stability_warning(model: &Model, scheme: Scheme, dt: f64) -> Result<Option<St
     let l = model.mass.clone().cholesky().expect("validated").l();
     let linv = l.try_inverse().unwrap_or_else(|| DMatrix::identity(n, n));
     let kk = &linv * &model.stiffness * linv.transpose();
-    let omega = ((&kk + kk.transpose()) * 0.5).symmetric_eigenvalues().max().max(0.0).sqrt();
+    let omega = match impactobs_core::linalg::bounded_symmetric_eigenvalues(&((&kk + kk.transpose()) * 0.5)) {
+        Ok(e) => e.max().max(0.0).sqrt(),
+        Err(_) => 0.0, // only the hint is lost
+    };
     let hint = if omega > 0.0 {
         format!("; the stiffest mode has ω = {} rad/s, and without damping the scheme needs Δt·ω < 2, i.e. --dt < {}", num(omega), num(2.0 / omega))
     } else {

@@ -108,13 +108,13 @@ impl NoiseLevels {
     pub fn validate(&self) -> Result<(), String> {
         self.check_range()?;
         if !(self.sigma_y.is_finite() && self.sigma_y > 0.0) {
-            return Err(format!("sigma_y = {} must be a positive number (the output noise makes R positive definite)", self.sigma_y));
+            return Err(format!("sigma_y = {} must be a positive number (the output noise makes R positive definite)", crate::model::num(self.sigma_y)));
         }
         if !(self.sigma_f.is_finite() && self.sigma_f >= 0.0) {
-            return Err(format!("sigma_f = {} must be >= 0", self.sigma_f));
+            return Err(format!("sigma_f = {} must be >= 0", crate::model::num(self.sigma_f)));
         }
         if !(self.model_error.is_finite() && self.model_error >= 0.0) {
-            return Err(format!("model_error = {} must be >= 0", self.model_error));
+            return Err(format!("model_error = {} must be >= 0", crate::model::num(self.model_error)));
         }
         Ok(())
     }
@@ -149,12 +149,12 @@ pub fn solve_dare(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMat
         return Err("DARE: inconsistent dimensions".into());
     }
     if a.iter().chain(g.iter()).any(|x| !x.is_finite()) {
-        return Err("DARE: the discrete model (A or G) has a non-finite entry: the model overflows at this dt".into());
+        return Err("DARE: the discrete model (A or G) has a non-finite entry: the model overflows at this dt (--dt, or system.stiffness/damping, too large)".into());
     }
     if q.iter().chain(r.iter()).any(|x| !x.is_finite()) {
         return Err("DARE: the noise covariances (Q or R) have a non-finite entry: --sigma-y, --sigma-f or --model-error is too large".into());
     }
-    let rinv = nalgebra::Cholesky::new(r.clone()).ok_or("DARE: R is not positive definite")?.inverse();
+    let rinv = nalgebra::Cholesky::new(r.clone()).ok_or("DARE: the output noise covariance R is not positive definite (--sigma-y must be positive)")?.inverse();
     let mut ak = a.transpose();
     let mut gk = g.transpose() * rinv * g;
     let mut hk = (q + q.transpose()) * 0.5;
@@ -186,6 +186,9 @@ pub fn solve_dare(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMat
         return Err(format!("DARE: no convergence in {} doubling steps", SDA_MAX_ITER));
     }
     let res = dare_residual(a, g, q, r, &hk);
+    if !res.is_finite() {
+        return Err("DARE: the residual of the solution overflows the range of doubles: the noise levels (--sigma-y, --sigma-f, --model-error) or the model are too large at this dt".into());
+    }
     if !(res <= DARE_RESIDUAL_TOL) {
         return Err(format!("DARE: residual {:e} of the solution is too large", res));
     }

@@ -7,7 +7,7 @@
 #![deny(missing_docs)]
 
 pub mod gains;
-mod linalg;
+pub mod linalg;
 pub mod model;
 pub mod lcs;
 pub mod lcp;
@@ -23,5 +23,5 @@ pub mod metrics;
 pub mod experiment;
 pub mod identify;
 
-pub use model::{Constraint, FrictionContact, Model, ModelError};
+pub use model::{num, num_exact, Constraint, FrictionContact, Model, ModelError};
 pub use lcs::DiscreteLcs;

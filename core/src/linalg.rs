@@ -5,12 +5,14 @@
 // `!(x > t)` on purpose: NaN must fail these checks.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use nalgebra::{DMatrix, DVector, Dyn, SymmetricEigen, SVD};
+use nalgebra::{Complex, DMatrix, DVector, Dyn, Schur, SymmetricEigen, SVD};
 
-/// Iterations an SVD or a symmetric eigen-decomposition may take per
-/// value before it is abandoned (LAPACK's dsteqr allows 30; typical runs
-/// take 2–3). nalgebra's `svd()` and `symmetric_eigenvalues()` have no
-/// limit, and loop forever on non-finite data.
+/// Iterations an SVD, a symmetric eigen-decomposition or a Schur form may
+/// take per value before it is abandoned (LAPACK's dsteqr and dhseqr allow
+/// 30; typical runs take 2–3). nalgebra's `svd()`, `singular_values()`,
+/// `pseudo_inverse()`, `symmetric_eigen[values]()` and
+/// `[complex_]eigenvalues()` have no limit, and loop forever on
+/// non-finite or badly scaled data: every call site uses these instead.
 pub const ITERATIONS_PER_VALUE: usize = 30;
 
 fn max_iterations(values: usize) -> usize {
@@ -24,22 +26,94 @@ fn check_finite(m: &DMatrix<f64>, what: &str) -> Result<(), String> {
     }
 }
 
+/// The computed values must be finite too: data near the end of the
+/// double range can overflow when the values are scaled back.
+fn finite_result<'a>(mut values: impl Iterator<Item = &'a f64>, what: &str) -> Result<(), String> {
+    match values.find(|x| !x.is_finite()) {
+        Some(_) => Err(format!("{} overflow the range of doubles: the data are too large", what)),
+        None => Ok(()),
+    }
+}
+
 /// SVD of a non-empty finite matrix with bounded iteration
-/// ([`ITERATIONS_PER_VALUE`]); an error for non-finite data or no
-/// convergence, never a hang.
+/// ([`ITERATIONS_PER_VALUE`]); an error for non-finite data, values that
+/// overflow, or no convergence, never a hang.
 pub fn bounded_svd(m: &DMatrix<f64>, compute_u: bool, compute_v: bool) -> Result<SVD<f64, Dyn, Dyn>, String> {
     check_finite(m, "SVD")?;
-    SVD::try_new(m.clone(), compute_u, compute_v, f64::EPSILON, max_iterations(m.nrows().min(m.ncols())))
-        .ok_or_else(|| format!("the SVD of a {}×{} matrix did not converge in {} iterations", m.nrows(), m.ncols(), max_iterations(m.nrows().min(m.ncols()))))
+    let it = max_iterations(m.nrows().min(m.ncols()));
+    let svd = SVD::try_new(m.clone(), compute_u, compute_v, f64::EPSILON, it)
+        .ok_or_else(|| format!("the SVD of a {}×{} matrix did not converge in {} iterations", m.nrows(), m.ncols(), it))?;
+    finite_result(svd.singular_values.iter(), "the singular values")?;
+    Ok(svd)
 }
 
 /// Eigenvalues of the symmetric matrix `m` (lower triangle read), bounded
 /// as [`bounded_svd`].
 pub fn bounded_symmetric_eigenvalues(m: &DMatrix<f64>) -> Result<DVector<f64>, String> {
+    bounded_symmetric_eigen(m).map(|e| e.eigenvalues)
+}
+
+/// Singular values (descending) of a finite matrix, bounded as [`bounded_svd`].
+pub fn bounded_singular_values(m: &DMatrix<f64>) -> Result<DVector<f64>, String> {
+    bounded_svd(m, false, false).map(|s| s.singular_values)
+}
+
+/// Singular values of a finite complex matrix (e.g. a transfer matrix
+/// G(jω)), bounded as [`bounded_svd`].
+pub fn bounded_complex_singular_values(m: &DMatrix<Complex<f64>>) -> Result<DVector<f64>, String> {
+    if m.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
+        return Err("SVD of a matrix with a non-finite entry: the data overflow the range of doubles".into());
+    }
+    let it = max_iterations(m.nrows().min(m.ncols()));
+    let sv = SVD::try_new(m.clone(), false, false, f64::EPSILON, it)
+        .map(|s| s.singular_values)
+        .ok_or_else(|| format!("the SVD of a {}×{} complex matrix did not converge in {} iterations", m.nrows(), m.ncols(), it))?;
+    finite_result(sv.iter(), "the singular values")?;
+    Ok(sv)
+}
+
+/// Moore–Penrose pseudo-inverse (singular values at most `eps` taken as
+/// zero), bounded as [`bounded_svd`].
+pub fn bounded_pseudo_inverse(m: &DMatrix<f64>, eps: f64) -> Result<DMatrix<f64>, String> {
+    bounded_svd(m, true, true)?.pseudo_inverse(eps.max(0.0)).map_err(|e| format!("pseudo-inverse: {}", e))
+}
+
+/// Eigenvalues and eigenvectors of the symmetric matrix `m`, bounded as
+/// [`bounded_svd`].
+pub fn bounded_symmetric_eigen(m: &DMatrix<f64>) -> Result<SymmetricEigen<f64, Dyn>, String> {
     check_finite(m, "eigenvalues")?;
-    SymmetricEigen::try_new(m.clone(), f64::EPSILON, max_iterations(m.nrows()))
-        .map(|e| e.eigenvalues)
-        .ok_or_else(|| format!("the eigenvalues of a {}×{} symmetric matrix did not converge", m.nrows(), m.ncols()))
+    let it = max_iterations(m.nrows());
+    let e = SymmetricEigen::try_new(m.clone(), f64::EPSILON, it)
+        .ok_or_else(|| format!("the eigenvalues of a {}×{} symmetric matrix did not converge in {} iterations", m.nrows(), m.ncols(), it))?;
+    finite_result(e.eigenvalues.iter(), "the eigenvalues")?;
+    Ok(e)
+}
+
+/// Eigenvalues of the square matrix `m` (real Schur form by the implicit
+/// double-shift QR method, at most [`ITERATIONS_PER_VALUE`] sweeps per
+/// value); an error for non-finite data or no convergence.
+pub fn bounded_complex_eigenvalues(m: &DMatrix<f64>) -> Result<DVector<Complex<f64>>, String> {
+    check_finite(m, "eigenvalues")?;
+    if m.nrows() != m.ncols() {
+        return Err(format!("eigenvalues of a non-square {}×{} matrix", m.nrows(), m.ncols()));
+    }
+    if m.nrows() == 0 {
+        return Ok(DVector::zeros(0));
+    }
+    let it = max_iterations(m.nrows());
+    let ev = Schur::try_new(m.clone(), f64::EPSILON, it)
+        .map(|s| s.complex_eigenvalues())
+        .ok_or_else(|| format!("the eigenvalues of a {}×{} matrix did not converge in {} QR iterations", m.nrows(), m.ncols(), it))?;
+    if ev.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
+        return Err("the eigenvalues overflow the range of doubles: the data are too large".into());
+    }
+    Ok(ev)
+}
+
+/// Spectral radius max |λ| of the square matrix `m`, bounded as
+/// [`bounded_complex_eigenvalues`].
+pub fn bounded_spectral_radius(m: &DMatrix<f64>) -> Result<f64, String> {
+    Ok(bounded_complex_eigenvalues(m)?.iter().map(|z| z.norm()).fold(0.0, f64::max))
 }
 
 /// Dot product of two equally long slices.

@@ -86,3 +86,75 @@ fn a_negative_or_non_finite_contact_threshold_is_refused_for_every_observer() {
         }
     }
 }
+
+/// `f` on another thread: its result, or a panic if it runs beyond `limit`.
+fn within<T: Send + 'static>(limit: Duration, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(f());
+    });
+    rx.recv_timeout(limit).unwrap_or_else(|_| panic!("did not return within {limit:?}"))
+}
+
+/// Every eigen/singular-value kernel is bounded (`linalg::bounded_*`):
+/// non-finite data and values that overflow are errors naming the
+/// overflow, at once; ordinary data give the values of independent
+/// references (a companion matrix's roots, a rotation's modulus, a
+/// diagonal's entries, the closed-form 2×2 symmetric eigenvalues).
+#[test]
+fn every_decomposition_is_bounded_and_refuses_data_beyond_the_doubles() {
+    use impactobs_core::linalg::*;
+    use nalgebra::DMatrix;
+    let hostile = [
+        DMatrix::from_row_slice(3, 3, &[f64::NAN, 1.0, 0.0, 1.0, 2.0, 0.0, 0.0, 0.0, 3.0]),
+        DMatrix::from_row_slice(3, 3, &[f64::INFINITY, 1.0, 0.0, 1.0, -f64::INFINITY, 0.0, 0.0, 0.0, 3.0]),
+        DMatrix::from_element(3, 3, f64::MAX),
+    ];
+    for m in hostile {
+        let shown = format!("{m:?}");
+        let non_finite = m.iter().any(|x| !x.is_finite());
+        let r = within(Duration::from_secs(10), move || {
+            [
+                bounded_svd(&m, true, true).map(|_| ()),
+                bounded_singular_values(&m).map(|_| ()),
+                bounded_pseudo_inverse(&m, 0.0).map(|_| ()),
+                bounded_symmetric_eigen(&m).map(|_| ()),
+                bounded_symmetric_eigenvalues(&m).map(|_| ()),
+                bounded_complex_eigenvalues(&m).map(|_| ()),
+                bounded_spectral_radius(&m).map(|_| ()),
+            ]
+        });
+        for (i, e) in r.iter().enumerate() {
+            // f64::MAX entries are finite: a kernel may answer them (its
+            // values are then checked finite), or refuse as they overflow.
+            match e {
+                Err(e) => assert!(e.contains("overflow") && !e.contains("00000000000"), "kernel {i} on {shown}: {e}"),
+                Ok(()) => assert!(!non_finite, "kernel {i} accepted {shown}"),
+            }
+        }
+    }
+    // (x − 1)(x − 2)(x − 3) = x³ − 6x² + 11x − 6: the companion matrix's eigenvalues are its roots.
+    let companion = DMatrix::from_row_slice(3, 3, &[6.0, -11.0, 6.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    let mut roots: Vec<f64> = bounded_complex_eigenvalues(&companion).unwrap().iter().map(|z| {
+        assert!(z.im.abs() < 1e-9);
+        z.re
+    }).collect();
+    roots.sort_by(f64::total_cmp);
+    for (r, want) in roots.iter().zip([1.0, 2.0, 3.0]) {
+        assert!((r - want).abs() < 1e-9, "{roots:?}");
+    }
+    // 0.9 × a rotation by 0.3 rad, in a 3×3 block with 0.5: radius 0.9.
+    let (c, s) = (0.9 * 0.3f64.cos(), 0.9 * 0.3f64.sin());
+    let rot = DMatrix::from_row_slice(3, 3, &[c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 0.5]);
+    assert!((bounded_spectral_radius(&rot).unwrap() - 0.9).abs() < 1e-12);
+    let d = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![3.0, -5.0, 0.25]));
+    let mut sv: Vec<f64> = bounded_singular_values(&d).unwrap().iter().copied().collect();
+    sv.sort_by(f64::total_cmp);
+    assert_eq!(sv, [0.25, 3.0, 5.0]);
+    // [[a, b], [b, c]]: (a + c)/2 ± sqrt(((a − c)/2)² + b²).
+    let (a, b, cc) = (2.0, 1.5, -1.0);
+    let mut ev: Vec<f64> = bounded_symmetric_eigenvalues(&DMatrix::from_row_slice(2, 2, &[a, b, b, cc])).unwrap().iter().copied().collect();
+    ev.sort_by(f64::total_cmp);
+    let h = (((a - cc) / 2.0f64).powi(2) + b * b).sqrt();
+    assert!((ev[0] - ((a + cc) / 2.0 - h)).abs() < 1e-12 && (ev[1] - ((a + cc) / 2.0 + h)).abs() < 1e-12, "{ev:?}");
+}

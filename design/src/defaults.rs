@@ -50,7 +50,7 @@ pub fn passivity_entry(model: &Model, dt: f64, kind: ObserverKind, opts: &Design
             note: d.note,
             ..GainEntry::from_gains(kind, model, &g, false)
         },
-        (Outcome::Infeasible, _) => note(format!("LMI infeasible for this model's measurement at dt = {}", lcs.dt)),
+        (Outcome::Infeasible, _) => note(format!("LMI infeasible for this model's measurement at dt = {}", impactobs_core::num(lcs.dt))),
         (_, _) => note(format!(
             "LMI undetermined at dt = {} ({}{})",
             lcs.dt,

@@ -135,10 +135,10 @@ impl<'a> FixedProblem<'a> {
         check_mu(mu)?;
         analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
         check_certificate_size(lcs)?;
-        let sys = scaled_system(lcs, extended);
+        let sys = scaled_system(lcs, extended)?;
         check_channel(&sys.b, &sys.d)?;
         let (l1s, l2s) = scaled_gains(lcs, &sys, gains, extended)?;
-        let delta = sys.p_floor();
+        let delta = sys.p_floor()?;
         Ok(FixedProblem { lcs, kind, gains, mu, blk: single(&sys), l1s, l2s, delta })
     }
 
@@ -173,11 +173,11 @@ impl<'a> FixedProblem<'a> {
         match phase1_verdict(out.margin_t, r.primal, r.dual) {
             Phase1::Infeasible => {
                 out.outcome = Outcome::Infeasible;
-                out.note = Some(format!("no P ⪰ δI (the normalisation of §6.5) satisfies (6.40) for these gains (phase-1 margin t* = {:.3e})", out.margin_t));
+                out.note = Some(format!("no P ⪰ δI (the normalisation of §6.5) satisfies (6.40) for these gains (phase-1 margin t* = {})", impactobs_core::num(out.margin_t)));
                 return out;
             }
             Phase1::Marginal => {
-                out.note = Some(format!("undecided: the LMI in P is at best marginally feasible (t* = {:e})", out.margin_t));
+                out.note = Some(format!("undecided: the LMI in P is at best marginally feasible (t* = {})", impactobs_core::num(out.margin_t)));
                 return out;
             }
             Phase1::StrictlyFeasible => {}

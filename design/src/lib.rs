@@ -111,7 +111,7 @@ pub fn build_observer(model: &Model, cfg: &ObserverConfig) -> Result<Box<dyn Obs
         return observer::build(model, cfg);
     }
     if !(cfg.dt > 0.0 && cfg.dt.is_finite()) {
-        return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", cfg.dt)));
+        return Err(ObserverError::Config(format!("dt must be positive and finite, got {}", impactobs_core::num(cfg.dt))));
     }
     let (d, _) = design_for_model(model, cfg.dt, cfg.kind, &DesignOptions::default())
         .map_err(|e| ObserverError::Config(format!("{} observer: {}", cfg.kind, e)))?;

@@ -99,12 +99,12 @@ struct RobustData {
     hth: DMatrix<f64>,
 }
 
-fn robust_data(lcs: &DiscreteLcs, extended: bool, sigmas: [f64; 3]) -> RobustData {
+fn robust_data(lcs: &DiscreteLcs, extended: bool, sigmas: [f64; 3]) -> Result<RobustData, DesignError> {
     let [sy, sf, sw] = sigmas;
     let nx = lcs.states();
     let n = nx / 2;
     let (p, m, s) = (lcs.g.nrows(), lcs.b.ncols(), lcs.e.ncols());
-    let sys = scaled_system(lcs, extended);
+    let sys = scaled_system(lcs, extended)?;
     let (t, _) = state_scaling(n, lcs.dt);
     let r = if extended { 3 } else { 1 };
     let nv = r * p + s + n;
@@ -129,7 +129,7 @@ fn robust_data(lcs: &DiscreteLcs, extended: bool, sigmas: [f64; 3]) -> RobustDat
     for i in n..nx {
         hth[(i, i)] = 1.0;
     }
-    RobustData { sys, bv, dv, kv, hth }
+    Ok(RobustData { sys, bv, dv, kv, hth })
 }
 
 /// Ψ + ηΛ of the module docs, with the disturbance columns times ν,
@@ -246,7 +246,7 @@ pub fn design_robust_with_progress(
     }
     let r = if extended { 3 } else { 1 };
     check_lmi_order(2 * nx + m + r * p + lcs.e.ncols() + n, 1)?;
-    let data = robust_data(lcs, extended, sigmas);
+    let data = robust_data(lcs, extended, sigmas)?;
     check_channel(&data.sys.b, &data.sys.d)?;
     let lay = RobustLayout::new(nx, data.sys.gbar.nrows(), m);
     let mut out = Design::undetermined(kind, lcs.dt, Objective::Robust);
@@ -367,7 +367,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let lcs = DiscreteLcs::new(&Model::two_mass(None), 1e-3);
         for extended in [false, true] {
-            let data = robust_data(&lcs, extended, [1e-4, 0.3, 2.0]);
+            let data = robust_data(&lcs, extended, [1e-4, 0.3, 2.0]).unwrap();
             let lay = RobustLayout::new(lcs.states(), data.sys.gbar.nrows(), lcs.b.ncols());
             let (nu, mu, eta) = (0.7, 1e-3, 1e-4);
             let lmi = robust_lmi(&data, &lay, nu, mu, eta);

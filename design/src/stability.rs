@@ -39,6 +39,7 @@ use crate::error::DesignError;
 use crate::lmi::assembly::{Conic, Lmi, Vars};
 use impactobs_core::analysis::{self, ErrorDynamics};
 use impactobs_core::lcs::DiscreteLcs;
+use impactobs_core::linalg::{bounded_singular_values, bounded_spectral_radius};
 use impactobs_core::observer::{Gains, ObserverKind};
 use nalgebra::DMatrix;
 
@@ -101,7 +102,7 @@ pub fn mode_maps(err: &ErrorDynamics) -> Result<(Vec<(u32, DMatrix<f64>)>, Vec<u
             let daa = DMatrix::from_fn(k, k, |i, j| err.d_cl[(act[i], act[j])]);
             let ca = DMatrix::from_fn(k, err.c_cl.ncols(), |i, j| err.c_cl[(act[i], j)]);
             let ba = DMatrix::from_fn(err.b_cl.nrows(), k, |i, j| err.b_cl[(i, act[j])]);
-            let sv = daa.singular_values();
+            let sv = bounded_singular_values(&daa).map_err(|e| format!("contact mode {}: the principal block of D̄: {}", mask, e))?;
             if !(sv.min() > 1e-12 * sv.max()) {
                 // Dependent channels (a stop and a friction contact on the
                 // same direction): no piece of the solution map has this
@@ -120,9 +121,10 @@ pub fn mode_maps(err: &ErrorDynamics) -> Result<(Vec<(u32, DMatrix<f64>)>, Vec<u
     Ok((out, skipped))
 }
 
-/// Spectral radius of a square matrix.
-pub fn spectral_radius(a: &DMatrix<f64>) -> f64 {
-    a.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
+/// Spectral radius of a square matrix (bounded QR iteration; an error for
+/// non-finite data or no convergence).
+pub fn spectral_radius(a: &DMatrix<f64>) -> Result<f64, String> {
+    bounded_spectral_radius(a)
 }
 
 /// §6.5 state scaling T = diag(I, Δt I) applied to a map: T A T⁻¹.
@@ -140,14 +142,21 @@ pub fn contraction_factor(maps: &[DMatrix<f64>], p: &DMatrix<f64>) -> Option<f64
     let r = nalgebra::Cholesky::new(p.clone())?.l();
     let rt = r.transpose();
     let rt_inv = rt.clone().try_inverse()?;
-    Some(maps.iter().map(|a| (&rt * a * &rt_inv).singular_values().max()).fold(0.0, f64::max))
+    let mut worst = 0.0f64;
+    for a in maps {
+        worst = worst.max(bounded_singular_values(&(&rt * a * &rt_inv)).ok()?.max());
+    }
+    Some(worst)
 }
 
 /// The mode-wise test of the module docs for `gains` on `lcs`.
 pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Result<ModeStability, DesignError> {
     let err = analysis::error_dynamics(lcs, kind, gains).map_err(DesignError::Invalid)?;
     let (maps, skipped) = mode_maps(&err).map_err(DesignError::Invalid)?;
-    let radii: Vec<(u32, f64)> = maps.iter().map(|(m, a)| (*m, spectral_radius(a))).collect();
+    let radii: Vec<(u32, f64)> = maps
+        .iter()
+        .map(|(m, a)| spectral_radius(a).map(|r| (*m, r)).map_err(|e| DesignError::Invalid(format!("the error map of contact mode {}: {}", m, e))))
+        .collect::<Result<_, _>>()?;
     let (worst_mode, max_rho) = radii.iter().copied().fold((0, 0.0), |acc, (m, r)| if r > acc.1 || r.is_nan() { (m, r) } else { acc });
     let mut out = ModeStability {
         spectral_radius: radii,
@@ -164,7 +173,7 @@ pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> R
         if act.is_empty() { "free flight".to_string() } else { format!("channels {:?} active", act) }
     };
     if !(max_rho <= 1.0 + NEUTRAL_TOL) {
-        out.reason = Some(format!("the error map of mode {} ({}) has spectral radius {:.6}: the estimate diverges while that mode lasts", worst_mode, chan(worst_mode), max_rho));
+        out.reason = Some(format!("the error map of mode {} ({}) has spectral radius {}: the estimate diverges while that mode lasts", worst_mode, chan(worst_mode), impactobs_core::num(max_rho)));
         return Ok(out);
     }
     out.stable = true;

@@ -210,10 +210,10 @@ pub fn tune_noise(model: &Model, data: &RunData, start: &NoiseLevels, opts: &Tun
     }
     let (lo, hi) = opts.model_error_range;
     if !(lo > 0.0 && hi > lo && hi.is_finite() && opts.grid >= 2) {
-        return Err(DesignError::Invalid(format!("bad model-error range ({}, {}) or grid {}", lo, hi, opts.grid)));
+        return Err(DesignError::Invalid(format!("bad model-error range ({}, {}) or grid {}", impactobs_core::num(lo), impactobs_core::num(hi), opts.grid)));
     }
     if !(data.dt > 0.0 && data.dt.is_finite()) {
-        return Err(DesignError::Invalid(format!("the run's step must be positive, not {}", data.dt)));
+        return Err(DesignError::Invalid(format!("the run's step must be positive, not {}", impactobs_core::num(data.dt))));
     }
     let lcs = DiscreteLcs::with_friction(model, data.dt);
     let burn = (opts.burn_in.clamp(0.0, 0.9) * data.len() as f64) as usize;

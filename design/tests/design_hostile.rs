@@ -193,3 +193,31 @@ fn progress_reports_every_block_and_iteration() {
     assert!(seen.iter().all(|p| p.blocks == 3 && p.lmi_dim == 5));
     assert_eq!(last_total, d.iterations);
 }
+
+/// Gains beyond the doubles are never certified (issue 22, bounded
+/// kernels): on main, L1 = 1e300 (e.g. from an `impactobs-lcm --gains`
+/// file) made the (6.40) matrix NaN, and nalgebra's unbounded symmetric
+/// eigen-solver answered a finite largest eigenvalue, so the node printed
+/// "gains certified". Now every eigenvalue computation of the check is
+/// bounded and refuses non-finite data, naming what overflowed.
+#[test]
+fn gains_that_overflow_the_certificate_are_refused_not_certified() {
+    use impactobs_core::analysis;
+    let lcs = DiscreteLcs::new(&Model::thesis_oscillator(), 1e-3);
+    for kind in KINDS {
+        let d = design::design(&lcs, kind, &DesignOptions::default()).unwrap();
+        let g = d.gains.expect("small-gains gains exist at 1 ms");
+        assert!(analysis::certify(&lcs, kind, &g).holds, "{kind:?}: the designed gains are certified");
+        let mut big_l1 = g.clone();
+        big_l1.l1[(0, 0)] = 1e300;
+        let mut big_p = g.clone();
+        big_p.p[(0, 0)] = 1e308;
+        big_p.p[(1, 1)] = 1e308;
+        for (what, gains, needle) in [("L1 = 1e300", &big_l1, "(6.40)"), ("P = 1e308", &big_p, "P")] {
+            let c = analysis::certify(&lcs, kind, gains);
+            let why = c.reason.clone().unwrap_or_default();
+            assert!(!c.holds, "{kind:?} {what}: certified ({c:?})");
+            assert!(why.contains(needle) && why.contains("overflow"), "{kind:?} {what}: {why}");
+        }
+    }
+}

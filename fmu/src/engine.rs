@@ -6,6 +6,7 @@ use crate::boundary::Failure;
 use crate::log::{Category, Logger};
 use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
+use impactobs_core::num;
 use impactobs_core::observer::{self, Observer, ObserverConfig, ObserverError, ObserverKind, Sample};
 use impactobs_core::paoli_schatzman::{PaoliSchatzman, StepError};
 use impactobs_model_description::gain_fields::{gain_prefix, gain_shape, GainField};
@@ -65,7 +66,7 @@ impl PlantEngine {
                 if p > 0.0 {
                     if !contact[j] && log.enabled(Category::Events) {
                         let t = t0 + (k + 1) as f64 * self.ps.dt();
-                        log.log(crate::ffi::fmi2OK, Category::Events, &format!("constraint {}: percussion {:e} N s in the step ending at t = {}", j + 1, p, t));
+                        log.log(crate::ffi::fmi2OK, Category::Events, &format!("constraint {}: percussion {} N s in the step ending at t = {}", j + 1, num(p), num(t)));
                     }
                     contact[j] = true;
                 }
@@ -121,7 +122,7 @@ fn certify_hint(kind: ObserverKind, p: &Parameters, gains_file: &GainsFile) -> S
         })
         .collect();
     let bundled = match gains_file.entry(kind) {
-        Some(e) if e.certified => format!("the gains embedded in this FMU were certified for dt = {} and the model in resources/model.toml; ", gains_file.dt),
+        Some(e) if e.certified => format!("the gains embedded in this FMU were certified for dt = {} and the model in resources/model.toml; ", num(gains_file.dt)),
         Some(e) => format!(
             "this FMU was built without {} gains ({}); ",
             kind,
@@ -134,10 +135,10 @@ fn certify_hint(kind: ObserverKind, p: &Parameters, gains_file: &GainsFile) -> S
          certified gains, or set the parameters {} to gains certified for the current parameters \
          (e.g. from `impactobs design --model FILE --observer {} --dt {} --json`)",
         bundled,
-        p.dt,
+        num(p.dt),
         names.join(", "),
         kind,
-        p.dt
+        num(p.dt)
     )
 }
 
@@ -162,7 +163,7 @@ impl ObserverEngine {
                 return Err(format!(
                     "the {} observer's gains are not certified for the current parameters (dt = {}): {}; {}",
                     kind,
-                    p.dt,
+                    num(p.dt),
                     cert.reason.as_deref().unwrap_or("certificate check failed"),
                     certify_hint(kind, p, gains_file)
                 ));
@@ -209,9 +210,9 @@ impl ObserverEngine {
     /// passivity-type ones whether their gains are certified.
     pub fn status_line(&self) -> String {
         match self.obs.certified() {
-            Some(true) => format!("{} observer, dt = {} s: gains certified (P of (6.40) checked)", self.obs.kind(), self.obs.dt()),
-            Some(false) => format!("{} observer, dt = {} s: gains UNCERTIFIED (no certificate P; convergence not guaranteed)", self.obs.kind(), self.obs.dt()),
-            None => format!("{} observer, dt = {} s", self.obs.kind(), self.obs.dt()),
+            Some(true) => format!("{} observer, dt = {} s: gains certified (P of (6.40) checked)", self.obs.kind(), num(self.obs.dt())),
+            Some(false) => format!("{} observer, dt = {} s: gains UNCERTIFIED (no certificate P; convergence not guaranteed)", self.obs.kind(), num(self.obs.dt())),
+            None => format!("{} observer, dt = {} s", self.obs.kind(), num(self.obs.dt())),
         }
     }
     pub fn save(&self, out: &mut Vec<u8>) {

@@ -7,7 +7,7 @@
 use crate::gain_fields::{gain_prefix, gain_shape, lcs_channels, GainField};
 use crate::gains::GainsFile;
 use impactobs_core::observer::{Gains, ObserverKind};
-use impactobs_core::Model;
+use impactobs_core::{num, Model};
 use nalgebra::DMatrix;
 
 /// Internal Paoli–Schatzman step of the plant FMU unless set: the seed's
@@ -276,26 +276,26 @@ impl Parameters {
     /// `Model::validate` when the instance is initialised.
     pub fn check(p: Param, v: f64) -> Result<(), String> {
         if !v.is_finite() {
-            return Err(format!("{} is not a finite number", v));
+            return Err(format!("{} is not a finite number", num(v)));
         }
-        let positive = |what: &str| if v > 0.0 { Ok(()) } else { Err(format!("{} must be positive, got {}", what, v)) };
+        let positive = |what: &str| if v > 0.0 { Ok(()) } else { Err(format!("{} must be positive, got {}", what, num(v))) };
         match p {
             Param::H => positive("the internal step h"),
             Param::Dt => positive("the observer step dt"),
             Param::Restitution(_) if !(0.0..=1.0).contains(&v) => {
-                Err(format!("restitution {} is outside [0, 1]", v))
+                Err(format!("restitution {} is outside [0, 1]", num(v)))
             }
             Param::FrictionMu(_) | Param::FrictionNormalForce(_) if v < 0.0 => {
-                Err(format!("friction coefficient and normal force must be >= 0, got {}", v))
+                Err(format!("friction coefficient and normal force must be >= 0, got {}", num(v)))
             }
-            Param::ContactThreshold if v < 0.0 => Err(format!("contact threshold must be >= 0, got {}", v)),
+            Param::ContactThreshold if v < 0.0 => Err(format!("contact threshold must be >= 0, got {}", num(v))),
             Param::Observer if ObserverKind::from_index(v as i64).is_none() || v.fract() != 0.0 => Err(format!(
                 "observer must be one of 0 simulation, 1 baumann-leine, 2 tanwani-reduced, 3 tanwani-full, \
                  4 passivity, 5 extended-passivity, 6 deadbeat; got {}",
-                v
+                num(v)
             )),
             Param::Gain(_, GainField::Mu, _, _) if !(0.0..1.0).contains(&v) => {
-                Err(format!("decay rate mu must be in [0, 1), got {}", v))
+                Err(format!("decay rate mu must be in [0, 1), got {}", num(v)))
             }
             _ => Ok(()),
         }

@@ -65,7 +65,7 @@ pub fn check_duration(d: f64) -> Result<(), String> {
     if !(d.is_finite() && (MIN_DURATION..=MAX_DURATION).contains(&d)) {
         return Err(format!(
             "--duration must be a number of seconds in [{}, {:e}] (the after-transient metric needs t >= {} s and as long again), not {}",
-            MIN_DURATION, MAX_DURATION, TRANSIENT_END, d
+            MIN_DURATION, MAX_DURATION, TRANSIENT_END, impactobs_core::num(d)
         ));
     }
     Ok(())
@@ -75,7 +75,7 @@ fn scale(name: &str, s: f64, zero_ok: bool) -> Result<f64, String> {
     if s.is_finite() && (s > 0.0 || (zero_ok && s == 0.0)) && s <= 1e3 {
         Ok(s)
     } else {
-        Err(format!("--{} must be a finite factor in {}0, 1e3], not {}", name, if zero_ok { "[" } else { "(" }, s))
+        Err(format!("--{} must be a finite factor in {}0, 1e3], not {}", name, if zero_ok { "[" } else { "(" }, impactobs_core::num(s)))
     }
 }
 

@@ -5,6 +5,7 @@ fmi2Reset and fmi2SetFMUstate recover)."""
 
 import ctypes
 import math
+import re
 
 import pytest
 
@@ -130,6 +131,54 @@ def test_steps_longer_than_the_limit_are_refused_up_front(plant, observer):
     # of model time and well under a second of work).
     p.slave.doStep(1e-3, 1e6 * 5e-5)
     assert p.slave.getRealStatus(2) == pytest.approx(1e-3 + 50.0, rel=1e-12)
+
+
+def test_extreme_times_and_steps_get_short_messages(plant, observer):
+    """Issue 22 item 17: doStep with t or h = 1e308 printed the 309-digit
+    decimal of 1e308; now numbers in messages have a few digits, and a step
+    count beyond the doubles is said in words, not as inf."""
+    for f in (plant, observer):
+        cases = [
+            ((1e308, 1e-3), "does not match the FMU time"),
+            ((-1e308, 1e-3), "does not match the FMU time"),
+            ((0.0, 1e308), "at most 1e6 are allowed"),
+            ((0.0, 1e300), "at most 1e6 are allowed"),
+            ((0.0, 5e-324), "far shorter"),
+        ]
+        for (t, h), says in cases:
+            f.log.clear()
+            status = f.status(f.slave.doStep, t, h)
+            msgs = [m for _, _, m in f.log.messages]
+            assert any(says in m for m in msgs), (t, h, msgs)
+            for m in msgs:
+                assert not re.search(r"[0-9]{25}", m), m
+                assert "NaN" not in m and " inf " not in m, m
+            # The residual step is a logged no-op (fmi2OK), the others refused.
+            assert status == (0 if says == "far shorter" else ERROR), (t, h, status)
+    # Still usable: every refusal changed nothing.
+    plant.slave.doStep(0.0, 1e-3)
+    observer.slave.doStep(0.0, 1e-3)
+
+
+def test_deadbeat_initialisation_beyond_the_doubles_ends_promptly(make_fmu, default_fmus):
+    """Issue 22 item 11: fmi2ExitInitializationMode with observer = 6 and
+    dt = 1e300, or a stiffness or damping entry of 1e308, spun in an endless
+    SVD of the deadbeat window. Now every decomposition is bounded: the call
+    is refused at once, naming what does not fit."""
+    import time
+
+    for params in ({"dt": 1e300}, {"system.stiffness[1,1]": 1e308}, {"system.damping[2,2]": 1e308}):
+        o = make_fmu(default_fmus["observer"])
+        o.slave.setupExperiment(startTime=0.0)
+        o.set({"observer": OBSERVERS["deadbeat"], **params})
+        o.slave.enterInitializationMode()
+        o.log.clear()
+        t0 = time.perf_counter()
+        assert o.status(o.slave.exitInitializationMode) == ERROR, params
+        assert time.perf_counter() - t0 < 5.0, params
+        msg = last_error(o)
+        assert any(w in msg for w in ("deadbeat window", "system.stiffness", "system.damping")), (params, msg)
+        assert not re.search(r"[0-9]{25}", msg), msg
 
 
 def test_stop_time_is_enforced(make_fmu, default_fmus):

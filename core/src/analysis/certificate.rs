@@ -7,6 +7,7 @@ use crate::model::output_is_position_only;
 use crate::gains::{Gains, ObserverKind};
 use crate::lcs::DiscreteLcs;
 use nalgebra::DMatrix;
+use crate::linalg::{bounded_symmetric_eigen, bounded_symmetric_eigenvalues};
 
 /// Closed-loop matrices of the estimation error dynamics:
 /// x̃⁺ = a_cl x̃ + b_cl w̃, z̃ = c_cl x̃ + d_cl w̃ — (6.35) for the basic
@@ -90,17 +91,25 @@ pub fn passivity_matrix(err: &ErrorDynamics, p: &DMatrix<f64>, mu: f64) -> DMatr
 /// that gives it unit diagonal magnitude (a zero diagonal entry keeps
 /// scale 1). Congruence keeps the signs of eigenvalues, and this one is
 /// unaffected by the §6.5 coordinate scaling, which is itself diagonal.
+/// NaN when the eigenvalues cannot be computed (see
+/// [`try_scaled_max_eigenvalue`] for the reason).
 pub fn scaled_max_eigenvalue(h: &DMatrix<f64>) -> f64 {
+    try_scaled_max_eigenvalue(h).unwrap_or(f64::NAN)
+}
+
+/// [`scaled_max_eigenvalue`], or why it cannot be computed (non-finite
+/// entries, no convergence of the bounded eigen-solver).
+pub fn try_scaled_max_eigenvalue(h: &DMatrix<f64>) -> Result<f64, String> {
     let k = h.nrows();
     if k == 0 {
-        return f64::NEG_INFINITY;
+        return Ok(f64::NEG_INFINITY);
     }
     let d: Vec<f64> = (0..k).map(|i| {
         let a = h[(i, i)].abs();
         if a > 0.0 { 1.0 / a.sqrt() } else { 1.0 }
     }).collect();
     let hs = DMatrix::from_fn(k, k, |i, j| h[(i, j)] * d[i] * d[j]);
-    hs.symmetric_eigenvalues().max()
+    Ok(bounded_symmetric_eigenvalues(&hs)?.max())
 }
 
 /// Rounding allowance of [`certify`]: (6.40) holds if the scaled largest
@@ -176,11 +185,16 @@ pub fn certify(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Certific
         Ok(e) => e,
         Err(e) => return Certificate::failed(e),
     };
-    let peig = p.clone().symmetric_eigenvalues();
+    let peig = match bounded_symmetric_eigenvalues(&p) {
+        Ok(e) => e,
+        Err(e) => return Certificate::failed(format!("the eigenvalues of P: {}", e)),
+    };
     let (pmin, pmax) = (peig.min(), peig.max());
     let h = passivity_matrix(&err, &p, gains.mu);
-    let max_eig = scaled_max_eigenvalue(&h);
-    let max_eig_abs = h.clone().symmetric_eigenvalues().max();
+    let (max_eig, max_eig_abs) = match (try_scaled_max_eigenvalue(&h), bounded_symmetric_eigenvalues(&h)) {
+        (Ok(a), Ok(b)) => (a, b.max()),
+        (Err(e), _) | (_, Err(e)) => return Certificate::failed(format!("the passivity matrix (6.40) cannot be checked: {}", e)),
+    };
     let lcp_p_matrix = p_matrix_test(&err.d_cl).result == PMatrixTest::Yes;
     let lcp_monotone = symmetric_part_positive_definite(&err.d_cl);
     let mn = lcs.normal;
@@ -345,7 +359,10 @@ pub fn certify_l2(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, sigmas: 
         Ok(m) => m,
         Err(e) => return fail(e),
     };
-    let max_eig = scaled_max_eigenvalue(&psi);
+    let max_eig = match try_scaled_max_eigenvalue(&psi) {
+        Ok(x) => x,
+        Err(e) => return fail(format!("the l2 dissipation matrix cannot be checked: {}", e)),
+    };
     let reason = if max_eig <= CERT_TOL {
         None
     } else {
@@ -371,7 +388,7 @@ pub fn step_uniquely_solvable(err: &ErrorDynamics, normal: usize) -> Result<(), 
         };
     }
     let sym = d + d.transpose();
-    let eig = sym.clone().symmetric_eigen();
+    let eig = bounded_symmetric_eigen(&sym).map_err(|e| format!("the step's channel matrix D̄ + D̄ᵀ cannot be analysed: {}", e))?;
     let norm = eig.eigenvalues.iter().fold(0.0f64, |a, x| a.max(x.abs())).max(f64::MIN_POSITIVE);
     if eig.eigenvalues.min() < -MINOR_RTOL * norm {
         return Err("D̄ + D̄ᵀ is not positive semidefinite: the friction/contact step is not monotone with these gains".into());
@@ -395,7 +412,9 @@ pub fn symmetric_part_positive_definite(a: &DMatrix<f64>) -> bool {
         return true;
     }
     let sym = (a + a.transpose()) * 0.5;
-    let eig = sym.clone().symmetric_eigenvalues();
+    let Ok(eig) = bounded_symmetric_eigenvalues(&sym) else {
+        return false;
+    };
     let norm = eig.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
     eig.min() > MINOR_RTOL * norm && nalgebra::Cholesky::new(sym).is_some()
 }

@@ -13,7 +13,7 @@ mod rank;
 mod window;
 
 pub use certificate::{
-    certify, certify_l2, error_dynamics, l2_dissipation_matrix, noise_channels, passivity_matrix, scaled_max_eigenvalue,
+    certify, certify_l2, error_dynamics, l2_dissipation_matrix, noise_channels, passivity_matrix, scaled_max_eigenvalue, try_scaled_max_eigenvalue,
     step_uniquely_solvable, symmetric_part_positive_definite, Certificate, ErrorDynamics, L2Certificate, CERT_TOL,
 };
 pub use rank::{

@@ -273,14 +273,20 @@ fn inverse_table(g: &DMatrix<f64>, sym: Symmetry) -> (Vec<usize>, Vec<f64>) {
         let sub = DMatrix::from_fn(k, k, |a, b| g[(idx[a], idx[b])]);
         let si = match sym {
             Symmetry::Spd => {
-                let eig = sub.clone().symmetric_eigenvalues();
+                // A decomposition that fails (non-finite data) marks the
+                // subset unusable, as a singular one: the general path solves it.
+                let Ok(eig) = crate::linalg::bounded_symmetric_eigenvalues(&sub) else {
+                    continue;
+                };
                 if eig.min() <= 1e-10 * eig.max().abs().max(f64::MIN_POSITIVE) {
                     continue;
                 }
                 sub.cholesky().map(|ch| ch.inverse())
             }
             Symmetry::General => {
-                let sv = sub.clone().singular_values();
+                let Ok(sv) = crate::linalg::bounded_singular_values(&sub) else {
+                    continue;
+                };
                 if sv.min() <= 1e-10 * sv.max().max(f64::MIN_POSITIVE) {
                     continue;
                 }

@@ -112,11 +112,11 @@ impl StreamingRun {
             hook(&e);
         }
         if let Err(e) = self.obs.step(sample) {
-            self.failure = Some(format!("{} at t = {:.4} s", e, t));
+            self.failure = Some(format!("{} at t = {} s", e, crate::model::num(t)));
             return;
         }
         if !self.obs.q_hat().iter().chain(self.obs.u_hat()).all(|x| x.is_finite()) {
-            self.failure = Some(format!("estimate non-finite at t = {:.4} s", t));
+            self.failure = Some(format!("estimate non-finite at t = {} s", crate::model::num(t)));
             return;
         }
         let j = k as i64 + self.off;

@@ -104,7 +104,7 @@ pub fn run_built_observer(obs: &mut dyn Observer, n: usize, rec: &Recording) -> 
     }
     for k in 0..len {
         obs.step(&rec.sample(k)).map_err(|e| match e {
-            ObserverError::Numerics(s) => ObserverError::Numerics(format!("{} at t = {:.4} s: {}", obs.kind(), rec.t(k), s)),
+            ObserverError::Numerics(s) => ObserverError::Numerics(format!("{} at t = {} s: {}", obs.kind(), crate::model::num(rec.t(k)), s)),
             other => other,
         })?;
         let j = k as i64 + off;

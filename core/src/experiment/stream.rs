@@ -94,7 +94,7 @@ pub fn run_streams(truth: &Model, sensor: &Model, cfg: &PlantConfig, dts: &[f64]
         return Err("the observer step must be positive and the truth needs at least one step per sample".into());
     }
     if !(cfg.duration >= 0.0 && cfg.duration.is_finite()) {
-        return Err(format!("duration must be a non-negative number of seconds, got {}", cfg.duration));
+        return Err(format!("duration must be a non-negative number of seconds, got {}", crate::model::num(cfg.duration)));
     }
     if !(cfg.sigma_y >= 0.0 && cfg.sigma_f >= 0.0) {
         return Err("noise levels must be >= 0".into());
@@ -165,7 +165,7 @@ pub fn run_streams(truth: &Model, sensor: &Model, cfg: &PlantConfig, dts: &[f64]
     for fine in 0..last {
         let t_mid = (fine as f64 + 0.5) * h;
         force(t_mid, &mut f_mid);
-        stepper.step(&f_mid).map_err(|e| format!("truth simulation at t = {:.6} s: {}", fine as f64 * h, e))?;
+        stepper.step(&f_mid).map_err(|e| format!("truth simulation at t = {} s: {}", crate::model::num(fine as f64 * h), e))?;
         let gamma = stepper.pre_step_normal_velocities();
         for i in 0..m {
             let a = stepper.active()[i];

@@ -156,7 +156,7 @@ impl TruthStepper {
     /// (capped at 1): a truth whose restitution differs from the model's.
     pub fn with_restitution_scale(mut self, scale: f64) -> Result<TruthStepper, String> {
         if !(scale.is_finite() && scale >= 0.0) {
-            return Err(format!("the restitution scale must be a finite number >= 0, not {}", scale));
+            return Err(format!("the restitution scale must be a finite number >= 0, not {}", crate::model::num(scale)));
         }
         self.eps_scale = scale;
         Ok(self)

@@ -14,7 +14,7 @@ use super::data::Recording;
 use super::spec::Param;
 use super::weak::{long_runs, window_clear, Kernel};
 use crate::model::{num, Model};
-use nalgebra::{DMatrix, DVector, SymmetricEigen};
+use nalgebra::{DMatrix, DVector};
 
 /// Settings of the equation-error fit.
 #[derive(Clone, Debug, PartialEq)]
@@ -245,7 +245,16 @@ pub fn fit_linear(model: &Model, params: &[(Param, bool)], runs: &[Recording], o
         let k = active.len();
         let sc: Vec<f64> = active.iter().map(|&p| h[(p, p)].sqrt()).collect();
         let hn = DMatrix::from_fn(k, k, |a, c| h[(active[a], active[c])] / (sc[a] * sc[c]));
-        let eig = SymmetricEigen::new(hn);
+        let eig = match crate::linalg::bounded_symmetric_eigen(&hn) {
+            Ok(e) => e,
+            Err(why) => {
+                for &p in &active {
+                    est[p].undetermined = Some(format!("the normal equations could not be analysed ({})", why));
+                }
+                active.clear();
+                break;
+            }
+        };
         let (imin, lmin) = eig.eigenvalues.iter().enumerate().fold((0, f64::INFINITY), |acc, (i, &l)| if l < acc.1 { (i, l) } else { acc });
         if lmin > 1e-9 {
             break;

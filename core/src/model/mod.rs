@@ -14,6 +14,6 @@ mod write;
 pub use chain::MassLine;
 pub use read::{read_file_bytes, read_text_file};
 pub use types::{
-    num, output_is_position_only, Constraint, FrictionContact, Model, ModelError, DIRECTION_RANGE, MASS_MAX_CONDITION,
+    num, num_exact, output_is_position_only, Constraint, FrictionContact, Model, ModelError, DIRECTION_RANGE, MASS_MAX_CONDITION,
     MODEL_FILE_MAX_BYTES, THESIS_OSCILLATOR_TOML, TWO_MASS_TOML,
 };

@@ -173,9 +173,30 @@ pub const DIRECTION_RANGE: (f64, f64) = (1e-100, 1e100);
 /// per matrix, far beyond what the numerics here are meant for).
 pub const MODEL_FILE_MAX_BYTES: u64 = 16 << 20;
 
-/// A number for a message: plain when moderate, `{:e}` when extreme (no
-/// 300-digit decimals).
+/// A number for a message, the one formatter of every crate's messages:
+/// rounded to 6 significant digits, plain between 1e-3 and 1e6, otherwise
+/// in `{:e}` form (`1e300`, `5e-5`, `49.5238`, `NaN`, `inf`): never the
+/// 300-digit decimals of `format!("{}", 1e300)`. Where two nearly equal
+/// numbers are compared in a message, [`num_exact`].
 pub fn num(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{}", x);
+    }
+    // Round to 6 significant digits first, then print the shortest form.
+    let r: f64 = format!("{:.5e}", x).parse().unwrap_or(x);
+    let a = r.abs();
+    if r == 0.0 || (1e-3..1e6).contains(&a) {
+        format!("{}", r)
+    } else {
+        format!("{:e}", r)
+    }
+}
+
+/// A number for a message that must show every digit (e.g. a step that is
+/// not quite a whole multiple of another): the shortest text that reads
+/// back as `x`, plain between 1e-4 and 1e15, otherwise in `{:e}` form, so
+/// at most 24 characters.
+pub fn num_exact(x: f64) -> String {
     let a = x.abs();
     if a == 0.0 || (1e-4..1e15).contains(&a) || !a.is_finite() {
         format!("{}", x)

@@ -52,7 +52,8 @@ impl Model {
         if asym > 1e-12 {
             return Err(err("system.mass", None, "must be symmetric"));
         }
-        let eig = ms.symmetric_eigenvalues();
+        let eig = crate::linalg::bounded_symmetric_eigenvalues(&ms)
+            .map_err(|why| err("system.mass", None, format!("its eigenvalues could not be computed ({}); is it badly scaled?", why)))?;
         let (lo, hi) = (eig.min(), eig.max());
         if !(lo.is_finite() && hi.is_finite()) {
             return Err(err("system.mass", None, "its eigenvalues could not be computed (badly scaled?)"));
@@ -154,7 +155,8 @@ impl Model {
             // Divided by the largest entry first, so normalising cannot overflow.
             let cols: Vec<DVector<f64>> = dirs.iter().map(|w| (*w / w.amax()).normalize()).collect();
             let w = DMatrix::from_columns(&cols);
-            let sv = w.singular_values();
+            let sv = crate::linalg::bounded_singular_values(&w)
+                .map_err(|why| err(field, None, format!("the rank of the directions w could not be computed ({})", why)))?;
             let ratio = sv.min() / sv.max();
             if ratio.is_nan() || ratio <= 1e-10 {
                 return Err(err(

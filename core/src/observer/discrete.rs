@@ -74,7 +74,7 @@ pub(crate) fn load_discrete_state(
     let mut pre = [0.0; 4];
     r.f64s(&mut pre)?;
     if pre[0].to_bits() != id.dt.to_bits() {
-        return Err(bad(&format!("it is for dt = {}, this observer has dt = {}", pre[0], id.dt)));
+        return Err(bad(&format!("it is for dt = {}, this observer has dt = {}", crate::model::num_exact(pre[0]), crate::model::num_exact(id.dt))));
     }
     if from_halves(&pre[1..3]) != Some(id.fingerprint) {
         return Err(bad("it comes from an observer with another model or other gains"));

@@ -55,7 +55,8 @@ fn is_spd(m: &DMatrix<f64>) -> bool {
     if (m - m.transpose()).amax() > 1e-12 * scale {
         return false;
     }
-    m.clone().cholesky().is_some() && m.symmetric_eigenvalues().min() > 1e-14 * scale
+    // Cholesky first: it refuses non-finite or indefinite data directly.
+    m.clone().cholesky().is_some() && crate::linalg::bounded_symmetric_eigenvalues(m).is_ok_and(|e| e.min() > 1e-14 * scale)
 }
 
 /// Symmetric part is positive definite (xᵀ m x > 0 for all x ≠ 0).
@@ -70,7 +71,7 @@ fn is_diagonal(m: &DMatrix<f64>) -> bool {
 /// Gain condition (7.4): D + M L ≻ 0.
 pub fn check_velocity_gain(model: &Model, l: f64) -> Result<(), String> {
     if !l.is_finite() {
-        return Err(format!("gain L = {} is not finite", l));
+        return Err(format!("gain L = {} is not finite", crate::model::num(l)));
     }
     if !is_positive_definite(&(&model.damping + &model.mass * l)) {
         let bound = (0..model.dof())
@@ -80,7 +81,7 @@ pub fn check_velocity_gain(model: &Model, l: f64) -> Result<(), String> {
             "gain L = {} violates condition (7.4): D + M L must be positive definite{}",
             l,
             if is_diagonal(&model.mass) && is_diagonal(&model.damping) {
-                format!(" (here: L > {:.6})", bound)
+                format!(" (here: L > {})", crate::model::num(bound))
             } else {
                 String::new()
             }
@@ -94,7 +95,7 @@ pub fn check_velocity_gain(model: &Model, l: f64) -> Result<(), String> {
 pub fn check_full_gains(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMatrix<f64>) -> Result<(), String> {
     let n = model.dof();
     if !(l > 0.0 && l.is_finite()) {
-        return Err(format!("the full Tanwani observer needs a gain L > 0 (5.26), got {}", l));
+        return Err(format!("the full Tanwani observer needs a gain L > 0 (5.26), got {}", crate::model::num(l)));
     }
     for (name, g) in [("L1", l1), ("L2", l2)] {
         if g.shape() != (n, n) {
@@ -155,7 +156,7 @@ pub fn full_vs_reduced_gap_at(model: &Model, l: f64, l1: &DMatrix<f64>, l2: &DMa
             let r = &mass * s + &r0;
             let e = &l2c * (&eye * s + &l1c).try_inverse().ok_or("sI + L1 is singular")?;
             let g = (&r + &e).try_inverse().ok_or("R + E is singular")? * e;
-            Ok(g.singular_values().max())
+            Ok(crate::linalg::bounded_complex_singular_values(&g).map_err(|e| format!("the gap at ω = {} rad/s: {}", crate::model::num(w), e))?.max())
         })
         .collect()
 }
@@ -210,14 +211,14 @@ impl TanwaniCore {
             ));
         }
         let s = model.output.columns(0, n).into_owned();
-        let sv = s.singular_values();
+        let sv = crate::linalg::bounded_singular_values(&s).map_err(|e| ObserverError::Config(format!("the position block of measurement.output: {}", e)))?;
         if sv.len() < n || sv.min() <= 1e-10 * sv.max() {
             return Err(ObserverError::Config(format!(
                 "the Tanwani observers need all {} positions measured: the position block of G has rank below {}",
                 n, n
             )));
         }
-        let s_pinv = s.clone().pseudo_inverse(0.0).map_err(|e| ObserverError::Config(e.to_string()))?;
+        let s_pinv = crate::linalg::bounded_pseudo_inverse(&s, 0.0).map_err(|e| ObserverError::Config(format!("the position block of measurement.output: {}", e)))?;
         if !(cfg.contact_threshold.is_finite()) {
             return Err(ObserverError::Config("contact_threshold must be a finite number".into()));
         }
@@ -225,7 +226,8 @@ impl TanwaniCore {
         if !(factor > 0.0) {
             return Err(ObserverError::Config(format!(
                 "gain L = {} is too negative for the step Δt = {} (needs 1 + ΔtL/2 > 0)",
-                l, cfg.dt
+                crate::model::num(l),
+                crate::model::num(cfg.dt)
             )));
         }
         let a = &model.mass * factor;

@@ -20,6 +20,7 @@
 //! problem's.
 
 use super::scaled::{output_basis, ScaledSystem};
+use crate::error::DesignError;
 use nalgebra::DMatrix;
 
 /// One group: states, constraints and rows of Ḡ (indices into the
@@ -130,9 +131,9 @@ fn sub(m: &DMatrix<f64>, rows: &[usize], cols: &[usize]) -> DMatrix<f64> {
 }
 
 /// Group g's block with the orthonormal basis of its own Ḡ_g.
-pub(crate) fn block(sys: &ScaledSystem, g: Group) -> Block {
-    let basis = output_basis(&sub(&sys.gbar_out, &g.rows, &g.states));
-    block_in_basis(sys, g, basis)
+pub(crate) fn block(sys: &ScaledSystem, g: Group) -> Result<Block, DesignError> {
+    let basis = output_basis(&sub(&sys.gbar_out, &g.rows, &g.states))?;
+    Ok(block_in_basis(sys, g, basis))
 }
 
 fn block_in_basis(sys: &ScaledSystem, g: Group, basis: DMatrix<f64>) -> Block {
@@ -152,11 +153,11 @@ fn block_in_basis(sys: &ScaledSystem, g: Group, basis: DMatrix<f64>) -> Block {
 /// The whole system as one block, in the block-diagonal basis of its
 /// groups (rows outside every group keep the identity): the undivided
 /// LMI that the split must reproduce.
-pub(crate) fn whole(sys: &ScaledSystem, groups: &[Group]) -> Block {
+pub(crate) fn whole(sys: &ScaledSystem, groups: &[Group]) -> Result<Block, DesignError> {
     let q = sys.gbar_out.nrows();
     let mut basis = DMatrix::identity(q, q);
     for g in groups {
-        let bg = output_basis(&sub(&sys.gbar_out, &g.rows, &g.states));
+        let bg = output_basis(&sub(&sys.gbar_out, &g.rows, &g.states))?;
         for (a, &i) in g.rows.iter().enumerate() {
             for (b, &j) in g.rows.iter().enumerate() {
                 basis[(i, j)] = bg[(a, b)];
@@ -164,7 +165,7 @@ pub(crate) fn whole(sys: &ScaledSystem, groups: &[Group]) -> Block {
         }
     }
     let all = Group { states: (0..sys.a.nrows()).collect(), constraints: (0..sys.b.ncols()).collect(), rows: (0..q).collect() };
-    block_in_basis(sys, all, basis)
+    Ok(block_in_basis(sys, all, basis))
 }
 
 /// The whole system as one block in the global basis of Ḡ (one group:

@@ -243,7 +243,7 @@ pub fn max_gain_entry(g: &Gains) -> f64 {
 /// The decay rate μ of (6.40) lies in (0, 1).
 pub(crate) fn check_mu(mu: f64) -> Result<(), DesignError> {
     if !(mu.is_finite() && mu > 0.0 && mu < 1.0) {
-        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", mu)));
+        return Err(DesignError::Invalid(format!("mu = {} must lie in (0, 1)", impactobs_core::num(mu))));
     }
     Ok(())
 }
@@ -274,7 +274,7 @@ pub(crate) fn phase1_verdict(t: f64, primal: f64, dual: f64) -> Phase1 {
 pub(crate) fn check_options(mu: f64, margin: f64) -> Result<(), DesignError> {
     check_mu(mu)?;
     if !(margin.is_finite() && margin >= 0.0) {
-        return Err(DesignError::Invalid(format!("margin = {} must be >= 0", margin)));
+        return Err(DesignError::Invalid(format!("margin = {} must be >= 0", impactobs_core::num(margin))));
     }
     Ok(())
 }
@@ -402,7 +402,7 @@ pub fn design_passivity(
     let nx = lcs.states();
     let n = nx / 2;
     let (p, m) = (lcs.g.nrows(), lcs.b.ncols());
-    let sys = scaled_system(lcs, extended);
+    let sys = scaled_system(lcs, extended)?;
     check_channel(&sys.b, &sys.d)?;
     let groups = groups::groups(&sys);
     if groups.is_empty() {
@@ -410,8 +410,8 @@ pub fn design_passivity(
     }
     let (largest, count) = if split { (groups.iter().map(|g| g.lmi_order()).max().unwrap_or(0), groups.len()) } else { (2 * nx + m, 1) };
     check_lmi_order(largest, count)?;
-    let blocks: Vec<Block> = if split { groups.into_iter().map(|g| groups::block(&sys, g)).collect() } else { vec![groups::whole(&sys, &groups)] };
-    let delta = sys.p_floor();
+    let blocks: Vec<Block> = if split { groups.into_iter().map(|g| groups::block(&sys, g)).collect::<Result<_, _>>()? } else { vec![groups::whole(&sys, &groups)?] };
+    let delta = sys.p_floor()?;
     let mut out = Design::undetermined(kind, lcs.dt, opts.objective);
     let nb = blocks.len();
     diag.blocks = nb;
@@ -551,8 +551,8 @@ pub fn design_passivity(
 #[doc(hidden)]
 pub fn lmi_data_json(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions) -> Result<String, DesignError> {
     let extended = lmi_kind(lcs, kind)?;
-    let sys = scaled_system(lcs, extended);
-    let blk = groups::whole(&sys, &groups::groups(&sys));
+    let sys = scaled_system(lcs, extended)?;
+    let blk = groups::whole(&sys, &groups::groups(&sys))?;
     let mat = |x: &DMatrix<f64>| {
         let rows: Vec<String> = (0..x.nrows())
             .map(|i| format!("[{}]", x.row(i).iter().map(|v| format!("{:e}", v)).collect::<Vec<_>>().join(",")))
@@ -570,7 +570,7 @@ pub fn lmi_data_json(lcs: &DiscreteLcs, kind: ObserverKind, opts: &DesignOptions
         mat(&blk.d),
         mat(&blk.gbar),
         mat(&blk.j),
-        sys.p_floor(),
+        sys.p_floor()?,
         opts.mu,
         PHASE1_CAP,
         opts.margin
@@ -620,7 +620,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let lcs = DiscreteLcs::new(&Model::two_mass(None), 1e-3);
         for extended in [false, true] {
-            let sys = scaled_system(&lcs, extended);
+            let sys = scaled_system(&lcs, extended).unwrap();
             let blk = groups::single(&sys);
             let (nx, m, q) = (blk.a.nrows(), blk.b.ncols(), blk.gbar.nrows());
             let lay = Layout::new(nx, q, m);

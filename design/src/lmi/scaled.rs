@@ -5,6 +5,8 @@
 use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::observer::Gains;
+use crate::error::DesignError;
+use impactobs_core::linalg::{bounded_svd, bounded_symmetric_eigenvalues};
 use nalgebra::DMatrix;
 
 /// Relative normalisation of P (module docs of the LMI).
@@ -30,12 +32,13 @@ pub(crate) struct ScaledSystem {
 
 impl ScaledSystem {
     /// δ of P ⪰ δI: 0.1·λ_min(D_s + D_sᵀ)/‖B_s‖² (module docs of the LMI).
-    pub(crate) fn p_floor(&self) -> f64 {
+    pub(crate) fn p_floor(&self) -> Result<f64, DesignError> {
         if self.b.ncols() == 0 {
-            return P_FLOOR_REL;
+            return Ok(P_FLOOR_REL);
         }
         let dd = &self.d + self.d.transpose();
-        P_FLOOR_REL * dd.symmetric_eigenvalues().min() / self.b.norm_squared().max(f64::MIN_POSITIVE)
+        let eig = bounded_symmetric_eigenvalues(&dd).map_err(|e| DesignError::Invalid(format!("the floor δ of P (eigenvalues of D + Dᵀ): {}", e)))?;
+        Ok(P_FLOOR_REL * eig.min() / self.b.norm_squared().max(f64::MIN_POSITIVE))
     }
 }
 
@@ -48,12 +51,13 @@ pub(crate) fn state_scaling(n: usize, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
 
 /// ȳ' = R ȳ with R = Σ⁻¹Uᵀ on range(Ḡ) (Ḡ = UΣVᵀ) and an orthonormal
 /// complement elsewhere: the new output matrix R Ḡ has orthonormal rows.
-pub(crate) fn output_basis(gbar: &DMatrix<f64>) -> DMatrix<f64> {
+pub(crate) fn output_basis(gbar: &DMatrix<f64>) -> Result<DMatrix<f64>, DesignError> {
     let q = gbar.nrows();
     if q == 0 || gbar.ncols() == 0 || gbar.amax() == 0.0 {
-        return DMatrix::identity(q, q);
+        return Ok(DMatrix::identity(q, q));
     }
-    let svd = gbar.clone().svd(true, false);
+    let fail = |e: String| DesignError::Invalid(format!("the output basis (SVD of the scaled output matrix): {}", e));
+    let svd = bounded_svd(gbar, true, false).map_err(fail)?;
     let u = svd.u.expect("U was computed");
     let smax = svd.singular_values.max();
     let tol = analysis::rank_tolerance(gbar.nrows(), gbar.ncols(), smax);
@@ -76,16 +80,16 @@ pub(crate) fn output_basis(gbar: &DMatrix<f64>) -> DMatrix<f64> {
             }
         }
         let proj = DMatrix::<f64>::identity(q, q) - &range * range.transpose();
-        let u2 = proj.svd(true, false).u.expect("U was computed");
+        let u2 = bounded_svd(&proj, true, false).map_err(fail)?.u.expect("U was computed");
         for i in 0..(q - k) {
             r.row_mut(k + i).copy_from(&u2.column(i).transpose());
         }
     }
-    r
+    Ok(r)
 }
 
 /// The scaled system of `lcs` (extended: the stacked outputs of (6.42)).
-pub(crate) fn scaled_system(lcs: &DiscreteLcs, extended: bool) -> ScaledSystem {
+pub(crate) fn scaled_system(lcs: &DiscreteLcs, extended: bool) -> Result<ScaledSystem, DesignError> {
     let nx = lcs.states();
     let n = nx / 2;
     let dt = lcs.dt;
@@ -109,8 +113,8 @@ pub(crate) fn scaled_system(lcs: &DiscreteLcs, extended: bool) -> ScaledSystem {
     } else {
         (g, DMatrix::zeros(p, m))
     };
-    let basis = output_basis(&gbar);
-    ScaledSystem { a, b, c, d, gbar: &basis * &gbar, j: &basis * &j, gbar_out: gbar, j_out: j, basis }
+    let basis = output_basis(&gbar)?;
+    Ok(ScaledSystem { a, b, c, d, gbar: &basis * &gbar, j: &basis * &j, gbar_out: gbar, j_out: j, basis })
 }
 
 /// Scaled gains from the stacked L̄1 (N×q) and L̄2 (c×q) in the original

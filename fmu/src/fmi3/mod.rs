@@ -119,7 +119,7 @@ impl Instance3 {
         // (the step rules' tolerance); an early one at least one step short.
         let early = t + h - now > 0.5 * self.inst.unit();
         if early && self.inst.log.enabled(Category::Events) {
-            self.inst.log.log(fmi3OK, Category::Events, &format!("impact: doStep returns early at t = {} (asked for {})", now, t + h));
+            self.inst.log.log(fmi3OK, Category::Events, &format!("impact: doStep returns early at t = {} (asked for {})", impactobs_core::num_exact(now), impactobs_core::num_exact(t + h)));
         }
         Ok((early, now))
     }

@@ -12,6 +12,7 @@ use crate::boundary::{Failure, Mode, R};
 use crate::engine::{Engine, ObserverEngine, PlantEngine};
 use crate::ffi::{fmi2OK, fmi2Warning};
 use crate::log::Category;
+use impactobs_core::{num, num_exact};
 use impactobs_core::observer::Sample;
 use impactobs_model_description::layout::FmuKind;
 
@@ -29,11 +30,11 @@ pub const MAX_SUBSTEPS: u64 = 1_000_000;
 impl Instance {
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> R {
         if !start.is_finite() {
-            return Err(Failure::Refused(format!("startTime {} is not finite", start)));
+            return Err(Failure::Refused(format!("startTime {} is not finite", num(start))));
         }
         if let Some(s) = stop {
             if !(s.is_finite() && s >= start) {
-                return Err(Failure::Refused(format!("stopTime {} must be finite and >= startTime {}", s, start)));
+                return Err(Failure::Refused(format!("stopTime {} must be finite and >= startTime {}", num(s), num(start))));
             }
         }
         self.start_time = start;
@@ -134,25 +135,26 @@ impl Instance {
         let unit = self.unit();
         let now = self.time();
         if !(h > 0.0 && h.is_finite()) {
-            return Err(Failure::Refused(format!("communicationStepSize must be positive and finite, got {:e}", h)));
+            return Err(Failure::Refused(format!("communicationStepSize must be positive and finite, got {}", num(h))));
         }
         if !t.is_finite() || (t - now).abs() > self.time_tol(now) {
             return Err(Failure::Refused(format!(
                 "currentCommunicationPoint {} does not match the FMU time {} (steps must follow each other without gaps)",
-                t, now
+                num_exact(t),
+                num_exact(now)
             )));
         }
         let ratio = (t + h - now) / unit;
         let n = ratio.round().max(0.0);
         if n > MAX_SUBSTEPS as f64 {
             return Err(Failure::Refused(format!(
-                "communicationStepSize {} is {:e} internal steps of {}; at most {:e} are allowed in one doStep \
+                "communicationStepSize {} is {} internal steps of {}; at most {} are allowed in one doStep \
                  (a doStep cannot be cancelled, so its length is bounded): split it into steps of at most {} s",
-                h,
-                n,
-                unit,
-                MAX_SUBSTEPS as f64,
-                MAX_SUBSTEPS as f64 * unit
+                num(h),
+                if n.is_finite() { num(n) } else { "more than 1e308".into() },
+                num(unit),
+                num(MAX_SUBSTEPS as f64),
+                num(MAX_SUBSTEPS as f64 * unit)
             )));
         }
         let end = self.start_time + (self.steps as f64 + n) * unit;
@@ -164,12 +166,15 @@ impl Instance {
             return Err(Failure::Refused(format!(
                 "communicationStepSize {} is not a whole multiple of {} = {} (it is {} of them); \
                  use a multiple of it (or set that parameter before initialisation)",
-                h, what, unit, h / unit
+                num_exact(h),
+                what,
+                num_exact(unit),
+                num_exact(h / unit)
             )));
         }
         if let Some(stop) = self.stop_time {
             if end > stop + self.time_tol(stop) {
-                return Err(Failure::Refused(format!("the step to t = {} would pass stopTime = {}", end, stop)));
+                return Err(Failure::Refused(format!("the step to t = {} would pass stopTime = {}", num(end), num(stop))));
             }
         }
         Ok(n as u64)
@@ -186,15 +191,15 @@ impl Instance {
                 self.log.status(
                     fmi2Warning,
                     &format!(
-                        "fmi2DoStep: step of {:e} s at t = {} is far shorter than one internal step ({} s): \
+                        "fmi2DoStep: step of {} s at t = {} is far shorter than one internal step ({} s): \
                          taken as a no-op, outputs unchanged (further such steps are logged under logEvents only)",
-                        h,
-                        t,
-                        self.unit()
+                        num(h),
+                        num(t),
+                        num(self.unit())
                     ),
                 );
             } else if self.log.enabled(Category::Events) {
-                self.log.log(fmi2OK, Category::Events, &format!("residual step of {:e} s at t = {}: no-op", h, t));
+                self.log.log(fmi2OK, Category::Events, &format!("residual step of {} s at t = {}: no-op", num(h), num(t)));
             }
             return Ok(());
         }
@@ -209,7 +214,7 @@ impl Instance {
                         return Err(match fail {
                             Failure::Refused(m) if done == 0 => Failure::Refused(m),
                             Failure::Refused(m) | Failure::Failed(m) => {
-                                Failure::Failed(format!("doStep at t = {} failed after {} of {} internal steps: {}", now, done, n, m))
+                                Failure::Failed(format!("doStep at t = {} failed after {} of {} internal steps: {}", num(now), done, n, m))
                             }
                         });
                     }
@@ -224,9 +229,9 @@ impl Instance {
                             "fmi2DoStep: communicationStepSize {} is {} observer steps of dt = {}: each such doStep runs \
                              that many observer steps on the inputs held over the step (y, f and the contact flags \
                              as set at its start); logged once",
-                            h,
+                            num(h),
                             n,
-                            self.params.dt
+                            num(self.params.dt)
                         ),
                     );
                 }
@@ -238,7 +243,7 @@ impl Instance {
                     let tk = now + k as f64 * self.params.dt;
                     e.step(&sample).map_err(|f| match f {
                         Failure::Refused(m) if k == 0 => Failure::Refused(m),
-                        Failure::Refused(m) | Failure::Failed(m) => Failure::Failed(format!("observer step at t = {} failed: {}", tk, m)),
+                        Failure::Refused(m) | Failure::Failed(m) => Failure::Failed(format!("observer step at t = {} failed: {}", num(tk), m)),
                     })?;
                     self.steps += 1;
                     self.samples += 1;

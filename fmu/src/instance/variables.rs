@@ -5,6 +5,7 @@ use super::Instance;
 use crate::boundary::{Failure, Mode, R};
 use crate::engine::Engine;
 use crate::ffi::fmi2ValueReference;
+use impactobs_core::num;
 use impactobs_model_description::layout::{Causality, FmuKind, Parameters, Role, VarType};
 
 impl Instance {
@@ -102,11 +103,11 @@ impl Instance {
                             v.name
                         )));
                     }
-                    Parameters::check(p, x).map_err(|e| Failure::Refused(format!("`{}` = {} rejected: {}", v.name, x, e)))?;
+                    Parameters::check(p, x).map_err(|e| Failure::Refused(format!("`{}` = {} rejected: {}", v.name, num(x), e)))?;
                 }
                 _ => {
                     if !x.is_finite() {
-                        return Err(Failure::Refused(format!("input `{}` = {} rejected: inputs must be finite numbers", v.name, x)));
+                        return Err(Failure::Refused(format!("input `{}` = {} rejected: inputs must be finite numbers", v.name, num(x))));
                     }
                 }
             }
