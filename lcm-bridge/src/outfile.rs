@@ -59,9 +59,34 @@ pub struct Pending {
     tmp: Option<PathBuf>,
 }
 
+/// Symlinks followed at most when resolving an output (the kernel's ELOOP
+/// limit).
+const MAX_LINK_DEPTH: usize = 40;
+
+/// `path` with its symlinks followed (a dangling one too: the file it
+/// would create), so that an output link's target is replaced, not the
+/// link — as the CLI's output policy (src/output.rs) does.
+fn resolve(path: &Path) -> Result<PathBuf, String> {
+    let mut p = path.to_path_buf();
+    for _ in 0..MAX_LINK_DEPTH {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let to = std::fs::read_link(&p).map_err(|e| format!("cannot follow the link {}: {}", p.display(), e))?;
+                p = match p.parent() {
+                    Some(dir) if to.is_relative() => dir.join(to),
+                    _ => to,
+                };
+            }
+            _ => return Ok(p),
+        }
+    }
+    Err(format!("cannot follow the link {}: more than {} levels of links", path.display(), MAX_LINK_DEPTH))
+}
+
 impl Pending {
-    /// Opens the file to write for `dest`.
+    /// Opens the file to write for `dest` (a symlink's target).
     pub fn create(dest: &Path) -> Result<(Pending, File), String> {
+        let dest = &resolve(dest)?;
         let cannot = |e: std::io::Error| format!("cannot write {}: {}", dest.display(), e);
         if let Ok(m) = std::fs::metadata(dest) {
             if m.is_dir() {
@@ -128,4 +153,37 @@ pub fn open_regular(path: &Path, what: &str) -> Result<File, String> {
         return Err(format!("cannot read {} {}: not a regular file", what, path.display()));
     }
     Ok(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    /// An output that is a symlink gets its target replaced (the link
+    /// stays), an uncommitted one leaves the target and no temporary.
+    #[test]
+    fn a_link_output_replaces_its_target_only_on_commit() {
+        let d = std::env::temp_dir().join(format!("impactobs-outfile-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("target.lcmlog"), "old").unwrap();
+        std::os::unix::fs::symlink("target.lcmlog", d.join("link.lcmlog")).unwrap();
+        for commit in [false, true] {
+            let (p, mut f) = Pending::create(&d.join("link.lcmlog")).unwrap();
+            f.write_all(b"new").unwrap();
+            drop(f);
+            if commit {
+                p.commit().unwrap();
+            } else {
+                drop(p);
+            }
+            let mut names: Vec<String> = std::fs::read_dir(&d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+            names.sort();
+            assert_eq!(names, ["link.lcmlog", "target.lcmlog"], "commit = {commit}");
+            assert!(std::fs::symlink_metadata(d.join("link.lcmlog")).unwrap().file_type().is_symlink());
+            assert_eq!(std::fs::read_to_string(d.join("target.lcmlog")).unwrap(), if commit { "new" } else { "old" });
+        }
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 }

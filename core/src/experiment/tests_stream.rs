@@ -131,7 +131,7 @@ fn a_non_finite_estimate_stops_the_run_with_its_time() {
     let mut runs = vec![StreamingRun::new(observer(&model, ObserverKind::Simulation, 0, 700), 2, 1, TRANSIENT_END)];
     run_streams(&model, &model, &cfg, &[cfg.dt], &mut Feed { runs: &mut runs, seen: Vec::new() }).unwrap();
     let why = runs[0].failure().expect("the run failed");
-    assert!(why.contains("non-finite") && why.contains("t = 0.7000 s"), "{}", why);
+    assert!(why.contains("non-finite") && why.contains("t = 0.7 s"), "{}", why);
     assert!(runs[0].summary().e_u.is_finite(), "nothing non-finite was counted");
     assert_eq!(runs[0].counts().1, 0, "nothing after the transient was reached");
 }
