@@ -244,6 +244,10 @@ fn bad_arguments_give_a_message_not_a_panic() {
         vec!["--dt", "1e-3", "--dt6", "1e-4"],
         vec!["--truth-mass-scale", "0"],
         vec!["--truth-model", "/nonexistent/truth.toml"],
+        // Issue 22 item 17: extreme numbers are named with a few digits.
+        vec!["--dt6", "1e-300"],
+        vec!["--duration", "1e300"],
+        vec!["--truth-mass-scale", "1e300"],
     ] {
         let mut all = args.clone();
         all.extend(["--out", dir.to_str().unwrap()]);
@@ -251,6 +255,8 @@ fn bad_arguments_give_a_message_not_a_panic() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{:?} should fail", args);
         assert!(!err.contains("panicked") && !err.is_empty(), "{:?}: {}", args, err);
+        let longest_number = err.split(|c: char| !c.is_ascii_digit()).map(str::len).max().unwrap_or(0);
+        assert!(longest_number <= 20, "{:?}: a number of {} digits: {}", args, longest_number, err);
         if args[1] == "1e-9" || args[1] == "1.5" {
             assert!(err.contains("at least") || err.contains("[2,"), "{:?}: the message names the limit: {}", args, err);
         }
