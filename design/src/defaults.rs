@@ -104,7 +104,7 @@ fn entry_of_design(model: &Model, kind: ObserverKind, d: Design, lcs: &DiscreteL
             note: d.note,
             ..GainEntry::from_gains(kind, model, &g, false)
         },
-        (Outcome::Infeasible, _) => note(format!("LMI infeasible for this model's measurement at dt = {}", lcs.dt)),
+        (Outcome::Infeasible, _) => note(format!("LMI infeasible for this model's measurement at dt = {}", impactobs_core::num(lcs.dt))),
         (_, _) => note(format!(
             "LMI undetermined at dt = {} ({}{})",
             lcs.dt,

@@ -39,6 +39,7 @@ use crate::error::DesignError;
 use crate::lmi::assembly::{Conic, Lmi, Vars};
 use impactobs_core::analysis;
 use impactobs_core::lcs::DiscreteLcs;
+use impactobs_core::linalg::bounded_singular_values;
 use impactobs_core::observer::{Gains, ObserverKind};
 use nalgebra::DMatrix;
 
@@ -91,7 +92,7 @@ pub fn contraction_factor(maps: &[DMatrix<f64>], p: &DMatrix<f64>) -> Option<f64
     let rt_inv = rt.clone().try_inverse()?;
     let mut worst = 0.0f64;
     for a in maps {
-        worst = worst.max(impactobs_core::linalg::bounded_svd(&(&rt * a * &rt_inv), false, false).ok()?.singular_values.max());
+        worst = worst.max(bounded_singular_values(&(&rt * a * &rt_inv)).ok()?.max());
     }
     Some(worst)
 }

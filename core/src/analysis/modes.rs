@@ -9,7 +9,7 @@
 use super::certificate::{error_dynamics, ErrorDynamics};
 use crate::gains::{Gains, ObserverKind};
 use crate::lcs::DiscreteLcs;
-use nalgebra::{DMatrix, Schur};
+use nalgebra::DMatrix;
 
 /// Most channels the test enumerates (2^k modes).
 pub const MAX_MODE_CHANNELS: usize = 10;
@@ -40,7 +40,7 @@ pub fn mode_maps(err: &ErrorDynamics) -> Result<(Vec<(u32, DMatrix<f64>)>, Vec<u
             let daa = DMatrix::from_fn(k, k, |i, j| err.d_cl[(act[i], act[j])]);
             let ca = DMatrix::from_fn(k, err.c_cl.ncols(), |i, j| err.c_cl[(act[i], j)]);
             let ba = DMatrix::from_fn(err.b_cl.nrows(), k, |i, j| err.b_cl[(i, act[j])]);
-            let sv = crate::linalg::bounded_svd(&daa, false, false)?.singular_values;
+            let sv = crate::linalg::bounded_singular_values(&daa).map_err(|e| format!("contact mode {}: the principal block of D̄: {}", mask, e))?;
             if !(sv.min() > 1e-12 * sv.max()) {
                 // Dependent channels (a stop and a friction contact on the
                 // same direction): no piece of the solution map has this
@@ -59,16 +59,10 @@ pub fn mode_maps(err: &ErrorDynamics) -> Result<(Vec<(u32, DMatrix<f64>)>, Vec<u
     Ok((out, skipped))
 }
 
-/// Spectral radius of a square finite matrix, by a Schur decomposition with
-/// bounded iteration (an error, never a hang).
+/// Spectral radius of a square finite matrix (bounded iteration: an error,
+/// never a hang).
 pub fn spectral_radius(a: &DMatrix<f64>) -> Result<f64, String> {
-    if let Some(x) = a.iter().find(|x| !x.is_finite()) {
-        return Err(format!("spectral radius of a matrix with a non-finite entry ({})", x));
-    }
-    let niter = crate::linalg::ITERATIONS_PER_VALUE * a.nrows().max(1) + 100;
-    let schur = Schur::try_new(a.clone(), f64::EPSILON, niter)
-        .ok_or_else(|| format!("the eigenvalues of a {}×{} mode map did not converge in {} iterations", a.nrows(), a.ncols(), niter))?;
-    Ok(schur.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max))
+    crate::linalg::bounded_spectral_radius(a)
 }
 
 /// ρ(A_α) of every mode, the worst one, and the skipped active sets.
