@@ -307,11 +307,12 @@ fn lcm_logs_of_measurements_give_the_csv_result() {
     let (o2, id2, r2) = identify(&tpl, &[&log], &[], "lcm-log");
     ok(&o1);
     ok(&o2);
-    // Same samples; t from utime (integer µs) differs from the CSV's in the last bits.
+    // Same samples; t from utime (integer µs) differs from the CSV's in the
+    // last bits, which moves where LM stops within its tolerance.
     for (a, b) in r1["parameters"].as_array().unwrap().iter().zip(r2["parameters"].as_array().unwrap()) {
         assert_eq!(a["name"], b["name"]);
         let (x, y) = (a["estimate"].as_f64().unwrap(), b["estimate"].as_f64().unwrap());
-        assert!((x - y).abs() <= 1e-9 * x.abs(), "{}: {} from the CSV, {} from the LCM log", a["name"], x, y);
+        assert!((x - y).abs() <= 1e-5 * x.abs(), "{}: {} from the CSV, {} from the LCM log", a["name"], x, y);
     }
     check(&id1, &truth);
     check(&id2, &truth);

@@ -3,8 +3,8 @@
 //! |γ⁻| ∈ [0.2, 0.5] m/s).
 //!
 //! Impacts are found as runs of samples with the gap below the tolerance
-//! (runs less than 0.5 ms apart merged; runs over 40 ms are resting
-//! contacts). Each is fitted by
+//! (runs less than 0.5 ms apart merged; runs over 100 ms are resting
+//! contacts, a cycle of the forcing or more). Each is fitted by
 //! simulation through it ([`super::impact`]): the identified smooth model
 //! carries the flights on both sides, ε is the one unknown besides the
 //! window's initial state. The start value of ε comes from free flights
@@ -40,7 +40,7 @@ pub struct RestitutionOptions {
 
 impl Default for RestitutionOptions {
     fn default() -> Self {
-        RestitutionOptions { gap_tol: 1e-5, window: 3e-3, pre: 5e-3, post: 8e-3, min_flight: 1e-3, range: None, max_contact: 40e-3, min_speed: 0.05 }
+        RestitutionOptions { gap_tol: 1e-5, window: 3e-3, pre: 5e-3, post: 8e-3, min_flight: 1e-3, range: None, max_contact: 0.1, min_speed: 0.05 }
     }
 }
 
