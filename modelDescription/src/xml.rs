@@ -2,33 +2,9 @@
 
 use crate::layout::{Causality, FmuKind, Layout, Param, Role};
 use crate::xml_writer::{self, XmlDoc};
+// Shared with the FMI 3.0 writer; public here, where they always were.
+pub use crate::xml_writer::{fmt_real, DEFAULT_STOP_TIME, DEFAULT_TOLERANCE, LOG_CATEGORIES};
 use quick_xml::events::BytesStart;
-
-/// Log categories understood by `fmi2SetDebugLogging` (see the fmu crate).
-pub const LOG_CATEGORIES: [(&str, &str); 7] = [
-    ("logEvents", "impacts and contact changes inside doStep"),
-    ("logCalls", "every FMI call (function name)"),
-    ("logStatusWarning", "messages that come with status fmi2Warning"),
-    ("logStatusDiscard", "messages that come with status fmi2Discard"),
-    ("logStatusError", "messages that come with status fmi2Error"),
-    ("logStatusFatal", "messages that come with status fmi2Fatal"),
-    ("logAll", "all of the above"),
-];
-
-/// DefaultExperiment stopTime (s) of both FMUs.
-pub const DEFAULT_STOP_TIME: f64 = 10.0;
-/// DefaultExperiment tolerance (unused by the fixed-step FMUs).
-pub const DEFAULT_TOLERANCE: f64 = 1e-6;
-
-/// Shortest text that reads back as the same double.
-pub fn fmt_real(x: f64) -> String {
-    let a = x.abs();
-    if x == 0.0 || (1e-5..1e15).contains(&a) {
-        format!("{}", x)
-    } else {
-        format!("{:e}", x)
-    }
-}
 
 /// Knowns an output depends on during initialisation (1-based indices):
 /// the initial values it is computed from.

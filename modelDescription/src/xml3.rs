@@ -5,8 +5,7 @@
 use crate::layout::FmuKind;
 use crate::layout3::{Content, Layout3, Type3};
 use crate::layout::VarType;
-use crate::xml::fmt_real;
-use crate::xml_writer::{self, XmlDoc};
+use crate::xml_writer::{self, fmt_real, XmlDoc};
 use quick_xml::events::BytesStart;
 
 /// The units the arrays use, as SI base-unit exponents (kg, m, s).

@@ -4,9 +4,34 @@
 //! variable carries, start values and ModelStructure dependencies.
 
 use crate::layout::{FmuKind, VarType};
-use crate::xml::{fmt_real, DEFAULT_STOP_TIME, DEFAULT_TOLERANCE, LOG_CATEGORIES};
 use quick_xml::events::{BytesDecl, BytesEnd, BytesStart, Event};
 use quick_xml::Writer;
+
+/// Log categories understood by `fmi2SetDebugLogging` (see the fmu crate).
+pub const LOG_CATEGORIES: [(&str, &str); 7] = [
+    ("logEvents", "impacts and contact changes inside doStep"),
+    ("logCalls", "every FMI call (function name)"),
+    ("logStatusWarning", "messages that come with status fmi2Warning"),
+    ("logStatusDiscard", "messages that come with status fmi2Discard"),
+    ("logStatusError", "messages that come with status fmi2Error"),
+    ("logStatusFatal", "messages that come with status fmi2Fatal"),
+    ("logAll", "all of the above"),
+];
+
+/// DefaultExperiment stopTime (s) of both FMUs.
+pub const DEFAULT_STOP_TIME: f64 = 10.0;
+/// DefaultExperiment tolerance (unused by the fixed-step FMUs).
+pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+
+/// Shortest text that reads back as the same double.
+pub fn fmt_real(x: f64) -> String {
+    let a = x.abs();
+    if x == 0.0 || (1e-5..1e15).contains(&a) {
+        format!("{}", x)
+    } else {
+        format!("{:e}", x)
+    }
+}
 
 /// An indented XML document in memory, started with its declaration.
 pub(crate) struct XmlDoc(Writer<Vec<u8>>);

@@ -354,3 +354,47 @@ refuse3! {
     fn fmi3GetNumberOfEventIndicators: fmi3GetNumberOfEventIndicatorsTYPE(c, _n: *mut usize) "Model Exchange is not supported";
     fn fmi3GetNumberOfContinuousStates: fmi3GetNumberOfContinuousStatesTYPE(c, _n: *mut usize) "Model Exchange is not supported";
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use impactobs_model_description::{guid, FmuKind, MODEL_RESOURCE};
+    use std::ffi::{CStr, CString};
+
+    type Log = Vec<(fmi3Status, String)>;
+
+    unsafe extern "C" fn collect(env: fmi3InstanceEnvironment, status: fmi3Status, _category: fmi3String, message: fmi3String) {
+        let log = &mut *(env as *mut Log);
+        log.push((status, CStr::from_ptr(message).to_string_lossy().into_owned()));
+    }
+
+    /// The shared `crate::call` under FMI 3.0: a panic is fmi3Fatal, logged
+    /// with the function's name, and afterwards only fmi3FreeInstance is
+    /// allowed (as the FMI 2.0 test in lib.rs checks for fmi2*).
+    #[test]
+    fn a_panic_becomes_fmi3fatal_and_names_fmi3_free_instance() {
+        let text = impactobs_core::Model::thesis_oscillator().to_toml_string();
+        let dir = std::env::temp_dir().join(format!("impactobs-fmu3-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(MODEL_RESOURCE), &text).unwrap();
+        let token = CString::new(guid(FmuKind::Plant, &text, None)).unwrap();
+        let path = CString::new(dir.to_str().unwrap()).unwrap();
+        let mut log: Log = Vec::new();
+        // SAFETY: valid strings and callback; `c` is live until fmi3FreeInstance,
+        // `log` outlives it.
+        unsafe {
+            let env = &mut log as *mut Log as fmi3InstanceEnvironment;
+            let c = fmi3InstantiateCoSimulation(
+                c"unit".as_ptr(), token.as_ptr(), path.as_ptr(), false, false, false, false, std::ptr::null(), 0, env, Some(collect), None,
+            );
+            let _ = std::fs::remove_dir_all(&dir);
+            assert!(!c.is_null());
+            assert_eq!(crate::call::<Instance3>(c, rules::fmi3Reset, |_| panic!("injected")), fmi3Fatal);
+            assert_eq!(fmi3Reset(c), fmi3Fatal);
+            fmi3FreeInstance(c);
+        }
+        let said = |m: &str| log.iter().any(|(s, t)| *s == fmi3Fatal && t == m);
+        assert!(said("fmi3Reset: internal error: injected"), "{log:?}");
+        assert!(said("fmi3Reset: the instance had a fatal error; only fmi3FreeInstance is allowed"), "{log:?}");
+    }
+}
