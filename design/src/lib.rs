@@ -100,7 +100,8 @@
 //!     let (q, contact) = (plant.q().to_vec(), [plant.contact(0)]);
 //!     obs.step(&Sample { y: &q, f: &f, contact: &contact })?;
 //!     plant.step(&f)?; // the estimate is for t_{k+1} (offset +1)
-//!     err = obs.q_hat().iter().chain(obs.u_hat()).zip(plant.q().iter().chain(plant.u())).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+//!     // u_hat is u(t_k) by (E1); the scheme state it comes from is scheme_u_hat.
+//!     err = obs.q_hat().iter().chain(obs.scheme_u_hat()).zip(plant.q().iter().chain(plant.u())).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
 //! }
 //! assert!(err < 1e-9, "error after 4 s: {err:e}");
 //! # Ok::<(), Box<dyn std::error::Error>>(())

@@ -46,7 +46,7 @@
 //!     plant.step(&[8.0 * (2.0 * std::f64::consts::PI * 6.0 * k as f64 * dt).sin()])?;
 //! }
 //! let header = ["t".to_string(), "q1".to_string()];
-//! let mut run = Recording::from_columns("rig run", &header, vec![t, q], 1, 1)?;
+//! let mut run = Recording::from_columns("rig run", &header, vec![t, q], &truth)?;
 //! run.set_force(&[0.0], Some((8.0, 6.0))); // 8 N at 6 Hz on input 1
 //!
 //! let mut template = truth.clone();
