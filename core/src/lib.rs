@@ -74,5 +74,5 @@ pub mod metrics;
 pub mod experiment;
 pub mod identify;
 
-pub use model::{Constraint, FrictionContact, Model, ModelError};
+pub use model::{num, num_exact, Constraint, FrictionContact, Model, ModelError};
 pub use lcs::DiscreteLcs;
