@@ -247,8 +247,8 @@ pub fn run(args: Args) -> Result<(), String> {
         out += &format!(
             "mode-wise test of the error dynamics (docs/divergence.md): {} (largest spectral radius {:.6} over {} contact modes{})\n",
             if st.stable { "passed" } else { "FAILED, gains refused" },
-            st.max_spectral_radius,
-            st.spectral_radius.len(),
+            st.modes.max_spectral_radius,
+            st.modes.spectral_radius.len(),
             st.reason.as_ref().map(|r| format!(": {}", r)).unwrap_or_default()
         );
     }

@@ -14,12 +14,10 @@
 
 use std::os::unix::fs::MetadataExt as _;
 use std::path::{Path, PathBuf};
+use impactobs_core::model::resolve_links as resolve;
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::sync::{Arc, OnceLock};
 
-/// Symlinks followed at most when resolving an output (as the kernel's
-/// ELOOP limit).
-const MAX_LINK_DEPTH: usize = 40;
 
 /// One output: where the command writes, and where it lands on commit.
 struct StagedFile {
@@ -46,24 +44,6 @@ fn identity(path: &Path) -> Option<(u64, u64)> {
     std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
 }
 
-/// `path` with its symlinks followed (also a dangling one: the file it
-/// would create).
-fn resolve(path: &Path) -> Result<PathBuf, String> {
-    let mut p = path.to_path_buf();
-    for _ in 0..MAX_LINK_DEPTH {
-        match std::fs::symlink_metadata(&p) {
-            Ok(m) if m.file_type().is_symlink() => {
-                let to = std::fs::read_link(&p).map_err(|e| format!("cannot follow the link {}: {}", p.display(), e))?;
-                p = match p.parent() {
-                    Some(dir) if to.is_relative() => dir.join(to),
-                    _ => to,
-                };
-            }
-            _ => return Ok(p),
-        }
-    }
-    Err(format!("cannot follow the link {}: more than {} levels of links", path.display(), MAX_LINK_DEPTH))
-}
 
 /// `.NAME.tmp-PID.EXT` beside `path`: hidden, unique per process, and with
 /// the target's extension (the figure writer picks its format by it).

@@ -153,9 +153,9 @@ fn stability_json(d: &Design) -> Value {
         Some(st) => json!({
             "test": "mode-wise spectral radius of the error maps (docs/divergence.md)",
             "stable": st.stable,
-            "max_spectral_radius": st.max_spectral_radius,
-            "worst_mode_active_channels": stability::mode_channels(st.worst_mode, 32),
-            "modes": st.spectral_radius.iter().map(|(m, r)| json!({"active": stability::mode_channels(*m, 32), "spectral_radius": r})).collect::<Vec<_>>(),
+            "max_spectral_radius": st.modes.max_spectral_radius,
+            "worst_mode_active_channels": stability::mode_channels(st.modes.worst_mode, 32),
+            "modes": st.modes.spectral_radius.iter().map(|(m, r)| json!({"active": stability::mode_channels(*m, 32), "spectral_radius": r})).collect::<Vec<_>>(),
             "common_lyapunov": st.common_lyapunov,
             "reason": st.reason,
         }),

@@ -37,7 +37,7 @@
 
 use crate::error::DesignError;
 use crate::lmi::assembly::{Conic, Lmi, Vars};
-use impactobs_core::analysis;
+use impactobs_core::analysis::{self, ModeRadii};
 use impactobs_core::lcs::DiscreteLcs;
 use impactobs_core::linalg::bounded_singular_values;
 use impactobs_core::observer::{Gains, ObserverKind};
@@ -57,14 +57,8 @@ pub const CONTRACTION_MARGIN: f64 = 1e-9;
 /// Result of [`mode_stability`].
 #[derive(Clone, Debug)]
 pub struct ModeStability {
-    /// ρ(A_α) per mode; bit i of the index set means channel i active.
-    pub spectral_radius: Vec<(u32, f64)>,
-    /// The largest of them (a lower bound of the joint spectral radius).
-    pub max_spectral_radius: f64,
-    /// Mode with the largest radius.
-    pub worst_mode: u32,
-    /// Active sets left out: their channels are linearly dependent.
-    pub modes_skipped: Vec<u32>,
+    /// ρ(A_α) per mode, the worst one and the skipped active sets (core's test).
+    pub modes: ModeRadii,
     /// A common quadratic Lyapunov function was found and re-checked.
     pub common_lyapunov: bool,
     /// max_α ‖A_α‖_P for the solver's best P (< 1: `common_lyapunov`).
@@ -105,10 +99,7 @@ pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> R
     let reason = radii.reason(lcs.channels());
     let mut out = ModeStability {
         stable: radii.stable(),
-        spectral_radius: radii.spectral_radius,
-        max_spectral_radius: radii.max_spectral_radius,
-        worst_mode: radii.worst_mode,
-        modes_skipped: radii.modes_skipped,
+        modes: radii,
         common_lyapunov: false,
         contraction: None,
         reason,
@@ -117,7 +108,7 @@ pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> R
         return Ok(out);
     }
     let scaled_maps: Vec<DMatrix<f64>> = maps.iter().map(|a| scaled(a, lcs.dt)).collect();
-    if out.max_spectral_radius < 1.0 && lcs.states() <= CQLF_MAX_STATES {
+    if out.modes.max_spectral_radius < 1.0 && lcs.states() <= CQLF_MAX_STATES {
         if let Some(c) = common_lyapunov(&scaled_maps)?.and_then(|p| contraction_factor(&scaled_maps, &p)) {
             out.common_lyapunov = c < 1.0 - CONTRACTION_MARGIN;
             out.contraction = Some(c);

@@ -57,8 +57,8 @@ fn the_mode_test_refuses_the_gains_that_diverge_and_accepts_those_that_run() {
         for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
             let bad = kalman(&lcs, kind, 0.3);
             let st = mode_stability(&lcs, kind, &bad).unwrap();
-            assert!(!st.stable && st.max_spectral_radius > 1.05, "{row:?} {kind}: {st:?}");
-            assert!(st.worst_mode & 1 == 1, "{row:?} {kind}: the expanding mode has the stop in contact: {st:?}");
+            assert!(!st.stable && st.modes.max_spectral_radius > 1.05, "{row:?} {kind}: {st:?}");
+            assert!(st.modes.worst_mode & 1 == 1, "{row:?} {kind}: the expanding mode has the stop in contact: {st:?}");
             let plain = DiscreteLcs::new(&model, DT);
             assert!(!mode_stability(&plain, kind, &kalman(&plain, kind, 0.3)).unwrap().stable, "{row:?} {kind} without friction");
             assert!(e_u_rel(&model, &rec, kind, &bad).is_nan(), "{row:?} {kind}: these gains diverge");

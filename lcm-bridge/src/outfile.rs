@@ -10,6 +10,7 @@
 use std::fs::{File, OpenOptions};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
+use impactobs_core::model::resolve_links as resolve;
 
 /// Identity of a path: (device, inode) when it exists, else its resolved
 /// absolute path (parent resolved, file name appended).
@@ -59,29 +60,7 @@ pub struct Pending {
     tmp: Option<PathBuf>,
 }
 
-/// Symlinks followed at most when resolving an output (the kernel's ELOOP
-/// limit).
-const MAX_LINK_DEPTH: usize = 40;
 
-/// `path` with its symlinks followed (a dangling one too: the file it
-/// would create), so that an output link's target is replaced, not the
-/// link — as the CLI's output policy (src/output.rs) does.
-fn resolve(path: &Path) -> Result<PathBuf, String> {
-    let mut p = path.to_path_buf();
-    for _ in 0..MAX_LINK_DEPTH {
-        match std::fs::symlink_metadata(&p) {
-            Ok(m) if m.file_type().is_symlink() => {
-                let to = std::fs::read_link(&p).map_err(|e| format!("cannot follow the link {}: {}", p.display(), e))?;
-                p = match p.parent() {
-                    Some(dir) if to.is_relative() => dir.join(to),
-                    _ => to,
-                };
-            }
-            _ => return Ok(p),
-        }
-    }
-    Err(format!("cannot follow the link {}: more than {} levels of links", path.display(), MAX_LINK_DEPTH))
-}
 
 impl Pending {
     /// Opens the file to write for `dest` (a symlink's target).

@@ -12,7 +12,7 @@ mod validate;
 mod write;
 
 pub use chain::MassLine;
-pub use read::{read_file_bytes, read_text_file};
+pub use read::{read_file_bytes, read_text_file, resolve_links, MAX_LINK_DEPTH};
 pub use types::{
     num, num_exact, output_is_position_only, Constraint, FrictionContact, Model, ModelError, DIRECTION_RANGE, MASS_MAX_CONDITION,
     MODEL_FILE_MAX_BYTES, THESIS_OSCILLATOR_TOML, TWO_MASS_TOML,

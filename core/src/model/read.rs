@@ -223,6 +223,29 @@ pub fn read_text_file(path: &Path, max: u64, what: &str) -> Result<String, Strin
     String::from_utf8(bytes).map_err(|e| format!("cannot read {} {}: not UTF-8 text ({})", what, shown, e))
 }
 
+/// Symlinks followed at most by [`resolve_links`] (the kernel's ELOOP limit).
+pub const MAX_LINK_DEPTH: usize = 40;
+
+/// `path` with its symlinks followed (a dangling one too: the file it would
+/// create), so that an output through a link replaces the link's target,
+/// not the link (the CLI's and the LCM node's output policies).
+pub fn resolve_links(path: &Path) -> Result<std::path::PathBuf, String> {
+    let mut p = path.to_path_buf();
+    for _ in 0..MAX_LINK_DEPTH {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let to = std::fs::read_link(&p).map_err(|e| format!("cannot follow the link {}: {}", p.display(), e))?;
+                p = match p.parent() {
+                    Some(dir) if to.is_relative() => dir.join(to),
+                    _ => to,
+                };
+            }
+            _ => return Ok(p),
+        }
+    }
+    Err(format!("cannot follow the link {}: more than {} levels of links", path.display(), MAX_LINK_DEPTH))
+}
+
 /// Reads a file of at most `max` bytes. Refuses anything that is not a
 /// regular file before opening it (opening a FIFO blocks; a device may
 /// never end) and never reads more than `max + 1` bytes.
