@@ -207,11 +207,11 @@ fn create_dump(staged: &Staged, dir: &Path, stem: &str, header: &[String]) -> Re
 }
 
 /// Designs (passivity type) and builds the observer of `job`.
-fn make(model: &Model, job: Job, noise: NoiseLevels, contact_threshold: f64) -> Result<Box<dyn impactobs_core::observer::Observer>, String> {
+fn make(model: &Model, job: Job, noise: NoiseLevels, run_check: Option<design::stability::RunGrowth>, contact_threshold: f64) -> Result<Box<dyn impactobs_core::observer::Observer>, String> {
     let mut cfg = ObserverConfig::new(model, job.kind, job.dt);
     cfg.contact_threshold = contact_threshold;
     if let Some(obj) = job.objective {
-        let opts = DesignOptions { objective: obj, noise, ..DesignOptions::default() };
+        let opts = DesignOptions { objective: obj, noise, run_check, ..DesignOptions::default() };
         let (d, _) = design::design_for_model(model, job.dt, job.kind, &opts).map_err(|e| e.to_string())?;
         if !d.feasible() {
             return Err(format!(
@@ -255,6 +255,8 @@ pub fn run(args: Args) -> Result<(), String> {
     let noise = NoiseLevels { sigma_y: CHAPTER7_SIGMA_Q, sigma_f: CHAPTER7_SIGMA_F, model_error: default_error };
     noise.validate().map_err(|e| format!("noise levels: {}", e))?;
     let mut tuned: Vec<(f64, f64)> = Vec::new();
+    // The tuned gains' test along the tuning run, per observer and Δt.
+    let mut run_checks: Vec<design::stability::RunGrowth> = Vec::new();
     // Δt where no level passed: their Kalman rows are refused with the
     // reason, the other rows run (one measurement without stable Kalman
     // gains is no reason to compare nothing).
@@ -263,7 +265,7 @@ pub fn run(args: Args) -> Result<(), String> {
         // Only where a Kalman row runs (--observers may leave them out).
         let kalman_at = |dt: f64| jobs.iter().any(|(_, j)| j.dt == dt && j.objective == Some(Objective::Kalman));
         for &dt in dts6.iter().filter(|&&dt| kalman_at(dt)) {
-            let (t, seed) = match design::tune::tune_on_separate_run(&model, &truth, &plant, dt) {
+            let (t, seed, data) = match design::tune::tune_on_separate_run(&model, &truth, &plant, dt) {
                 Ok(x) => x,
                 Err(e) => {
                     println!("Kalman model error at dt = {:e} s: not tuned ({}); the Kalman rows at this step are not run", dt, e);
@@ -272,20 +274,35 @@ pub fn run(args: Args) -> Result<(), String> {
                 }
             };
             println!(
-                "Kalman model error at dt = {:e} s tuned on a separate run (seed {:#x}, {:.0} s, {} samples): sigma_w = {:.3e} N (NIS {:.3})",
+                "Kalman model error at dt = {:e} s tuned on a separate run (seed {:#x}, {:.0} s, {} samples): sigma_w = {:.3e} N by the {} (NIS {:.3})",
                 dt,
                 seed,
                 plant.duration.min(design::tune::TUNING_RUN_MAX),
                 t.samples,
                 t.noise.model_error,
+                t.rule.name(),
                 t.nis
             );
             tuned.push((dt, t.noise.model_error));
+            let level = NoiseLevels { model_error: t.noise.model_error, ..noise };
+            for kind in [ObserverKind::Passivity, ObserverKind::ExtendedPassivity] {
+                if !jobs.iter().any(|(_, j)| j.dt == dt && j.kind == kind && j.objective == Some(Objective::Kalman)) {
+                    continue;
+                }
+                match design::tune::check_on_run(&model, kind, &level, &data) {
+                    Ok(rg) => run_checks.push(rg),
+                    Err(e) => println!("{} (kalman) at dt = {:e} s: no test along the tuning run ({})", kind.name(), dt, e),
+                }
+            }
         }
     }
+    // The tuning run's test goes with its level: gains the mode test
+    // refuses run if their error maps contract along that run.
     let noise_for = |job: &Job| match (job.objective, tuned.iter().find(|(dt, _)| *dt == job.dt)) {
-        (Some(Objective::Kalman), Some(&(_, me))) => NoiseLevels { model_error: me, ..noise },
-        _ => noise,
+        (Some(Objective::Kalman), Some(&(_, me))) => {
+            (NoiseLevels { model_error: me, ..noise }, run_checks.iter().find(|r| r.kind == job.kind && r.dt == job.dt).copied())
+        }
+        _ => (noise, None),
     };
     let contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * CHAPTER7_SIGMA_Q);
 
@@ -311,7 +328,8 @@ pub fn run(args: Args) -> Result<(), String> {
             not_run.push(NotRun { job, reason: format!("tuning the Kalman level on a separate run: {}", why) });
             continue;
         }
-        match make(&model, job, noise_for(&job), contact_threshold) {
+        let (job_noise, job_check) = noise_for(&job);
+        match make(&model, job, job_noise, job_check, contact_threshold) {
             Ok(obs) => {
                 let trace = (stream == 0 && !is_chapter6(job.kind)).then(|| traces.add_row(job.kind));
                 let dump = match &args.dump {

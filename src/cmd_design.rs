@@ -158,10 +158,11 @@ pub fn run(args: Args) -> Result<(), String> {
             }
             let t = design::tune::tune_noise(&model, &data, &opts.noise, &design::tune::TuneOptions::default()).map_err(|e| format!("{}: {}", path.display(), e))?;
             eprintln!(
-                "impactobs design: tuned on {} ({} samples): sigma_w = {:.4e} N (sigma_y = {:e}, sigma_f = {:e} kept), NIS {:.3}",
+                "impactobs design: tuned on {} ({} samples): sigma_w = {:.4e} N by the {} (sigma_y = {:e}, sigma_f = {:e} kept), NIS {:.3}",
                 path.display(),
                 t.samples,
                 t.noise.model_error,
+                t.rule.name(),
                 t.noise.sigma_y,
                 t.noise.sigma_f,
                 t.nis
@@ -171,6 +172,8 @@ pub fn run(args: Args) -> Result<(), String> {
             }
             opts.objective = Objective::Kalman;
             opts.noise = t.noise;
+            // Gains the mode test refuses may still pass along this run.
+            opts.run_check = if kind.is_passivity_type() { design::tune::check_on_run(&model, kind, &t.noise, &data).ok() } else { None };
             Some(t)
         }
         None => None,

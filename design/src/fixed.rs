@@ -298,7 +298,10 @@ pub(crate) fn design_kalman(lcs: &DiscreteLcs, kind: ObserverKind, opts: &Design
     // Past MAX_MODE_CHANNELS the 2^m modes are not enumerated: the gains
     // stay uncertified and untested, and the note says so.
     let untested = !certified && lcs.channels() > crate::stability::MAX_MODE_CHANNELS;
-    let stability = if certified || untested { None } else { Some(crate::stability::mode_stability(lcs, kind, &gains)?) };
+    let stability = if certified || untested { None } else { {
+        let run = opts.run_check.as_ref().filter(|r| r.kind == kind && r.model_error == opts.noise.model_error && r.dt == lcs.dt && r.channels == lcs.channels());
+        Some(crate::stability::mode_stability_on_run(lcs, kind, &gains, run)?)
+    } };
     if let Some(st) = stability.as_ref().filter(|st| !st.stable) {
         let mut d = Design::undetermined(kind, lcs.dt, Objective::Kalman);
         d.outcome = Outcome::Infeasible;

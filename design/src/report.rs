@@ -130,7 +130,7 @@ impl DesignReport<'_> {
             "stability": stability_json(d),
             "tuning": self.tuning.as_ref().map(|t| json!({
                 "from": t.from,
-                "method": "maximum likelihood of the innovations",
+                "method": t.tuned.rule.name(),
                 "samples": t.tuned.samples,
                 "model_error": t.tuned.noise.model_error,
                 "nis": t.tuned.nis,
@@ -157,6 +157,13 @@ fn stability_json(d: &Design) -> Value {
             "worst_mode_active_channels": stability::mode_channels(st.modes.worst_mode, 32),
             "modes": st.modes.spectral_radius.iter().map(|(m, r)| json!({"active": stability::mode_channels(*m, 32), "spectral_radius": r})).collect::<Vec<_>>(),
             "common_lyapunov": st.common_lyapunov,
+            "along_the_run": st.run.map(|rg| json!({
+                "exponent_per_step": rg.exponent,
+                "steps": rg.steps,
+                "expanding_fraction": rg.expanding_fraction,
+                "halving_time": if rg.halving_time().is_finite() { json!(rg.halving_time()) } else { Value::Null },
+                "holds": rg.holds(),
+            })),
             "reason": st.reason,
         }),
         None => Value::Null,

@@ -63,7 +63,11 @@ pub struct ModeStability {
     pub common_lyapunov: bool,
     /// max_α ‖A_α‖_P for the solver's best P (< 1: `common_lyapunov`).
     pub contraction: Option<f64>,
-    /// The test passes: no mode map expands (every ρ(A_α) ≤ 1 + [`NEUTRAL_TOL`]).
+    /// The test along a recorded run, when a mode expands and the run's
+    /// result was given ([`mode_stability_on_run`]).
+    pub run: Option<RunGrowth>,
+    /// The test passes: no mode map expands (every ρ(A_α) ≤ 1 + [`NEUTRAL_TOL`]),
+    /// or the error maps of the run's own mode sequence contract.
     pub stable: bool,
     /// Why it does not pass.
     pub reason: Option<String>,
@@ -95,6 +99,14 @@ pub fn contraction_factor(maps: &[DMatrix<f64>], p: &DMatrix<f64>) -> Option<f64
 /// (core's [`impactobs_core::analysis::mode_radii`]), and the common
 /// quadratic Lyapunov function where the modes allow one.
 pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> Result<ModeStability, DesignError> {
+    mode_stability_on_run(lcs, kind, gains, None)
+}
+
+/// [`mode_stability`], and for gains it refuses, the test along a
+/// recorded run ([`run_growth`]) when `run` holds its result for these
+/// gains (same observer and σ_w): the gains pass if the error maps of the
+/// run's own mode sequence contract ([`RunGrowth::holds`]).
+pub fn mode_stability_on_run(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, run: Option<&RunGrowth>) -> Result<ModeStability, DesignError> {
     let (radii, maps) = analysis::mode_radii(lcs, kind, gains).map_err(DesignError::Invalid)?;
     let reason = radii.reason(lcs.channels());
     let mut out = ModeStability {
@@ -102,9 +114,20 @@ pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> R
         modes: radii,
         common_lyapunov: false,
         contraction: None,
+        run: None,
         reason,
     };
     if !out.stable {
+        if let Some(rg) = run {
+            out.stable = rg.holds();
+            let why = out.reason.take().unwrap_or_default();
+            out.reason = Some(if out.stable {
+                format!("{}; accepted by the test along the run: {}", why, rg.summary())
+            } else {
+                format!("{}, and {}", why, rg.summary())
+            });
+            out.run = Some(*rg);
+        }
         return Ok(out);
     }
     let scaled_maps: Vec<DMatrix<f64>> = maps.iter().map(|a| scaled(a, lcs.dt)).collect();
@@ -115,6 +138,95 @@ pub fn mode_stability(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains) -> R
         }
     }
     Ok(out)
+}
+
+/// The linearised error must shrink at least by half over this time of
+/// the run (s) for [`RunGrowth::holds`].
+pub const RUN_HALVING_TIME: f64 = 1.0;
+
+/// Samples at the start of a run that [`run_growth`] leaves out (the
+/// power iteration's transient and the observer's own), as a fraction.
+pub const RUN_BURN_IN: f64 = 0.1;
+
+/// The error map of the run's own mode sequence: the growth rate of
+/// x̃_{k+1} = A_{α_k} x̃_k, α_k the mode of the observer's estimate at
+/// step k on a recorded run (docs/divergence.md, "Along the run").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunGrowth {
+    /// Observer the gains are for.
+    pub kind: ObserverKind,
+    /// Model-error level σ_w the gains were made with (N).
+    pub model_error: f64,
+    /// Step of the run (s).
+    pub dt: f64,
+    /// Channels of the LCS the gains are for (with or without friction).
+    pub channels: usize,
+    /// Mean ln‖x̃_{k+1}‖/‖x̃_k‖ per step along the run (top Lyapunov exponent).
+    pub exponent: f64,
+    /// Steps it was measured over.
+    pub steps: usize,
+    /// Fraction of those steps in a mode whose map expands (ρ > 1 + [`NEUTRAL_TOL`]).
+    pub expanding_fraction: f64,
+}
+
+impl RunGrowth {
+    /// The error shrinks at least by half every [`RUN_HALVING_TIME`] of the run.
+    pub fn holds(&self) -> bool {
+        self.steps > 0 && self.exponent.is_finite() && self.exponent * RUN_HALVING_TIME / self.dt <= -std::f64::consts::LN_2
+    }
+
+    /// Time (s) over which the linearised error halves (infinite if it does not shrink).
+    pub fn halving_time(&self) -> f64 {
+        if self.exponent < 0.0 { std::f64::consts::LN_2 * self.dt / -self.exponent } else { f64::INFINITY }
+    }
+
+    /// One line with the figures.
+    pub fn summary(&self) -> String {
+        format!(
+            "along the run ({} steps, {} % of them in an expanding mode) the error map halves the error every {} s (needed: {} s)",
+            self.steps,
+            impactobs_core::num(100.0 * self.expanding_fraction),
+            impactobs_core::num(self.halving_time()),
+            impactobs_core::num(RUN_HALVING_TIME)
+        )
+    }
+}
+
+/// The growth of the error maps along `modes` (one active-set mask per
+/// step, `analysis::active_mode` of the estimate), measured by power
+/// iteration in the §6.5 coordinates after [`RUN_BURN_IN`] of the steps.
+/// A mode with no map (dependent channels) is an error.
+pub fn run_growth(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, model_error: f64, modes: &[u32]) -> Result<RunGrowth, DesignError> {
+    let (radii, maps) = analysis::mode_radii(lcs, kind, gains).map_err(DesignError::Invalid)?;
+    let count = 1usize << lcs.channels().min(MAX_MODE_CHANNELS);
+    let mut by_mask: Vec<Option<(DMatrix<f64>, bool)>> = vec![None; count];
+    for ((mask, rho), a) in radii.spectral_radius.iter().zip(maps) {
+        by_mask[*mask as usize] = Some((scaled(&a, lcs.dt), *rho > 1.0 + NEUTRAL_TOL));
+    }
+    let nx = lcs.states();
+    // A generic start: every component, none in a special ratio.
+    let mut v = nalgebra::DVector::from_fn(nx, |i, _| 1.0 + 0.37 * i as f64);
+    v /= v.norm();
+    let burn = (RUN_BURN_IN * modes.len() as f64) as usize;
+    let (mut sum, mut steps, mut expanding) = (0.0, 0usize, 0usize);
+    for (k, &mask) in modes.iter().enumerate() {
+        let Some((a, expands)) = by_mask.get(mask as usize).and_then(|m| m.as_ref()) else {
+            return Err(DesignError::Invalid(format!("step {}: the estimate is in mode {} (channels {:?}), which has no error map", k, mask, mode_channels(mask, 32))));
+        };
+        v = a * &v;
+        let norm = v.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return Ok(RunGrowth { kind, model_error, dt: lcs.dt, channels: lcs.channels(), exponent: f64::INFINITY, steps: steps.max(1), expanding_fraction: f64::NAN });
+        }
+        v /= norm;
+        if k >= burn {
+            sum += norm.ln();
+            steps += 1;
+            expanding += *expands as usize;
+        }
+    }
+    let exponent = if steps > 0 { sum / steps as f64 } else { f64::NAN };
+    Ok(RunGrowth { kind, model_error, dt: lcs.dt, channels: lcs.channels(), exponent, steps, expanding_fraction: if steps > 0 { expanding as f64 / steps as f64 } else { f64::NAN } })
 }
 
 /// Phase 1 of the common-Lyapunov LMI on the (scaled) mode maps; the P

@@ -15,13 +15,27 @@
 //! (an impact the model's restitution gets wrong is not the random-walk
 //! force σ_w stands for: with them, y = q2 picked σ_w = 2.2 N, 6× the
 //! best e_u^rel of a sweep), and over the levels whose gains pass the mode-wise stability test
-//! (`crate::stability`; levels that would diverge are not candidates).
+//! (`crate::stability`, with the dwell-time test against the run's own
+//! contact fraction; levels that would diverge are not candidates).
 //! σ_w is searched on a logarithmic grid, then refined by golden section
 //! in log σ_w between the grid neighbours of the best point; σ_y, when
 //! asked, by one pass over a grid around the given value followed by a
 //! second σ_w refinement. The mean normalised innovation
 //! NIS = mean(νᵀS⁻¹ν)/p is returned as a consistency figure (1 for a
 //! consistent filter).
+//!
+//! **Partial measurement.** When the output measures fewer independent
+//! positions than the model has DOFs (y = q1, y = q2, y = q1 + q2, …), the
+//! likelihood is the wrong criterion: a large σ_w explains the measured
+//! coordinate's innovations well by bending the unmeasured ones, and under
+//! a persistent model error (masses +3 %, stiffness −3 %) it picks
+//! 0.4–1.2 N where e_u^rel is 2–3× that of the least levels (docs/tuning.md,
+//! "Partial measurement", with the sweep). On every such measurement swept
+//! the least levels (10⁻⁴ … 10⁻² N) are within a few % of the best point,
+//! on the nominal truth as under model error, so the tuner then returns the
+//! least σ_w of its grid whose gains pass the stability test
+//! ([`Rule::LeastStable`]; `least_level_if_partial`). With every position
+//! measured the likelihood's choice stands ([`Rule::Likelihood`]).
 //!
 //! # Example
 //!
@@ -69,7 +83,9 @@ use crate::error::DesignError;
 use impactobs_core::experiment::Recording;
 use impactobs_core::kalman::{kalman_gains, NoiseLevels};
 use impactobs_core::lcs::DiscreteLcs;
-use impactobs_core::observer::{self, ObserverConfig, ObserverKind, Sample, DEFAULT_CONTACT_THRESHOLD};
+use crate::stability::RunGrowth;
+use impactobs_core::observer::passivity::PassivityObserver;
+use impactobs_core::observer::{Observer, ObserverConfig, ObserverKind, Sample, DEFAULT_CONTACT_THRESHOLD};
 use impactobs_core::Model;
 use nalgebra::{DMatrix, DVector};
 
@@ -132,11 +148,15 @@ pub struct TuneOptions {
     pub tune_sigma_y: bool,
     /// Fraction of the samples left out at the start (the filter's transient).
     pub burn_in: f64,
+    /// With an output that measures fewer independent positions than the
+    /// model has DOFs, choose the least σ_w that passes the stability test
+    /// instead of the likelihood's (module docs, "Partial measurement").
+    pub least_level_if_partial: bool,
 }
 
 impl Default for TuneOptions {
     fn default() -> Self {
-        TuneOptions { model_error_range: (1e-4, 10.0), grid: 11, refine: 6, tune_sigma_y: false, burn_in: 0.1 }
+        TuneOptions { model_error_range: (1e-4, 10.0), grid: 11, refine: 6, tune_sigma_y: false, burn_in: 0.1, least_level_if_partial: true }
     }
 }
 
@@ -153,8 +173,11 @@ pub struct Candidate {
     pub nll: f64,
     /// Mean NIS per output.
     pub nis: f64,
-    /// The gains passed the stability test.
+    /// The gains passed the stability test (the mode test, or the test
+    /// along this run where the mode test refused them).
     pub stable: bool,
+    /// The test along the run, where the mode test refused the gains.
+    pub run: Option<RunGrowth>,
 }
 
 /// Result of [`tune_noise`].
@@ -168,6 +191,11 @@ pub struct Tuned {
     pub nis: f64,
     /// Samples the likelihood used.
     pub samples: usize,
+    /// The test along the run of the chosen level's gains, where the mode
+    /// test refused them (`stability::run_growth`).
+    pub run: Option<RunGrowth>,
+    /// How the level was chosen.
+    pub rule: Rule,
     /// Every candidate, in evaluation order.
     pub candidates: Vec<Candidate>,
 }
@@ -175,12 +203,9 @@ pub struct Tuned {
 /// ℓ per sample and NIS of the levels `noise` on `data` (module docs);
 /// None if the gains fail the stability test or the estimate leaves the finite numbers.
 fn evaluate(model: &Model, lcs: &DiscreteLcs, data: &RunData, noise: &NoiseLevels, burn: usize) -> Result<Candidate, DesignError> {
-    let mut cand = Candidate { noise: *noise, nll: f64::NAN, nis: f64::NAN, stable: false };
+    let mut cand = Candidate { noise: *noise, nll: f64::NAN, nis: f64::NAN, stable: false, run: None };
     let kd = kalman_gains(lcs, ObserverKind::Passivity, noise, crate::lmi::DEFAULT_MU).map_err(DesignError::Invalid)?;
-    cand.stable = crate::stability::mode_stability(lcs, ObserverKind::Passivity, &kd.gains)?.stable;
-    if !cand.stable {
-        return Ok(cand);
-    }
+    let mode_test = crate::stability::mode_stability(lcs, ObserverKind::Passivity, &kd.gains)?.stable;
     let p = lcs.g.nrows();
     let r = DMatrix::identity(p, p) * noise.sigma_y.powi(2);
     let s = &lcs.g * &kd.sigma * lcs.g.transpose() + r;
@@ -188,8 +213,11 @@ fn evaluate(model: &Model, lcs: &DiscreteLcs, data: &RunData, noise: &NoiseLevel
     let logdet = 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
     let mut cfg = ObserverConfig::new(model, ObserverKind::Passivity, data.dt);
     cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * noise.sigma_y);
-    cfg.gains = kd.gains;
-    let mut obs = observer::build(model, &cfg).map_err(|e| DesignError::Invalid(e.to_string()))?;
+    cfg.gains = kd.gains.clone();
+    // Without the divergence guard: a level whose estimate diverges on
+    // the run must show it, not be restarted.
+    let mut obs = PassivityObserver::new(model, &cfg).map_err(|e| DesignError::Invalid(e.to_string()))?;
+    let mut modes = if mode_test { Vec::new() } else { Vec::with_capacity(data.len()) };
     let n = model.dof();
     let mut x = DVector::zeros(2 * n);
     let mut nu = DVector::zeros(p);
@@ -221,9 +249,22 @@ fn evaluate(model: &Model, lcs: &DiscreteLcs, data: &RunData, noise: &NoiseLevel
         if obs.step(&smp).is_err() {
             return Ok(cand);
         }
+        if !mode_test {
+            modes.push(obs.active_mode());
+        }
     }
     if count == 0 {
         return Err(DesignError::Invalid("too few samples to tune the noise levels".into()));
+    }
+    cand.stable = mode_test;
+    if !mode_test {
+        // Refused by the mode test: the run's own mode sequence decides.
+        let rg = crate::stability::run_growth(lcs, ObserverKind::Passivity, &kd.gains, noise.model_error, &modes)?;
+        cand.stable = rg.holds();
+        cand.run = Some(rg);
+        if !cand.stable {
+            return Ok(cand);
+        }
     }
     cand.nll = sum / count as f64;
     cand.nis = nis / (count as f64 * p as f64);
@@ -279,13 +320,48 @@ pub fn tune_noise(model: &Model, data: &RunData, start: &NoiseLevels, opts: &Tun
         best.sigma_y = best_y.1;
         search_model_error(&mut eval, &mut all, best, lo, hi, opts)?;
     }
-    let chosen = all
-        .iter()
-        .filter(|c| c.nll.is_finite())
-        .min_by(|a, b| a.nll.total_cmp(&b.nll))
-        .copied()
-        .ok_or_else(|| DesignError::Invalid("no noise level gave Kalman gains that pass the stability test and stay finite on this run".into()))?;
-    Ok(Tuned { noise: chosen.noise, nll: chosen.nll, nis: chosen.nis, samples: data.len() - burn.min(data.len()), candidates: all })
+    let usable = all.iter().filter(|c| c.nll.is_finite());
+    let rule = if opts.least_level_if_partial && measures_fewer_positions_than_dofs(model) { Rule::LeastStable } else { Rule::Likelihood };
+    let chosen = match rule {
+        Rule::Likelihood => usable.min_by(|a, b| a.nll.total_cmp(&b.nll)),
+        Rule::LeastStable => usable.min_by(|a, b| a.noise.model_error.total_cmp(&b.noise.model_error)),
+    }
+    .copied()
+    .ok_or_else(|| DesignError::Invalid("no noise level gave Kalman gains that pass the stability test and stay finite on this run".into()))?;
+    Ok(Tuned { noise: chosen.noise, nll: chosen.nll, nis: chosen.nis, samples: data.len() - burn.min(data.len()), run: chosen.run, rule, candidates: all })
+}
+
+/// How [`tune_noise`] chose among the levels that pass.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rule {
+    /// Least ℓ(θ) (every position measured).
+    Likelihood,
+    /// Least σ_w (some position not measured: module docs, "Partial measurement").
+    LeastStable,
+}
+
+impl Rule {
+    /// A short name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::Likelihood => "likelihood of the innovations",
+            Rule::LeastStable => "least stable level (partial measurement)",
+        }
+    }
+}
+
+/// The output's position block has rank below the DOF count: some
+/// position combination is not measured.
+pub fn measures_fewer_positions_than_dofs(model: &Model) -> bool {
+    let n = model.dof();
+    let gq = model.output.columns(0, n).into_owned();
+    match impactobs_core::linalg::bounded_singular_values(&gq) {
+        Ok(sv) => {
+            let top = sv.max();
+            sv.iter().filter(|&&s| s > 1e-9 * top.max(f64::MIN_POSITIVE)).count() < n
+        }
+        Err(_) => false,
+    }
 }
 
 /// Grid in log σ_w, then golden section between the best point's neighbours.
@@ -330,6 +406,27 @@ fn search_model_error(
     Ok(best.exp())
 }
 
+/// The test along `data` ([`crate::stability::run_growth`]) of the
+/// Kalman gains of `noise` for `kind` on the friction LCS (as
+/// `design_for_model` makes them): the observer runs over the data and its
+/// estimate's mode sequence is what the error maps are multiplied along.
+pub fn check_on_run(model: &Model, kind: ObserverKind, noise: &NoiseLevels, data: &RunData) -> Result<RunGrowth, DesignError> {
+    let lcs = DiscreteLcs::with_friction(model, data.dt);
+    let kd = kalman_gains(&lcs, kind, noise, crate::lmi::DEFAULT_MU).map_err(DesignError::Invalid)?;
+    let mut cfg = ObserverConfig::new(model, kind, data.dt);
+    cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * noise.sigma_y);
+    cfg.gains = kd.gains.clone();
+    let mut obs = PassivityObserver::new(model, &cfg).map_err(|e| DesignError::Invalid(e.to_string()))?;
+    let mut modes = Vec::with_capacity(data.len());
+    for k in 0..data.len() {
+        if obs.step(&data.sample(k)).is_err() || !obs.q_hat().iter().all(|v| v.is_finite()) {
+            return Ok(RunGrowth { kind, model_error: noise.model_error, dt: data.dt, channels: lcs.channels(), exponent: f64::INFINITY, steps: k.max(1), expanding_fraction: f64::NAN });
+        }
+        modes.push(obs.active_mode());
+    }
+    crate::stability::run_growth(&lcs, kind, &kd.gains, noise.model_error, &modes)
+}
+
 /// Seeds of the tuning run are the evaluated run's mixed with this, so
 /// its sensor noise is a separate draw.
 pub const TUNING_SEED_MIX: u64 = 0x5eed_7u64 << 20;
@@ -347,13 +444,15 @@ pub fn tune_on_separate_run(
     truth: &Model,
     plant: &impactobs_core::experiment::PlantConfig,
     dt: f64,
-) -> Result<(Tuned, u64), DesignError> {
+) -> Result<(Tuned, u64, RunData), DesignError> {
     let mut cfg = plant.clone();
     cfg.duration = plant.duration.min(TUNING_RUN_MAX);
     cfg.seed = plant.seed ^ TUNING_SEED_MIX;
     let cfg = if (cfg.dt - dt).abs() <= 1e-12 * dt { cfg } else { cfg.resampled(dt).map_err(DesignError::Invalid)? };
     let rec = impactobs_core::experiment::run_plant(truth, &cfg).map_err(DesignError::Invalid)?;
     let start = NoiseLevels { sigma_y: plant.sigma_y.max(1e-12), sigma_f: plant.sigma_f, model_error: impactobs_core::kalman::DEFAULT_MODEL_ERROR };
-    let tuned = tune_noise(model, &RunData::from_recording(&rec, 0, rec.len()), &start, &TuneOptions::default())?;
-    Ok((tuned, cfg.seed))
+    let data = RunData::from_recording(&rec, 0, rec.len());
+    let tuned = tune_noise(model, &data, &start, &TuneOptions::default())?;
+    Ok((tuned, cfg.seed, data))
 }
+

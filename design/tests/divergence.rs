@@ -117,3 +117,45 @@ fn tuned_levels_are_within_ten_percent_of_the_best_hand_sweep_point() {
         assert!((0.8..1.25).contains(&tuned.nis), "{row:?}: NIS {}", tuned.nis);
     }
 }
+
+/// A measurement where the mode test refuses every Kalman level (r02 of
+/// docs/sweeps.md, y = 0.4377 q1 − q2: a mode with block 1 sticking
+/// expands), at the seed's 1 ms. Along a 10 s tuning run the error maps of
+/// the estimate's own mode sequence contract at σ_w = 0.01 N and expand at
+/// 0.1 N; on a new run (other seed, 20 s) the accepted gains beat open-loop
+/// simulation, the refused ones do not — the test accepts exactly the
+/// gains that run. Without it (main before this test) the tuner found no
+/// level and compare ran no Kalman row for this measurement.
+#[test]
+fn the_test_along_the_run_accepts_the_gains_that_run_where_the_mode_test_refuses_all() {
+    use impactobs_design::tune::check_on_run;
+    let model = with_output(&[0.4377, -1.0, 0.0, 0.0]);
+    let dt = 1e-3;
+    let tune_rec = run_plant(&model, &PlantConfig::chapter7(10.0, 7).resampled(dt).unwrap()).unwrap();
+    let data = RunData::from_recording(&tune_rec, 0, tune_rec.len());
+    let eval = run_plant(&model, &PlantConfig::chapter7(20.0, 1).resampled(dt).unwrap()).unwrap();
+    let lcs = DiscreteLcs::with_friction(&model, dt);
+    let open = e_u_rel(&model, &eval, ObserverKind::Simulation, &Gains::default());
+    for (me, runs) in [(0.01, true), (0.1, false)] {
+        let gains = kalman(&lcs, ObserverKind::Passivity, me);
+        assert!(!mode_stability(&lcs, ObserverKind::Passivity, &gains).unwrap().stable, "σ_w = {me}: the mode test passes");
+        let rg = check_on_run(&model, ObserverKind::Passivity, &NoiseLevels { model_error: me, ..NoiseLevels::default() }, &data).unwrap();
+        let e = e_u_rel(&model, &eval, ObserverKind::Passivity, &gains);
+        println!("σ_w = {me}: {} (exponent {:.3e}); e_u_rel {:.4} % vs open loop {:.4} %", rg.summary(), rg.exponent, 100.0 * e, 100.0 * open);
+        assert_eq!(rg.holds(), runs, "σ_w = {me}: {rg:?}");
+        if runs {
+            assert!(e < 0.7 * open, "σ_w = {me}: accepted gains give {e}, open loop {open}");
+        } else {
+            assert!(!(e < open), "σ_w = {me}: refused gains give {e}, open loop {open}");
+        }
+    }
+    // The design step takes the run's verdict for the same level only.
+    let level = NoiseLevels { model_error: 0.01, ..NoiseLevels::default() };
+    let check = check_on_run(&model, ObserverKind::Passivity, &level, &data).unwrap();
+    let opts = DesignOptions { objective: Objective::Kalman, noise: level, run_check: Some(check), ..DesignOptions::default() };
+    let (d, _) = design::design_for_model(&model, dt, ObserverKind::Passivity, &opts).unwrap();
+    assert!(d.feasible() && d.stability.as_ref().is_some_and(|s| s.stable && s.run.is_some()), "{:?}", d.note);
+    let other = DesignOptions { noise: NoiseLevels { model_error: 0.02, ..level }, ..opts };
+    let (d, _) = design::design_for_model(&model, dt, ObserverKind::Passivity, &other).unwrap();
+    assert!(!d.feasible(), "a verdict for 0.01 N must not pass gains of 0.02 N");
+}

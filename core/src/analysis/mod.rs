@@ -58,7 +58,7 @@ pub use certificate::{
     certify, certify_l2, error_dynamics, l2_dissipation_matrix, noise_channels, passivity_matrix, scaled_max_eigenvalue, try_scaled_max_eigenvalue,
     step_uniquely_solvable, symmetric_part_positive_definite, Certificate, ErrorDynamics, L2Certificate, CERT_TOL,
 };
-pub use modes::{mode_channels, mode_maps, mode_radii, spectral_radius, ModeRadii, MAX_MODE_CHANNELS, NEUTRAL_TOL};
+pub use modes::{active_mode, mode_channels, mode_maps, mode_radii, spectral_radius, ModeRadii, MAX_MODE_CHANNELS, NEUTRAL_TOL, STICK_TOL};
 pub use rank::{
     numerical_rank, p_matrix_test, pseudo_inverse, rank_tolerance, singular_values, PMatrixReport, PMatrixTest,
     MINOR_RTOL, P_MATRIX_EXACT_MAX,

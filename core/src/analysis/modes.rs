@@ -23,6 +23,28 @@ pub fn mode_channels(mask: u32, channels: usize) -> Vec<usize> {
     (0..channels).filter(|i| mask >> i & 1 == 1).collect()
 }
 
+/// Friction percussions within this fraction of their bound count as
+/// sliding, not sticking, in [`active_mode`].
+pub const STICK_TOL: f64 = 1e-9;
+
+/// The contact mode (bit i: channel i active) of a percussion vector w:
+/// a stop with w_i > 0, a friction contact with |w_t| below its bound
+/// (sticking). `w` lists the `normal` percussions, then the friction ones.
+pub fn active_mode(w: &[f64], normal: usize, friction_bound: &[f64]) -> u32 {
+    let mut mask = 0u32;
+    for (i, &wi) in w.iter().take(normal.min(32)).enumerate() {
+        if wi > 0.0 {
+            mask |= 1 << i;
+        }
+    }
+    for (j, (&wt, &c)) in w.iter().skip(normal).zip(friction_bound).enumerate() {
+        if normal + j < 32 && wt.abs() < c * (1.0 - STICK_TOL) {
+            mask |= 1 << (normal + j);
+        }
+    }
+    mask
+}
+
 /// A_α for every mode; active sets whose principal block of D̄ is singular
 /// are left out (returned second).
 pub fn mode_maps(err: &ErrorDynamics) -> Result<(Vec<(u32, DMatrix<f64>)>, Vec<u32>), String> {

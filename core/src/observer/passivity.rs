@@ -302,6 +302,12 @@ impl PassivityObserver {
         self.w_hat.as_slice()
     }
 
+    /// The contact mode of the last update (`analysis::active_mode`): which
+    /// stops the estimate is in contact with and which friction contacts stick.
+    pub fn active_mode(&self) -> u32 {
+        crate::analysis::active_mode(self.w_hat.as_slice(), self.all_active.len(), &self.fric_c)
+    }
+
     /// True if the observer predicts with the model's friction contacts
     /// ([`DiscreteLcs::with_friction`]), false for the frictionless (6.14).
     pub fn uses_friction(&self) -> bool {

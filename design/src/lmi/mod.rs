@@ -142,11 +142,15 @@ pub struct DesignOptions {
     pub margin: f64,
     /// Sensor noise and model error (Kalman and robust objectives).
     pub noise: NoiseLevels,
+    /// The test along a recorded run of the Kalman gains of these levels
+    /// (`tune::check_on_run`): gains the mode test refuses pass if it holds
+    /// for the same observer, σ_w, Δt and LCS.
+    pub run_check: Option<crate::stability::RunGrowth>,
 }
 
 impl Default for DesignOptions {
     fn default() -> Self {
-        DesignOptions { objective: Objective::SmallGains, mu: DEFAULT_MU, margin: DEFAULT_MARGIN, noise: NoiseLevels::default() }
+        DesignOptions { objective: Objective::SmallGains, mu: DEFAULT_MU, margin: DEFAULT_MARGIN, noise: NoiseLevels::default(), run_check: None }
     }
 }
 
