@@ -106,6 +106,7 @@ mod discrete;
 mod guard;
 mod instant;
 mod state;
+mod step_range;
 
 pub use crate::gains::{Gains, ObserverKind};
 pub use api::{
@@ -114,6 +115,7 @@ pub use api::{
 };
 pub use guard::{GUARD_RATIO, GUARD_STRIKES};
 pub use state::{StateReader, StateWriter};
+pub use step_range::{check_dt, DT_MAX, DT_MIN};
 
 use crate::model::Model;
 
