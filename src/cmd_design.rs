@@ -149,6 +149,8 @@ pub fn run(args: Args) -> Result<(), String> {
     // The usable Δt range from the model's time scales, before any discrete
     // model is built (1/Δt and Δt² overflow outside it).
     design::check_model_dt(&model, kind, args.dt).map_err(|e| e.to_string())?;
+    // Within it, the observer step range of every front end (core::observer::check_dt).
+    impactobs_core::observer::check_dt("--dt", args.dt)?;
     let mut opts = args.design.options()?;
     let tuning = match &args.tune_from {
         Some(path) => {

@@ -117,9 +117,8 @@ fn observer_runs(model: &Model, gains: &GainsFile, kind: ObserverKind) -> Result
 }
 
 pub fn run(args: Args) -> Result<(), String> {
-    if !(args.dt > 0.0 && args.dt.is_finite()) {
-        return Err(format!("--dt must be positive, got {}", num(args.dt)));
-    }
+    // The observer step range of every front end (core::observer::check_dt).
+    impactobs_core::observer::check_dt("--dt", args.dt)?;
     let model = match &args.model {
         Some(p) => Model::from_file(p).map_err(|e| e.to_string())?,
         None => Model::thesis_oscillator(),

@@ -62,7 +62,8 @@ fn deadbeat_fmus_beyond_the_doubles_are_refused_promptly() {
     let o = impactobs_within(&["fmu", "--model", model.to_str().unwrap(), "--observer", "deadbeat", "--out", out.to_str().unwrap()], Duration::from_secs(60));
     refused(&o, &["deadbeat", "overflows"]);
     let o = impactobs_within(&["fmu", "--observer", "deadbeat", "--dt", "1e300", "--out", out.to_str().unwrap()], Duration::from_secs(60));
-    refused(&o, &["deadbeat", "dt = 1e300"]);
+    // Refused with the range every front end accepts, before any model is discretised.
+    refused(&o, &["--dt 1e300 s is outside the observer step range 1e-7 s to 100 s"]);
     assert!(!out.join("impactobs_observer.fmu").exists());
 }
 

@@ -9,6 +9,29 @@ use impactobs_core::observer::{ObserverConfig, ObserverKind};
 use nalgebra::DMatrix;
 use std::path::{Path, PathBuf};
 
+/// utime counts microseconds: no stream has a shorter period (s).
+pub const UTIME_RESOLUTION_S: f64 = 1e-6;
+
+/// The node's `--dt`: the range every front end accepts
+/// ([`impactobs_core::observer::check_dt`]), and no shorter than one tick
+/// of utime ([`UTIME_RESOLUTION_S`]). Checked when the flag is parsed and
+/// again by [`ObserverArgs::build`].
+pub fn check_node_dt(dt: f64) -> Result<(), String> {
+    if dt > 0.0 && dt < UTIME_RESOLUTION_S {
+        return Err(format!(
+            "--dt {} s is shorter than 1 µs, the resolution of utime: no measurement stream has that period (the seed's rig: 5e-5 s)",
+            num(dt)
+        ));
+    }
+    impactobs_core::observer::check_dt("--dt", dt)
+}
+
+fn parse_dt(s: &str) -> Result<f64, String> {
+    let dt: f64 = s.trim().parse().map_err(|_| format!("`{}` is not a number of seconds", s.trim()))?;
+    check_node_dt(dt)?;
+    Ok(dt)
+}
+
 /// Largest `--gains` file read (a design JSON is a few kB; the file is
 /// refused up front when larger or not a regular file, e.g. `/dev/zero`).
 pub const GAINS_FILE_MAX_BYTES: u64 = 16 << 20;
@@ -25,7 +48,7 @@ pub struct ObserverArgs {
     pub observer: String,
     /// Observer step Δt (s): the measurement period, or a whole multiple
     /// N of it (the node then steps once per N samples, see --decimate).
-    #[arg(long, value_name = "H", allow_hyphen_values = true)]
+    #[arg(long, value_name = "H", allow_hyphen_values = true, value_parser = parse_dt)]
     pub dt: f64,
     /// Gains from `impactobs design --json` (passivity-type observers;
     /// without it they are designed, and certified, at start-up).
@@ -214,9 +237,8 @@ impl ObserverArgs {
             let names: Vec<&str> = ObserverKind::ALL.iter().map(|k| k.name()).collect();
             format!("unknown observer `{}` (one of: {})", self.observer, names.join(", "))
         })?;
-        if !(self.dt > 0.0 && self.dt.is_finite()) {
-            return Err(format!("--dt must be a positive number, got {}", num(self.dt)));
-        }
+        // Before the observer (and any gain design) is built.
+        check_node_dt(self.dt)?;
         let n = model.dof();
         let mut cfg = ObserverConfig::new(&model, kind, self.dt);
         if let Some(path) = &self.gains {

@@ -120,13 +120,6 @@ fn check_files(c: &Common, replay: Option<(&Path, &Path)>) -> Result<(), String>
 }
 
 fn make_node(c: &Common) -> Result<(Arc<Mutex<Node>>, String), String> {
-    // Checked before the observer (and any gain design) is built.
-    if c.obs.dt > 0.0 && c.obs.dt < 1e-6 {
-        return Err(format!(
-            "--dt {} s is shorter than 1 µs, the resolution of utime: no measurement stream has that period (the seed's rig: 5e-5 s)",
-            num(c.obs.dt)
-        ));
-    }
     let (model, cfg) = c.obs.build()?;
     let mut node = Node::new(&model, &cfg, c.decimate)?;
     node.set_quiet(c.quiet);
