@@ -320,3 +320,44 @@ fn replay_decimates_and_refuses_a_period_that_does_not_fit() {
         "the measurement period (from utime) is 50 µs = 5e-5 s, and --dt 1.1e-4 s is 2.2000 periods",
     );
 }
+
+/// Issue 22: an absurd --dt (1e300, 1e9, above 100 s, below 1e-7 s) is
+/// refused when the flags are parsed, naming the flag and the range every
+/// front end accepts (impactobs_core::observer::DT_MIN, DT_MAX), in short
+/// numbers; the live node never starts listening (it used to, and then
+/// refused every stream by its period).
+#[test]
+fn absurd_dt_is_refused_when_parsing_the_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let (model, _) = common::thesis_model_file(dir.path());
+    let longest_number = |s: &str| s.split(|c: char| !c.is_ascii_digit()).map(str::len).max().unwrap_or(0);
+    for (dt, want) in [
+        ("1e300", "--dt 1e300 s is outside the observer step range 1e-7 s to 100 s (DT_MIN, DT_MAX)"),
+        ("1e9", "--dt 1e9 s is outside the observer step range 1e-7 s to 100 s"),
+        ("100.5", "--dt 100.5 s is outside the observer step range"),
+        ("0", "--dt must be a positive number of seconds, got 0; the range is 1e-7 s to 100 s"),
+        ("5e-8", "--dt 5e-8 s is shorter than 1 µs, the resolution of utime"),
+    ] {
+        let mut c = node();
+        c.arg("--model").arg(&model).args(["--observer", "simulation", "--dt", dt, "--lcm-url", "memq://"]);
+        c.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped());
+        let mut p = common::Proc::spawn("impactobs-lcm", &mut c);
+        let st = p.wait(std::time::Duration::from_secs(20));
+        let mut err = String::new();
+        std::io::Read::read_to_string(p.child.stderr.as_mut().unwrap(), &mut err).unwrap();
+        assert_eq!(st.code(), Some(2), "--dt {}: {}", dt, err);
+        assert!(err.contains(want) && !err.contains("listening on"), "--dt {}: expected `{}` in: {}", dt, want, err);
+        assert!(longest_number(&err) <= 6 && !err.contains("panicked"), "--dt {}: {}", dt, err);
+        // Replay parses the same flags: refused before any file is opened.
+        let o = node()
+            .arg("replay")
+            .arg("--model")
+            .arg(&model)
+            .args(["--observer", "simulation", "--dt", dt, "--input", "/nonexistent.lcmlog", "--output", "/nonexistent/o.lcmlog"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "replay --dt {}: {}", dt, err);
+        assert!(err.contains(want) && !err.contains("no such log file"), "replay --dt {}: {}", dt, err);
+    }
+}
