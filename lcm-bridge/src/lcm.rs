@@ -5,12 +5,18 @@
 //! called through a C trampoline that catches panics: a panicking
 //! callback is not called again and the `handle` that saw it returns
 //! [`LcmError::CallbackPanicked`].
+//!
+//! [`Lcm::publisher`] gives a [`SharedPublisher`] that other threads may
+//! publish with (lcm.h: all LCM functions are internally synchronized and
+//! thread-safe); the instance lives until the last of them is dropped.
 
 use crate::sys;
 use std::ffi::{c_char, c_void, CStr, CString};
 use std::fmt;
+use std::mem::ManuallyDrop;
 use std::os::fd::RawFd;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::Arc;
 
 #[derive(Clone, Debug, PartialEq, Eq)]
 /// What a liblcm call reported.
@@ -96,6 +102,37 @@ fn publish_raw(raw: *mut sys::lcm_t, channel: &CStr, data: &[u8]) -> Result<(), 
     Ok(())
 }
 
+/// One `lcm_t`, destroyed when the [`Lcm`] and every [`SharedPublisher`]
+/// of it are gone.
+struct Raw(*mut sys::lcm_t);
+
+// SAFETY: lcm.h: "All LCM functions are internally synchronized and
+// thread-safe"; callbacks run only inside `Lcm::handle` (&mut Lcm).
+unsafe impl Send for Raw {}
+unsafe impl Sync for Raw {}
+
+impl Drop for Raw {
+    fn drop(&mut self) {
+        // SAFETY: the last owner. Subscriptions still registered are freed
+        // here, before their states (Lcm::drop); none is called after.
+        unsafe { sys::lcm_destroy(self.0) };
+    }
+}
+
+/// Publishing from any thread, on the instance it came from
+/// ([`Lcm::publisher`]); keeps that instance alive.
+#[derive(Clone)]
+pub struct SharedPublisher {
+    raw: Arc<Raw>,
+}
+
+impl SharedPublisher {
+    /// Publishes `data` on `channel` (allocation-free with a prepared channel).
+    pub fn publish(&self, channel: &CStr, data: &[u8]) -> Result<(), LcmError> {
+        publish_raw(self.raw.0, channel, data)
+    }
+}
+
 type Callback = Box<dyn FnMut(&Message, &Publisher) + Send>;
 
 struct SubState {
@@ -112,6 +149,8 @@ pub struct SubscriptionId(usize);
 /// One liblcm instance (`lcm_t`) and its subscriptions.
 pub struct Lcm {
     raw: *mut sys::lcm_t,
+    /// Owns `raw` (shared with the [`SharedPublisher`]s).
+    owner: ManuallyDrop<Arc<Raw>>,
     subs: Vec<Option<(*mut sys::lcm_subscription_t, Box<SubState>)>>,
 }
 
@@ -153,12 +192,17 @@ impl Lcm {
         if raw.is_null() {
             return Err(LcmError::Create(url.to_string()));
         }
-        Ok(Lcm { raw, subs: Vec::new() })
+        Ok(Lcm { raw, owner: ManuallyDrop::new(Arc::new(Raw(raw))), subs: Vec::new() })
     }
 
     /// Publishes `data` on `channel`.
     pub fn publish(&self, channel: &CStr, data: &[u8]) -> Result<(), LcmError> {
         publish_raw(self.raw, channel, data)
+    }
+
+    /// A publisher for other threads (module doc).
+    pub fn publisher(&self) -> SharedPublisher {
+        SharedPublisher { raw: Arc::clone(&*self.owner) }
     }
 
     /// Convenience form that allocates the channel name.
@@ -265,8 +309,19 @@ impl Lcm {
 
 impl Drop for Lcm {
     fn drop(&mut self) {
-        // SAFETY: destroy first (it frees the subscriptions), then the states.
-        unsafe { sys::lcm_destroy(self.raw) };
+        if Arc::strong_count(&*self.owner) > 1 {
+            // A SharedPublisher keeps the instance: end the subscriptions
+            // before their states go (no callback runs after this, as
+            // only `handle` dispatches).
+            for (sub, _) in self.subs.iter().flatten() {
+                // SAFETY: sub is a live subscription of self.raw.
+                unsafe { sys::lcm_unsubscribe(self.raw, *sub) };
+            }
+        }
+        // Otherwise dropping `owner` destroys the instance first (which
+        // frees the subscriptions), then the states go.
+        // SAFETY: `owner` is not used after this.
+        unsafe { ManuallyDrop::drop(&mut self.owner) };
         self.subs.clear();
     }
 }
