@@ -152,7 +152,7 @@ fn every_kind_of_bad_message_is_counted_by_its_reason() {
     let mut n = Node::new(&model, &cfg, Decimate::Mean).unwrap();
     n.set_quiet(true);
     let enc = |m: &Measurement| m.encode().unwrap();
-    let mut expect = [0u64; 7];
+    let mut expect = [0u64; impactobs_lcm::node::DROP_REASONS];
     let mut answered = 0;
     // The first PERIOD_SAMPLES good samples give the period; their
     // estimates all come with the last of them.

@@ -74,7 +74,7 @@ mod summary;
 mod window;
 
 pub use period::{decimation_factor, measured_period, Decimate, JITTER_FRACTION, PERIOD_SAMPLES};
-pub use summary::{DropReason, Stats};
+pub use summary::{DropReason, Stats, DROP_REASONS};
 
 use crate::codec::DecodeError;
 use crate::lcm::{self, Lcm, LcmError, SubscriptionId};
@@ -147,7 +147,7 @@ pub struct Node {
     out: Vec<u8>,
     seq: i64,
     stats: Stats,
-    drop_log: [RateLimit; 7],
+    drop_log: [RateLimit; DROP_REASONS],
     gap_log: RateLimit,
     quiet: bool,
     fatal: Option<String>,
@@ -245,6 +245,22 @@ impl Node {
         if !self.quiet {
             self.drop_log[reason as usize].log(Instant::now(), || format!("dropped a message ({}): {}", reason.name(), detail()));
         }
+    }
+
+    /// `count` messages that never reached [`Node::on_message`]: the live
+    /// node's queue was full when they arrived ([`crate::live`]). Counted
+    /// as received and dropped ([`DropReason::QueueFull`]), so that
+    /// `received = used + unstepped + dropped` holds for every message
+    /// liblcm delivered.
+    pub fn count_queue_full(&mut self, count: u64) {
+        if count == 0 {
+            return;
+        }
+        self.stats.received = self.stats.received.saturating_add(count);
+        self.drops.clear();
+        self.drop(DropReason::QueueFull, count, u64::MAX, || {
+            format!("{} message(s) arrived while the node's queue was full (see --queue-capacity)", count)
+        });
     }
 
     /// [`Node::on_message_tagged`] with the message's number as its tag.

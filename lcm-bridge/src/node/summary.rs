@@ -8,6 +8,9 @@ use hdrhistogram::Histogram;
 use std::fmt::Write as _;
 use std::time::Instant;
 
+/// How many [`DropReason`]s there are.
+pub const DROP_REASONS: usize = 8;
+
 /// Why a message was dropped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DropReason {
@@ -26,11 +29,14 @@ pub enum DropReason {
     /// The samples of an observer step that failed or left a non-finite
     /// estimate (the observer was reset).
     ObserverError,
+    /// The live node's own queue was full (`--queue-capacity` messages
+    /// waiting): the message was counted and dropped on arrival.
+    QueueFull,
 }
 
 impl DropReason {
     /// Every reason, in the order of [`Stats::dropped`].
-    pub const ALL: [DropReason; 7] = [
+    pub const ALL: [DropReason; DROP_REASONS] = [
         DropReason::Fingerprint,
         DropReason::Truncated,
         DropReason::Malformed,
@@ -38,6 +44,7 @@ impl DropReason {
         DropReason::NonFinite,
         DropReason::OutOfOrder,
         DropReason::ObserverError,
+        DropReason::QueueFull,
     ];
 
     /// Name used in logs and in the JSON summary.
@@ -50,6 +57,7 @@ impl DropReason {
             DropReason::NonFinite => "non_finite",
             DropReason::OutOfOrder => "out_of_order",
             DropReason::ObserverError => "observer_error",
+            DropReason::QueueFull => "queue_full",
         }
     }
 }
@@ -68,7 +76,7 @@ pub struct Stats {
     /// was refused.
     pub unstepped: u64,
     /// Dropped messages by [`DropReason`] (index `reason as usize`).
-    pub dropped: [u64; 7],
+    pub dropped: [u64; DROP_REASONS],
     /// utime gaps seen and samples missing in them (saturating).
     pub gaps: u64,
     /// Samples missing in the gaps (saturating).
@@ -96,7 +104,7 @@ impl Stats {
             published: 0,
             used: 0,
             unstepped: 0,
-            dropped: [0; 7],
+            dropped: [0; DROP_REASONS],
             gaps: 0,
             missed: 0,
             restarts: 0,
@@ -157,6 +165,33 @@ impl Stats {
                 "max": if self.step_ns.is_empty() { 0 } else { self.step_ns.max() },
             },
         })
+    }
+
+    /// Nothing lost: no message dropped, no sample missing in a utime
+    /// gap, no stream restart, no failed publish (as a replay's
+    /// `complete`; the live node exits with status 1 otherwise).
+    pub fn complete(&self) -> bool {
+        self.losses().is_empty()
+    }
+
+    /// What was lost, in one sentence (empty when nothing was).
+    pub fn losses(&self) -> String {
+        let mut v = Vec::new();
+        if self.dropped_total() > 0 {
+            let by: Vec<String> =
+                DropReason::ALL.iter().filter(|r| self.dropped(**r) > 0).map(|r| format!("{} {}", r.name(), self.dropped(*r))).collect();
+            v.push(format!("{} message(s) dropped ({})", self.dropped_total(), by.join(", ")));
+        }
+        if self.missed > 0 {
+            v.push(format!("{} sample(s) missing in utime gaps", self.missed));
+        }
+        if self.restarts > 0 {
+            v.push(format!("{} stream restart(s) (utime went back)", self.restarts));
+        }
+        if self.publish_errors > 0 {
+            v.push(format!("{} estimate(s) could not be published", self.publish_errors));
+        }
+        v.join("; ")
     }
 
     /// Human-readable summary (several lines).
