@@ -34,6 +34,7 @@ pub mod test_types {
 
 pub mod eventlog;
 pub mod lcm;
+pub mod live;
 pub mod logfile;
 
 pub use types::{Measurement, StateEstimate};

@@ -3,6 +3,7 @@
 use clap::{Args, Parser};
 use impactobs_lcm::config::ObserverArgs;
 use impactobs_lcm::lcm::{Lcm, LcmError};
+use impactobs_lcm::live;
 use impactobs_lcm::node::{self, Decimate, Node, Stats};
 use impactobs_lcm::numfmt::num;
 use impactobs_lcm::outfile;
@@ -75,7 +76,8 @@ struct LiveArgs {
     /// LCM provider URL (default: liblcm's, i.e. $LCM_DEFAULT_URL or udpm).
     #[arg(long, value_name = "URL", default_value = "")]
     lcm_url: String,
-    /// Messages liblcm may queue for the node before it drops (at 20 kHz,
+    /// Messages that may wait for the observer; one that arrives when the
+    /// queue is full is dropped and counted as queue_full (at 20 kHz,
     /// 20000 is one second of backlog).
     #[arg(long, value_name = "N", default_value_t = 20000, value_parser = queue_capacity, allow_hyphen_values = true)]
     queue_capacity: i32,
@@ -155,45 +157,65 @@ fn fatal(node: &Arc<Mutex<Node>>) -> Option<String> {
     node.lock().unwrap_or_else(|p| p.into_inner()).fatal().map(str::to_string)
 }
 
-/// Ok(true): complete; Ok(false): finished with losses (exit status 1).
+/// Ok(true): complete; Ok(false): finished with losses (exit status 1),
+/// as a replay: every message dropped (also those that found the queue
+/// full, see `live`), missing in a utime gap or not published counts.
 fn run_live(a: LiveArgs) -> Result<bool, String> {
     let c = &a.common;
     check_files(c, None)?;
     let (node, what) = make_node(c)?;
     let stop = stop_flag()?;
     let mut lcm = Lcm::new(&a.lcm_url).map_err(|e| e.to_string())?;
-    let sub = node::attach(&mut lcm, &node, &c.in_channel, &c.out_channel).map_err(|e| e.to_string())?;
-    lcm.set_queue_capacity(sub, a.queue_capacity).map_err(|e| e.to_string())?;
+    let mut live = live::start(&mut lcm, &node, &c.in_channel, &c.out_channel, a.queue_capacity as usize).map_err(|e| e.to_string())?;
     let url = if a.lcm_url.is_empty() { "liblcm default URL" } else { a.lcm_url.as_str() };
-    eprintln!("impactobs-lcm: {}; listening on {} -> {} ({})", what, c.in_channel, c.out_channel, url);
+    eprintln!(
+        "impactobs-lcm: {}; listening on {} -> {} ({}, queue of {} message(s))",
+        what, c.in_channel, c.out_channel, url, a.queue_capacity
+    );
     while !stop.load(Ordering::Relaxed) {
         match lcm.handle_timeout(100) {
             Ok(_) => {}
             Err(LcmError::CallbackPanicked(ch)) => return Err(format!("internal error while handling `{}`", ch)),
             Err(e) => return Err(e.to_string()),
         }
+        if live.worker_ended() {
+            // Only a panic ends the worker before the queue is closed.
+            let e = live.stop().err().unwrap_or_else(|| "internal error: the observer thread ended".into());
+            let _ = finish(c, &node, None);
+            return Err(e);
+        }
         if let Some(e) = fatal(&node) {
+            let _ = live.stop();
             let _ = finish(c, &node, None);
             return Err(e);
         }
     }
     eprintln!("impactobs-lcm: stopping on signal");
-    {
-        let n = node.lock().unwrap_or_else(|p| p.into_inner());
-        let st = n.stats();
-        if st.missed > 0 {
-            // liblcm 1.3.1 does not count what its queue drops: such
-            // messages show only as utime gaps.
-            eprintln!(
-                "impactobs-lcm: {} sample(s) missing in utime gaps: lost before the node saw them (liblcm's queue, see --queue-capacity, or the network)",
-                st.missed
-            );
-        }
+    // The worker steps what waits in the queue, then ends.
+    if let Err(e) = live.stop() {
+        let _ = finish(c, &node, None);
+        return Err(e);
     }
     // Step and publish what the node still holds.
     node::finish_on(&lcm, &node, &c.out_channel).map_err(|e| e.to_string())?;
+    drop(live);
     drop(lcm);
     finish(c, &node, None)?;
+    let n = node.lock().unwrap_or_else(|p| p.into_inner());
+    let st = n.stats();
+    if st.missed > 0 {
+        // Messages dropped as queue_full leave utime gaps too; the rest
+        // were lost before the node received them.
+        eprintln!(
+            "impactobs-lcm: {} sample(s) missing in utime gaps ({} message(s) dropped as queue_full, see --queue-capacity; anything more was lost on the network or in the socket buffer)",
+            st.missed,
+            st.dropped(node::DropReason::QueueFull)
+        );
+    }
+    if !st.complete() {
+        eprintln!("impactobs-lcm: incomplete: {} (exit status 1)", st.losses());
+        return Ok(false);
+    }
     Ok(true)
 }
 

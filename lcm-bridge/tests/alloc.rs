@@ -72,4 +72,31 @@ fn handling_messages_allocates_nothing() {
         assert_eq!(after - before, 0, "{} at dt {}: {} allocations while handling messages", kind, dt, after - before);
         assert!(published > 0 && n.stats().dropped_total() == 14 && n.stats().gaps == 1 && n.stats().missed == 13, "{} {:?}", published, n.stats().dropped);
     }
+
+    // The live node's queue (in this one test: the counter is global):
+    // once its pool holds `capacity` buffers, queueing, refusing (counted),
+    // taking and recycling allocate nothing.
+    let q = impactobs_lcm::live::MessageQueue::new(3);
+    let m = raw[500].clone();
+    let mut refused = 0u64;
+    let round = |refused: &mut u64| {
+        for _ in 0..3 {
+            assert!(q.push(&m));
+        }
+        assert!(!q.push(&m), "a 4th message waits in a queue of 3");
+        while !q.is_empty() {
+            let (b, full) = q.pop().unwrap();
+            assert_eq!(b, m);
+            *refused += full;
+            q.recycle(b);
+        }
+    };
+    round(&mut refused);
+    let before = ALLOCS.load(Ordering::Relaxed);
+    for _ in 0..100 {
+        round(&mut refused);
+    }
+    let after = ALLOCS.load(Ordering::Relaxed);
+    assert_eq!(after - before, 0, "{} allocations in the live queue", after - before);
+    assert_eq!(refused + q.take_full(), 101);
 }

@@ -403,7 +403,10 @@ fn bad_messages_are_dropped_counted_and_survived() {
         let v = got.lock().unwrap().clone();
         v
     });
-    stop(&mut node, libc::SIGINT);
+    // It lost messages (dropped, and samples missing in a gap): exit status 1, as a replay's.
+    node.signal(libc::SIGINT);
+    let st = node.wait(Duration::from_secs(20));
+    assert_eq!(st.code(), Some(1), "the node exited with {} after dropping messages", st);
 
     assert_eq!(answers.len(), sent_good.len(), "one estimate per good measurement, none for bad ones");
     let (_, cfg) = ObserverArgs::new(&model_path, kind.name(), dt).build().unwrap();
