@@ -49,14 +49,22 @@ fn live_node_counts_every_message_its_full_queue_drops() {
         all
     });
 
-    // 10000 samples at 20 kHz, sent in bursts of 200 back to back (far
-    // faster than one observer step each), 2 ms apart.
+    // 10000 samples at 20 kHz: the first 128 paced, so that the node
+    // measures the stream's period from regular intervals (a burst's gaps
+    // among the first 64 samples could make it refuse the stream), then
+    // bursts of 200 back to back (far faster than one observer step each),
+    // 2 ms apart.
     let n = 10_000;
+    let lead = 128;
     let msgs: Vec<Vec<u8>> = common::oscillator_stream(&model, 5e-5, n).iter().map(|m| m.encode().unwrap()).collect();
     let kernel_before = kernel_udp_drops(&ns);
     ns.run(|| {
         let lcm = Lcm::new(URL).unwrap();
-        for burst in msgs.chunks(200) {
+        for m in &msgs[..lead] {
+            lcm.publish_str(MEAS, m).unwrap();
+            std::thread::sleep(Duration::from_micros(300));
+        }
+        for burst in msgs[lead..].chunks(200) {
             for m in burst {
                 lcm.publish_str(MEAS, m).unwrap();
             }
@@ -70,6 +78,7 @@ fn live_node_counts_every_message_its_full_queue_drops() {
     let st = node.wait(Duration::from_secs(30));
     let stderr = log.join().unwrap();
     eprintln!("{}", stderr);
+    assert!(!stderr.contains("the measurement period (from utime) is"), "the node refused the stream: {}", stderr);
     assert_eq!(kernel_lost, 0, "the kernel dropped {} datagrams (socket buffer): the test cannot tell the node's losses", kernel_lost);
 
     let s = common::summary_json(&summary);
