@@ -83,23 +83,25 @@ pub struct DesignFlags {
     #[arg(long, default_value_t = NoiseLevels::default().sigma_f)]
     pub sigma_f: f64,
     /// Model-error level σ_w: unmodelled generalised force per DOF and
-    /// step (N); default 0.3 N, the size of the oscillator's Coulomb friction.
-    #[arg(long, default_value_t = NoiseLevels::default().model_error)]
-    pub model_error: f64,
+    /// step (N); default 0.3 N (the size of the oscillator's Coulomb
+    /// friction) where the output measures every position, else 1e-4 N
+    /// (docs/tuning.md, "Partial measurement").
+    #[arg(long)]
+    pub model_error: Option<f64>,
 }
 
 impl DesignFlags {
     /// The options of `design`: the named objective, small-gains if none.
-    pub fn options(&self) -> Result<DesignOptions, String> {
-        let noise = self.noise()?;
+    pub fn options(&self, model: &Model) -> Result<DesignOptions, String> {
+        let noise = self.noise(model)?;
         let objective = self.named()?.unwrap_or(Objective::SmallGains);
         Ok(DesignOptions { objective, noise, ..DesignOptions::default() })
     }
 
     /// What `fmu` designs: the named objective, else the default design
     /// (impactobs_design::defaults::default_design).
-    pub fn objectives(&self) -> Result<Objectives, String> {
-        let noise = self.noise()?;
+    pub fn objectives(&self, model: &Model) -> Result<Objectives, String> {
+        let noise = self.noise(model)?;
         Ok(match self.named()? {
             Some(objective) => Objectives::Named(DesignOptions { objective, noise, ..DesignOptions::default() }),
             None => Objectives::Default(noise),
@@ -118,8 +120,9 @@ impl DesignFlags {
             .transpose()
     }
 
-    fn noise(&self) -> Result<NoiseLevels, String> {
-        let noise = NoiseLevels { sigma_y: self.sigma_y, sigma_f: self.sigma_f, model_error: self.model_error };
+    fn noise(&self, model: &Model) -> Result<NoiseLevels, String> {
+        let model_error = self.model_error.unwrap_or_else(|| design::defaults::default_model_error(model));
+        let noise = NoiseLevels { sigma_y: self.sigma_y, sigma_f: self.sigma_f, model_error };
         noise.validate().map_err(|e| format!("noise flags: {}", e))?;
         Ok(noise)
     }
@@ -151,7 +154,7 @@ pub fn run(args: Args) -> Result<(), String> {
     design::check_model_dt(&model, kind, args.dt).map_err(|e| e.to_string())?;
     // Within it, the observer step range of every front end (core::observer::check_dt).
     impactobs_core::observer::check_dt("--dt", args.dt)?;
-    let mut opts = args.design.options()?;
+    let mut opts = args.design.options(&model)?;
     let tuning = match &args.tune_from {
         Some(path) => {
             let data = read_run(path, &model)?;

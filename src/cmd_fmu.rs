@@ -157,7 +157,7 @@ pub fn run(args: Args) -> Result<(), String> {
     }
     let so_bytes = impactobs_core::model::read_file_bytes(&so, FMU_LIBRARY_MAX_BYTES, "the FMU library")?;
     check_c_runtime_only(&so_bytes).map_err(|e| format!("{}: {}", so.display(), e))?;
-    let opts = args.design.objectives()?;
+    let opts = args.design.objectives(&model)?;
     let gains = default_gains_with(&model, args.dt, default_observer, &opts);
     let chosen = ObserverKind::from_name(&gains.default_observer).ok_or("internal: unknown default observer")?;
     // Never write an FMU whose default observer cannot initialise.

@@ -51,6 +51,18 @@ pub fn passivity_entry(model: &Model, dt: f64, kind: ObserverKind, opts: &Object
     entry
 }
 
+/// σ_w of a Kalman design that names none: [`NoiseLevels::default`]'s
+/// 0.3 N where the output measures every position, else the least level
+/// of the tuner's grid (`tune::TuneOptions`), the rule `tune_noise`
+/// follows with partial measurement (docs/tuning.md, "Partial measurement").
+pub fn default_model_error(model: &Model) -> f64 {
+    if crate::tune::measures_fewer_positions_than_dofs(model) {
+        crate::tune::TuneOptions::default().model_error_range.0
+    } else {
+        NoiseLevels::default().model_error
+    }
+}
+
 /// The objective of a design that names none ([`default_design`]).
 pub const DEFAULT_OBJECTIVE: Objective = Objective::Kalman;
 

@@ -87,15 +87,17 @@ pub struct DesignArgs {
     /// Force-sensor noise σ (N) for --objective kalman/robust.
     #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().sigma_f)]
     pub sigma_f: f64,
-    /// Model-error level (N per DOF and step) for --objective kalman/robust.
-    #[arg(long, value_name = "S", default_value_t = NoiseLevels::default().model_error)]
-    pub model_error: f64,
+    /// Model-error level (N per DOF and step) for the Kalman and robust
+    /// designs; default 0.3 N where the output measures every position,
+    /// else 1e-4 N (docs/tuning.md, "Partial measurement").
+    #[arg(long, value_name = "S")]
+    pub model_error: Option<f64>,
 }
 
 impl Default for DesignArgs {
     fn default() -> Self {
         let n = NoiseLevels::default();
-        DesignArgs { objective: None, sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: n.model_error }
+        DesignArgs { objective: None, sigma_y: n.sigma_y, sigma_f: n.sigma_f, model_error: None }
     }
 }
 
@@ -111,7 +113,8 @@ fn design_gains(a: &DesignArgs, model: &Model, cfg: &mut ObserverConfig) -> Resu
             })
         })
         .transpose()?;
-    let noise = NoiseLevels { sigma_y: a.sigma_y, sigma_f: a.sigma_f, model_error: a.model_error };
+    let model_error = a.model_error.unwrap_or_else(|| design::defaults::default_model_error(model));
+    let noise = NoiseLevels { sigma_y: a.sigma_y, sigma_f: a.sigma_f, model_error };
     noise.validate()?;
     // With the model's friction contacts as LCS channels where that works.
     let d = match objective {

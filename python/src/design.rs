@@ -177,7 +177,7 @@ pub fn design(
         PyValueError::new_err(format!("objective must be one of {}, not {:?}", names.join(", "), objective))
     })?;
     let d = NoiseLevels::default();
-    let noise = NoiseLevels { sigma_y: sigma_y.unwrap_or(d.sigma_y), sigma_f: sigma_f.unwrap_or(d.sigma_f), model_error: model_error.unwrap_or(d.model_error) };
+    let noise = NoiseLevels { sigma_y: sigma_y.unwrap_or(d.sigma_y), sigma_f: sigma_f.unwrap_or(d.sigma_f), model_error: model_error.unwrap_or_else(|| synthesis::defaults::default_model_error(model)) };
     noise.validate().map_err(|e| PyValueError::new_err(format!("noise levels: {}", e)))?;
     let opts = DesignOptions { objective, noise, ..DesignOptions::default() };
     // The SDP may take seconds: other Python threads run meanwhile.
