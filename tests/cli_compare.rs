@@ -568,27 +568,31 @@ fn observers_flag_runs_only_the_named_rows_with_the_numbers_of_a_full_run() {
     }
 }
 
-/// A measurement for which no Kalman level passes the contact-mode
-/// stability test at 1 ms (y = 0.4377 q1 − q2, one of the sweep's random
-/// rows, docs/sweeps.md): compare refuses those rows with the reason and
-/// runs the others, instead of failing as a whole.
+/// y = 0.4377 q1 − q2 (r02 of docs/sweeps.md) at 1 ms: the mode test
+/// refuses the Kalman gains of every σ_w (a sticking mode expands), but the
+/// error maps along the tuning run's own mode sequence contract
+/// (docs/divergence.md, "Along the run"), so the tuner finds a level and
+/// both Kalman rows run, without a divergence-guard restart, below open
+/// loop at the same Δt. Before the test along the run (main 985a33c)
+/// compare refused both rows: "no noise level gave Kalman gains that pass
+/// the stability test".
 #[test]
-fn kalman_rows_that_cannot_be_tuned_are_refused_and_the_rest_runs() {
-    let base = out_dir("compare-untunable");
+fn kalman_rows_the_mode_test_refuses_run_when_the_tuning_run_accepts_them() {
+    let base = out_dir("compare-along-the-run");
     std::fs::create_dir_all(&base).unwrap();
     let m = base.join("r02.toml");
     std::fs::write(&m, ORACLE_MODEL.replace("output = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]", "output = [[0.4377, -1.0, 0.0, 0.0]]")).unwrap();
     let d = base.join("out");
-    let out = run(&["--model", m.to_str().unwrap(), "--duration", "2", "--dt", "1e-3", "--out", d.to_str().unwrap()]);
+    let out = run(&["--model", m.to_str().unwrap(), "--duration", "10", "--dt", "1e-3", "--observers", "passivity:kalman,extended-passivity:kalman", "--out", d.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let t = table(&d);
-    discrete_rows_or_reasons(&t);
+    assert!(t["not_run"].as_array().unwrap().is_empty(), "{}", t["not_run"]);
+    let open = num(row(&t, "simulation"), "e_u_rel");
     for kind in ["passivity", "extended-passivity"] {
-        let r = t["not_run"].as_array().unwrap().iter().find(|r| r["observer"] == kind && r["objective"] == "kalman").expect("kalman refused");
-        assert!(r["reason"].as_str().unwrap().contains("tuning"), "{}", r["reason"]);
+        let r = t["rows"].as_array().unwrap().iter().find(|r| r["observer"] == kind && r["objective"] == "kalman").expect("kalman row");
+        assert_eq!(r["resets"], 0, "{r}");
+        assert!(num(r, "e_u_rel") < 0.7 * open, "{kind}: {} against open loop {open}", num(r, "e_u_rel"));
     }
-    assert!(num(row(&t, "simulation"), "e_u_rel").is_finite());
-    assert!(t["rows"].as_array().unwrap().iter().any(|r| r["observer"] == "passivity"), "the other designs run");
 }
 
 /// `--observers` with `--dump` (the sweep's 20 kHz logs): the run writes the

@@ -301,7 +301,8 @@ fn mode_radii(lcs: &DiscreteLcs, l1: &DMatrix<f64>, l2: &DMatrix<f64>) -> Vec<f6
     out
 }
 
-/// y = q1 + q2 at 0.1 ms: the default σ_w = 0.3 N gives Kalman gains whose
+/// y = q1 + q2 at 0.1 ms: σ_w = 0.3 N (the default where every position
+/// is measured; here the default is 1e-4 N) gives Kalman gains whose
 /// contact-mode error map expands (the rows issue 17 saw go non-finite):
 /// refused, with every mode's radius in "stability". At 0.01 N the gains
 /// are offered, and the radii recomputed here from the returned gains are
@@ -310,7 +311,7 @@ fn mode_radii(lcs: &DiscreteLcs, l1: &DMatrix<f64>, l2: &DMatrix<f64>) -> Vec<f6
 fn kalman_gains_whose_contact_mode_expands_are_refused() {
     let (model, path) = with_output(&[1.0, 1.0, 0.0, 0.0]);
     let p = path.0.to_str().unwrap();
-    let out = run(&["--model", p, "--observer", "passivity", "--dt", "1e-4", "--objective", "kalman", "--json"]);
+    let out = run(&["--model", p, "--observer", "passivity", "--dt", "1e-4", "--objective", "kalman", "--model-error", "0.3", "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["feasible"], false, "{v}");
