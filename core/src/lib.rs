@@ -71,6 +71,7 @@ pub mod observer;
 pub mod analysis;
 pub mod kalman;
 pub mod metrics;
+pub mod decimate;
 pub mod experiment;
 pub mod identify;
 

@@ -65,8 +65,12 @@
 //! Per message (after the first) nothing is allocated: measurements are
 //! decoded into reused vectors and estimates encoded into a reused buffer.
 //!
+//! The decimation itself (windows, weights, the line, contact OR, when a
+//! step is complete) is `impactobs_core::decimate`, shared with `impactobs
+//! compare --daq-rate`, which models this node's sensor.
+//!
 //! Private children: `period` (period measurement, decimation factor),
-//! `window` (the samples of one step), `summary` (drop reasons, counters,
+//! `window` (copying a measurement), `summary` (drop reasons, counters,
 //! the summary); this file holds the stepping loop.
 
 mod period;
@@ -83,8 +87,9 @@ use impactobs_core::model::Model;
 use impactobs_core::observer::{Observer, ObserverConfig, Sample};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
+use impactobs_core::decimate::{Decimator, Window};
 use summary::RateLimit;
-use window::{copy_measurement, Step};
+use window::copy_measurement;
 
 /// A utime jump back by more than this is a restarted stream (µs).
 const RESTART_BACKSTEP_US: i128 = 1_000_000;
@@ -116,7 +121,6 @@ pub struct Node {
     cfg: ObserverConfig,
     dims: (usize, usize, usize),
     dt_us: f64,
-    decimate: Decimate,
     meas: Measurement,
     /// Samples (and tags) held until the period is known.
     learn: Vec<Measurement>,
@@ -125,9 +129,8 @@ pub struct Node {
     period_us: f64,
     /// Samples per step; 0 while the period is not known.
     factor: u64,
-    /// Half-width of a step's window in slots (N/2 for mean, 0 for last).
-    half: u128,
-    steps: [Step; 2],
+    /// The steps being gathered (core's decimation).
+    dec: Decimator,
     /// y then f of the step being taken.
     value: Vec<f64>,
     /// utime of the last accepted sample (order check).
@@ -175,15 +178,13 @@ impl Node {
             cfg: cfg.clone(),
             dims: (p, s, m),
             dt_us: cfg.dt * 1e6,
-            decimate,
             meas: empty(),
             learn: (0..PERIOD_SAMPLES).map(|_| empty()).collect(),
             learn_tags: [0; PERIOD_SAMPLES],
             learn_len: 0,
             period_us: 0.0,
             factor: 0,
-            half: 0,
-            steps: [Step::new(p + s, m), Step::new(p + s, m)],
+            dec: Decimator::new(decimate.into(), p, s, m),
             value: vec![0.0; p + s],
             last_utime: None,
             placed: None,
@@ -416,7 +417,7 @@ impl Node {
             }
         }
         self.period_us = period;
-        self.half = if self.decimate == Decimate::Mean { self.factor as u128 / 2 } else { 0 };
+        self.dec.set_factor(self.factor);
         self.stats.period_us = period;
         self.stats.decimation = self.factor;
         let start = period::grid_start(&utimes[..n], period);
@@ -465,44 +466,16 @@ impl Node {
     /// End of the stream or a restart: take the open steps whose instant
     /// the stream reached; the samples of the others are `unstepped`.
     fn close_all(&mut self, publish: &mut dyn FnMut(&[u8]) -> bool) {
-        let n = self.factor as u128;
-        for _ in 0..2 {
-            let Some(i) = self.oldest_open() else { break };
-            if self.placed.is_some() && self.slot >= self.steps[i].k.saturating_mul(n) {
-                self.close(i, publish);
-            } else {
-                self.stats.unstepped += self.steps[i].owned;
-                self.steps[i].open = false;
-            }
-        }
-    }
-
-    fn oldest_open(&self) -> Option<usize> {
-        match (self.steps[0].open, self.steps[1].open) {
-            (true, true) => Some(if self.steps[0].k < self.steps[1].k { 0 } else { 1 }),
-            (true, false) => Some(0),
-            (false, true) => Some(1),
-            _ => None,
-        }
-    }
-
-    /// The accumulator of step `k`, started if it is not open.
-    fn step_slot(&mut self, k: u128, publish: &mut dyn FnMut(&[u8]) -> bool) -> usize {
-        let i = (k & 1) as usize;
-        if self.steps[i].open && self.steps[i].k != k {
-            // Cannot happen (older steps are closed first); keep the order anyway.
-            self.close(i, publish);
-        }
-        if !self.steps[i].open {
-            self.steps[i].start(k);
-        }
-        i
+        let mut dec = std::mem::take(&mut self.dec);
+        let reached = self.placed.map(|_| self.slot);
+        let unstepped = dec.close_all(reached, &mut |w| self.close(w, publish));
+        self.stats.unstepped += unstepped;
+        self.dec = dec;
     }
 
     /// Put one accepted sample on the grid, into the windows it belongs
     /// to and the step it owns, and take the steps it completes.
     fn place(&mut self, m: &Measurement, _tag: u64, publish: &mut dyn FnMut(&[u8]) -> bool) {
-        let n = self.factor as u128;
         let (slot, gap) = match self.placed {
             None => (0, 0),
             Some(prev) => {
@@ -520,62 +493,29 @@ impl Node {
                 self.gap_log.log(Instant::now(), || format!("utime gap: {} samples missing between {} and {} µs", gap, prev, t));
             }
         }
-        // Steps whose window ended before this slot.
-        while let Some(i) = self.oldest_open() {
-            if self.steps[i].k.saturating_mul(n).saturating_add(self.half) >= slot {
-                break;
-            }
-            self.close(i, publish);
-        }
+        // The decimator is taken out while its steps are stepped (no allocation).
+        let mut dec = std::mem::take(&mut self.dec);
+        // Steps whose window ended before this slot (stamped from the last placed sample).
+        dec.close_before(slot, &mut |w| self.close(w, publish));
         self.slot = slot;
         self.placed = Some(m.utime);
-        let h = self.half;
-        let first = slot.saturating_sub(h).div_ceil(n);
-        let last = slot.saturating_add(h) / n;
-        for k in first..=last {
-            let i = self.step_slot(k, publish);
-            let at = k.saturating_mul(n);
-            let off = slot as f64 - at as f64;
-            let w = match self.decimate {
-                Decimate::Last => 1.0,
-                // Trapezoid: the two ends of an even window count half.
-                Decimate::Mean if 2.0 * off.abs() == n as f64 => 0.5 / n as f64,
-                Decimate::Mean => 1.0 / n as f64,
-            };
-            self.steps[i].add_window(off / n as f64, w, m);
-            if at == slot {
-                self.steps[i].stamp = Some(m.utime);
-            }
-        }
-        let owner = slot.div_ceil(n);
-        let i = self.step_slot(owner, publish);
-        self.steps[i].own(m);
-        if slot >= h && (slot - h) % n == 0 {
-            let i = (((slot - h) / n) & 1) as usize;
-            if self.steps[i].open {
-                self.close(i, publish);
-            }
-        }
+        dec.add(slot, m.utime, &m.y, &m.f, &m.contact, &mut |w| self.close(w, publish));
+        self.dec = dec;
     }
 
-    /// One observer step on step accumulator `i`, one estimate at its t_k.
-    fn close(&mut self, i: usize, publish: &mut dyn FnMut(&[u8]) -> bool) {
-        let st = &mut self.steps[i];
-        st.open = false;
-        if !st.has_data() {
-            return;
-        }
-        let count = st.owned;
+    /// One observer step on a completed step's window, one estimate at its t_k.
+    fn close(&mut self, st: &Window, publish: &mut dyn FnMut(&[u8]) -> bool) {
+        let count = st.owned();
         st.value(&mut self.value);
         // The sample at t_k, or the grid time of its slot.
-        let at = st.k.saturating_mul(self.factor as u128);
-        let utime = st.stamp.unwrap_or_else(|| {
+        let at = st.k().saturating_mul(self.factor as u128);
+        let utime = st.stamp().unwrap_or_else(|| {
             let base = self.placed.unwrap_or(0) as f64;
             let t = base + (at as f64 - self.slot as f64) * self.period_us;
             t.round().clamp(i64::MIN as f64, i64::MAX as f64) as i64
         });
         let (p, _, _) = self.dims;
-        let sample = Sample { y: &self.value[..p], f: &self.value[p..], contact: &self.steps[i].contact };
+        let sample = Sample { y: &self.value[..p], f: &self.value[p..], contact: st.contact() };
         let t0 = Instant::now();
         let res = self.observer.step(&sample);
         let step_ns = t0.elapsed().as_nanos() as u64;

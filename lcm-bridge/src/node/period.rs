@@ -4,7 +4,8 @@
 
 use crate::numfmt::num;
 
-/// What one observer step sees of its N samples.
+/// What one observer step sees of its N samples (the command-line face of
+/// `impactobs_core::decimate::Decimate`, which has the math).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum Decimate {
     /// y and f at the step's instant t_k: the least-squares line through
@@ -19,9 +20,16 @@ pub enum Decimate {
 impl Decimate {
     /// Name as on the command line (`--decimate`).
     pub fn name(self) -> &'static str {
-        match self {
-            Decimate::Mean => "mean",
-            Decimate::Last => "last",
+        impactobs_core::decimate::Decimate::from(self).name()
+    }
+}
+
+/// The command line's name for the core's decimation (which does the math).
+impl From<Decimate> for impactobs_core::decimate::Decimate {
+    fn from(d: Decimate) -> Self {
+        match d {
+            Decimate::Mean => impactobs_core::decimate::Decimate::Mean,
+            Decimate::Last => impactobs_core::decimate::Decimate::Last,
         }
     }
 }
