@@ -37,6 +37,7 @@
 //! does not explain the seed's 1.8 % vs 2.0 % split.
 
 mod config;
+mod daq;
 mod recording;
 mod evaluate;
 mod run;
@@ -51,6 +52,7 @@ pub use config::{
     chapter7_force, stream_seed, PlantConfig, CHAPTER7_DT, CHAPTER7_FORCE_AMPLITUDE, CHAPTER7_Q0, CHAPTER7_SIGMA_F, CHAPTER7_SIGMA_Q,
     CHAPTER7_SUBSTEPS, CHAPTER7_U0,
 };
+pub use daq::{daq_factor, DaqSink};
 pub use evaluate::{Evaluated, StreamingRun};
 pub use recording::{run_plant, run_plant_with_progress, Recording};
 pub use stream::{run_streams, stream_samples, ImpactEstimate, PlantSink, StreamSample};

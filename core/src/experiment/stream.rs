@@ -50,6 +50,12 @@ pub struct StreamSample<'a> {
 pub trait PlantSink {
     /// One sample; an error stops the run.
     fn sample(&mut self, s: &StreamSample) -> Result<(), String>;
+    /// One sample of an undecimated DAQ stream, before the decimated
+    /// samples it completes (only under a [`super::DaqSink`], which hands
+    /// this sink the decimated streams through [`PlantSink::sample`]).
+    fn daq_sample(&mut self, _s: &StreamSample) -> Result<(), String> {
+        Ok(())
+    }
     /// One impact of the fine contact signal, when its contact interval ends.
     fn impact(&mut self, _impact: &ImpactEstimate) {}
     /// Fraction of the truth simulated so far.
