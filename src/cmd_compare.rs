@@ -43,7 +43,7 @@ pub use args::Args;
 
 use dump::{Csv, LcmLog};
 use figures::Traces;
-use impactobs_core::experiment::{run_streams, CHAPTER7_SIGMA_F, CHAPTER7_SIGMA_Q, stream_samples, Evaluated, ImpactEstimate, PlantSink, StreamSample, StreamingRun};
+use impactobs_core::experiment::{run_streams, DaqSink, CHAPTER7_SIGMA_F, CHAPTER7_SIGMA_Q, stream_samples, Evaluated, ImpactEstimate, PlantSink, StreamSample, StreamingRun};
 use impactobs_core::metrics::TRANSIENT_END;
 use impactobs_core::observer::{build, ObserverConfig, ObserverKind, DEFAULT_CONTACT_THRESHOLD};
 use impactobs_core::Model;
@@ -86,6 +86,8 @@ struct Sink<'a> {
     impacts: ImpactStats,
     truth_dump: Vec<(Csv, Csv)>,
     lcm_dump: Vec<LcmLog>,
+    /// `--daq-rate` with `--dump-lcm`: the DAQ's stream (lcm_dump is then empty).
+    daq_log: Option<LcmLog>,
     progress: &'a mut Progress,
     duration: f64,
 }
@@ -123,6 +125,12 @@ impl PlantSink for Sink<'_> {
             err?;
         }
         Ok(())
+    }
+    fn daq_sample(&mut self, s: &StreamSample) -> Result<(), String> {
+        match self.daq_log.as_mut() {
+            Some(log) => log.sample(s.t, s.sample.y, s.sample.f, s.sample.contact),
+            None => Ok(()),
+        }
     }
     fn impact(&mut self, i: &ImpactEstimate) {
         self.impacts.add(i);
@@ -175,7 +183,7 @@ fn measurements_stem(dt: f64) -> String {
 /// `--dump` the truth, measurements and estimates of every job (a job
 /// that is not run has its file discarded). None may replace `--model` or
 /// `--truth-model`; nothing existing is touched before the run succeeded.
-fn stage(args: &Args, dts: &[f64], jobs: &[(usize, Job)]) -> Result<Staged, String> {
+fn stage(args: &Args, dts: &[f64], daq: Option<&setup::Daq>, jobs: &[(usize, Job)]) -> Result<Staged, String> {
     let inputs: Vec<(&str, &Path)> = [("--model", &args.model), ("--truth-model", &args.truth_model)]
         .into_iter()
         .filter_map(|(flag, p)| p.as_deref().map(|p| (flag, p)))
@@ -185,8 +193,8 @@ fn stage(args: &Args, dts: &[f64], jobs: &[(usize, Job)]) -> Result<Staged, Stri
         staged.add("--out", &args.out.join(name))?;
     }
     if let Some(d) = &args.dump_lcm {
-        for &dt in dts {
-            staged.add("--dump-lcm", &d.join(LcmLog::file_name(&measurements_stem(dt))))?;
+        for stem in lcm_stems(dts, daq) {
+            staged.add("--dump-lcm", &d.join(LcmLog::file_name(&stem)))?;
         }
     }
     if let Some(d) = &args.dump {
@@ -199,6 +207,14 @@ fn stage(args: &Args, dts: &[f64], jobs: &[(usize, Job)]) -> Result<Staged, Stri
         }
     }
     Ok(staged)
+}
+
+/// The logs of `--dump-lcm`: the DAQ's stream, or each Δt's measurements.
+fn lcm_stems(dts: &[f64], daq: Option<&setup::Daq>) -> Vec<String> {
+    match daq {
+        Some(q) => vec![q.stem()],
+        None => dts.iter().map(|&dt| measurements_stem(dt)).collect(),
+    }
 }
 
 fn create_dump(staged: &Staged, dir: &Path, stem: &str, header: &[String]) -> Result<Csv, String> {
@@ -241,10 +257,14 @@ pub fn run(args: Args) -> Result<(), String> {
     let rates = setup::rates(&args, &plant)?;
     let dts: Vec<f64> = rates.iter().map(|r| r.dt).collect();
     let dts6: Vec<f64> = rates.iter().filter(|r| r.chapter6).map(|r| r.dt).collect();
+    let daq = setup::daq(&args, &plant, &dts)?;
+    if let Some(q) = &daq {
+        println!("Sensor: a DAQ at {} Hz decimated to each Δt as impactobs-lcm --decimate {} (the LCM node's sensor)", impactobs_core::num(q.rate), q.decimate.name());
+    }
     let n = model.dof();
     let selection = Selection::parse(&args.observers)?;
     let jobs = jobs(&rates, &selection);
-    let mut staged = stage(&args, &dts, &jobs)?;
+    let mut staged = stage(&args, &dts, daq.as_ref(), &jobs)?;
     output::watch_signals();
 
     // The observers' designs keep the nominal noise levels and model.
@@ -359,19 +379,29 @@ pub fn run(args: Args) -> Result<(), String> {
 
     let mut lcm_dump = Vec::new();
     if let Some(d) = &args.dump_lcm {
-        for &dt in &dts {
-            let shown = d.join(LcmLog::file_name(&measurements_stem(dt)));
+        for stem in lcm_stems(&dts, daq.as_ref()) {
+            let shown = d.join(LcmLog::file_name(&stem));
             lcm_dump.push(LcmLog::create(&staged.write_path(&shown)?, shown, model.num_outputs(), model.num_inputs(), model.num_constraints())?);
         }
     }
+    let daq_log = if daq.is_some() { lcm_dump.pop() } else { None };
 
     progress.note("truth and observers");
-    let mut sink = Sink { active, grid, traces, trace_stream: 0, impacts: ImpactStats::default(), truth_dump, lcm_dump, progress: &mut progress, duration: plant.duration };
-    run_streams(&truth, &model, &plant, &dts, &mut sink)?;
-    let Sink { active, traces, impacts, truth_dump, lcm_dump, .. } = sink;
+    let mut sink = Sink { active, grid, traces, trace_stream: 0, impacts: ImpactStats::default(), truth_dump, lcm_dump, daq_log, progress: &mut progress, duration: plant.duration };
+    match &daq {
+        // The node's sensor: one DAQ stream, decimated to every Δt.
+        Some(q) => {
+            let dims = (n, model.num_outputs(), model.num_inputs(), model.num_constraints());
+            let mut daq_sink = DaqSink::new(&mut sink, q.dt, &dts, q.decimate, dims)?;
+            run_streams(&truth, &model, &plant, &[q.dt], &mut daq_sink)?;
+            daq_sink.finish()?;
+        }
+        None => run_streams(&truth, &model, &plant, &dts, &mut sink)?,
+    }
+    let Sink { active, traces, impacts, truth_dump, lcm_dump, daq_log, .. } = sink;
     progress.finish();
 
-    let lcm_logs = lcm_dump.into_iter().map(LcmLog::finish).collect::<Result<Vec<_>, _>>()?;
+    let lcm_logs = lcm_dump.into_iter().chain(daq_log).map(LcmLog::finish).collect::<Result<Vec<_>, _>>()?;
     let mut dumped = Vec::new();
     for (t, m) in truth_dump {
         dumped.push(t.finish()?);
@@ -418,7 +448,7 @@ pub fn run(args: Args) -> Result<(), String> {
             None => dump_info = serde_json::json!({ "lcm": lcm }),
         }
     }
-    let setup = report::Setup { args: &args, plant: &plant, dts: &dts, dts6: &dts6, truth: truth_info, impacts: &impacts, samples: grid_len, dump: dump_info, model_error: default_error, tuned: &tuned };
+    let setup = report::Setup { args: &args, plant: &plant, dts: &dts, dts6: &dts6, truth: truth_info, impacts: &impacts, samples: grid_len, dump: dump_info, model_error: default_error, tuned: &tuned, daq: daq.as_ref() };
     report::write_json(&staged.write_path(&args.out.join("table.json"))?, &setup, &rows, &not_run, restitution, split)?;
     if !gap_fig {
         staged.discard_path(&args.out.join(figures::GAP_FIGURE));

@@ -1,5 +1,6 @@
 //! The options of `impactobs compare`.
 
+use impactobs_lcm::node::Decimate;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -61,9 +62,22 @@ pub struct Args {
     pub dump: Option<PathBuf>,
     /// Directory for the measurements of every Δt as LCM logs of
     /// measurement_t (measurements_dt{Δt}.lcmlog, channel
-    /// IMPACTOBS_MEASUREMENT, utime = t in µs), for `impactobs-lcm replay`.
+    /// IMPACTOBS_MEASUREMENT, utime = t in µs), for `impactobs-lcm replay`;
+    /// with --daq-rate the DAQ's stream instead (daq_dt{P}.lcmlog), the
+    /// samples that were decimated.
     #[arg(long)]
     pub dump_lcm: Option<PathBuf>,
+    /// The LCM node's sensor: a DAQ sampling the truth at HZ (e.g. 20000,
+    /// the seed's rig; its period a whole number of 50 µs truth steps and
+    /// every Δt a whole multiple of it), decimated to each observer Δt as
+    /// `impactobs-lcm` does it (--decimate). Default: off, one sample per Δt.
+    #[arg(long, value_name = "HZ")]
+    pub daq_rate: Option<f64>,
+    /// With --daq-rate: what one observer step sees of its N DAQ samples,
+    /// as the node's --decimate (mean: the least-squares line through the
+    /// window centred on t_k, at t_k; last: the sample at t_k).
+    #[arg(long, value_enum, default_value_t = Decimate::Mean, requires = "daq_rate")]
+    pub decimate: Decimate,
     /// Run only these rows (comma separated): observer names (simulation,
     /// baumann-leine, tanwani-reduced, tanwani-full, passivity,
     /// extended-passivity, deadbeat), for the passivity type optionally

@@ -205,6 +205,8 @@ pub struct Setup<'a> {
     pub model_error: f64,
     /// (Δt, σ_w) tuned for the Kalman rows; empty when --model-error was given.
     pub tuned: &'a [(f64, f64)],
+    /// `--daq-rate`: the sensor is the node's decimated DAQ.
+    pub daq: Option<&'a super::setup::Daq>,
 }
 
 pub fn write_json(write_to: &std::path::Path, s: &Setup, rows: &[Row], not_run: &[NotRun], restitution: serde_json::Value, tanwani_split: serde_json::Value) -> Result<(), String> {
@@ -252,6 +254,7 @@ pub fn write_json(write_to: &std::path::Path, s: &Setup, rows: &[Row], not_run: 
             "force_amplitude": plant.excitation.amplitude,
             "spring_mode": plant.spring_mode.map(|s| json!({"dof": s.dof, "mass": s.mass, "stiffness": s.stiffness, "damping": s.damping})),
             "samples": s.samples,
+            "daq": s.daq.map(|q| q.json()),
             "primary_impacts": s.impacts.primary,
             "primary_impacts_in_0.2_0.5": s.impacts.primary_in_range,
             "dump": s.dump,

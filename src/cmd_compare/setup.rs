@@ -147,3 +147,45 @@ pub fn plant(args: &Args, truth: &Model) -> PlantConfig {
     plant.sigma_f *= args.noise_scale;
     plant
 }
+
+/// `--daq-rate`: the node's sensor, a DAQ of period `dt` decimated to
+/// every observer Δt (impactobs_core::experiment::DaqSink).
+#[derive(Clone, Copy, Debug)]
+pub struct Daq {
+    /// Sampling rate (Hz), as given.
+    pub rate: f64,
+    /// Its period (s), 1/rate.
+    pub dt: f64,
+    pub decimate: impactobs_core::decimate::Decimate,
+}
+
+impl Daq {
+    /// Stem of its LCM log (`--dump-lcm`).
+    pub fn stem(&self) -> String {
+        format!("daq_dt{:e}", self.dt)
+    }
+
+    pub fn json(&self) -> serde_json::Value {
+        json!({"rate_hz": self.rate, "period": self.dt, "decimate": self.decimate.name()})
+    }
+}
+
+/// The DAQ of `--daq-rate`, if given: its period a whole number of truth
+/// steps, every Δt of `dts` a whole multiple of it.
+pub fn daq(args: &Args, plant: &PlantConfig, dts: &[f64]) -> Result<Option<Daq>, String> {
+    let Some(rate) = args.daq_rate else { return Ok(None) };
+    let h = plant.dt / plant.substeps as f64;
+    if !(rate.is_finite() && rate > 0.0) || plant.stride(1.0 / rate).is_err() {
+        return Err(format!(
+            "--daq-rate must be a rate whose period is a whole number of the {:e} s truth steps (e.g. {:.0} Hz), not {}",
+            h,
+            1.0 / h,
+            impactobs_core::num(rate)
+        ));
+    }
+    let dt = 1.0 / rate;
+    if let Some(bad) = dts.iter().find(|&&d| impactobs_core::experiment::daq_factor(dt, d).is_none()) {
+        return Err(format!("every observer Δt must be a whole multiple of the DAQ period {:e} s (--daq-rate {}), not {:e}", dt, impactobs_core::num(rate), bad));
+    }
+    Ok(Some(Daq { rate, dt, decimate: args.decimate.into() }))
+}
