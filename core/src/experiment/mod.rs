@@ -46,6 +46,8 @@ mod stream;
 mod tests;
 #[cfg(test)]
 mod tests_stream;
+#[cfg(test)]
+mod tests_daq;
 mod truth;
 
 pub use config::{
