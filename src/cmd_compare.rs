@@ -30,6 +30,8 @@
 //! P-matrix test failing, ...) and the runs that diverged, with the reason;
 //! "resets" counts the divergence guard's restarts of a row's observer.
 //! `--observers LIST` runs only the named rows (open loop always).
+//! `--daq-rate HZ` (`--decimate`) gives the observers the LCM node's sensor:
+//! one DAQ stream decimated to each Δt by the node's code (docs/compare.md).
 
 mod args;
 mod dump;
