@@ -9,9 +9,10 @@
 //! estimates, each at the instant it states (utime + estimate_offset·Δt),
 //! are evaluated against compare's dumped truth with (7.7) as compare
 //! computes it. compare's Kalman rows get the node's default model-error
-//! level (`--model-error` = `DEFAULT_MODEL_ERROR`, 0.3 N) instead of a level
-//! tuned on a separate run, so that both run the same design; the
-//! passivity-type rows compared are those of the node's default objective.
+//! level (`--model-error` = `default_model_error`: 0.3 N at y = q, 1e-4 N
+//! at y = q1) instead of a level tuned on a separate run, so that both run
+//! the same design; the passivity-type rows compared are those of the
+//! node's default objective.
 //!
 //! The same check against compare without `--daq-rate` (one noisy sample
 //! per Δt, the sensor before this change) fails: the node's `mean` has √20
@@ -21,7 +22,6 @@
 //! this one (`make test`), else in-process through the same replay code
 //! (`impactobs_lcm::replay`, `ObserverArgs` at their defaults).
 
-use impactobs_core::kalman::DEFAULT_MODEL_ERROR;
 use impactobs_core::metrics::ErrorSummary;
 use impactobs_core::observer::ObserverKind;
 use impactobs_lcm::config::ObserverArgs;
@@ -56,14 +56,19 @@ fn model_file(name: &str) -> PathBuf {
 /// (what `impactobs-lcm` designs without --gains and --objective).
 fn node_objective(model: &Path, kind: ObserverKind) -> &'static str {
     let model = impactobs_core::Model::from_file(model).unwrap();
-    let noise = impactobs_design::NoiseLevels::default();
+    let noise = impactobs_design::NoiseLevels { model_error: node_model_error(&model), ..Default::default() };
     let (d, _, _) = impactobs_design::defaults::default_design(&model, DT, kind, &noise).unwrap();
     d.objective.name()
 }
 
+/// The node's σ_w when none is named (`impactobs-lcm --model-error` default).
+fn node_model_error(model: &impactobs_core::Model) -> f64 {
+    impactobs_design::defaults::default_model_error(model)
+}
+
 /// `impactobs compare` of the rows the node runs, with its design level; table.json.
 fn compare(model: &Path, out: &Path, extra: &[&str]) -> Value {
-    let me = DEFAULT_MODEL_ERROR.to_string();
+    let me = node_model_error(&impactobs_core::Model::from_file(model).unwrap()).to_string();
     let obs = "simulation,baumann-leine,tanwani-reduced,tanwani-full,passivity,extended-passivity,deadbeat";
     let mut args = vec!["compare", "--model", model.to_str().unwrap(), "--duration", DURATION, "--dt", "1e-3", "--model-error", &me, "--observers", obs];
     let o = out.join("out");
