@@ -196,11 +196,12 @@ pub fn run(args: Args) -> Result<(), String> {
                 e.note.as_deref().map(|n| format!("; {}", n)).unwrap_or_default()
             ),
             Some(e) if e.L1.is_some() => println!(
-                "  {}: UNCERTIFIED {} gains embedded (dt = {}; {})",
+                "  {}: UNCERTIFIED {} gains embedded (dt = {}; {}{})",
                 kind,
                 objective(e),
                 num(args.dt),
-                e.note.as_deref().unwrap_or("no certificate P")
+                e.note.as_deref().unwrap_or("no certificate P"),
+                e.model_error.map(|s| format!("; sigma_w = {} N", num(s))).unwrap_or_default()
             ),
             Some(e) => println!("  {}: no gains ({})", kind, e.note.as_deref().unwrap_or("not feasible")),
             None => {}

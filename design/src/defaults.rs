@@ -41,7 +41,11 @@ pub fn passivity_entry(model: &Model, dt: f64, kind: ObserverKind, opts: &Object
         Ok(r) => r,
         Err(e) => return note(first, e.to_string()),
     };
+    let kalman_level = (d.objective == Objective::Kalman).then_some(d_noise(opts).model_error);
     let mut entry = entry_of_design(model, kind, d, &lcs);
+    if entry.L1.is_some() {
+        entry.model_error = kalman_level;
+    }
     if let Some(why) = fallback {
         entry.note = Some(match entry.note.take() {
             Some(n) => format!("{}; {}", why, n),
@@ -60,6 +64,14 @@ pub fn default_model_error(model: &Model) -> f64 {
         crate::tune::TuneOptions::default().model_error_range.0
     } else {
         NoiseLevels::default().model_error
+    }
+}
+
+/// The noise levels a design by `opts` uses.
+fn d_noise(opts: &Objectives) -> NoiseLevels {
+    match opts {
+        Objectives::Named(o) => o.noise,
+        Objectives::Default(n) => *n,
     }
 }
 

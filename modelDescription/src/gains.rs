@@ -72,6 +72,10 @@ pub struct GainEntry {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     /// μ of (6.40).
     pub mu: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Kalman gains: the model-error level σ_w (N per DOF and step) they
+    /// were made for.
+    pub model_error: Option<f64>,
 }
 
 fn to_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
