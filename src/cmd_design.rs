@@ -172,8 +172,18 @@ pub fn run(args: Args) -> Result<(), String> {
                 t.noise.sigma_f,
                 t.nis
             );
-            if t.nis > 10.0 {
-                eprintln!("impactobs design: warning: the innovations are {:.0}× larger than the tuned filter expects: the run does not fit the model (forces missing from the file? another model?)", t.nis);
+            // Whether the run fits the model at all: the best-fitting level's
+            // NIS (with partial measurement the chosen least level is
+            // overconfident by design, docs/tuning.md).
+            let best_fit = t.candidates.iter().filter(|c| c.nll.is_finite()).min_by(|a, b| a.nll.total_cmp(&b.nll));
+            if let Some(b) = best_fit.filter(|b| b.noise.model_error != t.noise.model_error) {
+                eprintln!(
+                    "impactobs design: the likelihood's best level would be sigma_w = {:.4e} N (NIS {:.3}); with partial measurement the least stable level estimates the velocities better (docs/tuning.md)",
+                    b.noise.model_error, b.nis
+                );
+            }
+            if let Some(nis) = best_fit.map(|b| b.nis).filter(|&nis| nis > 10.0) {
+                eprintln!("impactobs design: warning: the innovations are {:.0}× larger than the best-fitting filter expects: the run does not fit the model (forces missing from the file? another model?)", nis);
             }
             opts.objective = Objective::Kalman;
             opts.noise = t.noise;

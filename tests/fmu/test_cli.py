@@ -18,7 +18,7 @@ def test_bad_arguments_give_clear_errors(tmp_path):
         (["--model", str(bad_model), "--out", str(tmp_path / "o1")], "restitution"),
         (["--model", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o2")], "cannot read"),
         (["--out", str(tmp_path / "o3"), "--observer", "kalman"], "unknown observer"),
-        (["--out", str(tmp_path / "o4"), "--dt=-1e-3"], "--dt must be positive"),
+        (["--out", str(tmp_path / "o4"), "--dt=-1e-3"], "--dt must be a positive number of seconds"),
         (["--out", str(tmp_path / "o5"), "--so", str(tmp_path / "nope.so")], "cannot read the FMU library"),
     ]
     for args, says in cases:

@@ -13,7 +13,10 @@ from fmuharness import OBSERVERS, REPO, assert_converges_exactly, closed_loop, i
 
 
 def test_uncertified_kalman_gains_run_and_say_so(tmp_path, make_fmu):
-    fmus = bundle(tmp_path, REPO / "core/models/two-mass-case2.toml", ["--objective", "kalman"])
+    # 0.3 N named: y = q1 measures one of two positions, where the default
+    # level is the least one (1e-4 N, docs/tuning.md), whose small gains
+    # converge too slowly for the 3 s run's exactness check.
+    fmus = bundle(tmp_path, REPO / "core/models/two-mass-case2.toml", ["--objective", "kalman", "--model-error", "0.3"])
     assert "UNCERTIFIED kalman gains embedded" in fmus["log"], fmus["log"]
     with zipfile.ZipFile(fmus["observer"]) as z:
         gains = json.loads(z.read("resources/gains.json"))["observers"]
