@@ -259,7 +259,11 @@ fn evaluate(model: &Model, lcs: &DiscreteLcs, data: &RunData, noise: &NoiseLevel
     cand.stable = mode_test;
     if !mode_test {
         // Refused by the mode test: the run's own mode sequence decides.
-        let rg = crate::stability::run_growth(lcs, ObserverKind::Passivity, &kd.gains, noise.model_error, &modes)?;
+        // A mode without a map (dependent channels) refuses the level,
+        // it does not end the tuning.
+        let Ok(rg) = crate::stability::run_growth(lcs, ObserverKind::Passivity, &kd.gains, noise.model_error, &modes) else {
+            return Ok(cand);
+        };
         cand.stable = rg.holds();
         cand.run = Some(rg);
         if !cand.stable {
