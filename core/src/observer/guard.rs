@@ -9,9 +9,11 @@
 //!
 //! ```text
 //! ‖y_k − ŷ_k‖ > RATIO · s_k  on STRIKES consecutive samples,
-//! s_k = max(‖G x̂_0‖, max_{j≤k} ‖y_j‖),
+//! s_k = max(‖G x̂_0‖, ‖G_q‖ ℓ, max_{j≤k} ‖y_j‖),
 //! ```
 //!
+//! with ℓ the largest stop gap |offset|/‖w‖ of the model (a floor for a
+//! rig that starts at rest, whose first samples are sensor noise only);
 //! or a non-finite estimate, or a numerical failure of the step. Then the
 //! observer restarts: q̂ = G_q⁺ y_k and û = G_q⁺(y_k − y_{k−1})/Δt when
 //! y = G_q q with G_q of rank n, otherwise the configured initial estimate;
@@ -72,7 +74,11 @@ impl Guarded {
         x[n..].copy_from_slice(u0);
         let mut y_hat = vec![0.0; p];
         crate::linalg::mat_vec_acc(&mut y_hat, &g, &x, 1.0);
-        let scale0 = crate::metrics::norm(&y_hat);
+        // Floor: the largest stop gap as the output sees it. A rig at rest
+        // measures sensor noise only, and an observer that amplifies it
+        // (the extended observer's certified gains) is no diverging one.
+        let gap = model.constraints.iter().map(|c| c.offset.abs() / c.w.norm()).filter(|v| v.is_finite()).fold(0.0, f64::max);
+        let scale0 = crate::metrics::norm(&y_hat).max(gap * g.columns(0, n).norm());
         Guarded {
             dims: super::api::model_dims(model),
             dt: inner.dt(),
