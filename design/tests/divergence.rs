@@ -159,3 +159,58 @@ fn the_test_along_the_run_accepts_the_gains_that_run_where_the_mode_test_refuses
     let (d, _) = design::design_for_model(&model, dt, ObserverKind::Passivity, &other).unwrap();
     assert!(!d.feasible(), "a verdict for 0.01 N must not pass gains of 0.02 N");
 }
+
+/// The guard must not take noise amplification for divergence: the
+/// three-cart chain of docs/own-rig.md (carts 1 and 3 measured) at rest,
+/// certified small-gains extended observer at 0.2 ms, 2 µm sensor noise.
+/// Its gains amplify the noise to ~0.1 mm in the first steps while the
+/// measured signal is µm; without the scale's floor (the largest stop gap,
+/// 3 mm here) the guard restarted it at 2.6 ms (main e7d42e0, the FMU log
+/// of the own-rig closed loop). A diverging estimate is still caught
+/// (`diverging_kalman_gains_are_caught_and_restarted` in core).
+#[test]
+fn noise_amplification_at_rest_is_not_taken_for_divergence() {
+    use impactobs_core::observer::{build, Sample};
+    use impactobs_core::paoli_schatzman::PaoliSchatzman;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    let model = Model::from_toml_str(
+        r#"name = "three-cart-chain"
+[system]
+mass        = [[0.40, 0.0, 0.0], [0.0, 0.30, 0.0], [0.0, 0.0, 0.25]]
+damping     = [[0.6, 0.0, 0.0], [0.0, 0.4, 0.0], [0.0, 0.0, 0.3]]
+stiffness   = [[3000.0, -1000.0, 0.0], [-1000.0, 1800.0, -800.0], [0.0, -800.0, 800.0]]
+force_input = [[1.0], [0.0], [0.0]]
+[[constraint]]
+w = [0.0, 0.0, -1.0]
+offset = 0.003
+restitution = 0.5
+[measurement]
+output = [[1.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
+"#,
+    )
+    .unwrap();
+    let dt = 2e-4;
+    let opts = DesignOptions { objective: Objective::SmallGains, ..DesignOptions::default() };
+    let (d, _) = design::design_for_model(&model, dt, ObserverKind::ExtendedPassivity, &opts).unwrap();
+    assert!(d.certified(), "{:?}", d.note);
+    let mut cfg = ObserverConfig::new(&model, ObserverKind::ExtendedPassivity, dt);
+    cfg.gains = d.gains.unwrap();
+    let mut obs = build(&model, &cfg).unwrap();
+    let mut plant = PaoliSchatzman::new(&model, dt).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let noise = Normal::new(0.0, 2e-6).unwrap();
+    let mut q_hat_max = 0.0f64;
+    for k in 0..2500 {
+        let f = 8.0 * (2.0 * std::f64::consts::PI * 6.0 * k as f64 * dt).sin();
+        let y = [plant.q()[0] + noise.sample(&mut rng), plant.q()[2] + noise.sample(&mut rng)];
+        let contact = [plant.contact(0)];
+        obs.step(&Sample { y: &y, f: &[f], contact: &contact }).unwrap();
+        if k < 50 {
+            q_hat_max = q_hat_max.max(obs.q_hat().iter().fold(0.0, |m, v| m.max(v.abs())));
+        }
+        plant.step(&[f]).unwrap();
+    }
+    assert!(q_hat_max > 20e-6, "the start must amplify the noise (|q̂| reached {q_hat_max} m), else the test shows nothing");
+    assert_eq!(obs.resets(), 0, "the guard restarted a converging observer");
+}
