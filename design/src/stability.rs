@@ -170,6 +170,11 @@ pub struct RunGrowth {
 }
 
 impl RunGrowth {
+    /// The result for an estimate that left the finite numbers after `steps` steps.
+    pub fn diverged(kind: ObserverKind, model_error: f64, lcs: &DiscreteLcs, steps: usize) -> RunGrowth {
+        RunGrowth { kind, model_error, dt: lcs.dt, channels: lcs.channels(), exponent: f64::INFINITY, steps: steps.max(1), expanding_fraction: f64::NAN }
+    }
+
     /// The error shrinks at least by half every [`RUN_HALVING_TIME`] of the run.
     pub fn holds(&self) -> bool {
         self.steps > 0 && self.exponent.is_finite() && self.exponent * RUN_HALVING_TIME / self.dt <= -std::f64::consts::LN_2
@@ -216,7 +221,7 @@ pub fn run_growth(lcs: &DiscreteLcs, kind: ObserverKind, gains: &Gains, model_er
         v = a * &v;
         let norm = v.norm();
         if !(norm.is_finite() && norm > 0.0) {
-            return Ok(RunGrowth { kind, model_error, dt: lcs.dt, channels: lcs.channels(), exponent: f64::INFINITY, steps: steps.max(1), expanding_fraction: f64::NAN });
+            return Ok(RunGrowth::diverged(kind, model_error, lcs, steps));
         }
         v /= norm;
         if k >= burn {

@@ -81,7 +81,7 @@
 
 use crate::error::DesignError;
 use impactobs_core::experiment::Recording;
-use impactobs_core::kalman::{kalman_gains, NoiseLevels};
+use impactobs_core::kalman::{kalman_gains, KalmanDesign, NoiseLevels};
 use impactobs_core::lcs::DiscreteLcs;
 use crate::stability::RunGrowth;
 use impactobs_core::observer::passivity::PassivityObserver;
@@ -204,19 +204,13 @@ pub struct Tuned {
 /// None if the gains fail the stability test or the estimate leaves the finite numbers.
 fn evaluate(model: &Model, lcs: &DiscreteLcs, data: &RunData, noise: &NoiseLevels, burn: usize) -> Result<Candidate, DesignError> {
     let mut cand = Candidate { noise: *noise, nll: f64::NAN, nis: f64::NAN, stable: false, run: None };
-    let kd = kalman_gains(lcs, ObserverKind::Passivity, noise, crate::lmi::DEFAULT_MU).map_err(DesignError::Invalid)?;
+    let (kd, mut obs) = kalman_observer(model, lcs, ObserverKind::Passivity, noise)?;
     let mode_test = crate::stability::mode_stability(lcs, ObserverKind::Passivity, &kd.gains)?.stable;
     let p = lcs.g.nrows();
     let r = DMatrix::identity(p, p) * noise.sigma_y.powi(2);
     let s = &lcs.g * &kd.sigma * lcs.g.transpose() + r;
     let Some(chol) = nalgebra::Cholesky::new(s) else { return Ok(cand) };
     let logdet = 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
-    let mut cfg = ObserverConfig::new(model, ObserverKind::Passivity, data.dt);
-    cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * noise.sigma_y);
-    cfg.gains = kd.gains.clone();
-    // Without the divergence guard: a level whose estimate diverges on
-    // the run must show it, not be restarted.
-    let mut obs = PassivityObserver::new(model, &cfg).map_err(|e| DesignError::Invalid(e.to_string()))?;
     let mut modes = if mode_test { Vec::new() } else { Vec::with_capacity(data.len()) };
     let n = model.dof();
     let mut x = DVector::zeros(2 * n);
@@ -358,14 +352,7 @@ impl Rule {
 /// position combination is not measured.
 pub fn measures_fewer_positions_than_dofs(model: &Model) -> bool {
     let n = model.dof();
-    let gq = model.output.columns(0, n).into_owned();
-    match impactobs_core::linalg::bounded_singular_values(&gq) {
-        Ok(sv) => {
-            let top = sv.max();
-            sv.iter().filter(|&&s| s > 1e-9 * top.max(f64::MIN_POSITIVE)).count() < n
-        }
-        Err(_) => false,
-    }
+    impactobs_core::analysis::numerical_rank(&model.output.columns(0, n).into_owned()).is_ok_and(|r| r < n)
 }
 
 /// Grid in log σ_w, then golden section between the best point's neighbours.
@@ -410,21 +397,29 @@ fn search_model_error(
     Ok(best.exp())
 }
 
+/// The observer `kind` with the Kalman gains of `noise` on `lcs`, without
+/// the divergence guard: a level whose estimate diverges on a run must
+/// show it, not be restarted.
+fn kalman_observer(model: &Model, lcs: &DiscreteLcs, kind: ObserverKind, noise: &NoiseLevels) -> Result<(KalmanDesign, PassivityObserver), DesignError> {
+    let kd = kalman_gains(lcs, kind, noise, crate::lmi::DEFAULT_MU).map_err(DesignError::Invalid)?;
+    let mut cfg = ObserverConfig::new(model, kind, lcs.dt);
+    cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * noise.sigma_y);
+    cfg.gains = kd.gains.clone();
+    let obs = PassivityObserver::new(model, &cfg).map_err(|e| DesignError::Invalid(e.to_string()))?;
+    Ok((kd, obs))
+}
+
 /// The test along `data` ([`crate::stability::run_growth`]) of the
 /// Kalman gains of `noise` for `kind` on the friction LCS (as
 /// `design_for_model` makes them): the observer runs over the data and its
 /// estimate's mode sequence is what the error maps are multiplied along.
 pub fn check_on_run(model: &Model, kind: ObserverKind, noise: &NoiseLevels, data: &RunData) -> Result<RunGrowth, DesignError> {
     let lcs = DiscreteLcs::with_friction(model, data.dt);
-    let kd = kalman_gains(&lcs, kind, noise, crate::lmi::DEFAULT_MU).map_err(DesignError::Invalid)?;
-    let mut cfg = ObserverConfig::new(model, kind, data.dt);
-    cfg.contact_threshold = DEFAULT_CONTACT_THRESHOLD.max(2.5 * noise.sigma_y);
-    cfg.gains = kd.gains.clone();
-    let mut obs = PassivityObserver::new(model, &cfg).map_err(|e| DesignError::Invalid(e.to_string()))?;
+    let (kd, mut obs) = kalman_observer(model, &lcs, kind, noise)?;
     let mut modes = Vec::with_capacity(data.len());
     for k in 0..data.len() {
         if obs.step(&data.sample(k)).is_err() || !obs.q_hat().iter().all(|v| v.is_finite()) {
-            return Ok(RunGrowth { kind, model_error: noise.model_error, dt: data.dt, channels: lcs.channels(), exponent: f64::INFINITY, steps: k.max(1), expanding_fraction: f64::NAN });
+            return Ok(RunGrowth::diverged(kind, noise.model_error, &lcs, k));
         }
         modes.push(obs.active_mode());
     }
